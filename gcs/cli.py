@@ -1,0 +1,52 @@
+"""The `swarm-gcs` command line: one subcommand per job, each registered by the module that owns it."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+from collections.abc import Sequence
+
+from protocols.errors import UserError
+
+# Each module named here exposes ``register(subparsers)``, which adds its subcommands and sets
+# ``func(args) -> int`` on them. Keeping the table here, and the commands beside the code they
+# drive, lets every part own its CLI without this file knowing their options.
+COMMAND_MODULES = (
+    "sitl.cli",
+    "gcs.cli_mission",
+    "gcs.cli_run",
+    "gcs.cli_plot",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="swarm-gcs",
+        description="Ground control for quadrotor swarms over MAVLink, with a built-in SITL.",
+    )
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module_name in COMMAND_MODULES:
+        if importlib.util.find_spec(module_name) is None:
+            continue
+        importlib.import_module(module_name).register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one subcommand; user errors and Ctrl-C end with a one-line message, not a traceback."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as error:
+        print(f"swarm-gcs {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"swarm-gcs {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

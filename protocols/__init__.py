@@ -1,0 +1,1 @@
+"""What crosses a boundary: mission schema, zenoh keys and codec, frames and units, MAVLink profile."""

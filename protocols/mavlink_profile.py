@@ -1,0 +1,76 @@
+"""The MAVLink profile both sides agree on: ids, ports, flight modes, parameter names and rates.
+
+Flight modes are ArduPilot Copter's custom modes (HEARTBEAT autopilot ARDUPILOTMEGA, type
+QUADROTOR), so that pymavlink's ``mode_mapping()``, MAVProxy and QGroundControl name them
+correctly. The SITL implements only the modes listed in :class:`CopterMode`; any other custom mode
+is refused with MAV_RESULT_DENIED.
+
+Differences from ArduPilot worth knowing when attaching a real vehicle: our GUIDED mode treats
+SET_ATTITUDE_TARGET thrust as normalised collective thrust (ArduPilot does so only with
+GUID_OPTIONS bit 3 set; by default it reads it as a climb rate).
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, what ground stations use
+AUTOPILOT_COMPONENT_ID = 1
+
+TCP_BASE_PORT = 5760
+TCP_PORT_STRIDE = 10
+UDP_BASE_PORT = 14540
+UDP_PORT_STRIDE = 1
+DEFAULT_BIND_ADDRESS = "127.0.0.1"
+
+
+def system_id_for_index(index: int) -> int:
+    """Vehicle ``index`` (0-based) has MAVLink system id ``index + 1``."""
+    return index + 1
+
+
+def index_for_system_id(system_id: int) -> int:
+    """The 0-based vehicle index of a MAVLink system id."""
+    return system_id - 1
+
+
+def tcp_port(index: int, base_port: int = TCP_BASE_PORT) -> int:
+    """TCP port served by vehicle ``index`` (ArduPilot SITL convention: 5760 + 10·i)."""
+    return base_port + TCP_PORT_STRIDE * index
+
+
+def udp_port(index: int, base_port: int = UDP_BASE_PORT) -> int:
+    """UDP port vehicle ``index`` sends to (PX4 offboard convention: 14540 + i)."""
+    return base_port + UDP_PORT_STRIDE * index
+
+
+class CopterMode(IntEnum):
+    """ArduPilot Copter custom mode numbers that the SITL implements."""
+
+    GUIDED = 4  # follows SET_ATTITUDE_TARGET; holds position until the first setpoint
+    LOITER = 5  # holds position
+    RTL = 6  # climbs or keeps altitude, flies home, lands
+    LAND = 9  # descends and disarms on the ground
+
+
+OFFBOARD_MODE = CopterMode.GUIDED
+
+# Parameters the GCS reads from a vehicle to scale its commands. Real autopilots have no such
+# parameters; for them the mission file gives the values.
+PARAM_MASS_KG = "VEH_MASS_KG"
+PARAM_MAX_THRUST_N = "VEH_THR_MAX_N"
+
+# Default stream rates in Hz, by message name. The control-rate messages go out once per control
+# period in lockstep (50 Hz with the default 20 ms period).
+DEFAULT_MESSAGE_RATES_HZ: dict[str, float] = {
+    "HEARTBEAT": 1.0,
+    "ATTITUDE": 50.0,
+    "ATTITUDE_QUATERNION": 50.0,
+    "LOCAL_POSITION_NED": 50.0,
+    "GLOBAL_POSITION_INT": 50.0,
+    "GPS_RAW_INT": 5.0,
+    "SYS_STATUS": 1.0,
+    "EXTENDED_SYS_STATE": 1.0,
+    "HOME_POSITION": 0.2,
+}

@@ -1,0 +1,1 @@
+"""Pure numerical core of the simulator: dynamics, mixer, autopilot, wind and world."""
