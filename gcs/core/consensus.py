@@ -1,0 +1,86 @@
+"""The consensus reference of Eq. 6–10: where a vehicle should be, from its neighbours' states.
+
+Vehicle i with neighbours Nᵢ and formation offsets dᵢ₀ (so dᵢⱼ = dᵢ₀ − dⱼ₀) takes
+
+* follower: ``x̄ᵢᵈ = (1/|Nᵢ|) Σⱼ (xⱼ + dᵢⱼ)``;
+* leader, pinned to its reference r: ``x̄ᵢᵈ = (w Σⱼ (xⱼ + dᵢⱼ) + r + dᵢ₀) / (w |Nᵢ| + 1)``,
+  with the paper's Eq. 8 at ``w = 1`` and pure tracking of ``r + dᵢ₀`` at ``w = 0``.
+
+The same averages of the neighbours' velocities and (commanded) accelerations give ``v̄ᵢᵈ`` and
+``āᵢᵈ``: the fed-forward terms that let a follower move with the formation instead of behind it.
+At consensus (every ``xⱼ = r + dⱼ₀``) each ``x̄ᵢᵈ`` is exactly the vehicle's slot ``r + dᵢ₀``.
+Whether a topology lets every vehicle reach a leader is checked by ``protocols.graph``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gcs.core.reference import ReferenceSample
+
+FloatArray = NDArray[np.float64]
+
+
+def rotate_offsets(offsets_m: ArrayLike, heading_rad: float) -> FloatArray:
+    """Formation-frame offsets (..., 3) rotated about z by the formation heading (Eq. 25), in ENU.
+
+    Heading 0 means the formation frame is ENU itself; the vertical component is not rotated.
+    """
+    offsets = np.asarray(offsets_m, dtype=float)
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    rotated = offsets.copy()
+    rotated[..., 0] = c * offsets[..., 0] - s * offsets[..., 1]
+    rotated[..., 1] = s * offsets[..., 0] + c * offsets[..., 1]
+    return rotated
+
+
+def consensus_reference(
+    own_offset_m: ArrayLike,
+    neighbour_pos_enu_m: ArrayLike,
+    neighbour_vel_enu_mps: ArrayLike,
+    neighbour_acc_enu_mps2: ArrayLike,
+    neighbour_offsets_m: ArrayLike,
+    *,
+    leader_reference: ReferenceSample | None = None,
+    leader_neighbour_weight: float = 1.0,
+) -> ReferenceSample:
+    """The consensus reference ``(x̄ᵢᵈ, v̄ᵢᵈ, āᵢᵈ)`` of Eq. 8 for one vehicle, ENU.
+
+    Args:
+        own_offset_m: this vehicle's offset dᵢ₀ (3,), already in ENU (see :func:`rotate_offsets`).
+        neighbour_pos_enu_m: (K, 3) neighbours' positions at this step.
+        neighbour_vel_enu_mps: (K, 3) their velocities.
+        neighbour_acc_enu_mps2: (K, 3) their commanded accelerations (fed forward).
+        neighbour_offsets_m: (K, 3) their offsets dⱼ₀ in ENU.
+        leader_reference: the reference r(t) if this vehicle is a leader; None for a follower.
+        leader_neighbour_weight: ``w`` of the leader form (ignored for a follower).
+
+    Raises:
+        ValueError: a follower without neighbours (it has nothing to agree with), or mismatched shapes.
+    """
+    own = np.asarray(own_offset_m, dtype=float).reshape(3)
+    pos = np.asarray(neighbour_pos_enu_m, dtype=float).reshape(-1, 3)
+    vel = np.asarray(neighbour_vel_enu_mps, dtype=float).reshape(-1, 3)
+    acc = np.asarray(neighbour_acc_enu_mps2, dtype=float).reshape(-1, 3)
+    offsets = np.asarray(neighbour_offsets_m, dtype=float).reshape(-1, 3)
+    count = pos.shape[0]
+    if not vel.shape[0] == acc.shape[0] == offsets.shape[0] == count:
+        raise ValueError("neighbour positions, velocities, accelerations and offsets must have one row each")
+    relative = own - offsets  # dᵢⱼ = dᵢ₀ − dⱼ₀
+    sums = (
+        (pos + relative).sum(axis=0),
+        vel.sum(axis=0),
+        acc.sum(axis=0),
+    )
+    if leader_reference is None:
+        if count == 0:
+            raise ValueError("a follower needs at least one neighbour to form a consensus reference")
+        return ReferenceSample(sums[0] / count, sums[1] / count, sums[2] / count)
+    w = float(leader_neighbour_weight)
+    norm = w * count + 1.0
+    return ReferenceSample(
+        (w * sums[0] + leader_reference.pos_enu_m + own) / norm,
+        (w * sums[1] + leader_reference.vel_enu_mps) / norm,
+        (w * sums[2] + leader_reference.acc_enu_mps2) / norm,
+    )

@@ -1,0 +1,45 @@
+"""Position backstepping of Eq. 24 (DESIGN.md's corrected form): reference → commanded acceleration.
+
+Per ENU axis, with the error definitions of Eq. 14 (``e_p`` = e7, e9, e11; ``e_v`` = e8, e10, e12)
+
+    e_p = x_d − x,        e_v = ẋ_d − ẋ + k_p e_p,
+    a   = ẍ_d + k_p (−k_p e_p + e_v) + k_v e_v + e_p.
+
+With ``ẍ = a`` this gives ``ė_p = e_v − k_p e_p`` and ``ė_v = −k_v e_v − e_p``, so the Lyapunov
+function of Eq. 15, ``V = ½ e_p² + ½ e_v²``, obeys ``V̇ = −k_p e_p² − k_v e_v² ≤ 0``. Eq. 24's
+``Ux = (m/U1)(…)`` and ``U1 = m/(cφ cθ)(g + …)`` are this acceleration, divided by the thrust per
+unit mass; the inversion to attitude and thrust is ``protocols.thrust_vector``'s, done by the caller.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gcs.core.gains import PositionGains
+from gcs.core.reference import ReferenceSample
+
+FloatArray = NDArray[np.float64]
+
+
+def backstepping_errors(
+    pos_enu_m: ArrayLike, vel_enu_mps: ArrayLike, reference: ReferenceSample, gains: PositionGains
+) -> tuple[FloatArray, FloatArray]:
+    """The errors of Eq. 14 per ENU axis: ``(e_p, e_v)``, in m and m/s, shapes (3,)."""
+    e_pos = reference.pos_enu_m - np.asarray(pos_enu_m, dtype=float)
+    e_vel = reference.vel_enu_mps - np.asarray(vel_enu_mps, dtype=float) + gains.position_gains() * e_pos
+    return e_pos, e_vel
+
+
+def backstepping_lyapunov(e_pos: ArrayLike, e_vel: ArrayLike) -> FloatArray:
+    """Eq. 15's ``V = ½ e_p² + ½ e_v²`` per ENU axis (x: V8, y: V10, z: V12)."""
+    return 0.5 * np.square(np.asarray(e_pos, dtype=float)) + 0.5 * np.square(np.asarray(e_vel, dtype=float))
+
+
+def backstepping_acceleration(
+    pos_enu_m: ArrayLike, vel_enu_mps: ArrayLike, reference: ReferenceSample, gains: PositionGains
+) -> FloatArray:
+    """Commanded ENU acceleration (m/s², (3,)) that makes the vehicle track ``reference`` (Eq. 24)."""
+    e_pos, e_vel = backstepping_errors(pos_enu_m, vel_enu_mps, reference, gains)
+    k_p, k_v = gains.position_gains(), gains.velocity_gains()
+    return reference.acc_enu_mps2 + k_p * (e_vel - k_p * e_pos) + k_v * e_vel + e_pos
