@@ -1,0 +1,479 @@
+"""The neighbour channel: how an agent exchanges state with its neighbours peer to peer over zenoh.
+
+This is the only module that imports zenoh (its Python API changes between releases). One
+:class:`NeighbourChannel` per agent opens its own zenoh session and
+
+* publishes the agent's :class:`~protocols.codec.NeighbourState` every control step, with BLOCK
+  congestion control (zenoh's default DROP loses samples under load, which would stall lockstep)
+  and express (no batching delay);
+* subscribes to every state of the swarm, keeps the latest per vehicle (with its age by the
+  injected clock) and, for lockstep, the recent states by step, so a neighbour that is added at a
+  formation epoch is already known at the step the epoch takes effect;
+* publishes and receives formation epochs;
+* declares a liveliness token for its vehicle and turns the others' tokens into join and leave
+  events. zenoh drops the token of a process whose TCP link closes at once (a killed process's
+  sockets are closed by the kernel); a peer that vanishes without closing (a host or cable lost)
+  is noticed when the transport lease expires, so the lease is set to ``presence_timeout_s``.
+
+Mesh: in peer mode one agent (or the supervisor) listens on a well-known endpoint and the others
+connect to it; zenoh's gossip then tells every peer of the others and they connect directly
+(each peer listens on an ephemeral loopback port for that), so traffic is peer to peer and the
+mesh survives the loss of the first listener. Multicast scouting is off by default: sessions stay
+private to the endpoints given. For agents on several machines, give listen endpoints on the
+machine's address, or use client mode to a zenoh router.
+
+Threads: zenoh runs the subscriber callbacks on its own threads. They decode, then hold one lock
+briefly to store and notify; every reader takes the same lock. Malformed payloads are counted in
+:attr:`NeighbourChannel.stats` and dropped.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Literal
+
+import zenoh
+
+from protocols import keys
+from protocols.codec import (
+    CodecError,
+    FormationEpoch,
+    NeighbourState,
+    decode_epoch,
+    decode_state,
+    encode_epoch,
+    encode_state,
+)
+from protocols.errors import UserError
+
+# An ephemeral loopback listener, so that peers told of this one by gossip can connect to it
+# directly without exposing it beyond this machine.
+LOOPBACK_EPHEMERAL = "tcp/127.0.0.1:0"
+_ENDPOINT_PROTOCOLS = ("tcp/", "udp/", "tls/", "quic/", "unixsock-stream/", "ws/")
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """How a channel joins the zenoh network.
+
+    Attributes:
+        mode: ``"peer"`` (default; no router needed) or ``"client"`` (through a zenoh router
+            given in ``connect``).
+        listen: endpoints to listen on, e.g. ``["tcp/127.0.0.1:7447"]``. Empty in peer mode means
+            an ephemeral loopback port (:data:`LOOPBACK_EPHEMERAL`).
+        connect: endpoints of peers or routers to connect to.
+        multicast_scouting: discover peers by UDP multicast on the network interfaces (off by
+            default: tests and missions on one machine must not meet strangers).
+        presence_timeout_s: the longest a vanished peer may still be reported present, seconds;
+            it becomes zenoh's transport lease.
+        step_history: how many recent steps of each vehicle are kept for :meth:`wait_for_step`.
+    """
+
+    mode: Literal["peer", "client"] = "peer"
+    listen: Sequence[str] = ()
+    connect: Sequence[str] = ()
+    multicast_scouting: bool = False
+    presence_timeout_s: float = 2.0
+    step_history: int = 64
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("peer", "client"):
+            raise UserError(f"The channel mode {self.mode!r} is neither 'peer' nor 'client'.")
+        for name in ("listen", "connect"):
+            endpoints = tuple(getattr(self, name))
+            for endpoint in endpoints:
+                if not isinstance(endpoint, str) or not endpoint.startswith(_ENDPOINT_PROTOCOLS):
+                    raise UserError(
+                        f"The channel {name} endpoint {endpoint!r} is not a zenoh endpoint "
+                        "such as 'tcp/127.0.0.1:7447'."
+                    )
+            object.__setattr__(self, name, endpoints)
+        if self.mode == "client" and not self.connect:
+            raise UserError("The channel is in client mode but names no router to connect to.")
+        if not self.presence_timeout_s > 0.0:
+            raise UserError(f"The channel presence_timeout_s {self.presence_timeout_s} must be positive.")
+        if not (isinstance(self.step_history, int) and self.step_history >= 1):
+            raise UserError(f"The channel step_history {self.step_history!r} must be a positive integer.")
+
+
+class PresenceKind(Enum):
+    """Whether a vehicle's agent appeared or disappeared."""
+
+    JOINED = "joined"
+    LEFT = "left"
+
+
+@dataclass(frozen=True)
+class PresenceEvent:
+    """A vehicle's agent joined or left, at ``at_s`` by the channel's clock."""
+
+    sysid: int
+    kind: PresenceKind
+    at_s: float
+
+
+@dataclass(frozen=True)
+class ChannelStats:
+    """Counters of one channel, a snapshot.
+
+    Attributes:
+        published: states this channel published.
+        received: valid states received from other vehicles.
+        epochs_received: valid formation epochs received (own ones included).
+        malformed: payloads dropped because they did not decode or did not match their key.
+        last_error: the reason the last malformed payload was dropped.
+    """
+
+    published: int = 0
+    received: int = 0
+    epochs_received: int = 0
+    malformed: int = 0
+    last_error: str = ""
+
+
+class StepTimeoutError(TimeoutError):
+    """:meth:`NeighbourChannel.wait_for_step` gave up: some neighbours have not published the step.
+
+    Attributes:
+        t_us: the step waited for.
+        missing: neighbours without a state for ``t_us``.
+        gone: the missing neighbours whose agent has left (the wait ends as soon as one does).
+        received: the states that did arrive.
+    """
+
+    def __init__(
+        self,
+        t_us: int,
+        missing: frozenset[int],
+        gone: frozenset[int],
+        received: dict[int, NeighbourState],
+    ) -> None:
+        reason = f"left: {sorted(gone)}" if gone else "timed out"
+        super().__init__(f"step t_us={t_us}: no state from vehicles {sorted(missing)} ({reason})")
+        self.t_us = t_us
+        self.missing = missing
+        self.gone = gone
+        self.received = received
+
+
+@dataclass
+class _Store:
+    """Everything the zenoh callbacks write, guarded by the channel's lock."""
+
+    latest: dict[int, tuple[NeighbourState, float]] = field(default_factory=dict)
+    by_step: dict[int, OrderedDict[int, NeighbourState]] = field(default_factory=dict)
+    epochs: dict[int, FormationEpoch] = field(default_factory=dict)
+    alive: set[int] = field(default_factory=set)
+    gone: set[int] = field(default_factory=set)
+    events: list[PresenceEvent] = field(default_factory=list)
+    stats: ChannelStats = field(default_factory=ChannelStats)
+
+
+def _zenoh_config(config: ChannelConfig) -> zenoh.Config:
+    """Translate a :class:`ChannelConfig` to zenoh's JSON5 configuration."""
+    zconfig = zenoh.Config()
+    zconfig.insert_json5("mode", json.dumps(config.mode))
+    zconfig.insert_json5("scouting/multicast/enabled", json.dumps(config.multicast_scouting))
+    listen = list(config.listen)
+    if config.mode == "peer" and not listen:
+        listen = [LOOPBACK_EPHEMERAL]
+    zconfig.insert_json5("listen/endpoints", json.dumps(listen))
+    zconfig.insert_json5("connect/endpoints", json.dumps(list(config.connect)))
+    zconfig.insert_json5(
+        "transport/link/tx/lease", json.dumps(max(1, round(config.presence_timeout_s * 1000)))
+    )
+    return zconfig
+
+
+class NeighbourChannel:
+    """One agent's view of its neighbours over zenoh (see the module docstring).
+
+    Args:
+        swarm: the swarm id (one zenoh key chunk).
+        own_sysid: this agent's vehicle system id.
+        neighbours: the system ids this agent listens to now (see :meth:`set_neighbours`).
+        config: how to join the zenoh network.
+        clock_s: seconds by which ages and presence events are measured (monotonic; inject a
+            simulated clock in tests).
+
+    Raises:
+        UserError: bad ids, or zenoh could not open a session with the given endpoints.
+    """
+
+    def __init__(
+        self,
+        swarm: str,
+        own_sysid: int,
+        neighbours: Iterable[int],
+        config: ChannelConfig | None = None,
+        clock_s: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._swarm = keys.validate_swarm_id(swarm)
+        self._own = keys.validate_sysid(own_sysid)
+        self._config = config or ChannelConfig()
+        self._clock_s = clock_s
+        self._lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)
+        self._store = _Store()
+        self._neighbours = self._checked_neighbours(neighbours)
+        self._closed = False
+        self._seq = 0
+        try:
+            self._session = zenoh.open(_zenoh_config(self._config))
+        except zenoh.ZError as error:
+            raise UserError(
+                f"The neighbour channel of vehicle {own_sysid} could not open a zenoh session "
+                f"(listen {list(self._config.listen)}, connect {list(self._config.connect)}): {error}"
+            ) from None
+        try:
+            # Subscribers before the liveliness token: a peer that sees our token can rely on our
+            # subscriptions being declared to it already (declarations travel in order).
+            self._state_sub = self._session.declare_subscriber(keys.state_selector(swarm), self._on_state)
+            self._epoch_sub = self._session.declare_subscriber(keys.formation_key(swarm), self._on_epoch)
+            self._presence_sub = self._session.liveliness().declare_subscriber(
+                keys.liveliness_selector(swarm), self._on_presence, history=True
+            )
+            self._state_pub = self._session.declare_publisher(
+                keys.state_key(swarm, own_sysid),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                express=True,
+                allowed_destination=zenoh.Locality.REMOTE,
+            )
+            self._epoch_pub = self._session.declare_publisher(
+                keys.formation_key(swarm), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            )
+            self._token = self._session.liveliness().declare_token(keys.liveliness_key(swarm, own_sysid))
+        except BaseException:
+            self._session.close()
+            raise
+
+    # -- identity and topology ---------------------------------------------------------------
+
+    @property
+    def own_sysid(self) -> int:
+        """This agent's vehicle system id."""
+        return self._own
+
+    @property
+    def neighbours(self) -> frozenset[int]:
+        """The system ids this agent listens to now."""
+        with self._lock:
+            return self._neighbours
+
+    def _checked_neighbours(self, ids: Iterable[int]) -> frozenset[int]:
+        result = frozenset(keys.validate_sysid(i) for i in ids)
+        if self._own in result:
+            raise UserError(f"Vehicle {self._own} is listed as its own neighbour.")
+        return result
+
+    def set_neighbours(self, ids: Iterable[int]) -> None:
+        """Listen to ``ids`` from now on (at a formation epoch). States already received are kept."""
+        checked = self._checked_neighbours(ids)
+        with self._changed:
+            self._neighbours = checked
+            self._changed.notify_all()
+
+    def peers(self) -> list[str]:
+        """zenoh ids of the peers this session is directly connected to (for diagnostics)."""
+        return [str(zid) for zid in self._session.info.peers_zid()]
+
+    # -- state -----------------------------------------------------------------------------------
+
+    def publish_state(self, state: NeighbourState) -> None:
+        """Publish this agent's state for one step (blocks rather than drops under congestion)."""
+        if state.sysid != self._own:
+            raise ValueError(f"vehicle {self._own}'s channel cannot publish a state of vehicle {state.sysid}")
+        self._state_pub.put(encode_state(state))
+        with self._lock:
+            self._store.stats = _bump(self._store.stats, published=1)
+
+    def next_seq(self) -> int:
+        """A fresh sequence number for the next published state (wraps at 2³²)."""
+        with self._lock:
+            seq = self._seq
+            self._seq = (self._seq + 1) & 0xFFFF_FFFF
+            return seq
+
+    def latest(self, sysid: int) -> tuple[NeighbourState, float] | None:
+        """The newest state received from ``sysid`` and its age in seconds by the channel's clock."""
+        with self._lock:
+            entry = self._store.latest.get(sysid)
+        if entry is None:
+            return None
+        state, received_s = entry
+        return state, self._clock_s() - received_s
+
+    def wait_for_step(self, t_us: int, timeout_s: float) -> dict[int, NeighbourState]:
+        """Block until every current neighbour has published its state of step ``t_us``.
+
+        Wakes on every arrival (condition variable, no polling). Ends early if a neighbour that is
+        still missing has left the swarm.
+
+        Returns:
+            The neighbours' states of step ``t_us``, by system id (empty without neighbours).
+
+        Raises:
+            StepTimeoutError: after ``timeout_s`` seconds, or when a missing neighbour left; it names
+                the missing vehicles and carries the states that did arrive.
+        """
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while True:
+                missing = frozenset(n for n in self._neighbours if t_us not in self._store.by_step.get(n, {}))
+                gone = missing & self._store.gone
+                remaining = deadline - time.monotonic()
+                if not missing or gone or remaining <= 0.0:
+                    break
+                self._changed.wait(remaining)
+            received = {n: self._store.by_step[n][t_us] for n in self._neighbours - missing}
+        if missing:
+            raise StepTimeoutError(t_us, missing, gone, received)
+        return received
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        sysid = keys.sysid_from_state_key(self._swarm, key)
+        if sysid == self._own:
+            return
+        try:
+            state = decode_state(sample.payload.to_bytes())
+            if sysid != state.sysid:
+                raise CodecError(f"a state of vehicle {state.sysid} arrived on key {key}")
+        except CodecError as error:
+            self._count_malformed(f"{key}: {error}")
+            return
+        now_s = self._clock_s()
+        with self._changed:
+            self._store.latest[sysid] = (state, now_s)
+            steps = self._store.by_step.setdefault(sysid, OrderedDict())
+            steps[state.t_us] = state
+            while len(steps) > self._config.step_history:
+                steps.popitem(last=False)
+            self._store.stats = _bump(self._store.stats, received=1)
+            self._changed.notify_all()
+
+    def _count_malformed(self, reason: str) -> None:
+        with self._lock:
+            self._store.stats = _bump(self._store.stats, malformed=1, last_error=reason)
+
+    # -- formation epochs ------------------------------------------------------------------------
+
+    def publish_epoch(self, epoch: FormationEpoch) -> None:
+        """Announce a formation epoch to every agent of the swarm (this one included)."""
+        self._epoch_pub.put(encode_epoch(epoch))
+
+    def latest_epoch(self) -> FormationEpoch | None:
+        """The highest-numbered epoch received, whether or not its switch time has come."""
+        with self._lock:
+            epochs = self._store.epochs
+            return epochs[max(epochs)] if epochs else None
+
+    def epoch_at(self, t_us: int) -> FormationEpoch | None:
+        """The epoch in force at simulated time ``t_us``: the highest-numbered one already switched to."""
+        with self._lock:
+            due = [e for e in self._store.epochs.values() if e.switch_t_us <= t_us]
+        return max(due, key=lambda e: e.epoch) if due else None
+
+    def wait_for_epoch(self, epoch: int, timeout_s: float) -> FormationEpoch | None:
+        """Block until an epoch numbered ``epoch`` or higher is known; return it, or None at the timeout."""
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while not self._store.epochs or max(self._store.epochs) < epoch:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    return None
+                self._changed.wait(remaining)
+            return self._store.epochs[max(self._store.epochs)]
+
+    def _on_epoch(self, sample: zenoh.Sample) -> None:
+        try:
+            epoch = decode_epoch(sample.payload.to_bytes())
+        except CodecError as error:
+            self._count_malformed(f"{sample.key_expr}: {error}")
+            return
+        with self._changed:
+            # The first announcement of a number wins; a repeat does not rewrite history.
+            self._store.epochs.setdefault(epoch.epoch, epoch)
+            self._store.stats = _bump(self._store.stats, epochs_received=1)
+            self._changed.notify_all()
+
+    # -- presence --------------------------------------------------------------------------------
+
+    def alive(self) -> frozenset[int]:
+        """System ids whose agents are present now (this one excluded)."""
+        with self._lock:
+            return frozenset(self._store.alive)
+
+    def presence_events(self) -> list[PresenceEvent]:
+        """Join and leave events since the previous call, oldest first."""
+        with self._lock:
+            events, self._store.events = self._store.events, []
+        return events
+
+    def wait_for_presence(self, ids: Iterable[int], timeout_s: float) -> frozenset[int]:
+        """Block until the agents of ``ids`` are present; return those still absent at the timeout.
+
+        Wait for this before the first :meth:`publish_state`: zenoh drops a publication for which
+        it knows no subscriber yet, and a peer's token arrives after its subscriptions.
+        """
+        wanted = frozenset(ids)
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while True:
+                absent = wanted - self._store.alive
+                remaining = deadline - time.monotonic()
+                if not absent or remaining <= 0.0:
+                    return absent
+                self._changed.wait(remaining)
+
+    def _on_presence(self, sample: zenoh.Sample) -> None:
+        sysid = keys.sysid_from_liveliness_key(self._swarm, str(sample.key_expr))
+        if sysid is None or sysid == self._own:
+            return
+        joined = sample.kind == zenoh.SampleKind.PUT
+        now_s = self._clock_s()
+        with self._changed:
+            if joined:
+                self._store.alive.add(sysid)
+                self._store.gone.discard(sysid)
+            else:
+                self._store.alive.discard(sysid)
+                self._store.gone.add(sysid)
+            kind = PresenceKind.JOINED if joined else PresenceKind.LEFT
+            self._store.events.append(PresenceEvent(sysid, kind, now_s))
+            self._changed.notify_all()
+
+    # -- statistics and shutdown -------------------------------------------------------------
+
+    @property
+    def stats(self) -> ChannelStats:
+        """A snapshot of the channel's counters."""
+        with self._lock:
+            return self._store.stats
+
+    def close(self) -> None:
+        """Withdraw the liveliness token and close the session; safe to call more than once."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._session.close()
+
+    def __enter__(self) -> NeighbourChannel:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+def _bump(stats: ChannelStats, last_error: str | None = None, **increments: int) -> ChannelStats:
+    values = {name: getattr(stats, name) + step for name, step in increments.items()}
+    if last_error is not None:
+        values["last_error"] = last_error
+    return ChannelStats(**{**stats.__dict__, **values})

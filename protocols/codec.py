@@ -1,0 +1,446 @@
+"""Binary payloads of the neighbour channel: a neighbour's state every step, and formation epochs.
+
+Every payload starts with two bytes, the codec version (:data:`VERSION`) and the message type
+(:class:`MessageType`), so that a receiver can reject what it does not understand instead of
+misreading it. All integers are little-endian and unsigned; all reals are IEEE float64, so a
+state crosses the channel bit for bit (agents in separate processes compute exactly what agents in
+one process compute). Frames and units are the mission's: ENU metres, m/s, m/s², the paper's Euler
+angles ``[φ, θ, ψ]`` in radians (ψ = 0 faces east), collective thrust in newtons, simulated time
+in integer microseconds.
+
+Decoding never trusts its input: a wrong version, type or length, a NaN or infinite number, an
+unknown enum value or flag bit, a duplicated key or invalid UTF-8 raise :class:`CodecError` with a
+message naming the problem, and nothing else escapes (random bytes included).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from enum import IntEnum, IntFlag
+from typing import TypeVar
+
+VERSION = 1
+
+Vector3 = tuple[float, float, float]
+
+_HEADER = struct.Struct("<BB")
+# seq u32, t_us u64, sysid u8, pos/vel/acc/euler 12 × f64, thrust f64, role u8, team u8,
+# formation epoch u32, flags u16.
+_STATE_BODY = struct.Struct("<IQB13dBBIH")
+_EPOCH_FIXED = struct.Struct("<IQ")  # epoch u32, switch_t_us u64
+_U8 = struct.Struct("<B")
+_U16 = struct.Struct("<H")
+_PAIR_U8 = struct.Struct("<BB")
+_OFFSET = struct.Struct("<B3d")
+_POINT = struct.Struct("<3d")
+
+MAX_U8 = 0xFF
+MAX_U16 = 0xFFFF
+MAX_U32 = 0xFFFF_FFFF
+MAX_U64 = 0xFFFF_FFFF_FFFF_FFFF
+
+_E = TypeVar("_E", bound=IntEnum)
+
+
+class CodecError(ValueError):
+    """A payload that cannot be decoded, or a value that cannot be encoded; the message says why."""
+
+
+class MessageType(IntEnum):
+    """The second byte of every payload."""
+
+    STATE = 1
+    EPOCH = 2
+
+
+class Role(IntEnum):
+    """A vehicle's role in its team (0 is left invalid so that a zeroed payload is rejected)."""
+
+    LEADER = 1
+    FOLLOWER = 2
+
+
+class StateFlags(IntFlag):
+    """Status bits a vehicle's agent reports with its state; undefined bits are rejected."""
+
+    NONE = 0
+    ARMED = 1  # motors armed
+    OFFBOARD = 2  # in the offboard (GUIDED) mode and following our setpoints
+    AIRBORNE = 4  # off the ground
+    FAILSAFE = 8  # the autopilot's own failsafe has taken over
+    LINK_LOST = 16  # the agent has lost its MAVLink link to the vehicle
+    CRASHED = 32  # the vehicle has hit something or the ground too fast
+    HOLDING = 64  # holding position (e.g. no feasible path); not following the formation
+
+
+_KNOWN_FLAGS = int(
+    StateFlags.ARMED
+    | StateFlags.OFFBOARD
+    | StateFlags.AIRBORNE
+    | StateFlags.FAILSAFE
+    | StateFlags.LINK_LOST
+    | StateFlags.CRASHED
+    | StateFlags.HOLDING
+)
+
+
+def _uint(name: str, value: object, maximum: int, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        raise CodecError(f"{name} must be an integer in {minimum}..{maximum}, got {value!r}")
+    return value
+
+
+def _sysid(name: str, value: object) -> int:
+    return _uint(name, value, MAX_U8, minimum=1)
+
+
+def _real(name: str, value: object) -> float:
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise CodecError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise CodecError(f"{name} is {number}, not a finite number")
+    return number
+
+
+def _vector3(name: str, value: Iterable[object]) -> Vector3:
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise CodecError(f"{name} must be three numbers, got {value!r}") from None
+    if len(items) != 3:
+        raise CodecError(f"{name} must be three numbers, got {len(items)}")
+    x, y, z = (_real(f"{name}[{i}]", item) for i, item in enumerate(items))
+    return (x, y, z)
+
+
+def _enum(name: str, enum: type[_E], value: object) -> _E:
+    try:
+        return enum(value)
+    except ValueError:
+        raise CodecError(f"{name} has unknown value {value!r}") from None
+
+
+def _flags(value: object) -> StateFlags:
+    bits = _uint("flags", value, MAX_U16)
+    if bits & ~_KNOWN_FLAGS:
+        raise CodecError(f"flags has unknown bits 0x{bits & ~_KNOWN_FLAGS:04x}")
+    return StateFlags(bits)
+
+
+@dataclass(frozen=True)
+class NeighbourState:
+    """What one vehicle's agent tells its neighbours each control step.
+
+    Construction checks and normalises every field (vectors become tuples of floats, so numpy
+    arrays may be passed), so an invalid state fails where it is made, not at a receiver.
+
+    Attributes:
+        seq: publication counter of the sender (wraps at 2³²), to spot gaps and restarts.
+        t_us: simulated time of the step this state belongs to, microseconds.
+        sysid: the sender's MAVLink system id (1..255).
+        pos_enu_m: position, ENU metres in the mission frame.
+        vel_enu_mps: velocity, ENU m/s.
+        acc_enu_mps2: the sender's own commanded acceleration at this step, ENU m/s² (followers
+            feed it forward).
+        euler_rad: the paper's attitude ``[φ, θ, ψ]``, radians.
+        thrust_n: collective thrust, newtons.
+        role: leader or follower in its team.
+        team: team number in the current formation epoch (0..255).
+        formation_epoch: the epoch the sender is flying (0..2³²−1).
+        flags: status bits.
+    """
+
+    seq: int
+    t_us: int
+    sysid: int
+    pos_enu_m: Vector3
+    vel_enu_mps: Vector3
+    acc_enu_mps2: Vector3
+    euler_rad: Vector3
+    thrust_n: float
+    role: Role
+    team: int
+    formation_epoch: int
+    flags: StateFlags = StateFlags.NONE
+
+    def __post_init__(self) -> None:
+        checked = {
+            "seq": _uint("seq", self.seq, MAX_U32),
+            "t_us": _uint("t_us", self.t_us, MAX_U64),
+            "sysid": _sysid("sysid", self.sysid),
+            "pos_enu_m": _vector3("pos_enu_m", self.pos_enu_m),
+            "vel_enu_mps": _vector3("vel_enu_mps", self.vel_enu_mps),
+            "acc_enu_mps2": _vector3("acc_enu_mps2", self.acc_enu_mps2),
+            "euler_rad": _vector3("euler_rad", self.euler_rad),
+            "thrust_n": _real("thrust_n", self.thrust_n),
+            "role": _enum("role", Role, self.role),
+            "team": _uint("team", self.team, MAX_U8),
+            "formation_epoch": _uint("formation_epoch", self.formation_epoch, MAX_U32),
+            "flags": _flags(self.flags),
+        }
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
+class FormationEpoch:
+    """A numbered formation (topology) that every agent adopts at ``switch_t_us``.
+
+    Attributes:
+        epoch: the epoch number; a higher number supersedes a lower one (0..2³²−1).
+        formation: the formation's name in the mission file (UTF-8, at most 255 bytes).
+        switch_t_us: simulated time at which the epoch takes effect, microseconds.
+        team_of: team number of every vehicle, by system id.
+        leader_of_team: the leader's system id of every team.
+        offsets_enu_m: each vehicle's offset from its team leader in the formation frame, metres.
+        edges: neighbour edges ``(i, j)`` between system ids: ``i`` listens to ``j``.
+        team_waypoints_enu_m: the reference waypoints of each team's leader, ENU metres.
+        cause: why the switch happened, for logs and metrics (UTF-8, at most 65535 bytes).
+    """
+
+    epoch: int
+    formation: str
+    switch_t_us: int
+    team_of: Mapping[int, int]
+    leader_of_team: Mapping[int, int]
+    offsets_enu_m: Mapping[int, Vector3]
+    edges: tuple[tuple[int, int], ...] = ()
+    team_waypoints_enu_m: Mapping[int, tuple[Vector3, ...]] = field(default_factory=dict)
+    cause: str = ""
+
+    def __post_init__(self) -> None:
+        _text("formation", self.formation, MAX_U8)
+        _text("cause", self.cause, MAX_U16)
+        team_of = {
+            _sysid("team_of key", k): _uint(f"team_of[{k}]", v, MAX_U8) for k, v in self.team_of.items()
+        }
+        leaders = {
+            _uint("leader_of_team key", k, MAX_U8): _sysid(f"leader_of_team[{k}]", v)
+            for k, v in self.leader_of_team.items()
+        }
+        offsets = {
+            _sysid("offsets_enu_m key", k): _vector3(f"offsets_enu_m[{k}]", v)
+            for k, v in self.offsets_enu_m.items()
+        }
+        edges = []
+        for index, edge in enumerate(self.edges):
+            pair = tuple(edge)
+            if len(pair) != 2:
+                raise CodecError(f"edges[{index}] must be a pair of system ids, got {edge!r}")
+            i, j = pair
+            edges.append((_sysid(f"edges[{index}][0]", i), _sysid(f"edges[{index}][1]", j)))
+            if i == j:
+                raise CodecError(f"edges[{index}] is a self-loop on vehicle {i}")
+        waypoints = {
+            _uint("team_waypoints_enu_m key", team, MAX_U8): tuple(
+                _vector3(f"team_waypoints_enu_m[{team}][{n}]", point) for n, point in enumerate(points)
+            )
+            for team, points in self.team_waypoints_enu_m.items()
+        }
+        for name, sizes in (("team_of", team_of), ("leader_of_team", leaders), ("offsets_enu_m", offsets)):
+            _uint(f"number of {name} entries", len(sizes), MAX_U8)
+        _uint("number of edges", len(edges), MAX_U16)
+        _uint("number of teams with waypoints", len(waypoints), MAX_U8)
+        for team, points in waypoints.items():
+            _uint(f"number of team_waypoints_enu_m[{team}]", len(points), MAX_U16)
+        object.__setattr__(self, "epoch", _uint("epoch", self.epoch, MAX_U32))
+        object.__setattr__(self, "switch_t_us", _uint("switch_t_us", self.switch_t_us, MAX_U64))
+        object.__setattr__(self, "team_of", team_of)
+        object.__setattr__(self, "leader_of_team", leaders)
+        object.__setattr__(self, "offsets_enu_m", offsets)
+        object.__setattr__(self, "edges", tuple(edges))
+        object.__setattr__(self, "team_waypoints_enu_m", waypoints)
+
+
+def _text(name: str, value: object, max_bytes: int) -> bytes:
+    if not isinstance(value, str):
+        raise CodecError(f"{name} must be text, got {value!r}")
+    try:
+        data = value.encode("utf-8")
+    except UnicodeEncodeError:
+        raise CodecError(f"{name} is not encodable as UTF-8") from None
+    if len(data) > max_bytes:
+        raise CodecError(f"{name} is {len(data)} bytes of UTF-8, more than {max_bytes}")
+    return data
+
+
+STATE_SIZE = _HEADER.size + _STATE_BODY.size
+
+
+def encode_state(state: NeighbourState) -> bytes:
+    """The fixed-layout payload (:data:`STATE_SIZE` bytes) of a neighbour state."""
+    return _HEADER.pack(VERSION, MessageType.STATE) + _STATE_BODY.pack(
+        state.seq,
+        state.t_us,
+        state.sysid,
+        *state.pos_enu_m,
+        *state.vel_enu_mps,
+        *state.acc_enu_mps2,
+        *state.euler_rad,
+        state.thrust_n,
+        state.role,
+        state.team,
+        state.formation_epoch,
+        state.flags,
+    )
+
+
+def _check_header(payload: bytes, expected: MessageType) -> None:
+    if len(payload) < _HEADER.size:
+        raise CodecError(f"payload of {len(payload)} bytes is shorter than the {_HEADER.size}-byte header")
+    version, kind = _HEADER.unpack_from(payload)
+    if version != VERSION:
+        raise CodecError(f"codec version {version} is not the supported version {VERSION}")
+    if kind != expected:
+        known = {int(t): t.name for t in MessageType}
+        raise CodecError(f"message type {known.get(kind, kind)} where {expected.name} was expected")
+
+
+def decode_state(payload: bytes) -> NeighbourState:
+    """Decode a neighbour-state payload, rejecting anything malformed with :class:`CodecError`."""
+    payload = bytes(payload)
+    _check_header(payload, MessageType.STATE)
+    if len(payload) != STATE_SIZE:
+        raise CodecError(f"state payload is {len(payload)} bytes, expected {STATE_SIZE}")
+    fields = _STATE_BODY.unpack_from(payload, _HEADER.size)
+    seq, t_us, sysid = fields[0:3]
+    reals = fields[3:16]
+    role, team, epoch, flags = fields[16:20]
+    return NeighbourState(
+        seq=seq,
+        t_us=t_us,
+        sysid=sysid,
+        pos_enu_m=reals[0:3],
+        vel_enu_mps=reals[3:6],
+        acc_enu_mps2=reals[6:9],
+        euler_rad=reals[9:12],
+        thrust_n=reals[12],
+        role=role,
+        team=team,
+        formation_epoch=epoch,
+        flags=flags,
+    )
+
+
+def encode_epoch(epoch: FormationEpoch) -> bytes:
+    """The compact payload of a formation epoch: fixed fields, then length-prefixed sections.
+
+    Layout after the header: epoch u32, switch_t_us u64; formation (u8 length + UTF-8); cause
+    (u16 length + UTF-8); team_of (u8 count, then sysid u8 + team u8); leader_of_team (u8 count,
+    then team u8 + sysid u8); offsets (u8 count, then sysid u8 + 3 f64); edges (u16 count, then
+    two sysid u8); team waypoints (u8 count, then team u8, u16 count, 3 f64 each).
+    """
+    formation = _text("formation", epoch.formation, MAX_U8)
+    cause = _text("cause", epoch.cause, MAX_U16)
+    parts = [
+        _HEADER.pack(VERSION, MessageType.EPOCH),
+        _EPOCH_FIXED.pack(epoch.epoch, epoch.switch_t_us),
+        _U8.pack(len(formation)),
+        formation,
+        _U16.pack(len(cause)),
+        cause,
+        _U8.pack(len(epoch.team_of)),
+        *(_PAIR_U8.pack(sysid, team) for sysid, team in epoch.team_of.items()),
+        _U8.pack(len(epoch.leader_of_team)),
+        *(_PAIR_U8.pack(team, sysid) for team, sysid in epoch.leader_of_team.items()),
+        _U8.pack(len(epoch.offsets_enu_m)),
+        *(_OFFSET.pack(sysid, *offset) for sysid, offset in epoch.offsets_enu_m.items()),
+        _U16.pack(len(epoch.edges)),
+        *(_PAIR_U8.pack(i, j) for i, j in epoch.edges),
+        _U8.pack(len(epoch.team_waypoints_enu_m)),
+    ]
+    for team, points in epoch.team_waypoints_enu_m.items():
+        parts.append(_U8.pack(team) + _U16.pack(len(points)))
+        parts.extend(_POINT.pack(*point) for point in points)
+    return b"".join(parts)
+
+
+class _Reader:
+    """Reads consecutive fields of a payload, raising CodecError when it runs short."""
+
+    def __init__(self, payload: bytes, offset: int) -> None:
+        self._payload = payload
+        self._offset = offset
+
+    def take(self, layout: struct.Struct, what: str) -> tuple:
+        end = self._offset + layout.size
+        if end > len(self._payload):
+            raise CodecError(f"epoch payload of {len(self._payload)} bytes ends inside {what}")
+        values = layout.unpack_from(self._payload, self._offset)
+        self._offset = end
+        return values
+
+    def text(self, length_layout: struct.Struct, what: str) -> str:
+        (length,) = self.take(length_layout, f"the length of {what}")
+        end = self._offset + length
+        if end > len(self._payload):
+            raise CodecError(f"epoch payload of {len(self._payload)} bytes ends inside {what}")
+        data = self._payload[self._offset : end]
+        self._offset = end
+        try:
+            return data.decode("utf-8")
+        except UnicodeDecodeError:
+            raise CodecError(f"{what} is not valid UTF-8") from None
+
+    def finish(self) -> None:
+        if self._offset != len(self._payload):
+            raise CodecError(
+                f"epoch payload is {len(self._payload)} bytes, {len(self._payload) - self._offset} "
+                "more than its sections hold"
+            )
+
+
+def _unique(pairs: Iterable[tuple[int, object]], what: str) -> dict:
+    result: dict = {}
+    for key, value in pairs:
+        if key in result:
+            raise CodecError(f"{what} lists {key} twice")
+        result[key] = value
+    return result
+
+
+def decode_epoch(payload: bytes) -> FormationEpoch:
+    """Decode a formation-epoch payload, rejecting anything malformed with :class:`CodecError`."""
+    payload = bytes(payload)
+    _check_header(payload, MessageType.EPOCH)
+    reader = _Reader(payload, _HEADER.size)
+    number, switch_t_us = reader.take(_EPOCH_FIXED, "the epoch number and switch time")
+    formation = reader.text(_U8, "the formation name")
+    cause = reader.text(_U16, "the cause")
+    (count,) = reader.take(_U8, "the team_of count")
+    team_of = _unique((reader.take(_PAIR_U8, "team_of") for _ in range(count)), "team_of")
+    (count,) = reader.take(_U8, "the leader_of_team count")
+    leaders = _unique((reader.take(_PAIR_U8, "leader_of_team") for _ in range(count)), "leader_of_team")
+    (count,) = reader.take(_U8, "the offsets count")
+    offsets = _unique(
+        ((row[0], row[1:]) for row in (reader.take(_OFFSET, "offsets_enu_m") for _ in range(count))),
+        "offsets_enu_m",
+    )
+    (count,) = reader.take(_U16, "the edges count")
+    edges = tuple(reader.take(_PAIR_U8, "edges") for _ in range(count))
+    (count,) = reader.take(_U8, "the team waypoints count")
+    waypoint_rows = []
+    for _ in range(count):
+        (team,) = reader.take(_U8, "a team waypoints team")
+        (points,) = reader.take(_U16, "a team waypoints count")
+        waypoint_rows.append(
+            (team, tuple(reader.take(_POINT, "team_waypoints_enu_m") for _ in range(points)))
+        )
+    waypoints = _unique(waypoint_rows, "team_waypoints_enu_m")
+    reader.finish()
+    return FormationEpoch(
+        epoch=number,
+        formation=formation,
+        switch_t_us=switch_t_us,
+        team_of=team_of,
+        leader_of_team=leaders,
+        offsets_enu_m=offsets,
+        edges=edges,
+        team_waypoints_enu_m=waypoints,
+        cause=cause,
+    )
