@@ -141,13 +141,13 @@ class LeaderReference:
         start_acc_enu_mps2: ArrayLike | None = None,
         blend_s: float | None = None,
     ) -> None:
-        start = np.asarray(start_pos_enu_m, dtype=float).reshape(3)
+        start = np.array(start_pos_enu_m, dtype=float).reshape(3)
         points = [start]
         speeds: list[float] = []
         if climb_altitude_m is not None:
             points.append(np.array([start[0], start[1], climb_altitude_m]))
             speeds.append(profile.climb_speed_mps)
-        for waypoint in np.asarray(waypoints_enu_m, dtype=float).reshape(-1, 3):
+        for waypoint in np.array(waypoints_enu_m, dtype=float).reshape(-1, 3):
             points.append(waypoint)
             speeds.append(profile.cruise_speed_mps)
         if land_altitude_m is not None:
@@ -166,8 +166,8 @@ class LeaderReference:
         self._t0_s = float(t0_s)
         self._end_s = t
         self._end_pos = points[-1]
-        dv = np.zeros(3) if start_vel_enu_mps is None else np.asarray(start_vel_enu_mps, float).reshape(3)
-        da = np.zeros(3) if start_acc_enu_mps2 is None else np.asarray(start_acc_enu_mps2, float).reshape(3)
+        dv = np.zeros(3) if start_vel_enu_mps is None else np.array(start_vel_enu_mps, float).reshape(3)
+        da = np.zeros(3) if start_acc_enu_mps2 is None else np.array(start_acc_enu_mps2, float).reshape(3)
         if blend_s is None:
             blend_s = max(1.0, 2.0 * float(np.linalg.norm(dv)) / profile.max_acc_mps2)
         self._blend_s = float(blend_s)
