@@ -1,0 +1,339 @@
+"""The mission metrics of DESIGN.md, computed from logged telemetry as plain arrays (pure numpy).
+
+Everything here takes what the vehicles reported (positions, yaw, motor outputs) resampled on one
+time grid, and the formation epochs the supervisor announced; nothing takes a controller's belief.
+Times are seconds of the vehicles' clock (``time_boot_ms / 1000``), positions ENU metres, angles
+the paper's (ψ = 0 faces east), radians.
+
+Definitions:
+
+* Formation error of follower ``i`` at time ``t``, in the epoch active at ``t`` (the last epoch
+  with ``t_s <= t``): ``eᵢ = (pᵢ − p_L) − R(ψ_L) dᵢ``, with ``L`` the leader of ``i``'s team,
+  ``dᵢ`` its slot offset in that epoch and ``R(ψ_L)`` the rotation about z by the leader's yaw when
+  offsets rotate with heading (else the identity). Team leaders have no formation error.
+* Convergence: within an epoch segment, the first sample time after which the largest follower
+  error stays below the threshold (0.1 m) until the segment ends. The convergence time is that
+  time minus the epoch start. ``None`` when the errors end the segment above the threshold.
+* Steady-state RMS: over all followers and samples from convergence to the segment's end.
+* Disturbance window ``[t0, t1]``: the peak error from ``t0`` until recovery (or the window's end
+  if it never recovers), and the recovery time: when, after ``t1``, the largest error is back
+  below the threshold for good, minus ``t1`` (0 if it never left).
+* Energy: ``∫ u1 dt`` with ``u1 = kT Σ ωk² = (T_max/4) Σ (ωk/ω_max)²``, in newton-seconds, since
+  the maximum collective thrust is ``T_max = 4 kT ω_max²``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocols.geometry import distance_to_obstacles
+from protocols.world import Obstacle
+
+FloatArray = NDArray[np.float64]
+
+CONVERGENCE_THRESHOLD_M = 0.1
+
+
+@dataclass(frozen=True)
+class Epoch:
+    """A formation epoch as announced: from ``t_s`` on, every vehicle flies these slots.
+
+    Attributes:
+        t_s: time the epoch takes effect, seconds since boot.
+        epoch: its number (increasing).
+        formation: the formation's name.
+        offsets_enu_m: slot offset of each vehicle from its team leader, formation frame, metres.
+        team_of: team number of each vehicle.
+        leader_of_team: leader system id of each team.
+        cause: why the supervisor switched (free text, e.g. "start", "gap", "clear").
+    """
+
+    t_s: float
+    epoch: int
+    formation: str
+    offsets_enu_m: Mapping[int, tuple[float, float, float]]
+    team_of: Mapping[int, int]
+    leader_of_team: Mapping[int, int]
+    cause: str = ""
+
+    def leader_of(self, sysid: int) -> int | None:
+        """The leader ``sysid`` follows in this epoch, or None if it leads or is not in the epoch."""
+        team = self.team_of.get(sysid)
+        leader = self.leader_of_team.get(team) if team is not None else None
+        return None if leader is None or leader == sysid else leader
+
+
+@dataclass(frozen=True)
+class SwarmTrack:
+    """Every vehicle's logged position and yaw on one time grid (NaN where a vehicle has no data).
+
+    Attributes:
+        t_s: the grid, strictly increasing, shape (K,).
+        sysids: vehicle system ids, in row order.
+        pos_enu_m: positions, (N, K, 3).
+        yaw_rad: paper yaw ψ, (N, K).
+    """
+
+    t_s: FloatArray
+    sysids: tuple[int, ...]
+    pos_enu_m: FloatArray
+    yaw_rad: FloatArray
+
+    def row(self, sysid: int) -> int:
+        """Row index of vehicle ``sysid``."""
+        return self.sysids.index(sysid)
+
+
+@dataclass(frozen=True)
+class FormationErrors:
+    """Formation error vectors of every vehicle on the track's grid.
+
+    Attributes:
+        t_s: the grid, (K,).
+        sysids: vehicles in row order.
+        error_enu_m: ``eᵢ`` per vehicle and sample, (N, K, 3); NaN where the vehicle leads its team,
+            is outside every epoch, or has no data.
+        epoch_index: index into the epoch list active at each sample, (K,); −1 before the first.
+    """
+
+    t_s: FloatArray
+    sysids: tuple[int, ...]
+    error_enu_m: FloatArray
+    epoch_index: NDArray[np.int64]
+
+    @property
+    def norm_m(self) -> FloatArray:
+        """Error magnitudes, (N, K)."""
+        return np.linalg.norm(self.error_enu_m, axis=-1)
+
+    def worst_m(self) -> FloatArray:
+        """Largest follower error at each sample, (K,); NaN where no follower has an error."""
+        norms = self.norm_m
+        finite = np.isfinite(norms)
+        worst = np.where(finite, norms, -np.inf).max(axis=0, initial=-np.inf)
+        return np.where(finite.any(axis=0), worst, np.nan)
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """How one stretch of flight settled (see the module docstring)."""
+
+    converged_at_s: float | None
+    convergence_time_s: float | None
+    steady_rms_m: float | None
+    steady_rms_axis_m: tuple[float, float, float] | None
+    steady_peak_m: float | None
+
+
+@dataclass(frozen=True)
+class DisturbanceResponse:
+    """Peak formation error during and after a disturbance window, and the recovery time."""
+
+    start_s: float
+    end_s: float
+    peak_m: float | None
+    peak_t_s: float | None
+    peak_axis_m: tuple[float, float, float] | None
+    recovery_time_s: float | None
+
+
+@dataclass(frozen=True)
+class Closest:
+    """A minimum distance, when it happened and between whom (``b`` is an obstacle index for clearances)."""
+
+    distance_m: float
+    t_s: float
+    a: int
+    b: int
+
+
+def interpolate_track(
+    grid_s: FloatArray,
+    sysids: Sequence[int],
+    *,
+    times_s: Sequence[FloatArray],
+    positions_enu_m: Sequence[FloatArray],
+    yaw_times_s: Sequence[FloatArray],
+    yaws_rad: Sequence[FloatArray],
+) -> SwarmTrack:
+    """Resample every vehicle onto ``grid_s`` by linear interpolation (yaw unwrapped first).
+
+    Samples outside a vehicle's own time span are NaN, so a vehicle that appears late or is lost
+    drops out of the metrics instead of being extrapolated. In lockstep every vehicle reports at
+    the grid's times and the resampling is exact.
+    """
+    grid = np.asarray(grid_s, dtype=float)
+    pos = np.full((len(sysids), grid.size, 3), np.nan)
+    yaw = np.full((len(sysids), grid.size), np.nan)
+    for row, (t, p, ty, y) in enumerate(zip(times_s, positions_enu_m, yaw_times_s, yaws_rad, strict=True)):
+        if len(t):
+            inside = (grid >= t[0]) & (grid <= t[-1])
+            for axis in range(3):
+                pos[row, inside, axis] = np.interp(grid[inside], t, p[:, axis])
+        if len(ty):
+            inside = (grid >= ty[0]) & (grid <= ty[-1])
+            yaw[row, inside] = np.interp(grid[inside], ty, np.unwrap(y))
+    return SwarmTrack(grid, tuple(sysids), pos, yaw)
+
+
+def epoch_index_at(epochs: Sequence[Epoch], t_s: FloatArray) -> NDArray[np.int64]:
+    """Index of the epoch active at each time (−1 before the first); epochs sorted by ``t_s``."""
+    starts = np.array([e.t_s for e in epochs], dtype=float)
+    return np.searchsorted(starts, np.asarray(t_s, dtype=float), side="right").astype(np.int64) - 1
+
+
+def rotation_z(yaw_rad: FloatArray) -> FloatArray:
+    """Rotation matrices about z by ``yaw_rad``, shape (..., 3, 3)."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    return np.stack(
+        [np.stack([c, -s, zero], -1), np.stack([s, c, zero], -1), np.stack([zero, zero, one], -1)], -2
+    )
+
+
+def formation_errors(
+    track: SwarmTrack, epochs: Sequence[Epoch], rotate_with_heading: bool
+) -> FormationErrors:
+    """Formation error vectors ``(pᵢ − p_L) − R(ψ_L) dᵢ`` of every follower against its current slot.
+
+    Args:
+        track: logged positions and yaw.
+        epochs: the formation epochs, sorted by time.
+        rotate_with_heading: rotate offsets by the leader's yaw (Eq. 25) or keep them fixed in ENU.
+    """
+    index = epoch_index_at(epochs, track.t_s)
+    error = np.full(track.pos_enu_m.shape, np.nan)
+    for k, epoch in enumerate(epochs):
+        samples = index == k
+        if not samples.any():
+            continue
+        for sysid in track.sysids:
+            leader = epoch.leader_of(sysid)
+            if leader is None or leader not in track.sysids or sysid not in epoch.offsets_enu_m:
+                continue
+            row, lead = track.row(sysid), track.row(leader)
+            offset = np.asarray(epoch.offsets_enu_m[sysid], dtype=float)
+            slot = rotation_z(track.yaw_rad[lead, samples]) @ offset if rotate_with_heading else offset
+            error[row, samples] = track.pos_enu_m[row, samples] - track.pos_enu_m[lead, samples] - slot
+    return FormationErrors(track.t_s, track.sysids, error, index)
+
+
+def _settled_from(t_s: FloatArray, worst_m: FloatArray, threshold_m: float) -> float | None:
+    """First sample time after which ``worst_m`` stays below the threshold (NaN samples ignored)."""
+    defined = np.isfinite(worst_m)
+    if not defined.any():
+        return None
+    above = np.flatnonzero(defined & (worst_m >= threshold_m))
+    if above.size == 0:
+        return float(t_s[np.flatnonzero(defined)[0]])
+    later = np.flatnonzero(defined[above[-1] + 1 :])
+    return None if later.size == 0 else float(t_s[above[-1] + 1 + later[0]])
+
+
+def convergence(
+    errors: FormationErrors, start_s: float, end_s: float, threshold_m: float = CONVERGENCE_THRESHOLD_M
+) -> Convergence:
+    """Convergence time and steady-state error of the followers over ``[start_s, end_s)``."""
+    window = (errors.t_s >= start_s) & (errors.t_s < end_s)
+    t = errors.t_s[window]
+    settled = _settled_from(t, errors.worst_m()[window], threshold_m)
+    if settled is None:
+        return Convergence(None, None, None, None, None)
+    steady = errors.error_enu_m[:, window][:, t >= settled]
+    finite = np.isfinite(steady).all(axis=-1)
+    values = steady[finite]
+    rms_axis = np.sqrt(np.mean(values**2, axis=0))
+    return Convergence(
+        converged_at_s=settled,
+        convergence_time_s=settled - start_s,
+        steady_rms_m=float(np.sqrt(np.mean(np.sum(values**2, axis=-1)))),
+        steady_rms_axis_m=(float(rms_axis[0]), float(rms_axis[1]), float(rms_axis[2])),
+        steady_peak_m=float(np.max(np.linalg.norm(values, axis=-1))),
+    )
+
+
+def disturbance_response(
+    errors: FormationErrors,
+    start_s: float,
+    end_s: float,
+    window_end_s: float,
+    threshold_m: float = CONVERGENCE_THRESHOLD_M,
+) -> DisturbanceResponse:
+    """Peak error from a disturbance's start until recovery, and the recovery time after its end.
+
+    Args:
+        errors: formation errors.
+        start_s: the disturbance starts.
+        end_s: the disturbance ends.
+        window_end_s: the end of the flight being judged (e.g. the landing), bounding the search.
+        threshold_m: the error that counts as recovered.
+    """
+    after = (errors.t_s >= end_s) & (errors.t_s < window_end_s)
+    settled = _settled_from(errors.t_s[after], errors.worst_m()[after], threshold_m)
+    recovery = None if settled is None else max(0.0, settled - end_s)
+    until = window_end_s if settled is None else max(settled, end_s)
+    span = (errors.t_s >= start_s) & (errors.t_s <= until)
+    vectors = errors.error_enu_m[:, span]
+    norms = np.linalg.norm(vectors, axis=-1)
+    if not np.isfinite(norms).any():
+        return DisturbanceResponse(start_s, end_s, None, None, None, recovery)
+    row, col = np.unravel_index(np.nanargmax(norms), norms.shape)
+    peak_axis = np.nanmax(np.abs(vectors), axis=(0, 1))
+    return DisturbanceResponse(
+        start_s=start_s,
+        end_s=end_s,
+        peak_m=float(norms[row, col]),
+        peak_t_s=float(errors.t_s[span][col]),
+        peak_axis_m=(float(peak_axis[0]), float(peak_axis[1]), float(peak_axis[2])),
+        recovery_time_s=recovery,
+    )
+
+
+def min_vehicle_distance(track: SwarmTrack) -> Closest | None:
+    """Closest approach between any two vehicles over the track (None for fewer than two vehicles)."""
+    best: Closest | None = None
+    for i in range(len(track.sysids) - 1):
+        gaps = np.linalg.norm(track.pos_enu_m[i + 1 :] - track.pos_enu_m[i], axis=-1)
+        if not np.isfinite(gaps).any():
+            continue
+        j, k = np.unravel_index(np.nanargmin(gaps), gaps.shape)
+        if best is None or gaps[j, k] < best.distance_m:
+            best = Closest(float(gaps[j, k]), float(track.t_s[k]), track.sysids[i], track.sysids[i + 1 + j])
+    return best
+
+
+def min_obstacle_clearance(track: SwarmTrack, obstacles: Sequence[Obstacle]) -> Closest | None:
+    """Smallest signed clearance of any vehicle centre from any obstacle's surface (3-D prisms).
+
+    ``b`` of the result is the obstacle's index in ``obstacles``; None when there are no obstacles
+    or no samples.
+    """
+    points = track.pos_enu_m.reshape(-1, 3)
+    valid = np.flatnonzero(np.isfinite(points).all(axis=-1))
+    if not obstacles or valid.size == 0:
+        return None
+    clearance = np.stack([distance_to_obstacles(points[valid], [o]) for o in obstacles], axis=1)
+    flat, index = np.unravel_index(np.argmin(clearance), clearance.shape)
+    row, k = np.unravel_index(valid[flat], track.pos_enu_m.shape[:2])
+    return Closest(float(clearance[flat, index]), float(track.t_s[k]), track.sysids[row], int(index))
+
+
+def thrust_impulse_n_s(t_s: FloatArray, motor_fraction: FloatArray, max_thrust_n: float) -> float:
+    """``∫ u1 dt`` (N·s) from rotor speeds as fractions of ω_max, by the trapezoid rule."""
+    if len(t_s) < 2:
+        return 0.0
+    u1 = 0.25 * max_thrust_n * np.sum(np.asarray(motor_fraction, dtype=float) ** 2, axis=-1)
+    return float(np.trapezoid(u1, np.asarray(t_s, dtype=float)))
+
+
+def position_at(track: SwarmTrack, sysid: int, t_s: float) -> FloatArray | None:
+    """The last defined position of ``sysid`` at or before ``t_s``, or None."""
+    row = track.row(sysid)
+    defined = np.isfinite(track.pos_enu_m[row]).all(axis=-1) & (track.t_s <= t_s)
+    if not defined.any():
+        return None
+    return track.pos_enu_m[row, np.flatnonzero(defined)[-1]]

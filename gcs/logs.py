@@ -1,0 +1,153 @@
+"""Per-vehicle MAVLink telemetry logs (``.tlog``) in pymavlink's format, written by the vehicle links.
+
+A tlog is a sequence of records, each an 8-byte big-endian timestamp in microseconds followed by
+one raw MAVLink frame, exactly what ``mavfile.setup_logfile`` writes and what
+``mavutil.mavlink_connection(path)``, ``mavlogdump.py`` and MAVProxy's tools read. Like pymavlink
+we clear the timestamp's two low bits (pymavlink reads them back as a link id).
+
+Why our own writer rather than ``mavfile.setup_logfile``: pymavlink logs only inside
+``recv_msg``, which parses byte by byte (about 23k msg/s here); a link that decodes whole reads
+with ``parse_buffer`` (about 120k msg/s, what the lockstep speed targets need) never passes through
+it, so nothing would be logged. The writer takes each decoded message from the link instead, and
+keeps the frame bytes as received (``get_msgbuf()``), so the log is what the vehicle sent.
+
+Time: the record timestamp comes from an injected clock (wall clock by default, as tlogs
+conventionally carry; the supervisor may pass the simulated clock). Nothing downstream depends on
+it: :mod:`gcs.telemetry` and the metrics use the messages' own ``time_boot_ms``.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO, Protocol
+
+TLOG_SUFFIX = ".tlog"
+_TIMESTAMP = struct.Struct(">Q")
+_LINK_ID_BITS = 3
+
+
+class MavlinkFrame(Protocol):
+    """What the writer needs of a decoded pymavlink message."""
+
+    def get_msgbuf(self) -> bytes | bytearray:
+        """The message's raw frame bytes."""
+
+    def get_srcSystem(self) -> int:
+        """The sender's MAVLink system id."""
+
+    def get_type(self) -> str:
+        """The message name (``BAD_DATA`` for frames that failed to decode)."""
+
+
+def wall_clock_us() -> int:
+    """Microseconds since the Unix epoch: the conventional tlog timestamp."""
+    return time.time_ns() // 1000
+
+
+def tlog_path(run_dir: str | Path, sysid: int) -> Path:
+    """Where the log of vehicle ``sysid`` lives in a run directory (``vehicle-<sysid>.tlog``)."""
+    return Path(run_dir) / f"vehicle-{sysid}{TLOG_SUFFIX}"
+
+
+def sysid_of_tlog(path: str | Path) -> int | None:
+    """The system id encoded in a tlog file name by :func:`tlog_path`, or None for other names."""
+    stem = Path(path).name.removesuffix(TLOG_SUFFIX)
+    prefix, _, number = stem.partition("-")
+    if prefix != "vehicle" or not number.isdigit() or Path(path).suffix != TLOG_SUFFIX:
+        return None
+    return int(number)
+
+
+class TlogWriter:
+    """Appends MAVLink frames to one tlog file.
+
+    Args:
+        path: the file to create (truncated if it exists; parent directories are created).
+        clock_us: returns the timestamp to stamp each record with, in microseconds.
+    """
+
+    def __init__(self, path: str | Path, clock_us: Callable[[], int] = wall_clock_us) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file: BinaryIO = self.path.open("wb")
+        self._clock_us = clock_us
+        self.count = 0
+
+    def write(self, msg: MavlinkFrame) -> None:
+        """Log one decoded message as received; BAD_DATA is skipped, as pymavlink does."""
+        if msg.get_type() == "BAD_DATA":
+            return
+        self.write_frame(self._clock_us(), msg.get_msgbuf())
+
+    def write_frame(self, t_us: int, frame: bytes | bytearray) -> None:
+        """Log one raw MAVLink frame with timestamp ``t_us`` (microseconds, low two bits cleared)."""
+        self._file.write(_TIMESTAMP.pack(int(t_us) & ~_LINK_ID_BITS))
+        self._file.write(frame)
+        self.count += 1
+
+    def flush(self) -> None:
+        """Push buffered records to the operating system (e.g. before reading the file live)."""
+        self._file.flush()
+
+    def close(self) -> None:
+        """Flush and close the file; further writes raise ``ValueError``."""
+        self._file.close()
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class VehicleLogs:
+    """One tlog per vehicle in a run directory, chosen by each message's source system id.
+
+    A link that may also hear other systems (another GCS, a MAVProxy forwarding) logs through this
+    so that each vehicle's file holds only what that vehicle sent.
+
+    Args:
+        run_dir: the run's output directory.
+        sysids: the vehicles to log; messages from any other system are ignored.
+        clock_us: timestamp source for every file (see :class:`TlogWriter`).
+    """
+
+    def __init__(
+        self, run_dir: str | Path, sysids: list[int], clock_us: Callable[[], int] = wall_clock_us
+    ) -> None:
+        self._writers = {sysid: TlogWriter(tlog_path(run_dir, sysid), clock_us) for sysid in sysids}
+
+    def writer(self, sysid: int) -> TlogWriter:
+        """The writer of vehicle ``sysid`` (for a link dedicated to that vehicle)."""
+        return self._writers[sysid]
+
+    def log(self, msg: MavlinkFrame) -> None:
+        """Log ``msg`` into its sender's file, if the sender is one of the vehicles."""
+        writer = self._writers.get(msg.get_srcSystem())
+        if writer is not None:
+            writer.write(msg)
+
+    def close(self) -> None:
+        """Close every file."""
+        for writer in self._writers.values():
+            writer.close()
+
+    def __enter__(self) -> VehicleLogs:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()

@@ -1,0 +1,449 @@
+"""A run directory's results: ``metrics.json`` and the figures, recomputed from its logs alone.
+
+A run directory holds what the supervisor wrote during the mission:
+
+* ``vehicle-<sysid>.tlog``: every message received from each vehicle (see :mod:`gcs.logs`);
+* ``mission.yaml``: a copy of the mission file (goal, obstacles, margins, gusts, formation rules);
+* ``epochs.jsonl``: the epoch and phase timeline, one JSON object per line, in time order:
+
+  - a formation epoch: ``{"time_us": int, "epoch": int, "formation": str, "offsets_enu_m":
+    {"<sysid>": [x, y, z]}, "team_of": {"<sysid>": team}, "leader_of_team": {"<team>": sysid},
+    "cause": str}`` (``time_us`` is the simulated time it takes effect, the codec's
+    ``switch_t_us``; any further keys are ignored);
+  - a phase: ``{"time_us": int, "phase": str}`` (e.g. ``takeoff``, ``formation``, ``land``). The
+    first ``land`` phase ends the judged flight: formation metrics and the goal error stop there.
+
+``metrics.json`` (schema 1; keys sorted, floats rounded to 6 decimals, ``null`` for what is
+undefined, no wall-clock values, so the same logs always give the same bytes). Times in seconds
+of the vehicles' clock, distances in metres, energy in newton-seconds:
+
+* ``schema``: 1; ``vehicles``: system ids; ``duration_s``: last logged time;
+  ``liftoff_s``: first time a vehicle is 0.2 m above its first logged height;
+  ``flight_end_s``: start of the ``land`` phase, or the last logged time.
+* ``formation``: ``threshold_m`` (0.1); ``converged`` (every epoch settled);
+  ``convergence_after_liftoff_s`` (the first epoch's settling time minus ``liftoff_s``);
+  ``steady_state_rms_m``, ``steady_state_rms_axis_m`` [x, y, z] and ``steady_state_peak_m`` pooled
+  over every epoch's steady part; ``peak_m`` the largest follower error after the first epoch
+  settled (what turbulence or a disturbance did to a formation that had formed).
+* ``epochs``: per epoch ``epoch``, ``formation``, ``cause``, ``start_s``, ``end_s``, ``teams``
+  {team: [sysids]}, ``leaders`` {team: sysid}, ``converged_at_s``, ``convergence_time_s``,
+  ``steady_rms_m``, ``steady_rms_axis_m``, ``steady_peak_m``.
+* ``switches``: every epoch after the first: ``t_s``, ``epoch``, ``from``, ``to`` (formation
+  names), ``teams`` (count after), ``cause``, ``duration_s`` (its convergence time, null if the
+  new formation never settled).
+* ``disturbances``: per wind gust of the mission: ``start_s``, ``end_s``, ``peak_m``,
+  ``peak_t_s``, ``peak_axis_m``, ``recovery_time_s``.
+* ``separation``: ``min_m``, ``t_s``, ``pair`` [sysid, sysid], ``required_m`` (mission minimum).
+* ``obstacles``: null without obstacles, else ``min_clearance_m`` (signed, vehicle centre to the
+  obstacle boundary), ``t_s``, ``sysid``, ``obstacle`` (index in the mission), ``margin_m``.
+* ``collisions``: ``count`` and ``events`` [{``t_s``, ``sysid``, ``severity``, ``text``}]: the
+  vehicles' STATUSTEXT reports of a crash or collision.
+* ``goal``: null without a goal, else ``target_enu_m``, ``leader`` (leader of the lowest team in
+  the last epoch), ``at_s`` (``flight_end_s``), ``error_m``, ``horizontal_error_m``,
+  ``min_error_m`` (closest the leader came).
+* ``energy``: ``per_vehicle_n_s`` {sysid: ∫ u1 dt}, ``total_n_s``, ``max_thrust_n`` {sysid: the
+  T_max used, from the vehicle's VEH_THR_MAX_N parameter in the log, else the mission's}.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gcs.core import metrics
+from gcs.logs import TLOG_SUFFIX, sysid_of_tlog
+from gcs.telemetry import VehicleTelemetry, read_tlog
+from protocols.errors import UserError
+from protocols.mavlink_profile import PARAM_MAX_THRUST_N
+from protocols.world import Obstacle
+
+if TYPE_CHECKING:
+    from protocols.mission import Mission
+
+METRICS_FILENAME = "metrics.json"
+EPOCHS_FILENAME = "epochs.jsonl"
+MISSION_FILENAME = "mission.yaml"
+SCHEMA_VERSION = 1
+LAND_PHASE = "land"
+LIFTOFF_HEIGHT_M = 0.2
+_DECIMALS = 6
+_COLLISION_TEXT = re.compile(r"crash|collision|collided", re.IGNORECASE)
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What the metrics need of the mission (all optional: a bare log still gets its metrics).
+
+    Attributes:
+        goal_enu_m: the leader's goal, ENU metres.
+        obstacles: the mission's obstacles (protocols.world models).
+        obstacle_margin_m: the configured safety margin around obstacles.
+        min_separation_m: the configured minimum vehicle–vehicle distance.
+        disturbances_s: ``(start_s, end_s)`` of each wind gust.
+        rotate_with_heading: formation offsets rotate with the leader's yaw.
+        max_thrust_n: maximum collective thrust of a vehicle, used when its log lacks the parameter.
+    """
+
+    goal_enu_m: Vec3 | None = None
+    obstacles: tuple[Obstacle, ...] = ()
+    obstacle_margin_m: float | None = None
+    min_separation_m: float | None = None
+    disturbances_s: tuple[tuple[float, float], ...] = ()
+    rotate_with_heading: bool = False
+    max_thrust_n: float | None = None
+
+
+@dataclass(frozen=True)
+class Run:
+    """Everything read back from a run directory."""
+
+    directory: Path
+    vehicles: Mapping[int, VehicleTelemetry]
+    epochs: tuple[metrics.Epoch, ...]
+    phases: tuple[tuple[float, str], ...]
+    spec: RunSpec
+
+    @property
+    def sysids(self) -> tuple[int, ...]:
+        """Vehicle system ids, ascending."""
+        return tuple(sorted(self.vehicles))
+
+    def track(self) -> metrics.SwarmTrack:
+        """Every vehicle's position and yaw on the union of their LOCAL_POSITION_NED times."""
+        ids = self.sysids
+        telemetry = [self.vehicles[s] for s in ids]
+        grid = np.unique(np.concatenate([v.t_s for v in telemetry]))
+        return metrics.interpolate_track(
+            grid,
+            ids,
+            times_s=[v.t_s for v in telemetry],
+            positions_enu_m=[v.pos_enu_m for v in telemetry],
+            yaw_times_s=[v.att_t_s for v in telemetry],
+            yaws_rad=[v.euler_rad[:, 2] for v in telemetry],
+        )
+
+    def flight_end_s(self, track: metrics.SwarmTrack) -> float:
+        """Start of the landing phase, or the last logged time."""
+        lands = [t for t, phase in self.phases if phase == LAND_PHASE]
+        last = float(track.t_s[-1]) if track.t_s.size else 0.0
+        return min(lands) if lands else last
+
+
+def _ints(mapping: Mapping[str, object]) -> dict[int, int]:
+    return {int(k): int(v) for k, v in mapping.items()}
+
+
+def _offsets(mapping: Mapping[str, Sequence[float]]) -> dict[int, Vec3]:
+    return {int(k): (float(v[0]), float(v[1]), float(v[2])) for k, v in mapping.items()}
+
+
+def read_timeline(path: Path) -> tuple[tuple[metrics.Epoch, ...], tuple[tuple[float, str], ...]]:
+    """Parse ``epochs.jsonl`` into epochs and phases, each sorted by time (see the module docstring).
+
+    Raises:
+        UserError: a line is not JSON or an epoch record lacks a field, naming the file and line.
+    """
+    epochs: list[metrics.Epoch] = []
+    phases: list[tuple[float, str]] = []
+    if not path.is_file():
+        return (), ()
+    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+            t_s = int(record["time_us"]) / 1e6
+            if "epoch" in record:
+                epochs.append(
+                    metrics.Epoch(
+                        t_s=t_s,
+                        epoch=int(record["epoch"]),
+                        formation=str(record["formation"]),
+                        offsets_enu_m=_offsets(record["offsets_enu_m"]),
+                        team_of=_ints(record["team_of"]),
+                        leader_of_team=_ints(record["leader_of_team"]),
+                        cause=str(record.get("cause", "")),
+                    )
+                )
+            elif "phase" in record:
+                phases.append((t_s, str(record["phase"])))
+        except (ValueError, KeyError, TypeError, AttributeError) as error:
+            raise UserError(f"{path}, line {number}: not a valid epoch or phase record ({error}).") from None
+    epochs.sort(key=lambda e: (e.t_s, e.epoch))
+    phases.sort(key=lambda p: p[0])
+    return tuple(epochs), tuple(phases)
+
+
+def load_run(run_dir: str | Path, spec: RunSpec | None = None) -> Run:
+    """Read a run directory's tlogs and timeline; ``spec`` defaults to the one of its mission copy.
+
+    Raises:
+        UserError: the directory is missing or holds no vehicle tlog.
+    """
+    directory = Path(run_dir)
+    if not directory.is_dir():
+        raise UserError(f"{directory}: no such run directory.")
+    logs = sorted(p for p in directory.glob(f"*{TLOG_SUFFIX}") if sysid_of_tlog(p) is not None)
+    if not logs:
+        raise UserError(f"{directory}: no vehicle-<sysid>{TLOG_SUFFIX} telemetry logs in this directory.")
+    vehicles = {v.sysid: v for v in (read_tlog(p) for p in logs)}
+    epochs, phases = read_timeline(directory / EPOCHS_FILENAME)
+    if spec is None:
+        spec = spec_from_mission_file(directory / MISSION_FILENAME)
+    return Run(directory, vehicles, epochs, phases, spec)
+
+
+def spec_from_mission_file(path: Path) -> RunSpec:
+    """The metrics' view of a mission file; an empty spec when the run has no mission copy."""
+    if not path.is_file():
+        return RunSpec()
+    from protocols.mission import load_mission  # the mission schema lands in parallel
+
+    return spec_from_mission(load_mission(path))
+
+
+def spec_from_mission(mission: Mission) -> RunSpec:
+    """The metrics' view of a validated mission: goal, obstacles, margins, gust windows, rules."""
+    world = mission.world()
+    return RunSpec(
+        goal_enu_m=tuple(mission.reference.points_m()[-1]),
+        obstacles=tuple(world.obstacles),
+        obstacle_margin_m=mission.safety.obstacle_margin_m,
+        min_separation_m=mission.safety.min_separation_m,
+        disturbances_s=tuple((g.start_s, g.end_s) for g in world.wind.gusts),
+        rotate_with_heading=mission.rotate_with_heading,
+        max_thrust_n=mission.vehicle_model.max_thrust_n,
+    )
+
+
+def _liftoff_s(run: Run) -> float | None:
+    times = []
+    for v in run.vehicles.values():
+        if v.t_s.size:
+            up = np.flatnonzero(v.pos_enu_m[:, 2] > v.pos_enu_m[0, 2] + LIFTOFF_HEIGHT_M)
+            if up.size:
+                times.append(float(v.t_s[up[0]]))
+    return min(times) if times else None
+
+
+def _epoch_entries(
+    run: Run, errors: metrics.FormationErrors, flight_end_s: float
+) -> list[tuple[metrics.Epoch, float, metrics.Convergence]]:
+    entries = []
+    for k, epoch in enumerate(run.epochs):
+        end = run.epochs[k + 1].t_s if k + 1 < len(run.epochs) else flight_end_s
+        end = min(end, flight_end_s)
+        entries.append((epoch, end, metrics.convergence(errors, epoch.t_s, end)))
+    return entries
+
+
+def _teams(epoch: metrics.Epoch) -> dict[int, list[int]]:
+    teams: dict[int, list[int]] = {}
+    for sysid, team in sorted(epoch.team_of.items()):
+        teams.setdefault(team, []).append(sysid)
+    return teams
+
+
+def _pooled_steady(
+    errors: metrics.FormationErrors, settled: Sequence[tuple[float, float]]
+) -> dict[str, object]:
+    mask = np.zeros(errors.t_s.shape, dtype=bool)
+    for start, end in settled:
+        mask |= (errors.t_s >= start) & (errors.t_s < end)
+    values = errors.error_enu_m[:, mask].reshape(-1, 3)
+    values = values[np.isfinite(values).all(axis=-1)]
+    if values.size == 0:
+        return {"steady_state_rms_m": None, "steady_state_rms_axis_m": None, "steady_state_peak_m": None}
+    return {
+        "steady_state_rms_m": math.sqrt(float(np.mean(np.sum(values**2, axis=-1)))),
+        "steady_state_rms_axis_m": np.sqrt(np.mean(values**2, axis=0)).tolist(),
+        "steady_state_peak_m": float(np.max(np.linalg.norm(values, axis=-1))),
+    }
+
+
+def _peak_after(errors: metrics.FormationErrors, start_s: float | None, end_s: float) -> float | None:
+    if start_s is None:
+        return None
+    worst = errors.worst_m()[(errors.t_s >= start_s) & (errors.t_s < end_s)]
+    return float(np.nanmax(worst)) if np.isfinite(worst).any() else None
+
+
+def _goal(run: Run, track: metrics.SwarmTrack, flight_end_s: float) -> dict[str, object] | None:
+    if run.spec.goal_enu_m is None:
+        return None
+    if run.epochs:
+        last = run.epochs[-1]
+        leader = last.leader_of_team[min(last.leader_of_team)]
+    else:
+        leader = track.sysids[0]
+    target = np.asarray(run.spec.goal_enu_m, dtype=float)
+    at = metrics.position_at(track, leader, flight_end_s)
+    path = track.pos_enu_m[track.row(leader)]
+    distances = np.linalg.norm(path - target, axis=-1)
+    return {
+        "target_enu_m": target.tolist(),
+        "leader": leader,
+        "at_s": flight_end_s,
+        "error_m": None if at is None else float(np.linalg.norm(at - target)),
+        "horizontal_error_m": None if at is None else float(np.linalg.norm(at[:2] - target[:2])),
+        "min_error_m": float(np.nanmin(distances)) if np.isfinite(distances).any() else None,
+    }
+
+
+def _energy(run: Run) -> dict[str, object]:
+    per_vehicle: dict[int, float | None] = {}
+    max_thrust: dict[int, float | None] = {}
+    for sysid, v in sorted(run.vehicles.items()):
+        t_max = v.params.get(PARAM_MAX_THRUST_N, run.spec.max_thrust_n)
+        max_thrust[sysid] = t_max
+        per_vehicle[sysid] = (
+            None if t_max is None else metrics.thrust_impulse_n_s(v.motor_t_s, v.motor_fraction, t_max)
+        )
+    known = [e for e in per_vehicle.values() if e is not None]
+    total = sum(known) if len(known) == len(per_vehicle) else None
+    return {"per_vehicle_n_s": per_vehicle, "total_n_s": total, "max_thrust_n": max_thrust}
+
+
+def compute_metrics(run: Run) -> dict[str, object]:
+    """The metrics of a run as a JSON-ready dict (schema in the module docstring)."""
+    track = run.track()
+    flight_end = run.flight_end_s(track)
+    errors = metrics.formation_errors(track, run.epochs, run.spec.rotate_with_heading)
+    entries = _epoch_entries(run, errors, flight_end)
+    liftoff = _liftoff_s(run)
+    first = entries[0][2] if entries else None
+    settled = [(c.converged_at_s, end) for _, end, c in entries if c.converged_at_s is not None]
+    formation = {
+        "threshold_m": metrics.CONVERGENCE_THRESHOLD_M,
+        "converged": bool(entries) and all(c.converged_at_s is not None for _, _, c in entries),
+        "convergence_after_liftoff_s": (
+            first.converged_at_s - liftoff
+            if first is not None and first.converged_at_s is not None and liftoff is not None
+            else None
+        ),
+        "peak_m": _peak_after(errors, first.converged_at_s if first else None, flight_end),
+        **_pooled_steady(errors, settled),
+    }
+    epochs = [
+        {
+            "epoch": e.epoch,
+            "formation": e.formation,
+            "cause": e.cause,
+            "start_s": e.t_s,
+            "end_s": end,
+            "teams": _teams(e),
+            "leaders": dict(e.leader_of_team),
+            "converged_at_s": c.converged_at_s,
+            "convergence_time_s": c.convergence_time_s,
+            "steady_rms_m": c.steady_rms_m,
+            "steady_rms_axis_m": c.steady_rms_axis_m,
+            "steady_peak_m": c.steady_peak_m,
+        }
+        for e, end, c in entries
+    ]
+    switches = [
+        {
+            "t_s": e.t_s,
+            "epoch": e.epoch,
+            "from": entries[k - 1][0].formation,
+            "to": e.formation,
+            "teams": len(e.leader_of_team),
+            "cause": e.cause,
+            "duration_s": c.convergence_time_s,
+        }
+        for k, (e, _, c) in enumerate(entries)
+        if k > 0
+    ]
+    disturbances = [
+        asdict(metrics.disturbance_response(errors, start, end, flight_end))
+        for start, end in run.spec.disturbances_s
+    ]
+    closest = metrics.min_vehicle_distance(track)
+    clearance = metrics.min_obstacle_clearance(track, run.spec.obstacles) if run.spec.obstacles else None
+    collisions = [
+        {"t_s": e.t_s, "sysid": sysid, "severity": e.severity, "text": e.text}
+        for sysid, v in sorted(run.vehicles.items())
+        for e in v.events
+        if _COLLISION_TEXT.search(e.text)
+    ]
+    return {
+        "schema": SCHEMA_VERSION,
+        "vehicles": list(run.sysids),
+        "duration_s": float(track.t_s[-1]) if track.t_s.size else None,
+        "liftoff_s": liftoff,
+        "flight_end_s": flight_end,
+        "formation": formation,
+        "epochs": epochs,
+        "switches": switches,
+        "disturbances": disturbances,
+        "separation": {
+            "min_m": None if closest is None else closest.distance_m,
+            "t_s": None if closest is None else closest.t_s,
+            "pair": None if closest is None else [closest.a, closest.b],
+            "required_m": run.spec.min_separation_m,
+        },
+        "obstacles": None
+        if clearance is None
+        else {
+            "min_clearance_m": clearance.distance_m,
+            "t_s": clearance.t_s,
+            "sysid": clearance.a,
+            "obstacle": clearance.b,
+            "margin_m": run.spec.obstacle_margin_m,
+        },
+        "collisions": {"count": len(collisions), "events": collisions},
+        "goal": _goal(run, track, flight_end),
+        "energy": _energy(run),
+    }
+
+
+def _canonical(value: object) -> object:
+    """Rounded floats, string keys, lists for tuples and arrays; NaN and infinity become null."""
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        number = float(value)
+        return round(number, _DECIMALS) + 0.0 if math.isfinite(number) else None
+    return value
+
+
+def metrics_json(values: Mapping[str, object]) -> str:
+    """The canonical text of ``metrics.json``: sorted keys, rounded floats, two-space indent."""
+    return json.dumps(_canonical(values), sort_keys=True, indent=2, allow_nan=False) + "\n"
+
+
+def write_metrics(run: Run) -> Path:
+    """Compute the run's metrics and write ``metrics.json`` into its directory."""
+    path = run.directory / METRICS_FILENAME
+    path.write_text(metrics_json(compute_metrics(run)), encoding="utf-8")
+    return path
+
+
+def process_run(run_dir: str | Path, figures: bool = True, spec: RunSpec | None = None) -> list[Path]:
+    """Write ``metrics.json`` and (optionally) the figures of a run directory; returns the files written.
+
+    This is the one call the supervisor makes at the end of a mission, and what
+    ``swarm-gcs plot DIR`` runs.
+    """
+    run = load_run(run_dir, spec)
+    written = [write_metrics(run)]
+    if figures:
+        from gcs.plots import render_figures  # matplotlib costs ~0.5 s to import
+
+        written += render_figures(run)
+    return written
