@@ -73,4 +73,30 @@ DEFAULT_MESSAGE_RATES_HZ: dict[str, float] = {
     "SYS_STATUS": 1.0,
     "EXTENDED_SYS_STATE": 1.0,
     "HOME_POSITION": 0.2,
+    "SERVO_OUTPUT_RAW": 50.0,  # motor outputs, PWM 1000 + 1000·ω/ω_max; the GCS's energy metric
+    "WIND": 10.0,  # the wind the vehicle flies in (ardupilotmega message)
 }
+
+# The messages sent once per control period in lockstep, stamped with the new time: a GCS answers
+# each LOCAL_POSITION_NED with one SET_ATTITUDE_TARGET echoing its time_boot_ms.
+CONTROL_RATE_MESSAGES: tuple[str, ...] = (
+    "ATTITUDE",
+    "ATTITUDE_QUATERNION",
+    "LOCAL_POSITION_NED",
+    "GLOBAL_POSITION_INT",
+    "SERVO_OUTPUT_RAW",
+)
+
+# REQUEST_DATA_STREAM groups (MAV_DATA_STREAM ids) and the messages each one sets, after
+# ArduPilot's grouping; MAV_DATA_STREAM_ALL (0) sets every message of every group.
+DATA_STREAM_MESSAGES: dict[int, tuple[str, ...]] = {
+    1: ("GPS_RAW_INT",),  # RAW_SENSORS
+    2: ("SYS_STATUS", "EXTENDED_SYS_STATE", "GPS_RAW_INT"),  # EXTENDED_STATUS
+    3: ("SERVO_OUTPUT_RAW",),  # RC_CHANNELS
+    6: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),  # POSITION
+    10: ("ATTITUDE", "ATTITUDE_QUATERNION"),  # EXTRA1
+    12: ("WIND",),  # EXTRA3
+}
+
+# MAV_CMD_COMPONENT_ARM_DISARM param2 value that forces arming or disarming (ArduPilot's magic).
+FORCE_ARM_MAGIC = 21196

@@ -1,0 +1,273 @@
+"""MAVLink in and out for one simulated vehicle: decode, dispatch by message type, encode.
+
+Incoming bytes are decoded with pymavlink's ``parse_buffer`` on whole chunks, one parser per peer
+(:mod:`sitl.transport` says which peer sent them), and each message goes to the handler of its
+type in :attr:`VehicleEndpoint.handlers`. Handlers talk to the vehicle only through the ``Fleet``
+contract (ARCHITECTURE.md) and queue replies as pymavlink message objects; they are packed into
+bytes only when queued for the network (:meth:`VehicleEndpoint.take_outgoing`).
+
+Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
+system, malformed setpoints and unknown commands are dropped or refused, and counted in
+:class:`EndpointCounters` (which tests read).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass
+from typing import Any
+
+from protocols import frames
+from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_profile import (
+    AUTOPILOT_COMPONENT_ID,
+    DEFAULT_MESSAGE_RATES_HZ,
+    system_id_for_index,
+)
+from sitl import messages
+from sitl.commands import CommandHandler, CommandRequest
+from sitl.fleet_adapter import FleetLike, outcome_result
+from sitl.param_protocol import ParamProtocol
+from sitl.streams import StreamSchedule
+from sitl.wire import WireState
+
+Handler = Callable[[Any], None]
+
+# SET_ATTITUDE_TARGET type_mask bits (ATTITUDE_TARGET_TYPEMASK).
+_IGNORE_BODY_RATES = 0b0000_0111
+_IGNORE_THRUST = 1 << 6
+_IGNORE_ATTITUDE = 1 << 7
+
+
+@dataclass
+class EndpointCounters:
+    """What one vehicle's endpoint has received and refused; tests read these.
+
+    Attributes:
+        messages: well-formed messages decoded (any type, any target).
+        bad_frames: frames pymavlink could not decode (bad CRC, prefix, length, flags).
+        unknown_messages: well-formed frames with a message id outside the dialect.
+        wrong_target: messages addressed to another system id (ignored).
+        unhandled: known messages this vehicle does not act on (ignored).
+        rejected_setpoints: SET_ATTITUDE_TARGETs refused (NaN, non-unit quaternion, thrust
+            outside [0, 1], a rate command, or refused by the vehicle).
+        rejected_commands: COMMAND_LONG/COMMAND_INT/SET_MODE answered DENIED, FAILED,
+            TEMPORARILY_REJECTED or UNSUPPORTED.
+        rejected_params: PARAM_* requests for unknown names/indices or refused values.
+        sent: messages queued for the network.
+    """
+
+    messages: int = 0
+    bad_frames: int = 0
+    unknown_messages: int = 0
+    wrong_target: int = 0
+    unhandled: int = 0
+    rejected_setpoints: int = 0
+    rejected_commands: int = 0
+    rejected_params: int = 0
+    sent: int = 0
+
+
+class VehicleEndpoint:
+    """The MAVLink 2 face of vehicle ``index`` (system id ``index + 1``, component 1).
+
+    Args:
+        index: the vehicle's 0-based index in the fleet.
+        fleet: the simulated fleet (the ARCHITECTURE.md ``Fleet`` contract).
+        rates_hz: default stream rates by message name.
+    """
+
+    def __init__(
+        self, index: int, fleet: FleetLike, rates_hz: dict[str, float] = DEFAULT_MESSAGE_RATES_HZ
+    ) -> None:
+        self.index = index
+        self.system_id = system_id_for_index(index)
+        self.counters = EndpointCounters()
+        self.schedule = StreamSchedule(rates_hz)
+        self.last_setpoint_time_boot_ms: int | None = None
+        """The ``time_boot_ms`` echoed by the last accepted SET_ATTITUDE_TARGET (lockstep)."""
+        self.failsafe_active = False
+        """Set by the simulator from fleet events; HEARTBEAT reports CRITICAL while true."""
+        self._fleet = fleet
+        self._packer = mavlink.MAVLink(None, self.system_id, AUTOPILOT_COMPONENT_ID)
+        self._parsers: dict[Hashable, mavlink.MAVLink] = {}
+        self._outgoing: list[bytes] = []
+        self._wire: WireState | None = None
+        self._commands = CommandHandler(self)
+        self._params = ParamProtocol(fleet, self)
+        self.handlers: dict[str, Handler] = {
+            "HEARTBEAT": _ignore,
+            "COMMAND_LONG": self.on_command_long,
+            "COMMAND_INT": self.on_command_int,
+            "SET_MODE": self.on_set_mode,
+            "SET_ATTITUDE_TARGET": self.on_set_attitude_target,
+            "REQUEST_DATA_STREAM": self.on_request_data_stream,
+            "PARAM_REQUEST_LIST": self._params.on_request_list,
+            "PARAM_REQUEST_READ": self._params.on_request_read,
+            "PARAM_SET": self._params.on_set,
+            "FILE_TRANSFER_PROTOCOL": self.on_file_transfer_protocol,
+        }
+
+    @property
+    def fleet(self) -> FleetLike:
+        """The fleet this endpoint serves."""
+        return self._fleet
+
+    @property
+    def wire(self) -> WireState | None:
+        """The latest telemetry in wire units, or None before the first :meth:`publish`."""
+        return self._wire
+
+    # ---- network edge -------------------------------------------------------------------------
+
+    def receive(self, peer: Hashable, data: bytes) -> None:
+        """Decode a chunk received from ``peer`` and dispatch every complete message in it."""
+        parser = self._parsers.get(peer)
+        if parser is None:
+            parser = mavlink.MAVLink(None, self.system_id, AUTOPILOT_COMPONENT_ID)
+            parser.robust_parsing = True
+            self._parsers[peer] = parser
+        for message in parser.parse_buffer(data) or ():
+            self._dispatch(message)
+
+    def forget_peer(self, peer: Hashable) -> None:
+        """Drop the parser of a peer that disconnected (a reconnect starts a clean stream)."""
+        self._parsers.pop(peer, None)
+
+    def send(self, message: mavlink.MAVLink_message) -> None:
+        """Encode ``message`` as this vehicle and queue it for the network."""
+        packer = self._packer
+        self._outgoing.append(message.pack(packer))
+        packer.seq = (packer.seq + 1) & 0xFF
+        self.counters.sent += 1
+
+    def take_outgoing(self) -> list[bytes]:
+        """The packets queued since the last call, in order (the transport sends them)."""
+        outgoing, self._outgoing = self._outgoing, []
+        return outgoing
+
+    # ---- telemetry ----------------------------------------------------------------------------
+
+    def publish(self, wire: WireState) -> None:
+        """Queue the telemetry due at ``wire.t_us`` according to the stream schedule."""
+        self._wire = wire
+        i = self.index
+        for name in self.schedule.due(wire.t_us):
+            self.send(self.build(name, wire, i))
+
+    def build(self, name: str, wire: WireState, i: int) -> mavlink.MAVLink_message:
+        """Build streamed message ``name`` for vehicle ``i`` (HEARTBEAT carries the failsafe flag)."""
+        if name == "HEARTBEAT":
+            return messages.heartbeat(wire, i, self.failsafe_active)
+        return messages.TELEMETRY_BUILDERS[name](wire, i)
+
+    def announce(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT (MAV_SEVERITY ``severity``) for the operator."""
+        self.send(messages.statustext(severity, text))
+
+    # ---- dispatch -----------------------------------------------------------------------------
+
+    def _dispatch(self, message: mavlink.MAVLink_message) -> None:
+        name = message.get_type()
+        if name == "BAD_DATA":
+            self.counters.bad_frames += 1
+            return
+        if isinstance(message, mavlink.MAVLink_unknown):
+            self.counters.unknown_messages += 1
+            return
+        self.counters.messages += 1
+        target = getattr(message, "target_system", 0)
+        if target not in (0, self.system_id):
+            self.counters.wrong_target += 1
+            return
+        handler = self.handlers.get(name)
+        if handler is None:
+            self.counters.unhandled += 1
+            return
+        handler(message)
+
+    def on_command_long(self, message: Any) -> None:
+        """COMMAND_LONG: run the command and answer with COMMAND_ACK."""
+        self._commands.run(
+            CommandRequest.from_long(message), message.get_srcSystem(), message.get_srcComponent()
+        )
+
+    def on_command_int(self, message: Any) -> None:
+        """COMMAND_INT: as COMMAND_LONG, with x/y/z in params 5–7."""
+        self._commands.run(
+            CommandRequest.from_int(message), message.get_srcSystem(), message.get_srcComponent()
+        )
+
+    def on_set_mode(self, message: Any) -> None:
+        """SET_MODE: a custom (Copter) mode; answered with COMMAND_ACK for command 11, as ArduPilot."""
+        self._commands.run(
+            CommandRequest.from_set_mode(message), message.get_srcSystem(), message.get_srcComponent()
+        )
+
+    def on_set_attitude_target(self, message: Any) -> None:
+        """SET_ATTITUDE_TARGET: NED quaternion and normalised thrust, as the paper's Euler angles.
+
+        Honours type_mask: bit 7 ignores the attitude, bit 6 the thrust (the vehicle keeps the
+        previous value), bits 0–2 the body rates. The onboard attitude loop takes setpoint
+        derivatives as zero, so body rates may only be ignored or zero: a rate command is refused.
+        A refused setpoint is counted and changes nothing, not even the lockstep echo.
+        """
+        mask = int(message.type_mask)
+        euler: Any = None
+        thrust: float | None = None
+        if not mask & _IGNORE_ATTITUDE:
+            q = message.q
+            if not frames.is_unit_quaternion(q):
+                self.counters.rejected_setpoints += 1
+                return
+            euler = frames.euler_paper_from_quaternion_ned(q)
+        if not mask & _IGNORE_THRUST:
+            thrust = float(message.thrust)
+            if not 0.0 <= thrust <= 1.0:  # also false for NaN
+                self.counters.rejected_setpoints += 1
+                return
+        if (mask & _IGNORE_BODY_RATES) != _IGNORE_BODY_RATES:
+            rates = (message.body_roll_rate, message.body_pitch_rate, message.body_yaw_rate)
+            if not all(math.isfinite(rate) and rate == 0.0 for rate in rates):
+                self.counters.rejected_setpoints += 1
+                return
+        result, _reason = outcome_result(self._fleet.set_attitude_target(self.index, euler, thrust))
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            self.counters.rejected_setpoints += 1
+            return
+        self.last_setpoint_time_boot_ms = int(message.time_boot_ms)
+
+    def on_request_data_stream(self, message: Any) -> None:
+        """REQUEST_DATA_STREAM: set (or stop) a group of streams, ArduPilot's grouping."""
+        changed = self.schedule.set_stream_rate(
+            int(message.req_stream_id), float(message.req_message_rate), bool(message.start_stop)
+        )
+        if not changed:
+            self.counters.unhandled += 1
+
+    def on_file_transfer_protocol(self, message: Any) -> None:
+        """MAVFTP is not offered: NAK every request, so tools fall back to the parameter protocol."""
+        payload = bytes(message.payload)
+        seq = int.from_bytes(payload[0:2], "little")
+        session, opcode = payload[2], payload[3]
+        error = _FTP_FILE_NOT_FOUND if opcode == _FTP_OPEN_FILE_RO else _FTP_UNKNOWN_COMMAND
+        reply = bytearray(251)
+        reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        reply[2], reply[3], reply[4], reply[5] = session, _FTP_NAK, 1, opcode
+        reply[12] = error
+        self.send(
+            mavlink.MAVLink_file_transfer_protocol_message(
+                0, message.get_srcSystem(), message.get_srcComponent(), list(reply)
+            )
+        )
+
+
+_FTP_OPEN_FILE_RO = 4
+_FTP_NAK = 129
+_FTP_UNKNOWN_COMMAND = 7
+_FTP_FILE_NOT_FOUND = 10
+
+
+def _ignore(_message: Any) -> None:
+    """Messages that need no action (a GCS's HEARTBEAT)."""

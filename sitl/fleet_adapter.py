@@ -1,0 +1,71 @@
+"""What the MAVLink shell needs from ``sitl.core.fleet.Fleet`` (ARCHITECTURE.md), as a Protocol.
+
+The shell types against this Protocol rather than the class, so tests can drive the endpoint with
+a small double, and the one place that turns a ``CommandOutcome`` into a MAV_RESULT is here.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from protocols.mavlink_profile import CopterMode
+
+
+class FleetLike(Protocol):
+    """The ``Fleet`` contract as used by the endpoint and the simulator."""
+
+    time_us: int
+    count: int
+
+    def step(self, duration_us: int) -> list[Any]:
+        """Advance by whole physics steps; returns the events that happened."""
+        ...
+
+    def arm(self, i: int) -> Any:
+        """Arm vehicle ``i``; returns a CommandOutcome."""
+        ...
+
+    def disarm(self, i: int, force: bool = False) -> Any:
+        """Disarm vehicle ``i`` (``force`` also in flight); returns a CommandOutcome."""
+        ...
+
+    def set_mode(self, i: int, mode: CopterMode) -> Any:
+        """Switch vehicle ``i`` to ``mode``; returns a CommandOutcome."""
+        ...
+
+    def takeoff(self, i: int, altitude_m: float) -> Any:
+        """Take vehicle ``i`` off to ``altitude_m`` above home; returns a CommandOutcome."""
+        ...
+
+    def land(self, i: int) -> Any:
+        """Land vehicle ``i``; returns a CommandOutcome."""
+        ...
+
+    def set_attitude_target(
+        self, i: int, euler_rad: np.ndarray | None, thrust_normalised: float | None
+    ) -> Any:
+        """Set the paper-frame attitude and 0..1 thrust setpoint (None keeps the previous one)."""
+        ...
+
+    def telemetry(self) -> Any:
+        """A FleetTelemetry: arrays over all vehicles."""
+        ...
+
+    def param_names(self) -> list[str]:
+        """Every MAVLink parameter name, in index order."""
+        ...
+
+    def get_param(self, name: str) -> float:
+        """A parameter's value."""
+        ...
+
+    def set_param(self, name: str, value: float) -> float:
+        """Set a parameter; returns the value now in force; raises ValueError when refused."""
+        ...
+
+
+def outcome_result(outcome: Any) -> tuple[int, str]:
+    """A ``CommandOutcome`` as ``(MAV_RESULT, reason)``; the reason is empty when accepted."""
+    return int(outcome), str(getattr(outcome, "reason", "") or "")

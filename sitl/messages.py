@@ -1,0 +1,221 @@
+"""Outgoing MAVLink messages of a simulated vehicle, built from a :class:`~sitl.wire.WireState` row.
+
+Each builder returns a pymavlink message object (plain data); the endpoint packs it at the network
+edge. :data:`TELEMETRY_BUILDERS` maps the streamed message names of
+``protocols.mavlink_profile.DEFAULT_MESSAGE_RATES_HZ`` to their builders, so a stream rate, a
+REQUEST_MESSAGE and a REQUEST_DATA_STREAM all go through the same table.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from protocols.mavlink_dialect import mavlink
+from sitl.wire import WireState
+
+Builder = Callable[[WireState, int], mavlink.MAVLink_message]
+
+_SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_AHRS
+)
+_CONTROL = (
+    mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+)
+# What a crash breaks: the vehicle can no longer stabilise or drive its motors, and its attitude
+# estimate is not to be trusted.
+_BROKEN_BY_CRASH = (
+    mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_AHRS
+)
+_UINT16_UNKNOWN = 65535
+_IDENTITY_Q = (1.0, 0.0, 0.0, 0.0)
+_GPS_DOP_X100 = 100
+_GPS_SATELLITES = 12
+_GUIDED_MODES = frozenset({4})  # CopterMode.GUIDED: the GCS steers the vehicle
+_VEHICLE_CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+)
+FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+
+
+def heartbeat(w: WireState, i: int, critical: bool = False) -> mavlink.MAVLink_message:
+    """HEARTBEAT: ArduPilot Copter identity (so tools map modes), armed bit, mode and state.
+
+    Args:
+        w: the wire state.
+        i: vehicle index.
+        critical: True while a failsafe is active (system_status CRITICAL).
+    """
+    base_mode = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if w.custom_mode[i] in _GUIDED_MODES:
+        base_mode |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    if w.armed[i]:
+        base_mode |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    if w.crashed[i]:
+        status = mavlink.MAV_STATE_EMERGENCY
+    elif critical:
+        status = mavlink.MAV_STATE_CRITICAL
+    elif w.armed[i]:
+        status = mavlink.MAV_STATE_ACTIVE
+    else:
+        status = mavlink.MAV_STATE_STANDBY
+    return mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_QUADROTOR,
+        mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base_mode,
+        w.custom_mode[i],
+        status,
+        3,
+    )
+
+
+def attitude(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """ATTITUDE: NED/FRD Euler angles and FRD body rates."""
+    roll, pitch, yaw = w.euler_ned_rad[i]
+    p, q, r = w.body_rates_rad_s[i]
+    return mavlink.MAVLink_attitude_message(w.time_boot_ms, roll, pitch, yaw, p, q, r)
+
+
+def attitude_quaternion(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """ATTITUDE_QUATERNION: NED/FRD quaternion ``[w, x, y, z]`` and FRD body rates."""
+    q1, q2, q3, q4 = w.quaternion_ned[i]
+    p, q, r = w.body_rates_rad_s[i]
+    return mavlink.MAVLink_attitude_quaternion_message(
+        w.time_boot_ms, q1, q2, q3, q4, p, q, r, (0.0, 0.0, 0.0, 0.0)
+    )
+
+
+def local_position_ned(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """LOCAL_POSITION_NED: position relative to home and velocity, NED metres and m/s."""
+    x, y, z = w.pos_ned_m[i]
+    vx, vy, vz = w.vel_ned_mps[i]
+    return mavlink.MAVLink_local_position_ned_message(w.time_boot_ms, x, y, z, vx, vy, vz)
+
+
+def global_position_int(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """GLOBAL_POSITION_INT: WGS84 position, AMSL and relative altitude, NED velocity, heading."""
+    vx, vy, vz = w.vel_ned_cms[i]
+    return mavlink.MAVLink_global_position_int_message(
+        w.time_boot_ms,
+        w.lat_e7[i],
+        w.lon_e7[i],
+        w.alt_mm[i],
+        w.relative_alt_mm[i],
+        vx,
+        vy,
+        vz,
+        w.heading_cdeg[i],
+    )
+
+
+def gps_raw_int(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """GPS_RAW_INT: a perfect 3D fix at the true position (noise is the Fleet's business)."""
+    return mavlink.MAVLink_gps_raw_int_message(
+        w.t_us,
+        mavlink.GPS_FIX_TYPE_3D_FIX,
+        w.lat_e7[i],
+        w.lon_e7[i],
+        w.alt_mm[i],
+        _GPS_DOP_X100,
+        _GPS_DOP_X100,
+        w.ground_speed_cms[i],
+        w.course_cdeg[i],
+        _GPS_SATELLITES,
+    )
+
+
+def sys_status(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """SYS_STATUS: sensors present/enabled/healthy; controllers enabled only while armed.
+
+    A crashed vehicle reports its rate and attitude control, motor outputs and AHRS unhealthy.
+    There is no battery model, so battery fields say "unknown".
+    """
+    present = _SENSORS | _CONTROL
+    enabled = _SENSORS | (_CONTROL if w.armed[i] else 0)
+    health = present & ~_BROKEN_BY_CRASH if w.crashed[i] else present
+    return mavlink.MAVLink_sys_status_message(
+        present, enabled, health, 0, _UINT16_UNKNOWN, -1, -1, 0, 0, 0, 0, 0, 0
+    )
+
+
+def extended_sys_state(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """EXTENDED_SYS_STATE: the landed state (MAV_LANDED_STATE)."""
+    return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, w.landed_state[i])
+
+
+def home_position(w: WireState, _i: int) -> mavlink.MAVLink_message:
+    """HOME_POSITION: the world's home, the origin of the local NED frame."""
+    return mavlink.MAVLink_home_position_message(
+        w.home_lat_e7,
+        w.home_lon_e7,
+        w.home_alt_mm,
+        0.0,
+        0.0,
+        0.0,
+        (1.0, 0.0, 0.0, 0.0),
+        0.0,
+        0.0,
+        0.0,
+        w.t_us,
+    )
+
+
+def servo_output_raw(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """SERVO_OUTPUT_RAW: the four rotor outputs as PWM ``1000 + 1000·ω/ω_max`` (µs)."""
+    s1, s2, s3, s4 = w.servo_pwm[i]
+    return mavlink.MAVLink_servo_output_raw_message(w.t_us & 0xFFFFFFFF, 0, s1, s2, s3, s4, 0, 0, 0, 0)
+
+
+def wind(w: WireState, i: int) -> mavlink.MAVLink_message:
+    """WIND: direction the wind comes from (deg), horizontal speed and vertical speed (down)."""
+    return mavlink.MAVLink_wind_message(w.wind_direction_deg[i], w.wind_speed_mps[i], w.wind_speed_z_mps[i])
+
+
+def autopilot_version(system_id: int) -> mavlink.MAVLink_message:
+    """AUTOPILOT_VERSION: what the simulated autopilot supports (no MAVFTP, no mission protocol)."""
+    return mavlink.MAVLink_autopilot_version_message(
+        _VEHICLE_CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, bytes(8), bytes(8), bytes(8), 0, 0, system_id
+    )
+
+
+def statustext(severity: int, text: str) -> mavlink.MAVLink_message:
+    """STATUSTEXT: an event for the operator (crash, failsafe, landed), cut to 50 characters."""
+    return mavlink.MAVLink_statustext_message(severity, text[:50].encode("ascii", "replace"))
+
+
+TELEMETRY_BUILDERS: dict[str, Builder] = {
+    "HEARTBEAT": heartbeat,
+    "ATTITUDE": attitude,
+    "ATTITUDE_QUATERNION": attitude_quaternion,
+    "LOCAL_POSITION_NED": local_position_ned,
+    "GLOBAL_POSITION_INT": global_position_int,
+    "GPS_RAW_INT": gps_raw_int,
+    "SYS_STATUS": sys_status,
+    "EXTENDED_SYS_STATE": extended_sys_state,
+    "HOME_POSITION": home_position,
+    "SERVO_OUTPUT_RAW": servo_output_raw,
+    "WIND": wind,
+}
+"""Streamed messages by name; every name in ``DEFAULT_MESSAGE_RATES_HZ`` has a builder."""
+
+MESSAGE_NAMES_BY_ID: dict[int, str] = {
+    msg_id: message_class.msgname
+    for msg_id, message_class in mavlink.mavlink_map.items()
+    if message_class.msgname in TELEMETRY_BUILDERS
+}
+"""Message id → name for the streamed messages (SET_MESSAGE_INTERVAL and REQUEST_MESSAGE use ids)."""

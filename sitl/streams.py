@@ -1,0 +1,83 @@
+"""Which telemetry messages a vehicle sends when: per-message intervals in simulated time.
+
+Intervals are kept in simulated microseconds, so the rates a tool sees are simulated-time rates
+in lockstep and at any speed-up. Messages go out at control-period boundaries only, so a rate
+above the control rate is capped at it (one message per control period).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+from protocols.mavlink_profile import DATA_STREAM_MESSAGES
+
+_US_PER_S = 1_000_000
+DISABLED = -1
+"""The interval of a message that is not sent (SET_MESSAGE_INTERVAL's −1)."""
+
+MAV_DATA_STREAM_ALL = 0
+
+
+class StreamSchedule:
+    """Per-message send intervals and next due times of one vehicle.
+
+    Args:
+        default_rates_hz: message name → default rate in Hz (``DEFAULT_MESSAGE_RATES_HZ``).
+    """
+
+    def __init__(self, default_rates_hz: Mapping[str, float]) -> None:
+        self._default_us = {name: _interval_us(rate) for name, rate in default_rates_hz.items()}
+        self._interval_us = dict(self._default_us)
+        self._next_due_us = dict.fromkeys(self._interval_us, 0)
+
+    def knows(self, name: str) -> bool:
+        """True for a message this schedule can stream."""
+        return name in self._interval_us
+
+    def interval_us(self, name: str) -> int:
+        """The current interval of ``name`` in µs, or :data:`DISABLED`."""
+        return self._interval_us[name]
+
+    def set_interval_us(self, name: str, interval_us: float) -> None:
+        """SET_MESSAGE_INTERVAL semantics: −1 disables, 0 restores the default, > 0 sets µs."""
+        if interval_us < 0:
+            self._interval_us[name] = DISABLED
+        elif interval_us == 0:
+            self._interval_us[name] = self._default_us[name]
+        else:
+            self._interval_us[name] = max(round(interval_us), 1)
+
+    def set_stream_rate(self, stream_id: int, rate_hz: float, start: bool) -> list[str]:
+        """REQUEST_DATA_STREAM semantics: set every message of a group to ``rate_hz`` or stop it.
+
+        Returns:
+            The names of the messages changed (empty for an unknown stream id).
+        """
+        names = _stream_members(stream_id)
+        for name in names:
+            self._interval_us[name] = _interval_us(rate_hz) if start and rate_hz > 0 else DISABLED
+        return names
+
+    def due(self, t_us: int) -> list[str]:
+        """The names of the messages due at ``t_us``; marks them sent."""
+        due = []
+        for name, interval in self._interval_us.items():
+            if interval == DISABLED or self._next_due_us[name] > t_us:
+                continue
+            due.append(name)
+            next_due = self._next_due_us[name] + interval
+            self._next_due_us[name] = next_due if next_due > t_us else t_us + interval
+        return due
+
+
+def _interval_us(rate_hz: float) -> int:
+    return round(_US_PER_S / rate_hz) if rate_hz > 0 else DISABLED
+
+
+def _stream_members(stream_id: int) -> list[str]:
+    groups: Iterable[tuple[str, ...]] = (
+        DATA_STREAM_MESSAGES.values()
+        if stream_id == MAV_DATA_STREAM_ALL
+        else [DATA_STREAM_MESSAGES.get(stream_id, ())]
+    )
+    return list(dict.fromkeys(name for group in groups for name in group))
