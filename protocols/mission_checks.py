@@ -1,0 +1,248 @@
+"""Cross-field checks of a mission: everything a field alone cannot say, every problem collected.
+
+Each check returns ``(field path, sentence)`` problems; :func:`mission_problems` runs them all,
+so that a person fixing a file sees every problem in one go rather than one per attempt.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from protocols import graph
+from protocols.geometry import obstacle_clearance
+from protocols.mission_derive import Path, Problem, formation_offsets, leader_indices, topology_edges
+from protocols.mission_models import SITL
+
+if TYPE_CHECKING:
+    from protocols.mission import Mission
+
+# A rate's period may differ from a whole number of control periods by this fraction (rates
+# such as 0.2 Hz are not exact in binary).
+_RATE_TOLERANCE = 1e-6
+_GRAVITY_MPS2 = 9.81
+
+
+def _non_finite(value: object, path: Path) -> Iterator[Path]:
+    if isinstance(value, float) and not math.isfinite(value):
+        yield path
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from _non_finite(item, (*path, key))
+    elif isinstance(value, list | tuple):
+        for index, item in enumerate(value):
+            yield from _non_finite(item, (*path, index))
+
+
+def check_finite(mission: Mission) -> list[Problem]:
+    """Every number in the mission, the embedded world models included, is finite."""
+    return [(path, "expected a finite number") for path in _non_finite(mission.model_dump(), ())]
+
+
+def check_vehicles(mission: Mission) -> list[Problem]:
+    """Unique system ids and names, a leader, SITL numbering, and a known mass and thrust."""
+    problems: list[Problem] = []
+    vehicles = mission.vehicles
+    for field in ("system_id", "name"):
+        first: dict[object, int] = {}
+        for index, vehicle in enumerate(vehicles):
+            value = getattr(vehicle, field)
+            if value in first:
+                problems.append(
+                    (
+                        ("vehicles", index, field),
+                        f"{field} {value!r} is already used by vehicles[{first[value]}]",
+                    )
+                )
+            first.setdefault(value, index)
+    if not leader_indices(vehicles):
+        problems.append((("vehicles",), "no vehicle has role 'leader'; the swarm needs at least one"))
+    sitl_ids = sorted(v.system_id for v in vehicles if v.connection == SITL)
+    if sitl_ids and sitl_ids != list(range(1, len(sitl_ids) + 1)):
+        problems.append(
+            (
+                ("vehicles",),
+                f"the built-in SITL numbers its vehicles 1..{len(sitl_ids)}, but the SITL vehicles "
+                f"have system ids {sitl_ids}",
+            )
+        )
+    for index, vehicle in enumerate(vehicles):
+        model = vehicle.model or mission.vehicle_model
+        if vehicle.connection != SITL and (model.mass_kg is None or model.max_thrust_n is None):
+            problems.append(
+                (
+                    ("vehicles", index, "model"),
+                    f"vehicle {vehicle.name} is attached over {vehicle.connection!r}: give mass_kg and "
+                    f"max_thrust_n (here or in vehicle_model), real autopilots do not report them",
+                )
+            )
+        if model.mass_kg is not None and model.max_thrust_n is not None:
+            weight = model.mass_kg * _GRAVITY_MPS2
+            if model.max_thrust_n <= weight:
+                problems.append(
+                    (
+                        ("vehicles", index, "model") if vehicle.model else ("vehicle_model",),
+                        f"max_thrust_n {model.max_thrust_n} N cannot lift the weight "
+                        f"{weight:.3f} N of vehicle {vehicle.name}",
+                    )
+                )
+    return problems
+
+
+def check_formations(mission: Mission) -> list[Problem]:
+    """Every formation places every vehicle, the first leader at the origin; the default exists."""
+    problems: list[Problem] = []
+    if mission.default_formation not in mission.formations:
+        wanted = (
+            f"no formation named {mission.default_formation!r}" if mission.default_formation else "missing"
+        )
+        problems.append(
+            (
+                ("default_formation",),
+                f"{wanted}; name one of the formations: {', '.join(sorted(mission.formations))}",
+            )
+        )
+    leaders = leader_indices(mission.vehicles)
+    for name, formation in mission.formations.items():
+        offsets, found = formation_offsets(mission.vehicles, formation, ("formations", name))
+        problems.extend(found)
+        if leaders and np.isfinite(offsets[leaders[0]]).all() and np.any(offsets[leaders[0]] != 0.0):
+            leader = mission.vehicles[leaders[0]]
+            problems.append(
+                (
+                    ("formations", name),
+                    f"the leader {leader.name} must have the zero offset, "
+                    f"not {tuple(offsets[leaders[0]].tolist())}",
+                )
+            )
+    return problems
+
+
+def check_topology(mission: Mission) -> list[Problem]:
+    """The neighbour graph's references resolve and every vehicle has a path to some leader."""
+    vehicles = mission.vehicles
+    default = mission.formations.get(mission.default_formation)
+    if default is None:
+        return []  # reported by check_formations
+    offsets, _ = formation_offsets(vehicles, default, ())
+    edges, problems = topology_edges(vehicles, mission.topology, offsets, ("topology",))
+    leaders = leader_indices(vehicles)
+    if problems or not leaders or (np.isnan(offsets).any() and mission.topology.kind == "nearest_k"):
+        return problems
+    report = graph.check_leader_paths(len(vehicles), edges, leaders)
+    if not report.ok:
+        names = ", ".join(
+            f"{vehicles[i].name} (system id {vehicles[i].system_id})" for i in report.unreachable
+        )
+        problems.append(
+            (
+                ("topology",),
+                f"no path to a leader from {names}: the interaction matrix is singular "
+                f"(smallest eigenvalue of L + G^L = {report.min_eig:.3g}); add edges to a leader",
+            )
+        )
+    return problems
+
+
+def _obstacle_problems(mission: Mission, points: list[tuple[Path, str, tuple[float, ...]]]) -> list[Problem]:
+    margin = mission.safety.obstacle_margin_m
+    problems: list[Problem] = []
+    if not points:
+        return problems
+    xyz = np.array([point for _, _, point in points])
+    for k, obstacle in enumerate(mission.obstacles):
+        clearance = obstacle_clearance(xyz, [obstacle])[:, 0]
+        for (path, what, point), value in zip(points, clearance, strict=True):
+            if value < margin:
+                problems.append(
+                    (
+                        path,
+                        f"{what} {tuple(point)} is {'inside' if value < 0 else f'{value:.2f} m from'} "
+                        f"obstacle {k} ({obstacle.kind}); obstacle_margin_m is {margin} m",
+                    )
+                )
+    return problems
+
+
+def check_geometry(mission: Mission) -> list[Problem]:
+    """Starts apart, starts and goals clear of inflated obstacles and inside the geofence."""
+    problems: list[Problem] = []
+    vehicles = mission.vehicles
+    points: list[tuple[Path, str, tuple[float, ...]]] = [
+        (("vehicles", i, "initial_position_m"), f"the start of {v.name}", v.initial_position_m)
+        for i, v in enumerate(vehicles)
+    ]
+    reference = mission.reference
+    field = "goal_m" if reference.goal_m is not None else "waypoints_m"
+    for k, point in enumerate(reference.points_m()):
+        path: Path = ("reference", field) if reference.goal_m is not None else ("reference", field, k)
+        points.append((path, "the leader's goal" if reference.goal_m is not None else f"waypoint {k}", point))
+    default = mission.formations.get(mission.default_formation)
+    goal_points = list(points)
+    if default is not None and not mission.rotate_with_heading:
+        # The followers' slots at the goal are fixed in the mission frame only without rotation.
+        offsets, _ = formation_offsets(vehicles, default, ())
+        goal = np.asarray(reference.points_m()[-1])
+        for i, vehicle in enumerate(vehicles):
+            if vehicle.role == "follower" and np.isfinite(offsets[i]).all():
+                slot = tuple((goal + offsets[i]).tolist())
+                goal_points.append((("reference", field), f"the goal slot of {vehicle.name}", slot))
+    problems.extend(_obstacle_problems(mission, goal_points))
+    separation = mission.safety.min_separation_m
+    starts = np.array([v.initial_position_m for v in vehicles])
+    for i in range(len(vehicles)):
+        for j in range(i + 1, len(vehicles)):
+            distance = float(np.linalg.norm(starts[i] - starts[j]))
+            if distance < separation:
+                problems.append(
+                    (
+                        ("vehicles", j, "initial_position_m"),
+                        f"{vehicles[j].name} starts {distance:.2f} m from {vehicles[i].name}; "
+                        f"min_separation_m is {separation} m",
+                    )
+                )
+    fence = mission.safety.geofence
+    if fence is not None:
+        for path, what, point in points:
+            if not fence.contains(point):
+                problems.append((path, f"{what} {tuple(point)} is outside the geofence"))
+    return problems
+
+
+def check_timing(mission: Mission) -> list[Problem]:
+    """Control period a whole number of physics steps; every rate a whole number of control periods."""
+    timing = mission.timing
+    problems: list[Problem] = []
+    if timing.control_period_us % timing.physics_step_us:
+        problems.append(
+            (
+                ("timing", "control_period_us"),
+                f"{timing.control_period_us} µs is not a whole multiple of physics_step_us "
+                f"{timing.physics_step_us} µs",
+            )
+        )
+    if problems:
+        return problems  # every rate would be wrong against a wrong control period
+    control_hz = 1e6 / timing.control_period_us
+    for name, rate_hz in timing.telemetry_rates_hz.items():
+        periods = control_hz / rate_hz
+        if periods < 1.0 - _RATE_TOLERANCE or abs(periods - round(periods)) > _RATE_TOLERANCE * periods:
+            problems.append(
+                (
+                    ("timing", "telemetry_rates_hz", name),
+                    f"{rate_hz} Hz does not divide the control rate {control_hz:g} Hz into a whole "
+                    f"number of control periods",
+                )
+            )
+    return problems
+
+
+CHECKS = (check_finite, check_vehicles, check_formations, check_topology, check_geometry, check_timing)
+
+
+def mission_problems(mission: Mission) -> list[Problem]:
+    """Every cross-field problem of a mission whose fields are individually valid."""
+    return [problem for check in CHECKS for problem in check(mission)]

@@ -1,0 +1,318 @@
+"""The sections of a mission file, as frozen pydantic models (the top level is protocols/mission.py).
+
+Every model forbids unknown keys, so a typo is an error rather than a silently ignored setting,
+and rejects NaN and infinity. Positions are ENU metres in the mission frame (x east, y north,
+z up); angles are degrees in the file and radians inside the code; times carry their unit in
+the name (``_s``, ``_us``). Vehicles are referred to by name or by system id wherever a section
+names one (``VehicleRef``).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Self
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from protocols.formations import FormationKind
+from protocols.mavlink_profile import DEFAULT_MESSAGE_RATES_HZ
+
+Vec3 = tuple[float, float, float]
+VehicleRef = int | str
+PositiveFloat = Annotated[float, Field(gt=0.0)]
+
+NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_-]*$"
+# pymavlink connection strings the GCS accepts for an attached vehicle (see mavutil.mavlink_connection).
+CONNECTION_PREFIXES = ("tcp:", "tcpin:", "udp:", "udpin:", "udpout:", "udpbcast:", "/dev/", "COM")
+SITL = "sitl"
+
+
+class Section(BaseModel):
+    """Base of every mission model: frozen, unknown keys rejected, numbers finite."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+
+class VehicleModel(Section):
+    """Mass and thrust of a vehicle type, which the GCS needs to turn accelerations into thrust.
+
+    Left out (None), the GCS reads them from the vehicle's parameters (``VEH_MASS_KG``,
+    ``VEH_THR_MAX_N``), which only the built-in SITL has: an attached autopilot needs both here.
+    """
+
+    mass_kg: PositiveFloat | None = None
+    max_thrust_n: PositiveFloat | None = None
+
+
+class Vehicle(Section):
+    """One vehicle of the swarm.
+
+    Attributes:
+        system_id: MAVLink system id, 1..254 (255 is the GCS). Built-in SITL vehicles must be
+            numbered 1..N, since the simulator gives vehicle index i the id i + 1.
+        name: a short identifier (letter first; letters, digits, ``_`` and ``-``).
+        role: initial role; leaders track the reference, followers the consensus of Eq. 8.
+        connection: ``sitl`` for the built-in simulator, or a pymavlink connection string
+            (``tcp:host:port``, ``udpin:0.0.0.0:14550``, ``/dev/ttyUSB0,57600``, ...).
+        initial_position_m: ENU start position; for SITL vehicles where the simulator puts them.
+        initial_yaw_deg: start heading in the paper's convention (0 faces east, counter-clockwise).
+        model: overrides the mission's ``vehicle_model`` for this vehicle.
+    """
+
+    system_id: Annotated[int, Field(ge=1, le=254)]
+    name: Annotated[str, Field(pattern=NAME_PATTERN, max_length=32)]
+    role: Literal["leader", "follower"] = "follower"
+    connection: str = SITL
+    initial_position_m: Vec3
+    initial_yaw_deg: float = 0.0
+    model: VehicleModel | None = None
+
+    @field_validator("connection")
+    @classmethod
+    def _known_connection(cls, value: str) -> str:
+        if value != SITL and not value.startswith(CONNECTION_PREFIXES):
+            raise ValueError(
+                f"expected 'sitl' or a pymavlink connection string starting with one of "
+                f"{', '.join(CONNECTION_PREFIXES)}, got {value!r}"
+            )
+        return value
+
+
+class GeneratedFormation(Section):
+    """A formation from a generator of protocols/formations.py.
+
+    Attributes:
+        kind: diamond, line (single file), abreast, v or grid.
+        spacing_m: step between neighbouring slots.
+        heading_deg: where the formation's "forward" points in the formation frame (0 = +x,
+            90 = +y); e.g. 90 for a swarm flying north with ``rotate_with_heading`` off.
+        columns: vehicles per row (grid only; default ⌈√n⌉).
+        slots: the vehicles in slot order, all of them once; the first takes the zero offset.
+            Default: the leaders, then the followers, each in file order.
+    """
+
+    kind: FormationKind
+    spacing_m: PositiveFloat
+    heading_deg: float = 0.0
+    columns: Annotated[int, Field(ge=1)] | None = None
+    slots: list[VehicleRef] | None = None
+
+
+class CustomFormation(Section):
+    """Offsets given one by one, keyed by vehicle name or system id, in the formation frame (m)."""
+
+    kind: Literal["custom"]
+    offsets_m: dict[VehicleRef, Vec3]
+
+
+Formation = Annotated[GeneratedFormation | CustomFormation, Field(discriminator="kind")]
+
+
+class EdgesTopology(Section):
+    """Explicit undirected neighbour pairs."""
+
+    kind: Literal["edges"]
+    edges: Annotated[list[tuple[VehicleRef, VehicleRef]], Field(min_length=1)]
+
+
+class CompleteTopology(Section):
+    """Every vehicle neighbours every other."""
+
+    kind: Literal["complete"]
+
+
+class RingTopology(Section):
+    """Each vehicle neighbours the next in file order, and the last the first."""
+
+    kind: Literal["ring"]
+
+
+class NearestTopology(Section):
+    """Each vehicle neighbours its k nearest in the default formation's offsets (union, undirected)."""
+
+    kind: Literal["nearest_k"]
+    k: Annotated[int, Field(ge=1)] = 2
+
+
+Topology = Annotated[
+    EdgesTopology | CompleteTopology | RingTopology | NearestTopology, Field(discriminator="kind")
+]
+
+
+class Reference(Section):
+    """The leaders' reference path: climb first, then a goal or waypoints at cruise speed.
+
+    Attributes:
+        goal_m: the one point to fly to (ENU), or
+        waypoints_m: the points to fly through in order, the last being the goal.
+        cruise_speed_mps: speed along the path.
+        climb_speed_mps: vertical speed of the first climb.
+        climb_altitude_m: altitude (z) reached by a vertical climb before the path starts; None
+            flies the path from the start position directly.
+        acceptance_radius_m: distance at which a waypoint, or the goal, counts as reached.
+    """
+
+    goal_m: Vec3 | None = None
+    waypoints_m: Annotated[list[Vec3], Field(min_length=1)] | None = None
+    cruise_speed_mps: PositiveFloat = 1.0
+    climb_speed_mps: PositiveFloat = 1.0
+    climb_altitude_m: PositiveFloat | None = None
+    acceptance_radius_m: PositiveFloat = 0.2
+
+    @model_validator(mode="after")
+    def _goal_or_waypoints(self) -> Self:
+        if (self.goal_m is None) == (self.waypoints_m is None):
+            raise ValueError("give exactly one of goal_m or waypoints_m")
+        return self
+
+    def points_m(self) -> list[Vec3]:
+        """The path's points in order, ending with the goal."""
+        return list(self.waypoints_m) if self.waypoints_m is not None else [self.goal_m]
+
+
+class PositionGains(Section):
+    """Position backstepping gains of paper Eq. 24 (1/s); the attitude gains k1..k6 live on the SITL.
+
+    Each pair shapes one axis's error dynamics ``ė_odd = −k_odd e_odd + e_even``,
+    ``ė_even = −e_odd − k_even e_even``: larger is faster and stiffer.
+    """
+
+    k7: PositiveFloat = 2.0  # x position error
+    k8: PositiveFloat = 2.0  # x velocity error
+    k9: PositiveFloat = 2.0  # y position error
+    k10: PositiveFloat = 2.0  # y velocity error
+    k11: PositiveFloat = 3.0  # z position error
+    k12: PositiveFloat = 3.0  # z velocity error
+
+
+class FormationGains(Section):
+    """Sliding-mode formation gains (DESIGN.md, Eq. 25–30 as corrected).
+
+    The surface is ``s = ė + λ e`` on the consensus error and the command
+    ``a = ẍ̄ᵈ + λ ė + η sat(s/Φ) + k s``.
+    """
+
+    lambda_per_s: PositiveFloat = 1.5  # λ, slope of the sliding surface
+    eta_mps2: PositiveFloat = 0.5  # η, reaching gain
+    k_per_s: PositiveFloat = 2.0  # k, proportional reaching gain
+    phi_mps: PositiveFloat = 0.1  # Φ, boundary layer width against chattering
+
+
+class Gains(Section):
+    """Controller gains carried by the mission (the control engineer tunes the defaults)."""
+
+    position: PositionGains = PositionGains()
+    formation: FormationGains = FormationGains()
+
+
+class Geofence(Section):
+    """An ENU box every start, waypoint and goal must be inside; the GCS holds the swarm in it."""
+
+    min_m: Vec3
+    max_m: Vec3
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if not all(low < high for low, high in zip(self.min_m, self.max_m, strict=True)):
+            raise ValueError(f"min_m {self.min_m} must be below max_m {self.max_m} on every axis")
+        return self
+
+    def contains(self, point_m: Vec3) -> bool:
+        """True when the point is inside the box (boundary included)."""
+        return all(lo <= p <= hi for lo, p, hi in zip(self.min_m, point_m, self.max_m, strict=True))
+
+
+class Safety(Section):
+    """Limits the GCS keeps and the checks a mission must pass before anything flies.
+
+    Attributes:
+        min_separation_m: least distance between any two vehicles, starts included.
+        obstacle_margin_m: inflation of every obstacle for the planner and for the checks.
+        max_tilt_deg: largest tilt of the thrust axis commanded.
+        max_thrust_fraction: largest collective thrust commanded, as a fraction of the maximum.
+        geofence: optional box the swarm must stay in.
+        link_loss_timeout_s: silence after which a vehicle's MAVLink link counts as lost.
+        neighbour_max_age_s: oldest neighbour state a real-time agent still uses.
+    """
+
+    min_separation_m: PositiveFloat = 1.0
+    obstacle_margin_m: Annotated[float, Field(ge=0.0)] = 1.0
+    max_tilt_deg: Annotated[float, Field(gt=0.0, lt=90.0)] = 30.0
+    max_thrust_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.9
+    geofence: Geofence | None = None
+    link_loss_timeout_s: PositiveFloat = 1.0
+    neighbour_max_age_s: PositiveFloat = 0.5
+
+
+class Timing(Section):
+    """Simulated time and rates.
+
+    Attributes:
+        physics_step_us: SITL integration step.
+        control_period_us: GCS control period; a whole number of physics steps.
+        telemetry_rates_hz: stream rates by MAVLink message name, merged over the defaults of
+            protocols/mavlink_profile.py; each period must be a whole number of control periods.
+        clock: ``lockstep`` (deterministic, as fast as the CPU allows) or ``realtime``.
+        speed_up: simulated seconds per wall second in ``realtime``.
+        seed: seed of every random stream (turbulence, sensor noise), per vehicle by spawning.
+        time_limit_s: simulated time after which the mission is failed.
+    """
+
+    physics_step_us: Annotated[int, Field(gt=0)] = 2000
+    control_period_us: Annotated[int, Field(gt=0)] = 20000
+    telemetry_rates_hz: dict[Annotated[str, Field(pattern=r"^[A-Z][A-Z0-9_]*$")], PositiveFloat] = Field(
+        default_factory=lambda: dict(DEFAULT_MESSAGE_RATES_HZ)
+    )
+    clock: Literal["lockstep", "realtime"] = "lockstep"
+    speed_up: PositiveFloat = 1.0
+    seed: Annotated[int, Field(ge=0)] = 0
+    time_limit_s: PositiveFloat = 120.0
+
+    @field_validator("telemetry_rates_hz", mode="before")
+    @classmethod
+    def _over_defaults(cls, value: object) -> object:
+        return {**DEFAULT_MESSAGE_RATES_HZ, **value} if isinstance(value, dict) else value
+
+
+class Outputs(Section):
+    """Where a run writes its tlogs, metrics.json and figures."""
+
+    directory: Annotated[str, Field(min_length=1)] = "runs"
+    plots: bool = True
+
+
+class Planner(Section):
+    """Algorithm 1 settings.
+
+    Attributes:
+        detection_range_m: distance at which the leader "sees" an obstacle (as in the paper).
+        look_ahead_m: path length checked ahead for clearance before switching back.
+        cost: what the planner minimises among feasible candidates.
+    """
+
+    detection_range_m: PositiveFloat = 15.0
+    look_ahead_m: PositiveFloat = 10.0
+    cost: Literal["path_length", "energy"] = "path_length"
+
+
+class Zenoh(Section):
+    """The neighbour channel's session (see ChannelConfig in gcs/neighbours.py).
+
+    Attributes:
+        mode: ``peer`` (no router needed on one machine) or ``client`` (through a router).
+        listen: endpoints to listen on, e.g. ``tcp/0.0.0.0:7447``.
+        connect: endpoints of peers or a router to connect to.
+        multicast_scouting: find peers on the LAN by multicast (off keeps a run private).
+        presence_timeout_s: time after which a silent neighbour is reported gone.
+    """
+
+    mode: Literal["peer", "client"] = "peer"
+    listen: list[Annotated[str, Field(pattern=r"^[a-z0-9]+/.+$")]] = Field(default_factory=list)
+    connect: list[Annotated[str, Field(pattern=r"^[a-z0-9]+/.+$")]] = Field(default_factory=list)
+    multicast_scouting: bool = False
+    presence_timeout_s: PositiveFloat = 2.0
+
+    @model_validator(mode="after")
+    def _client_connects(self) -> Self:
+        if self.mode == "client" and not self.connect:
+            raise ValueError("mode 'client' needs at least one endpoint in connect (the router)")
+        return self
