@@ -1,0 +1,120 @@
+"""The per-vehicle control step: role → law, frames of the setpoint, limits, published acceleration."""
+
+import numpy as np
+import pytest
+
+from gcs.core.gains import AccelerationLimits, ControlConfig
+from gcs.core.reference import ReferenceSample
+from gcs.core.vehicle_control import ControlLaw, NeighbourInput, control_step, limit_acceleration
+from protocols.thrust_vector import ThrustLimits
+
+MASS = 0.26
+THRUST = ThrustLimits(mass_kg=MASS, max_thrust_n=3.0 * MASS * 9.81, max_tilt_rad=np.deg2rad(35.0))
+CONFIG = ControlConfig(thrust=THRUST)
+ZERO = np.zeros(3)
+
+
+def _still(pos: list[float]) -> ReferenceSample:
+    return ReferenceSample(np.array(pos, dtype=float), ZERO, ZERO)
+
+
+def test_leader_on_its_reference_hovers_level() -> None:
+    out = control_step([1.0, 2.0, 5.0], ZERO, ZERO, [], _still([1.0, 2.0, 5.0]), config=CONFIG)
+    assert out.law is ControlLaw.BACKSTEPPING
+    np.testing.assert_allclose(out.euler_rad, [0.0, 0.0, 0.0], atol=1e-12)
+    assert out.thrust_n == pytest.approx(MASS * 9.81)
+    np.testing.assert_allclose(out.acc_cmd_enu_mps2, ZERO, atol=1e-12)
+
+
+def test_follower_behind_its_slot_pitches_towards_it() -> None:
+    """Paper frame, yaw 0 faces east: a slot to the east needs a positive pitch θ (accelerates +x)."""
+    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO)
+    out = control_step([-3.0, 0.0, 5.0], ZERO, [-2.0, 0.0, 0.0], [leader], None, config=CONFIG)
+    assert out.law is ControlLaw.SLIDING_MODE
+    np.testing.assert_allclose(out.target.pos_enu_m, [-2.0, 0.0, 5.0])
+    assert out.euler_rad[1] > 0.0
+    assert out.euler_rad[0] == pytest.approx(0.0, abs=1e-12)
+    assert out.acc_cmd_enu_mps2[0] > 0.0
+
+
+def test_follower_south_of_its_slot_rolls_left_to_go_north() -> None:
+    """FLU body at yaw 0: +y (north) is the body's left, reached with a negative roll φ (Ux sψ − Uy cψ)."""
+    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO)
+    out = control_step([0.0, -1.0, 5.0], ZERO, ZERO, [leader], None, config=CONFIG)
+    assert out.euler_rad[0] < 0.0
+    assert out.acc_cmd_enu_mps2[1] > 0.0
+
+
+def test_yaw_setpoint_is_passed_through() -> None:
+    out = control_step(ZERO, ZERO, ZERO, [], _still([0.0, 0.0, 0.0]), config=CONFIG, yaw_setpoint_rad=0.7)
+    assert out.euler_rad[2] == pytest.approx(0.7)
+
+
+def test_large_error_is_limited_and_the_published_acceleration_is_the_achieved_one() -> None:
+    limits = AccelerationLimits(horizontal_mps2=2.0, up_mps2=1.5, down_mps2=1.0)
+    config = ControlConfig(thrust=THRUST, acceleration=limits)
+    out = control_step(ZERO, ZERO, ZERO, [], _still([100.0, 100.0, 100.0]), config=config)
+    assert np.hypot(*out.acc_cmd_enu_mps2[:2]) == pytest.approx(2.0)
+    assert out.acc_cmd_enu_mps2[2] == pytest.approx(1.5)
+    np.testing.assert_allclose(out.acc_cmd_enu_mps2[0], out.acc_cmd_enu_mps2[1])
+    tilt = np.arccos(np.cos(out.euler_rad[0]) * np.cos(out.euler_rad[1]))
+    assert tilt <= THRUST.max_tilt_rad + 1e-12
+
+
+def test_tilt_limit_shows_in_the_published_acceleration() -> None:
+    """Beyond the tilt limit the vehicle cannot reach the command: neighbours must get what it flies."""
+    thrust = ThrustLimits(mass_kg=MASS, max_thrust_n=3.0 * MASS * 9.81, max_tilt_rad=np.deg2rad(10.0))
+    config = ControlConfig(thrust=thrust)
+    out = control_step(ZERO, ZERO, ZERO, [], _still([100.0, 0.0, 0.0]), config=config)
+    assert out.acc_cmd_enu_mps2[0] == pytest.approx(9.81 * np.tan(np.deg2rad(10.0)))
+
+
+def test_limit_acceleration_keeps_direction_and_clips_vertical() -> None:
+    limits = AccelerationLimits(horizontal_mps2=1.0, up_mps2=2.0, down_mps2=0.5)
+    np.testing.assert_allclose(limit_acceleration([3.0, 4.0, -9.0], limits), [0.6, 0.8, -0.5])
+    np.testing.assert_allclose(limit_acceleration([0.1, 0.2, 0.3], limits), [0.1, 0.2, 0.3])
+
+
+def test_offsets_rotate_with_the_formation_heading_when_asked() -> None:
+    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO)
+    config = ControlConfig(thrust=THRUST, rotate_offsets_with_heading=True)
+    out = control_step(
+        [0.0, 0.0, 5.0],
+        ZERO,
+        [-2.0, 0.0, 0.0],
+        [leader],
+        None,
+        config=config,
+        formation_heading_rad=np.pi / 2.0,
+    )
+    np.testing.assert_allclose(out.target.pos_enu_m, [0.0, -2.0, 5.0], atol=1e-12)
+    fixed = control_step(
+        [0.0, 0.0, 5.0],
+        ZERO,
+        [-2.0, 0.0, 0.0],
+        [leader],
+        None,
+        config=CONFIG,
+        formation_heading_rad=np.pi / 2.0,
+    )
+    np.testing.assert_allclose(fixed.target.pos_enu_m, [-2.0, 0.0, 5.0])
+
+
+def test_leader_is_pulled_by_its_neighbours_by_the_configured_weight() -> None:
+    # The follower at (−1, 0) with offset (−2, 0) implies the leader at (1, 0).
+    follower = NeighbourInput([-1.0, 0.0, 5.0], ZERO, ZERO, [-2.0, 0.0, 0.0])
+    for weight, expected_x in ((0.0, 0.0), (0.25, 0.2), (1.0, 0.5)):
+        config = ControlConfig(thrust=THRUST, leader_neighbour_weight=weight)
+        out = control_step([0.0, 0.0, 5.0], ZERO, ZERO, [follower], _still([0.0, 0.0, 5.0]), config=config)
+        assert out.target.pos_enu_m[0] == pytest.approx(expected_x)
+
+
+def test_follower_without_neighbours_is_refused() -> None:
+    with pytest.raises(ValueError, match="neighbour"):
+        control_step(ZERO, ZERO, ZERO, [], None, config=CONFIG)
+
+
+@pytest.mark.parametrize("weight", [-0.1, 1.5])
+def test_leader_weight_outside_unit_interval_is_refused(weight: float) -> None:
+    with pytest.raises(ValueError, match="leader_neighbour_weight"):
+        ControlConfig(thrust=THRUST, leader_neighbour_weight=weight)
