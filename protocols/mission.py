@@ -203,7 +203,7 @@ class Mission(Section):
             f"swarm {self.swarm}: {len(self.vehicles)} vehicles, leaders {leaders}, "
             f"formation {self.default_formation} ({len(self.formations)} defined), "
             f"topology {self.topology.kind} λ2={report.lambda2:.3f}, "
-            f"{len(self.obstacles)} obstacles, goal {goal}"
+            f"{len(self.obstacles)} obstacle{'s' if len(self.obstacles) != 1 else ''}, goal {goal}"
         )
 
 
