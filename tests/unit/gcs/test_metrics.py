@@ -1,0 +1,213 @@
+"""Metrics on synthetic trajectories whose answers are known analytically."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gcs.core import metrics
+from protocols.world import Circle, Segment
+from tests.unit.gcs import results_synthetic as synthetic
+
+RATE_HZ = 50
+DT = 1.0 / RATE_HZ
+IDS = (1, 2, 3, 4)
+
+
+def _grid(duration_s: float) -> np.ndarray:
+    return np.arange(round(duration_s * RATE_HZ) + 1) / RATE_HZ
+
+
+def _track(position, duration_s: float = 20.0, yaw=lambda sysid, t: 0.0, ids=IDS) -> metrics.SwarmTrack:
+    t = _grid(duration_s)
+    pos = np.array([[position(s, tk) for tk in t] for s in ids])
+    yaw_rad = np.array([[yaw(s, tk) for tk in t] for s in ids])
+    return metrics.SwarmTrack(t, tuple(ids), pos, yaw_rad)
+
+
+def _epoch(t_s: float, offsets: dict, epoch: int = 0, formation: str = "diamond", **kw) -> metrics.Epoch:
+    team_of = kw.pop("team_of", dict.fromkeys((1, *offsets), 0))
+    leaders = kw.pop("leader_of_team", {0: 1})
+    return metrics.Epoch(t_s, epoch, formation, {1: (0.0, 0.0, 0.0), **offsets}, team_of, leaders, **kw)
+
+
+DIAMOND = _epoch(0.0, synthetic.OFFSETS)
+
+
+def test_exponentially_decaying_error_converges_when_it_crosses_the_threshold() -> None:
+    errors = metrics.formation_errors(_track(synthetic.diamond), [DIAMOND], rotate_with_heading=False)
+    assert np.isnan(errors.error_enu_m[0]).all()  # the leader has no formation error
+    np.testing.assert_allclose(
+        errors.error_enu_m[1:, :, 0],
+        np.broadcast_to(synthetic.E0_M * np.exp(-errors.t_s / synthetic.TAU_S), (3, errors.t_s.size)),
+        rtol=1e-9,
+    )
+    result = metrics.convergence(errors, 0.0, 20.0)
+    expected = synthetic.EXPECTED_CONVERGENCE_S
+    assert expected < result.convergence_time_s <= expected + DT
+    t = _grid(20.0)
+    steady = synthetic.E0_M * np.exp(-t[(t >= result.converged_at_s) & (t < 20.0)] / synthetic.TAU_S)
+    assert result.steady_rms_m == pytest.approx(math.sqrt(np.mean(steady**2)))
+    assert result.steady_rms_axis_m[0] == pytest.approx(result.steady_rms_m)
+    assert result.steady_rms_axis_m[1:] == (0.0, 0.0)
+    assert result.steady_peak_m == pytest.approx(steady[0])
+    assert result.steady_peak_m < metrics.CONVERGENCE_THRESHOLD_M
+
+
+def test_error_that_never_settles_has_no_convergence() -> None:
+    errors = metrics.formation_errors(_track(synthetic.diamond), [DIAMOND], rotate_with_heading=False)
+    assert metrics.convergence(errors, 0.0, 3.0) == metrics.Convergence(None, None, None, None, None)
+
+
+def test_convergence_is_measured_from_each_epoch_start() -> None:
+    line = {2: (0.0, -2.0, 0.0), 3: (0.0, -4.0, 0.0), 4: (0.0, -6.0, 0.0)}
+
+    def switching(sysid: int, t: float) -> np.ndarray:
+        if t < 10.0 or sysid == 1:
+            return synthetic.diamond(sysid, t)
+        return synthetic.leader_position(t) + np.asarray(line[sysid]) + synthetic.follower_error(t - 10.0)
+
+    epochs = [DIAMOND, _epoch(10.0, line, epoch=1, formation="line", cause="gap")]
+    errors = metrics.formation_errors(_track(switching), epochs, rotate_with_heading=False)
+    assert errors.epoch_index[[0, 499, 500, -1]].tolist() == [0, 0, 1, 1]
+    second = metrics.convergence(errors, 10.0, 20.0)
+    assert (
+        synthetic.EXPECTED_CONVERGENCE_S < second.convergence_time_s <= synthetic.EXPECTED_CONVERGENCE_S + DT
+    )
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    angle=st.floats(-math.pi, math.pi),
+    shift=st.tuples(*[st.floats(-100, 100)] * 3),
+    rotate=st.booleans(),
+)
+def test_formation_error_is_invariant_under_rigid_motions(angle: float, shift: tuple, rotate: bool) -> None:
+    """Rotating the whole swarm about z (and every heading with it) and translating it changes no error."""
+    rotation = metrics.rotation_z(np.array(angle))
+    if not rotate:
+        angle, rotation = 0.0, np.eye(3)
+    base = _track(synthetic.diamond, duration_s=2.0, yaw=lambda s, t: 0.3 + 0.1 * t)
+    moved = metrics.SwarmTrack(
+        base.t_s, base.sysids, base.pos_enu_m @ rotation.T + np.asarray(shift), base.yaw_rad + angle
+    )
+    before = metrics.formation_errors(base, [DIAMOND], rotate_with_heading=True).norm_m
+    after = metrics.formation_errors(moved, [DIAMOND], rotate_with_heading=True).norm_m
+    np.testing.assert_allclose(after[1:], before[1:], atol=1e-9)
+
+
+def test_offsets_rotate_with_the_leaders_heading_when_asked() -> None:
+    offsets = {2: (1.0, 0.0, 0.0)}
+    epoch = _epoch(0.0, offsets)
+    # Leader faces north (ψ = π/2): the slot one metre "ahead" is one metre north of it.
+    track = _track(
+        lambda s, t: np.array([0.0, 1.0, 0.0]) if s == 2 else np.zeros(3),
+        1.0,
+        lambda s, t: math.pi / 2,
+        (1, 2),
+    )
+    rotating = metrics.formation_errors(track, [epoch], rotate_with_heading=True)
+    fixed = metrics.formation_errors(track, [epoch], rotate_with_heading=False)
+    np.testing.assert_allclose(rotating.norm_m[1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(fixed.norm_m[1], math.sqrt(2.0))
+
+
+def test_samples_before_the_first_epoch_have_no_error() -> None:
+    errors = metrics.formation_errors(_track(synthetic.diamond, 2.0), [_epoch(1.0, synthetic.OFFSETS)], False)
+    assert np.isnan(errors.worst_m()[errors.t_s < 1.0]).all()
+    assert np.isfinite(errors.worst_m()[errors.t_s >= 1.0]).all()
+
+
+def test_teams_measure_against_their_own_leader() -> None:
+    epoch = _epoch(
+        0.0,
+        {2: (1.0, 0.0, 0.0), 3: (0.0, 0.0, 0.0), 4: (1.0, 0.0, 0.0)},
+        team_of={1: 0, 2: 0, 3: 1, 4: 1},
+        leader_of_team={0: 1, 1: 3},
+    )
+    starts = {1: (0, 0, 0), 2: (1, 0, 0), 3: (10, 0, 0), 4: (11.5, 0, 0)}
+    errors = metrics.formation_errors(_track(lambda s, t: np.asarray(starts[s], float), 1.0), [epoch], False)
+    np.testing.assert_allclose(errors.norm_m[:, 0], [np.nan, 0.0, np.nan, 0.5])
+
+
+def test_disturbance_peak_and_recovery_time() -> None:
+    """A bump of 0.3 m during a 5–6 s gust that decays exponentially afterwards."""
+
+    def bumped(sysid: int, t: float) -> np.ndarray:
+        if sysid == 1:
+            return synthetic.leader_position(t)
+        bump = 0.3 * math.sin(math.pi * (t - 5.0) / 2.0) if 5.0 <= t <= 6.0 else 0.0
+        decay = 0.3 * math.exp(-(t - 6.0) / 0.5) if t > 6.0 else 0.0
+        return (
+            synthetic.leader_position(t)
+            + np.asarray(synthetic.OFFSETS[sysid])
+            + np.array([0.0, bump + decay, 0.0])
+        )
+
+    errors = metrics.formation_errors(_track(bumped, 12.0), [DIAMOND], False)
+    response = metrics.disturbance_response(errors, 5.0, 6.0, 12.0)
+    assert response.peak_m == pytest.approx(0.3)
+    assert response.peak_t_s == pytest.approx(6.0)
+    assert response.peak_axis_m == pytest.approx((0.0, 0.3, 0.0))
+    expected = 0.5 * math.log(3.0)
+    assert expected < response.recovery_time_s <= expected + DT
+    calm = metrics.disturbance_response(errors, 0.0, 1.0, 4.0)
+    assert calm.recovery_time_s == 0.0
+    assert calm.peak_m == pytest.approx(0.0)
+
+
+def test_minimum_distance_of_two_vehicles_passing_each_other() -> None:
+    track = _track(
+        lambda s, t: np.array([t - 5.0, 0.0, 2.0]) if s == 1 else np.array([5.0 - t, 1.5, 2.0]),
+        10.0,
+        ids=(1, 2),
+    )
+    closest = metrics.min_vehicle_distance(track)
+    assert closest == metrics.Closest(pytest.approx(1.5), pytest.approx(5.0), 1, 2)
+    single = _track(lambda s, t: np.zeros(3), 1.0, ids=(1,))
+    assert metrics.min_vehicle_distance(single) is None
+
+
+def test_minimum_obstacle_clearance_along_a_straight_pass() -> None:
+    obstacles = [Segment(start_m=(50.0, 50.0), end_m=(60.0, 50.0)), Circle(center_m=(5.0, 0.0), radius_m=1.0)]
+    track = _track(lambda s, t: np.array([t, 3.0 + s, 1.0]), 10.0, ids=(1, 2))
+    closest = metrics.min_obstacle_clearance(track, obstacles)
+    assert (closest.distance_m, closest.t_s, closest.a, closest.b) == (
+        pytest.approx(3.0),
+        pytest.approx(5.0),
+        1,
+        1,
+    )
+    low = [Circle(center_m=(5.0, 0.0), radius_m=1.0, height_m=0.5)]
+    assert metrics.min_obstacle_clearance(track, low).distance_m == pytest.approx(math.hypot(3.0, 0.5))
+    assert metrics.min_obstacle_clearance(track, []) is None
+
+
+def test_thrust_impulse_of_constant_motor_outputs() -> None:
+    t = _grid(10.0)
+    fraction = np.full((t.size, 4), 0.5)
+    # u1 = (T_max / 4) Σ (ω/ω_max)² = (8 / 4) · 4 · 0.25 = 2 N, for 10 s.
+    assert metrics.thrust_impulse_n_s(t, fraction, max_thrust_n=8.0) == pytest.approx(20.0)
+    assert metrics.thrust_impulse_n_s(t[:1], fraction[:1], 8.0) == 0.0
+
+
+def test_interpolation_keeps_gaps_undefined_and_takes_yaw_the_short_way() -> None:
+    grid = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    track = metrics.interpolate_track(
+        grid,
+        (1, 2),
+        times_s=[np.array([0.0, 2.0]), np.array([1.0, 2.0])],
+        positions_enu_m=[np.array([[0.0, 0, 0], [2.0, 0, 0]]), np.array([[5.0, 0, 0], [6.0, 0, 0]])],
+        yaw_times_s=[np.array([0.0, 2.0]), np.array([1.0, 2.0])],
+        yaws_rad=[np.array([math.pi - 0.1, -math.pi + 0.1]), np.array([0.0, 0.0])],
+    )
+    np.testing.assert_allclose(track.pos_enu_m[0, :, 0], [0.0, 0.5, 1.0, 1.5, 2.0])
+    assert np.isnan(track.pos_enu_m[1, :2]).all()
+    np.testing.assert_allclose(track.pos_enu_m[1, 2:, 0], [5.0, 5.5, 6.0])
+    assert track.yaw_rad[0, 2] == pytest.approx(math.pi)
+    assert metrics.position_at(track, 2, 0.7) is None
+    np.testing.assert_allclose(metrics.position_at(track, 2, 1.7), [5.5, 0, 0])
