@@ -113,6 +113,5 @@ def generate(
         offsets = _SIMPLE[kind](n, spacing_m)
     else:
         raise ValueError(f"unknown formation kind {kind!r}")
-    offsets = rotate_about_z(offsets, heading_rad)
-    offsets[0] = 0.0  # exactly zero for the anchor, whatever the rounding of the rotation
-    return offsets
+    # Rounded to the nanometre so that a quarter turn gives 0.0, not 6e-16; slot 0 stays the origin.
+    return np.round(rotate_about_z(offsets, heading_rad), 9) + 0.0

@@ -22,7 +22,7 @@ from pydantic_core import PydanticCustomError
 from protocols import graph
 from protocols.errors import UserError
 from protocols.mission_checks import mission_problems
-from protocols.mission_derive import formation_offsets, leader_indices, topology_edges
+from protocols.mission_derive import effective_model, formation_offsets, leader_indices, topology_edges
 from protocols.mission_file import Document, describe, read_mission_document, resolve_location
 from protocols.mission_models import (
     NAME_PATTERN,
@@ -137,8 +137,11 @@ class Mission(Section):
         return tuple(self.vehicles[i].system_id for i in leader_indices(self.vehicles))
 
     def model_of(self, system_id: int) -> VehicleModel:
-        """Mass and thrust for one vehicle: its own ``model``, else the mission's ``vehicle_model``."""
-        return self.vehicle(system_id).model or self.vehicle_model
+        """Mass and thrust of one vehicle: its own ``model`` field by field, else ``vehicle_model``.
+
+        A None field means "read it from the vehicle's parameters" (built-in SITL only).
+        """
+        return effective_model(self.vehicle_model, self.vehicle(system_id).model)
 
     def formation_offsets(self, name: str | None = None) -> dict[int, FloatArray]:
         """Offsets (3,) in the formation frame, metres, by system id, of formation ``name``.
@@ -215,7 +218,7 @@ def _problem_lines(document: Document, error: ValidationError) -> list[str]:
                 lines.append(describe(document, tuple(path), text))
             continue
         location = resolve_location(document.data, item["loc"])
-        message = item["msg"]
+        message = item["msg"].removeprefix("Value error, ")
         if item["type"] == "extra_forbidden":
             message = "unknown field (check its spelling; the schema is printed by `swarm-gcs schema`)"
         lines.append(describe(document, location, message))

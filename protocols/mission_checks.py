@@ -14,7 +14,14 @@ import numpy as np
 
 from protocols import graph
 from protocols.geometry import obstacle_clearance
-from protocols.mission_derive import Path, Problem, formation_offsets, leader_indices, topology_edges
+from protocols.mission_derive import (
+    Path,
+    Problem,
+    effective_model,
+    formation_offsets,
+    leader_indices,
+    topology_edges,
+)
 from protocols.mission_models import SITL
 
 if TYPE_CHECKING:
@@ -69,8 +76,15 @@ def check_vehicles(mission: Mission) -> list[Problem]:
                 f"have system ids {sitl_ids}",
             )
         )
+    return problems
+
+
+def check_vehicle_models(mission: Mission) -> list[Problem]:
+    """Attached vehicles have a mass and a maximum thrust; every given thrust lifts its mass."""
+    problems: list[Problem] = []
+    vehicles = mission.vehicles
     for index, vehicle in enumerate(vehicles):
-        model = vehicle.model or mission.vehicle_model
+        model = effective_model(mission.vehicle_model, vehicle.model)
         if vehicle.connection != SITL and (model.mass_kg is None or model.max_thrust_n is None):
             problems.append(
                 (
@@ -79,14 +93,17 @@ def check_vehicles(mission: Mission) -> list[Problem]:
                     f"max_thrust_n (here or in vehicle_model), real autopilots do not report them",
                 )
             )
+    for path, model in [(("vehicle_model",), mission.vehicle_model)] + [
+        (("vehicles", i, "model"), v.model) for i, v in enumerate(vehicles) if v.model is not None
+    ]:
         if model.mass_kg is not None and model.max_thrust_n is not None:
             weight = model.mass_kg * _GRAVITY_MPS2
             if model.max_thrust_n <= weight:
                 problems.append(
                     (
-                        ("vehicles", index, "model") if vehicle.model else ("vehicle_model",),
-                        f"max_thrust_n {model.max_thrust_n} N cannot lift the weight "
-                        f"{weight:.3f} N of vehicle {vehicle.name}",
+                        path,
+                        f"max_thrust_n {model.max_thrust_n} N cannot lift the weight {weight:.3f} N "
+                        f"of mass_kg {model.mass_kg} (give a larger max_thrust_n)",
                     )
                 )
     return problems
@@ -140,8 +157,8 @@ def check_topology(mission: Mission) -> list[Problem]:
         problems.append(
             (
                 ("topology",),
-                f"no path to a leader from {names}: the interaction matrix is singular "
-                f"(smallest eigenvalue of L + G^L = {report.min_eig:.3g}); add edges to a leader",
+                f"no path to a leader from {names}, so the interaction matrix is singular; "
+                f"add edges that join them to a leader",
             )
         )
     return problems
@@ -240,7 +257,15 @@ def check_timing(mission: Mission) -> list[Problem]:
     return problems
 
 
-CHECKS = (check_finite, check_vehicles, check_formations, check_topology, check_geometry, check_timing)
+CHECKS = (
+    check_finite,
+    check_vehicles,
+    check_vehicle_models,
+    check_formations,
+    check_topology,
+    check_geometry,
+    check_timing,
+)
 
 
 def mission_problems(mission: Mission) -> list[Problem]:

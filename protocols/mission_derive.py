@@ -24,6 +24,7 @@ from protocols.mission_models import (
     RingTopology,
     Topology,
     Vehicle,
+    VehicleModel,
     VehicleRef,
 )
 
@@ -40,6 +41,16 @@ def vehicle_index(vehicles: Sequence[Vehicle], ref: VehicleRef) -> int | None:
         if isinstance(ref, str) and ref.isdigit() and int(ref) == vehicle.system_id:
             return index
     return None
+
+
+def effective_model(shared: VehicleModel, own: VehicleModel | None) -> VehicleModel:
+    """A vehicle's mass and thrust: each field of its own ``model`` where given, else the shared one."""
+    if own is None:
+        return shared
+    return VehicleModel(
+        mass_kg=own.mass_kg if own.mass_kg is not None else shared.mass_kg,
+        max_thrust_n=own.max_thrust_n if own.max_thrust_n is not None else shared.max_thrust_n,
+    )
 
 
 def leader_indices(vehicles: Sequence[Vehicle]) -> list[int]:

@@ -1,0 +1,1 @@
+# expect: the mission file is empty

@@ -1,0 +1,17 @@
+# expect: reference.goal_m: the leader's goal
+# expect: obstacle 1 (segment)
+# expect: obstacle_margin_m is 1.0 m
+swarm: test
+vehicles:
+  - {system_id: 1, name: L, role: leader, initial_position_m: [0, 0, 0]}
+  - {system_id: 2, name: F1, initial_position_m: [-3, 0, 0]}
+  - {system_id: 3, name: F2, initial_position_m: [-1, -1, 0]}
+  - {system_id: 4, name: F3, initial_position_m: [3, -4, 0]}
+formations:
+  diamond:
+    kind: custom
+    offsets_m: {L: [0, 0, 0], F1: [-2, -2, 0], F2: [0, -4, 0], F3: [2, -2, 0]}
+reference: {goal_m: [0, 10, 10], climb_altitude_m: 10}
+obstacles:
+  - {kind: circle, center_m: [30, 30], radius_m: 1}
+  - {kind: segment, start_m: [-5, 10.5], end_m: [5, 10.5]}
