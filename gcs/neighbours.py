@@ -279,6 +279,11 @@ class NeighbourChannel:
             self._neighbours = checked
             self._changed.notify_all()
 
+    @property
+    def zid(self) -> str:
+        """This session's zenoh id (for diagnostics)."""
+        return str(self._session.zid())
+
     def peers(self) -> list[str]:
         """zenoh ids of the peers this session is directly connected to (for diagnostics)."""
         return [str(zid) for zid in self._session.info.peers_zid()]
@@ -430,6 +435,18 @@ class NeighbourChannel:
                 remaining = deadline - time.monotonic()
                 if not absent or remaining <= 0.0:
                     return absent
+                self._changed.wait(remaining)
+
+    def wait_until_gone(self, ids: Iterable[int], timeout_s: float) -> frozenset[int]:
+        """Block until the agents of ``ids`` are absent; return those still present at the timeout."""
+        wanted = frozenset(ids)
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while True:
+                present = wanted & self._store.alive
+                remaining = deadline - time.monotonic()
+                if not present or remaining <= 0.0:
+                    return present
                 self._changed.wait(remaining)
 
     def _on_presence(self, sample: zenoh.Sample) -> None:
