@@ -1,0 +1,56 @@
+"""The onboard attitude controller: the paper's backstepping law (Eq. 14–23), all vehicles at once.
+
+Per axis (roll shown; pitch uses k3, k4, b2 and yaw k5, k6, b3), with DESIGN.md's corrections:
+
+    e1 = φd − φ                     e2 = φ̇d − φ̇ + k1 e1
+    U2 = (1/b1) (−a1 θ̇ψ̇ − a2 θ̇Ω + φ̈d + k1 (−k1 e1 + e2) + k2 e2 + e1)
+
+which gives ``V̇ = −k1 e1² − k2 e2²`` and the linear error dynamics
+``ë1 + (k1 + k2) ė1 + (k1 k2 + 1) e1 = 0``. The setpoint's derivatives φ̇d, φ̈d are taken as zero
+(SET_ATTITUDE_TARGET carries an attitude, the body-rate fields are ignored), and the yaw error is
+wrapped to [−π, π) so the vehicle turns the short way. Ω is the rotor speeds' gyroscopic sum
+measured at the start of the step. The collective thrust u1 is passed through unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocols.frames import wrap_angle
+from sitl.core.dynamics import ANGLE_RATES, ANGLES, ModelConstants, coupling_acceleration
+from sitl.core.params import AutopilotParams
+
+FloatArray = NDArray[np.float64]
+
+
+class BacksteppingAttitude:
+    """Eq. 23 for roll, pitch and yaw of N vehicles with one set of gains."""
+
+    def __init__(self, gains: AutopilotParams, constants: ModelConstants) -> None:
+        """Take the gains k1..k6 (1/s) and the model coefficients the law cancels."""
+        self._k_odd = np.array([[gains.k1], [gains.k3], [gains.k5]])
+        self._k_even = np.array([[gains.k2], [gains.k4], [gains.k6]])
+        self._constants = constants
+
+    def forces(
+        self, state: FloatArray, euler_d_rad: FloatArray, thrust_n: FloatArray, gyro_omega: FloatArray
+    ) -> FloatArray:
+        """The commanded ``[u1, U2, U3, U4]`` (4, N): thrust in N, U2, U3 in N, U4 in N·m.
+
+        Args:
+            state: (12, N) model state.
+            euler_d_rad: (3, N) attitude setpoint [φd, θd, ψd], paper frame, rad.
+            thrust_n: (N,) collective thrust setpoint, N.
+            gyro_omega: (2, N) [a2 Ω, a4 Ω] from the current rotor speeds (see StepInputs).
+        """
+        k_odd, k_even = self._k_odd, self._k_even
+        e_odd = euler_d_rad - state[ANGLES]
+        e_odd[2] = wrap_angle(e_odd[2])
+        e_even = k_odd * e_odd - state[ANGLE_RATES]
+        demand = k_odd * (e_even - k_odd * e_odd) + k_even * e_even + e_odd
+        demand -= coupling_acceleration(state[ANGLE_RATES], gyro_omega, self._constants)
+        result = np.empty((4, state.shape[1]))
+        result[0] = thrust_n
+        np.divide(demand, self._constants.b, out=result[1:])
+        return result

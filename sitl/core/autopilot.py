@@ -1,0 +1,265 @@
+"""The onboard autopilot's state machine: arming, modes, takeoff, landing, RTL and failsafes.
+
+Per-vehicle flags are arrays, so the per-step logic is a handful of vectorised operations; the
+rare transitions (a failsafe, a touchdown) loop only over the vehicles they concern, to say so in
+an event. Each physics step :meth:`Autopilot.update` decides, for every vehicle, the attitude and
+thrust setpoint that the backstepping loop then tracks:
+
+* armed in GUIDED and following fresh SET_ATTITUDE_TARGETs: the last setpoint (offboard);
+* otherwise armed: the position hold towards a target (LOITER, GUIDED before its first setpoint
+  or after a takeoff command, the failsafe hold, RTL), or a descent at ``land_speed_mps`` (LAND,
+  RTL's last leg); an armed vehicle on the ground whose target is on the ground idles level;
+* disarmed or crashed: motors off.
+
+Failsafe: a vehicle that was following setpoints and receives none for ``setpoint_timeout_s``
+holds its position; a new setpoint resumes offboard control; after a further ``land_after_s``
+without one it switches to LAND. LAND disarms on touchdown. RTL flies back over the vehicle's
+start point at the altitude it had when RTL began, then lands there.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocols.mavlink_profile import CopterMode
+from sitl.core.dynamics import POSITION, VELOCITY, YAW, Z
+from sitl.core.events import ACCEPTED, CommandOutcome, EventKind, FleetEvent, Severity, denied, unsupported
+from sitl.core.params import SimParams
+from sitl.core.position_hold import PositionHold
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+ARMABLE_MODES = frozenset({CopterMode.GUIDED, CopterMode.LOITER})
+MAX_TAKEOFF_ALTITUDE_M = 1000.0
+
+
+class Autopilot:
+    """Flags, targets and setpoints of N vehicles, and the logic between them.
+
+    The autopilot reads the fleet's ``state`` (12, N) and ``on_ground`` (N,) arrays, which the
+    fleet updates in place, and never writes them.
+
+    Attributes:
+        armed, crashed, following, failsafe, takeoff_active, rtl_descending: (N,) flags.
+        mode: (N,) ArduPilot Copter mode numbers.
+        last_setpoint_us: (N,) simulated time of each vehicle's last attitude setpoint, −1 if none.
+        setpoint_euler_rad: (3, N) last commanded attitude (paper frame).
+        setpoint_thrust_n: (N,) last commanded collective thrust.
+        target_enu_m: (3, N) position-hold target; target_yaw_rad (N,) its heading.
+        home_xy_m: (2, N) where RTL returns to (the start points).
+    """
+
+    def __init__(
+        self, params: SimParams, state: FloatArray, on_ground: BoolArray, home_xy_m: FloatArray
+    ) -> None:
+        """Start every vehicle disarmed in LOITER, holding where it is."""
+        count = state.shape[1]
+        self._state = state
+        self._on_ground = on_ground
+        self.home_xy_m = np.array(home_xy_m, dtype=float)
+        self.armed = np.zeros(count, dtype=bool)
+        self.crashed = np.zeros(count, dtype=bool)
+        self.following = np.zeros(count, dtype=bool)
+        self.failsafe = np.zeros(count, dtype=bool)
+        self.takeoff_active = np.zeros(count, dtype=bool)
+        self.rtl_descending = np.zeros(count, dtype=bool)
+        self.mode = np.full(count, int(CopterMode.LOITER), dtype=np.int64)
+        self.failsafe_since_us = np.zeros(count, dtype=np.int64)
+        self.last_setpoint_us = np.full(count, -1, dtype=np.int64)
+        self.setpoint_euler_rad = np.zeros((3, count))
+        self.setpoint_euler_rad[2] = state[YAW]
+        self.setpoint_thrust_n = np.zeros(count)
+        self.target_enu_m = np.array(state[POSITION])
+        self.target_yaw_rad = np.array(state[YAW])
+        self.set_params(params)
+
+    def set_params(self, params: SimParams) -> None:
+        """Adopt new parameters (after a PARAM_SET); flags and targets are kept."""
+        self.params = params
+        self._hold = PositionHold(params.autopilot, params.vehicle)
+        vehicle = params.vehicle
+        self._weight_n = vehicle.mass_kg * vehicle.gravity_mps2
+        self._timeout_us = round(params.failsafe.setpoint_timeout_s * 1e6)
+        self._land_after_us = round(params.failsafe.land_after_s * 1e6)
+
+    # ----- commands -------------------------------------------------------------------------
+
+    def _hold_here(self, i: int) -> None:
+        self.target_enu_m[:, i] = self._state[POSITION, i]
+        self.target_yaw_rad[i] = self._state[YAW, i]
+
+    def arm(self, i: int) -> CommandOutcome:
+        """Arm vehicle ``i`` (it then holds or idles where it is)."""
+        if self.crashed[i]:
+            return denied("crashed: the vehicle cannot be armed again")
+        if self.armed[i]:
+            return ACCEPTED
+        if self.mode[i] not in ARMABLE_MODES:
+            return denied(f"cannot arm in {CopterMode(self.mode[i]).name}; switch to GUIDED or LOITER")
+        self.armed[i] = True
+        self.following[i] = self.failsafe[i] = self.takeoff_active[i] = False
+        self._hold_here(i)
+        return ACCEPTED
+
+    def disarm(self, i: int, force: bool = False) -> CommandOutcome:
+        """Disarm vehicle ``i``; refused in flight unless ``force`` (the vehicle then falls)."""
+        if not self.armed[i]:
+            return ACCEPTED
+        if not self._on_ground[i] and not force:
+            return denied("in flight: land first, or force the disarm")
+        self._disarm(i)
+        return ACCEPTED
+
+    def _disarm(self, i: int) -> None:
+        self.armed[i] = False
+        self.following[i] = self.failsafe[i] = self.takeoff_active[i] = False
+
+    def set_mode(self, i: int, mode: int) -> tuple[CommandOutcome, bool]:
+        """Switch vehicle ``i`` to ``mode`` (a Copter custom mode number).
+
+        Returns:
+            The outcome and whether the mode actually changed.
+        """
+        try:
+            new_mode = CopterMode(mode)
+        except ValueError:
+            names = ", ".join(m.name for m in CopterMode)
+            return unsupported(f"mode {mode} is not supported; use one of {names}"), False
+        if self.crashed[i]:
+            return denied("crashed: no mode change"), False
+        if self.mode[i] == new_mode:
+            return ACCEPTED, False
+        self.mode[i] = int(new_mode)
+        self.following[i] = self.failsafe[i] = self.takeoff_active[i] = False
+        self._hold_here(i)
+        self.rtl_descending[i] = new_mode is CopterMode.RTL and bool(self._on_ground[i])
+        if new_mode is CopterMode.RTL:
+            self.target_enu_m[:2, i] = self.home_xy_m[:, i]
+        return ACCEPTED, True
+
+    def takeoff(self, i: int, altitude_m: float) -> CommandOutcome:
+        """Climb to ``altitude_m`` metres above the ground and hold (GUIDED, armed, on the ground)."""
+        if not (math.isfinite(altitude_m) and 0.0 < altitude_m <= MAX_TAKEOFF_ALTITUDE_M):
+            return denied(f"takeoff altitude must be in (0, {MAX_TAKEOFF_ALTITUDE_M:g}] m, got {altitude_m}")
+        if self.crashed[i]:
+            return denied("crashed")
+        if self.mode[i] != CopterMode.GUIDED:
+            return denied("takeoff needs GUIDED mode")
+        if not self.armed[i]:
+            return denied("takeoff needs the vehicle armed")
+        if not self._on_ground[i]:
+            return denied("already flying")
+        self._hold_here(i)
+        self.target_enu_m[2, i] = altitude_m
+        self.takeoff_active[i] = True
+        self.following[i] = self.failsafe[i] = False
+        self.last_setpoint_us[i] = -1
+        return ACCEPTED
+
+    def set_attitude_target(
+        self, i: int, t_us: int, euler_rad: FloatArray | None, thrust_n: float | None
+    ) -> CommandOutcome:
+        """Store an attitude (paper frame, rad) and/or thrust (N) setpoint; ``None`` keeps the old.
+
+        Values are checked by the fleet; this records them and restarts the failsafe timer.
+        """
+        if self.crashed[i]:
+            return denied("crashed")
+        if self.last_setpoint_us[i] < 0 and not self.following[i]:
+            # The first setpoint: fields it leaves out start from a level hover.
+            self.setpoint_euler_rad[:, i] = (0.0, 0.0, self._state[YAW, i])
+            self.setpoint_thrust_n[i] = self._weight_n
+        if euler_rad is not None:
+            self.setpoint_euler_rad[:, i] = euler_rad
+        if thrust_n is not None:
+            self.setpoint_thrust_n[i] = thrust_n
+        self.last_setpoint_us[i] = t_us
+        return ACCEPTED
+
+    def mark_crashed(self, i: int) -> None:
+        """Crash vehicle ``i``: motors off for good."""
+        self.crashed[i] = True
+        self._disarm(i)
+
+    # ----- per step -------------------------------------------------------------------------
+
+    def offboard_active(self) -> BoolArray:
+        """(N,) armed, GUIDED, following setpoints and not in failsafe: what lockstep waits for."""
+        return self.armed & (self.mode == CopterMode.GUIDED) & self.following
+
+    def landing(self) -> BoolArray:
+        """(N,) armed and descending to land (LAND, or RTL over home)."""
+        mode = self.mode
+        return self.armed & ((mode == CopterMode.LAND) | ((mode == CopterMode.RTL) & self.rtl_descending))
+
+    def update(self, t_us: int, events: list[FleetEvent]) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """Advance the state machine to ``t_us`` and return this step's setpoints.
+
+        Returns:
+            ``(euler_d_rad (3, N), thrust_n (N,), motors_on (N,))``.
+        """
+        self._transitions(t_us, events)
+        state = self._state
+        follow = self.offboard_active()
+        euler_d = self.setpoint_euler_rad.copy()
+        thrust = self.setpoint_thrust_n.copy()
+        hold = self.armed & ~follow
+        if hold.any():
+            landing = self.landing()
+            demand = self._hold.velocity_demand(state[POSITION], self.target_enu_m)
+            demand[2] = np.where(landing, -self.params.autopilot.land_speed_mps, demand[2])
+            hold_euler, hold_thrust = self._hold.setpoint(state[VELOCITY], demand, self.target_yaw_rad)
+            idle = self._on_ground & (self.target_enu_m[2] <= self.params.autopilot.takeoff_reached_m)
+            idle |= self._on_ground & landing
+            hold_euler[:2, idle] = 0.0
+            hold_thrust[idle] = self.params.autopilot.idle_thrust_fraction * self._weight_n
+            euler_d = np.where(hold, hold_euler, euler_d)
+            thrust = np.where(hold, hold_thrust, thrust)
+        return euler_d, thrust, self.armed
+
+    def _transitions(self, t_us: int, events: list[FleetEvent]) -> None:
+        guided = self.mode == CopterMode.GUIDED
+        fresh = (self.last_setpoint_us >= 0) & (t_us - self.last_setpoint_us <= self._timeout_us)
+        start = self.armed & guided & fresh & ~self.following
+        if start.any():
+            self.following |= start
+            self.failsafe &= ~start
+            self.takeoff_active &= ~start
+        lost = self.following & ~fresh
+        for i in np.flatnonzero(lost):
+            self.following[i] = False
+            self.failsafe[i] = True
+            self.failsafe_since_us[i] = t_us
+            self._hold_here(i)
+            events.append(
+                FleetEvent(
+                    int(i), EventKind.FAILSAFE, Severity.WARNING, "Failsafe: setpoints lost, holding", t_us
+                )
+            )
+        expired = self.failsafe & (t_us - self.failsafe_since_us >= self._land_after_us)
+        for i in np.flatnonzero(expired):
+            self.set_mode(int(i), CopterMode.LAND)
+            events.append(
+                FleetEvent(
+                    int(i), EventKind.FAILSAFE, Severity.CRITICAL, "Failsafe: no setpoints, landing", t_us
+                )
+            )
+        rtl = self.armed & (self.mode == CopterMode.RTL) & ~self.rtl_descending
+        if rtl.any():
+            offset = self._state[POSITION][:2] - self.home_xy_m
+            self.rtl_descending |= rtl & (
+                np.hypot(offset[0], offset[1]) <= self.params.autopilot.rtl_arrive_m
+            )
+        for i in np.flatnonzero(self.landing() & self._on_ground):
+            self._disarm(int(i))
+            events.append(FleetEvent(int(i), EventKind.LANDED, Severity.INFO, "Landed, disarmed", t_us))
+        reached = self.takeoff_active & (
+            np.abs(self._state[Z] - self.target_enu_m[2]) <= self.params.autopilot.takeoff_reached_m
+        )
+        for i in np.flatnonzero(reached):
+            self.takeoff_active[i] = False
+            events.append(FleetEvent(int(i), EventKind.TAKEOFF_DONE, Severity.INFO, "Takeoff complete", t_us))
