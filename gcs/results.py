@@ -32,7 +32,8 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
   names), ``teams`` (count after), ``cause``, ``duration_s`` (its convergence time, null if the
   new formation never settled).
 * ``disturbances``: per wind gust of the mission: ``start_s``, ``end_s``, ``peak_m``,
-  ``peak_t_s``, ``peak_axis_m``, ``recovery_time_s``.
+  ``peak_t_s``, ``peak_axis_m``, ``recovery_time_s`` (searched until the next formation switch or
+  the end of the flight, whichever is first; null if not recovered by then).
 * ``separation``: ``min_m``, ``t_s``, ``pair`` [sysid, sysid], ``required_m`` (mission minimum).
 * ``obstacles``: null without obstacles, else ``min_clearance_m`` (signed, vehicle centre to the
   obstacle boundary), ``t_s``, ``sysid``, ``obstacle`` (index in the mission), ``margin_m``.
@@ -270,6 +271,12 @@ def _pooled_steady(
     }
 
 
+def _segment_end(run: Run, t_s: float, flight_end_s: float) -> float:
+    """End of the formation segment containing ``t_s``: the next switch, or the end of the flight."""
+    later = [e.t_s for e in run.epochs if e.t_s > t_s]
+    return min([flight_end_s, *later])
+
+
 def _peak_after(errors: metrics.FormationErrors, start_s: float | None, end_s: float) -> float | None:
     if start_s is None:
         return None
@@ -364,7 +371,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
         if k > 0
     ]
     disturbances = [
-        asdict(metrics.disturbance_response(errors, start, end, flight_end))
+        asdict(metrics.disturbance_response(errors, start, end, _segment_end(run, end, flight_end)))
         for start, end in run.spec.disturbances_s
     ]
     closest = metrics.min_vehicle_distance(track)

@@ -1,0 +1,140 @@
+"""A run directory end to end: tlogs through a real MAVLink link, metrics.json, `swarm-gcs plot`."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs.cli import main
+from gcs.link import VehicleLink
+from gcs.logs import TlogWriter, tlog_path
+from gcs.results import METRICS_FILENAME, RunSpec, compute_metrics, load_run, metrics_json
+from gcs.telemetry import read_tlog
+from protocols.mavlink_dialect import mavlink, mavutil
+from tests.unit.gcs import results_synthetic as synthetic
+
+pytestmark = pytest.mark.integration
+
+
+def _udp_pair() -> tuple[socket.socket, int]:
+    """A sender socket and a free loopback port for the link to listen on."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    return socket.socket(socket.AF_INET, socket.SOCK_DGRAM), port
+
+
+def test_a_link_logs_what_the_vehicle_sends_and_both_readers_agree(tmp_path: Path) -> None:
+    sender, port = _udp_pair()
+    path = tlog_path(tmp_path, 2)
+    writer = TlogWriter(path)
+    link = VehicleLink(f"udpin:127.0.0.1:{port}", name="vehicle 2", sink=writer.write)
+    vehicle = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    sent = 200
+    received = 0
+    try:
+        for k in range(sent):
+            frame = mavlink.MAVLink_local_position_ned_message(20 * k, 0.01 * k, 0.0, -1.0, 0.5, 0.0, 0.0)
+            sender.sendto(bytes(frame.pack(vehicle)), ("127.0.0.1", port))
+            assert link.wait_readable(5.0), "the datagram never arrived"
+            received += len(link.read())
+    finally:
+        link.close()
+        sender.close()
+        writer.close()
+    assert received == sent
+    log = mavutil.mavlink_connection(str(path))
+    stamps = []
+    while (msg := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        stamps.append(msg.time_boot_ms)
+    log.close()
+    telemetry = read_tlog(path)
+    assert stamps == [20 * k for k in range(sent)]
+    assert telemetry.t_s.tolist() == [k / 50 for k in range(sent)]
+    assert telemetry.pos_enu_m[-1].tolist() == pytest.approx([0.0, 0.01 * (sent - 1), 1.0])
+
+
+@pytest.fixture
+def run_dir(tmp_path: Path) -> Path:
+    return synthetic.write_run(
+        tmp_path / "run",
+        duration_s=8.0,
+        events={6.0: "Crash: vehicle hit vehicle 3"},
+        phases=[{"time_us": 0, "phase": "takeoff"}, {"time_us": 7_000_000, "phase": "land"}],
+    )
+
+
+def test_metrics_json_is_the_same_bytes_every_time_and_for_copied_logs(run_dir: Path, tmp_path: Path) -> None:
+    assert main(["plot", str(run_dir), "--no-figures"]) == 0
+    first = (run_dir / METRICS_FILENAME).read_bytes()
+    assert main(["plot", str(run_dir), "--no-figures"]) == 0
+    assert (run_dir / METRICS_FILENAME).read_bytes() == first
+    # Logs with other record stamps (another wall-clock day) give the same metrics: only vehicle time counts.
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for sysid in (1, 2, 3, 4):
+        log = mavutil.mavlink_connection(str(tlog_path(run_dir, sysid)))
+        with TlogWriter(tlog_path(copy, sysid), clock_us=lambda: 1_900_000_000_000_000) as writer:
+            while (msg := log.recv_msg()) is not None:
+                writer.write(msg)
+        log.close()
+    (copy / "epochs.jsonl").write_bytes((run_dir / "epochs.jsonl").read_bytes())
+    assert metrics_json(compute_metrics(load_run(copy, RunSpec()))) == first.decode()
+
+
+def test_metrics_json_reports_the_logged_flight(run_dir: Path) -> None:
+    values = json.loads(metrics_json(compute_metrics(load_run(run_dir, RunSpec(min_separation_m=1.0)))))
+    assert values["schema"] == 1
+    assert values["vehicles"] == [1, 2, 3, 4]
+    assert values["flight_end_s"] == 7.0
+    (epoch,) = values["epochs"]
+    assert epoch["teams"] == {"0": [1, 2, 3, 4]}
+    assert (
+        synthetic.EXPECTED_CONVERGENCE_S
+        < epoch["convergence_time_s"]
+        <= synthetic.EXPECTED_CONVERGENCE_S + 0.02
+    )
+    assert values["formation"]["converged"] is True
+    assert values["switches"] == []
+    assert values["collisions"]["count"] == 4  # every synthetic vehicle reports the crash once
+    assert [e["sysid"] for e in values["collisions"]["events"]] == [1, 2, 3, 4]
+    assert values["collisions"]["events"][0]["t_s"] == 6.0
+    assert values["separation"]["min_m"] == pytest.approx(
+        2.0, abs=1e-5
+    )  # vehicles 2 and 3 (or 3 and 4) at 2 m
+    assert values["separation"]["required_m"] == 1.0
+    assert values["obstacles"] is None
+    assert values["goal"] is None
+    # 4 rotors at half speed: u1 = T_max/4 · 4 · 0.25 = T_max/4, for 8 s.
+    assert values["energy"]["per_vehicle_n_s"]["2"] == pytest.approx(synthetic.MAX_THRUST_N / 4 * 8.0)
+
+
+def test_plot_command_writes_figures_and_prints_them(run_dir: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "plot", str(run_dir)], capture_output=True, text=True, check=False
+    )
+    assert result.returncode == 0, result.stderr
+    printed = [Path(line) for line in result.stdout.splitlines()]
+    assert [p.name for p in printed] == ["metrics.json", "trajectories_3d.png", "formation_errors.png"]
+    assert all(p.stat().st_size > 0 for p in printed)
+
+
+@pytest.mark.parametrize("make", ["missing", "empty", "bad-timeline"])
+def test_plot_of_a_bad_directory_is_a_one_line_error(tmp_path: Path, make: str, capsys) -> None:
+    directory = tmp_path / "run"
+    if make == "empty":
+        directory.mkdir()
+    if make == "bad-timeline":
+        synthetic.write_run(directory, duration_s=0.2)
+        (directory / "epochs.jsonl").write_text('{"time_us": 0, "epoch": 0}\n', encoding="utf-8")
+    assert main(["plot", str(directory)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert str(directory) in err
+    assert "Traceback" not in err
