@@ -1,0 +1,493 @@
+"""One vehicle's agent: its own MAVLink link, its neighbours over the zenoh channel, and nothing else.
+
+An agent shares no memory with the other agents and has no global view, so it runs the same in
+the GCS process (a thread) or as its own process (``swarm-gcs agent``). Its life:
+
+1. connect, wait for a heartbeat, read the vehicle's mass and maximum thrust (preflight);
+2. GUIDED, arm, and stream "stay on the ground" setpoints (zero thrust), publishing its state
+   flagged ARMED | OFFBOARD so that the supervisor sees the swarm is ready; every vehicle streams,
+   so the lockstep clock is held by all of them before anything moves;
+3. at the start step of formation epoch 0 (announced by the supervisor) fly: per control-rate
+   telemetry stamp k, read own state(k) → publish it → wait for the neighbours' state(k)
+   (lockstep) or take their latest with the age limit (real time) → ``control_step`` → send
+   SET_ATTITUDE_TARGET echoing ``time_boot_ms``; adopt a new epoch at its switch step;
+4. at the end of the leader's reference (the schedule of :mod:`gcs.flight_plan`, which every agent
+   computes identically from the mission) switch to LAND and wait for the vehicle to disarm.
+
+A neighbour that stops publishing within the link-loss timeout, a lost own link, or a stop request
+(Ctrl-C) ends the flight with LAND, and the outcome says why.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gcs.core.gains import AccelerationLimits, ControlConfig, FormationGains, PositionGains
+from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
+from gcs.core.vehicle_control import NeighbourInput, control_step
+from gcs.link import LinkClosedError, VehicleLink
+from gcs.logs import TlogWriter, tlog_path
+from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
+from gcs.router import CommandError, LinkTimeoutError, Router
+from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
+from protocols.errors import UserError
+from protocols.frames import euler_paper_from_ned, ned_to_enu, normalised_thrust, quaternion_ned_from_paper
+from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
+from protocols.mission import Mission
+from protocols.thrust_vector import ThrustLimits
+
+# SET_ATTITUDE_TARGET type_mask: attitude and thrust given, body rates ignored (bits 0-2).
+_ATTITUDE_AND_THRUST = 0b0000_0111
+_LEVEL_Q = (1.0, 0.0, 0.0, 0.0)
+_HEARTBEAT_PERIOD_S = 1.0
+_DISARM_WAIT_S = 30.0
+
+NOMINAL_START_T_US = 5_000_000
+"""Simulated time of the first flight step when every vehicle is ready by then (the usual case).
+
+A fixed start makes two runs of a mission identical to the microsecond whatever the wall-clock
+time preflight took (agents as threads or as processes alike); the simulator idles at real time
+before it, so this leaves five seconds of wall time for connecting, preflight and arming.
+"""
+HOLD_AT_GOAL_S = 2.0
+"""How long the leader's reference rests at the goal before the descent (the goal is judged there)."""
+SETTLE_ON_GROUND_S = 1.0
+"""Time after the reference touches down before the vehicles are switched to LAND and disarm."""
+
+
+@dataclass(frozen=True)
+class FlightPlan:
+    """The leader reference and the landing schedule, the same in every agent for one mission.
+
+    Attributes:
+        cruise: climb then the path to the goal (held at the goal after it ends).
+        descent: the vertical descent to the ground at the goal.
+        start_t_us: the first flight step (epoch 0's switch time).
+        land_t_us: when the descent starts: the judged flight ends here (the ``land`` phase).
+        touchdown_t_us: when every vehicle switches to LAND.
+    """
+
+    cruise: LeaderReference
+    descent: LeaderReference
+    start_t_us: int
+    land_t_us: int
+    touchdown_t_us: int
+
+    def reference_at(self, t_us: int) -> ReferenceSample:
+        """The leader reference at simulated time ``t_us``."""
+        t_s = t_us / 1e6
+        return self.cruise.sample(t_s) if t_us < self.land_t_us else self.descent.sample(t_s)
+
+
+def flight_plan(mission: Mission, start_t_us: int) -> FlightPlan:
+    """The flight plan of the mission's (first) leader starting at ``start_t_us``.
+
+    Pure: every agent and the supervisor derive it from the mission alone, so they agree on the
+    landing step without exchanging a message.
+    """
+    reference = mission.reference
+    leader = mission.vehicle(mission.leader_ids()[0])
+    profile = ReferenceProfile(
+        cruise_speed_mps=reference.cruise_speed_mps,
+        climb_speed_mps=reference.climb_speed_mps,
+        descent_speed_mps=reference.climb_speed_mps,
+    )
+    cruise = LeaderReference(
+        leader.initial_position_m,
+        reference.points_m(),
+        profile,
+        t0_s=start_t_us / 1e6,
+        climb_altitude_m=reference.climb_altitude_m,
+    )
+    land_t_us = _whole_step(cruise.end_s + HOLD_AT_GOAL_S, mission.timing.control_period_us)
+    descent = LeaderReference(
+        cruise.end_pos_enu_m, np.zeros((0, 3)), profile, t0_s=land_t_us / 1e6, land_altitude_m=0.0
+    )
+    touchdown_t_us = _whole_step(descent.end_s + SETTLE_ON_GROUND_S, mission.timing.control_period_us)
+    return FlightPlan(cruise, descent, start_t_us, land_t_us, touchdown_t_us)
+
+
+def _whole_step(t_s: float, period_us: int) -> int:
+    """The first control step at or after ``t_s`` seconds, in microseconds."""
+    return -(-round(t_s * 1e6) // period_us) * period_us
+
+
+@dataclass(frozen=True)
+class AgentOutcome:
+    """How an agent's flight ended.
+
+    Attributes:
+        sysid: the vehicle.
+        status: ``landed`` (mission flown), ``aborted`` (stop requested, landed), ``neighbour_lost``
+            (landed because a neighbour went silent), ``link_lost`` (own vehicle silent) or
+            ``failed`` (preflight or a command refused).
+        reason: one sentence for the report.
+        lost: system ids of vehicles this agent found silent.
+    """
+
+    sysid: int
+    status: str
+    reason: str
+    lost: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class AgentSettings:
+    """Run-time settings an agent is given besides the mission.
+
+    Attributes:
+        connection: pymavlink connection string of the vehicle.
+        channel: how to join the zenoh network.
+        run_dir: where to write ``vehicle-<sysid>.tlog`` (None: no log).
+        preflight_timeout_s: wall-clock wait for the first heartbeat and for the start epoch.
+    """
+
+    connection: str
+    channel: ChannelConfig
+    run_dir: Path | None = None
+    preflight_timeout_s: float = 20.0
+
+
+class _FlightEnded(Exception):  # noqa: N818 (control flow, not an error)
+    """Leaves the flight loop; carries the outcome to report after landing."""
+
+    def __init__(self, status: str, reason: str, lost: tuple[int, ...] = ()) -> None:
+        super().__init__(reason)
+        self.status, self.reason, self.lost = status, reason, lost
+
+
+def control_config(mission: Mission, mass_kg: float, max_thrust_n: float) -> ControlConfig:
+    """The control step's configuration from the mission's gains and safety limits.
+
+    The acceleration bounds keep the control core's defaults; tilt and thrust come from the mission.
+    """
+    position = mission.gains.position
+    formation = mission.gains.formation
+    safety = mission.safety
+    return ControlConfig(
+        thrust=ThrustLimits(
+            mass_kg=mass_kg,
+            max_thrust_n=max_thrust_n * safety.max_thrust_fraction,
+            max_tilt_rad=float(np.deg2rad(safety.max_tilt_deg)),
+        ),
+        position=PositionGains(
+            k7=position.k7,
+            k8=position.k8,
+            k9=position.k9,
+            k10=position.k10,
+            k11=position.k11,
+            k12=position.k12,
+        ),
+        formation=FormationGains(
+            lam=formation.lambda_per_s, eta=formation.eta_mps2, k=formation.k_per_s, phi=formation.phi_mps
+        ),
+        acceleration=AccelerationLimits(),
+        rotate_offsets_with_heading=mission.rotate_with_heading,
+    )
+
+
+class Agent:
+    """The agent of one vehicle (see the module docstring).
+
+    Args:
+        mission: the validated mission.
+        sysid: this agent's vehicle.
+        settings: connection, channel and output settings.
+        stop: set by the supervisor (or a signal handler) to land and stop.
+        clock_s: monotonic wall clock in seconds (timeouts, heartbeats, neighbour ages).
+    """
+
+    def __init__(
+        self,
+        mission: Mission,
+        sysid: int,
+        settings: AgentSettings,
+        *,
+        stop: threading.Event | None = None,
+        clock_s: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.mission = mission
+        self.sysid = sysid
+        self.settings = settings
+        self.stop = stop or threading.Event()
+        self.clock_s = clock_s
+        self.name = f"vehicle {sysid} ({mission.vehicle(sysid).name})"
+        self.lockstep = mission.timing.clock == "lockstep"
+        self.period_us = mission.timing.control_period_us
+        self._step_ms: int | None = None  # newest LOCAL_POSITION_NED stamp not yet answered
+        self._answered_ms = -1
+        self._pos_enu = np.zeros(3)
+        self._vel_enu = np.zeros(3)
+        self._euler = np.zeros(3)
+        self._acc_cmd = np.zeros(3)
+        self._thrust_n = 0.0
+        self._last_heartbeat_sent_s = -np.inf
+        self._log: TlogWriter | None = None
+
+    # --- the whole life -----------------------------------------------------------------------
+
+    def run(self) -> AgentOutcome:
+        """Preflight, fly the mission, land; returns how it ended (never raises for flight faults).
+
+        Raises:
+            UserError: the vehicle cannot be reached or never sends a heartbeat (preflight).
+        """
+        if self.settings.run_dir is not None:
+            self._log = TlogWriter(tlog_path(self.settings.run_dir, self.sysid))
+        link = VehicleLink(self.settings.connection, name=self.name, sink=self._log_message)
+        router = Router(link, self.sysid, link_loss_timeout_s=self.mission.safety.link_loss_timeout_s)
+        router.on("LOCAL_POSITION_NED", self._on_local_position)
+        router.on("ATTITUDE", self._on_attitude)
+        channel = NeighbourChannel(
+            self.mission.swarm, self.sysid, self.mission.neighbours()[self.sysid], self.settings.channel
+        )
+        try:
+            return self._run(router, channel)
+        finally:
+            channel.close()
+            link.close()
+            if self._log is not None:
+                self._log.close()
+
+    def _log_message(self, message: mavlink.MAVLink_message) -> None:
+        if self._log is not None and message.get_srcSystem() == self.sysid:
+            self._log.write(message)
+
+    def _run(self, router: Router, channel: NeighbourChannel) -> AgentOutcome:
+        try:
+            router.wait_heartbeat(self.settings.preflight_timeout_s)
+        except (LinkTimeoutError, LinkClosedError):
+            raise UserError(
+                f"{self.name} at {self.settings.connection} sent no heartbeat within "
+                f"{self.settings.preflight_timeout_s:g} s: is the vehicle powered and the connection right?"
+            ) from None
+        try:
+            config = control_config(self.mission, *self._vehicle_model(router))
+            self._request_streams(router)
+            router.set_mode(CopterMode.GUIDED)
+            router.arm()
+        except (CommandError, LinkTimeoutError, LinkClosedError) as error:
+            return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {error}")
+        try:
+            epoch = self._hold_until_start(router, channel)
+            plan = flight_plan(self.mission, epoch.switch_t_us)
+            self._fly(router, channel, config, epoch, plan)
+        except _FlightEnded as aborted:
+            self._land(router)
+            return AgentOutcome(self.sysid, aborted.status, aborted.reason, aborted.lost)
+        self._land(router)
+        return AgentOutcome(self.sysid, "landed", f"{self.name} flew the mission and landed")
+
+    def _vehicle_model(self, router: Router) -> tuple[float, float]:
+        """Mass (kg) and maximum thrust (N): from the mission, else the vehicle's parameters."""
+        model = self.mission.model_of(self.sysid)
+        mass = model.mass_kg if model.mass_kg is not None else router.read_param(PARAM_MASS_KG)
+        thrust = (
+            model.max_thrust_n if model.max_thrust_n is not None else router.read_param(PARAM_MAX_THRUST_N)
+        )
+        return mass, thrust
+
+    def _request_streams(self, router: Router) -> None:
+        """Ask for position and attitude at the control rate (autopilots that refuse keep theirs)."""
+        rate_hz = 1e6 / self.period_us
+        for message_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+            router.command_long(
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(message_id), 1e6 / rate_hz), check=False
+            )
+
+    # --- telemetry ----------------------------------------------------------------------------
+
+    def _on_local_position(self, message: mavlink.MAVLink_message) -> None:
+        self._pos_enu = ned_to_enu((message.x, message.y, message.z))
+        self._vel_enu = ned_to_enu((message.vx, message.vy, message.vz))
+        self._step_ms = message.time_boot_ms
+
+    def _on_attitude(self, message: mavlink.MAVLink_message) -> None:
+        self._euler = euler_paper_from_ned((message.roll, message.pitch, message.yaw))
+
+    def _next_step(self, router: Router) -> int:
+        """Pump the link until a new control-rate stamp arrives; its ``time_boot_ms``.
+
+        Raises:
+            _FlightEnded: stop requested, or nothing from the vehicle for the link-loss timeout.
+        """
+        while self._step_ms is None or self._step_ms <= self._answered_ms:
+            if self.stop.is_set():
+                raise _FlightEnded("aborted", f"{self.name}: stop requested, landing")
+            try:
+                router.pump(0.05)
+            except LinkClosedError as error:
+                raise _FlightEnded("link_lost", str(error), (self.sysid,)) from None
+            if router.link_lost():
+                raise _FlightEnded(
+                    "link_lost",
+                    f"{self.name} sent nothing for {router.link_loss_timeout_s:g} s (link lost)",
+                    (self.sysid,),
+                )
+        now_s = self.clock_s()
+        if now_s - self._last_heartbeat_sent_s >= _HEARTBEAT_PERIOD_S:
+            router.send_heartbeat()
+            self._last_heartbeat_sent_s = now_s
+        return self._step_ms
+
+    def _publish(
+        self, channel: NeighbourChannel, t_ms: int, epoch: FormationEpoch | None, flags: StateFlags
+    ) -> None:
+        team = epoch.team_of.get(self.sysid, 0) if epoch is not None else 0
+        leader = epoch.leader_of_team.get(team) if epoch is not None else None
+        role = (
+            Role.LEADER
+            if (leader == self.sysid or (epoch is None and self._is_initial_leader()))
+            else Role.FOLLOWER
+        )
+        channel.publish_state(
+            NeighbourState(
+                seq=channel.next_seq(),
+                t_us=t_ms * 1000,
+                sysid=self.sysid,
+                pos_enu_m=self._pos_enu,
+                vel_enu_mps=self._vel_enu,
+                acc_enu_mps2=self._acc_cmd,
+                euler_rad=self._euler,
+                thrust_n=self._thrust_n,
+                role=role,
+                team=team,
+                formation_epoch=epoch.epoch if epoch is not None else 0,
+                flags=flags,
+            )
+        )
+
+    def _is_initial_leader(self) -> bool:
+        return self.sysid in self.mission.leader_ids()
+
+    def _send_setpoint(self, router: Router, t_ms: int, q_wxyz: tuple[float, ...], thrust: float) -> None:
+        router.link.send(
+            mavlink.MAVLink_set_attitude_target_message(
+                t_ms, self.sysid, router.target_component, _ATTITUDE_AND_THRUST, q_wxyz, 0.0, 0.0, 0.0, thrust
+            )
+        )
+        self._answered_ms = t_ms
+
+    # --- phases -------------------------------------------------------------------------------
+
+    def _hold_until_start(self, router: Router, channel: NeighbourChannel) -> FormationEpoch:
+        """Stream ground setpoints until the start step of epoch 0; return that epoch.
+
+        In lockstep the agent stops answering one step before :data:`NOMINAL_START_T_US` until the
+        supervisor has announced the start, so the clock cannot pass the start unannounced (the
+        simulator's grace period aside, which only makes the start later).
+        """
+        flags = StateFlags.ARMED | StateFlags.OFFBOARD
+        deadline_s = self.clock_s() + self.settings.preflight_timeout_s
+        while True:
+            t_ms = self._next_step(router)
+            t_us = t_ms * 1000
+            epoch = channel.latest_epoch()
+            if epoch is not None:
+                if t_us == epoch.switch_t_us:
+                    return epoch
+                if t_us > epoch.switch_t_us:
+                    raise _FlightEnded("failed", f"{self.name} missed the start step {epoch.switch_t_us} us")
+            elif t_us + self.period_us >= NOMINAL_START_T_US or not self.lockstep:
+                if self.clock_s() > deadline_s:
+                    raise _FlightEnded("failed", f"{self.name}: the supervisor never announced the start")
+                self._publish(channel, t_ms, None, flags)
+                channel.wait_for_epoch(0, 0.05)
+                router.pump(0.0)
+                if not self.lockstep:
+                    self._send_setpoint(router, t_ms, _LEVEL_Q, 0.0)
+                continue
+            self._publish(channel, t_ms, None, flags)
+            self._send_setpoint(router, t_ms, _LEVEL_Q, 0.0)
+
+    def _fly(
+        self,
+        router: Router,
+        channel: NeighbourChannel,
+        config: ControlConfig,
+        epoch: FormationEpoch,
+        plan: FlightPlan,
+    ) -> None:
+        """The formation flight from the start step to the touchdown step."""
+        yaw_rad = float(self._euler[2])
+        flags = StateFlags.ARMED | StateFlags.OFFBOARD
+        max_thrust_n = config.thrust.max_thrust_n / self.mission.safety.max_thrust_fraction
+        t_ms = epoch.switch_t_us // 1000
+        while True:
+            t_us = t_ms * 1000
+            newer = channel.epoch_at(t_us)
+            if newer is not None and newer.epoch != epoch.epoch:
+                epoch = newer
+            neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
+            if neighbours_of != channel.neighbours:
+                channel.set_neighbours(neighbours_of)
+            if t_us >= plan.touchdown_t_us:
+                return
+            self._publish(
+                channel, t_ms, epoch, flags | (StateFlags.AIRBORNE if self._pos_enu[2] > 0.2 else 0)
+            )
+            states = self._neighbour_states(channel, t_us)
+            team = epoch.team_of[self.sysid]
+            is_leader = epoch.leader_of_team.get(team) == self.sysid
+            offsets = epoch.offsets_enu_m
+            output = control_step(
+                self._pos_enu,
+                self._vel_enu,
+                offsets[self.sysid],
+                [
+                    NeighbourInput(s.pos_enu_m, s.vel_enu_mps, s.acc_enu_mps2, offsets[s.sysid])
+                    for _, s in sorted(states.items())
+                ],
+                plan.reference_at(t_us) if is_leader else None,
+                config=config,
+                yaw_setpoint_rad=yaw_rad,
+            )
+            self._acc_cmd = output.acc_cmd_enu_mps2
+            self._thrust_n = output.thrust_n
+            q = tuple(float(c) for c in quaternion_ned_from_paper(output.euler_rad))
+            self._send_setpoint(router, t_ms, q, float(normalised_thrust(output.thrust_n, max_thrust_n)))
+            t_ms = self._next_step(router)
+
+    def _neighbour_states(self, channel: NeighbourChannel, t_us: int) -> dict[int, NeighbourState]:
+        """The neighbours' states for this step: of step k in lockstep, the fresh latest in real time."""
+        timeout_s = self.mission.safety.link_loss_timeout_s
+        if self.lockstep:
+            try:
+                return channel.wait_for_step(t_us, timeout_s)
+            except StepTimeoutError as error:
+                raise _FlightEnded(
+                    "neighbour_lost",
+                    f"{self.name}: neighbours {sorted(error.missing)} sent no state for "
+                    f"t={t_us / 1e6:.2f} s within {timeout_s:g} s; landing",
+                    tuple(sorted(error.missing)),
+                ) from None
+        fresh: dict[int, NeighbourState] = {}
+        silent = []
+        for sysid in sorted(channel.neighbours):
+            entry = channel.latest(sysid)
+            if entry is not None and entry[1] <= self.mission.safety.neighbour_max_age_s:
+                fresh[sysid] = entry[0]
+            elif entry is None or entry[1] > timeout_s:
+                silent.append(sysid)
+        if silent:
+            raise _FlightEnded(
+                "neighbour_lost", f"{self.name}: neighbours {silent} silent; landing", tuple(silent)
+            )
+        return fresh
+
+    def _land(self, router: Router) -> None:
+        """Switch to LAND and wait (wall clock) for the vehicle to disarm on the ground."""
+        try:
+            router.set_mode(CopterMode.LAND)
+            deadline_s = self.clock_s() + _DISARM_WAIT_S
+            while router.status.armed and self.clock_s() < deadline_s and not router.link_lost():
+                router.pump(0.1)
+        except (CommandError, LinkTimeoutError, LinkClosedError):
+            pass

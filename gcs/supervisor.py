@@ -1,0 +1,336 @@
+"""The mission run: start the simulator (or take the given endpoints), start one agent per vehicle,
+announce the start, watch the flight, and judge it from the logged telemetry.
+
+The supervisor flies nothing itself. It starts ``swarm-gcs sitl`` as a subprocess for the
+mission's simulated vehicles (parsing its ``vehicle <sysid> tcp:...`` and ``ready`` lines), starts
+the agents (threads of this process, or ``swarm-gcs agent`` processes), and joins the neighbour
+channel as an observer (system id 255) to see the agents' published states. When every agent
+reports its vehicle armed and streaming it announces formation epoch 0 with the start step; it
+writes the epoch and phase timeline (``epochs.jsonl``) and a copy of the mission beside the tlogs
+the agents write, shows a progress line, lands everyone on Ctrl-C or at the time limit, and at the
+end has :mod:`gcs.results` compute ``metrics.json`` and the figures from the logs. The run fails
+(with the reason) on a preflight problem, a lost vehicle, a collision, a missed goal or the time
+limit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gcs.agent import NOMINAL_START_T_US, AgentOutcome, AgentSettings, flight_plan
+from gcs.agent_runner import AgentRunner, ProcessAgents, ThreadAgents
+from gcs.neighbours import ChannelConfig, NeighbourChannel
+from gcs.results import EPOCHS_FILENAME, process_run
+from gcs.sitl_process import SitlProcess
+from protocols.codec import FormationEpoch, StateFlags
+from protocols.errors import UserError
+from protocols.mavlink_profile import GCS_SYSTEM_ID
+from protocols.mission import Mission, load_mission
+from protocols.mission_models import SITL
+
+_READY = StateFlags.ARMED | StateFlags.OFFBOARD
+_START_MARGIN_STEPS = 10
+_PROGRESS_PERIOD_S = 0.5
+_PREFLIGHT_TIMEOUT_S = 30.0
+
+
+@dataclass
+class RunResult:
+    """What a mission run produced.
+
+    Attributes:
+        ok: the mission succeeded.
+        reasons: why it failed (empty when ``ok``).
+        out_dir: the run directory.
+        metrics: the parsed ``metrics.json`` (empty if it could not be computed).
+        outcomes: each agent's outcome, by system id.
+        wall_s: wall-clock duration of the flight (start announcement to last landing).
+        sim_s: simulated duration of the same span.
+    """
+
+    ok: bool
+    reasons: list[str]
+    out_dir: Path
+    metrics: dict = field(default_factory=dict)
+    outcomes: dict[int, AgentOutcome] = field(default_factory=dict)
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+
+
+def free_tcp_port() -> int:
+    """A TCP port on loopback that nobody listens on right now (bind port 0, read it, release it)."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def start_epoch(mission: Mission, switch_t_us: int) -> FormationEpoch:
+    """Formation epoch 0: the default formation, one team led by the first leader, the mission's graph."""
+    leader = mission.leader_ids()[0]
+    offsets = mission.formation_offsets()
+    edges = tuple(sorted({pair for a, b in mission.edges() for pair in ((a, b), (b, a))}))
+    return FormationEpoch(
+        epoch=0,
+        formation=mission.default_formation,
+        switch_t_us=switch_t_us,
+        team_of=dict.fromkeys(mission.system_ids(), 0),
+        leader_of_team={0: leader},
+        offsets_enu_m={sysid: tuple(float(c) for c in offset) for sysid, offset in offsets.items()},
+        edges=edges,
+        team_waypoints_enu_m={0: tuple(tuple(float(c) for c in p) for p in mission.reference.points_m())},
+        cause="start",
+    )
+
+
+def epoch_record(epoch: FormationEpoch) -> dict:
+    """The ``epochs.jsonl`` record of an epoch (the schema of :mod:`gcs.results`)."""
+    return {
+        "time_us": epoch.switch_t_us,
+        "epoch": epoch.epoch,
+        "formation": epoch.formation,
+        "offsets_enu_m": {str(k): list(v) for k, v in sorted(epoch.offsets_enu_m.items())},
+        "team_of": {str(k): v for k, v in sorted(epoch.team_of.items())},
+        "leader_of_team": {str(k): v for k, v in sorted(epoch.leader_of_team.items())},
+        "cause": epoch.cause,
+    }
+
+
+@dataclass(frozen=True)
+class _RunView:
+    """What the progress line needs to know of the flight."""
+
+    epoch: FormationEpoch
+    land_t_us: int
+    start_t_us: int
+
+
+class Supervisor:
+    """One mission run (see the module docstring).
+
+    Args:
+        mission_path: the mission file (validated before anything starts).
+        out_dir: the run directory; default the mission's ``outputs.directory``.
+        agents: ``"threads"`` (one process) or ``"processes"`` (one ``swarm-gcs agent`` each).
+        progress: where to write the live progress line (None: nowhere).
+        on_progress: called with the simulated time (s) at every progress tick (tests inject faults).
+    """
+
+    def __init__(
+        self,
+        mission_path: str | Path,
+        out_dir: str | Path | None = None,
+        *,
+        agents: str = "threads",
+        progress: Callable[[str], None] | None = None,
+        on_progress: Callable[[float], None] | None = None,
+    ) -> None:
+        self.mission_path = Path(mission_path)
+        self.mission = load_mission(self.mission_path)
+        self.out_dir = Path(out_dir if out_dir is not None else self.mission.outputs.directory)
+        if agents not in ("threads", "processes"):
+            raise UserError(f"--agents must be 'threads' or 'processes', not {agents!r}.")
+        self.agents_mode = agents
+        self.progress = progress
+        self.on_progress = on_progress
+        self.stop = threading.Event()
+        self.runner: AgentRunner | None = None
+
+    # --- the run ------------------------------------------------------------------------------
+
+    def run(self) -> RunResult:
+        """Fly the mission and judge it; Ctrl-C lands the swarm, then re-raises KeyboardInterrupt."""
+        mission = self.mission
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        for stale in self.out_dir.glob("vehicle-*.tlog"):
+            stale.unlink()
+        shutil.copyfile(self.mission_path, self.out_dir / "mission.yaml")
+        listen = list(mission.zenoh.listen) or [f"tcp/127.0.0.1:{free_tcp_port()}"]
+        observer = ChannelConfig(
+            mode=mission.zenoh.mode,
+            listen=listen,
+            connect=list(mission.zenoh.connect),
+            presence_timeout_s=mission.zenoh.presence_timeout_s,
+        )
+        agent_channel = ChannelConfig(
+            mode=mission.zenoh.mode,
+            connect=list(mission.zenoh.connect) or listen,
+            presence_timeout_s=mission.zenoh.presence_timeout_s,
+        )
+        sitl = None
+        interrupted = False
+        with NeighbourChannel(mission.swarm, GCS_SYSTEM_ID, (), observer) as channel:
+            try:
+                connections = {v.system_id: v.connection for v in mission.vehicles}
+                if any(c == SITL for c in connections.values()):
+                    sitl = SitlProcess.start(mission, self.out_dir)
+                    connections.update(
+                        {s: c for s, c in sitl.connections.items() if connections.get(s) == SITL}
+                    )
+                settings = {
+                    sysid: AgentSettings(connection, agent_channel, self.out_dir, _PREFLIGHT_TIMEOUT_S)
+                    for sysid, connection in connections.items()
+                }
+                runner_type = ThreadAgents if self.agents_mode == "threads" else ProcessAgents
+                self.runner = runner_type(self.mission_path, mission, settings, self.stop)
+                result = self._fly(channel)
+            except KeyboardInterrupt:
+                interrupted = True
+                self.stop.set()
+                result = RunResult(False, ["interrupted: the swarm was told to land"], self.out_dir)
+                if self.runner is not None:
+                    self.runner.join(_PREFLIGHT_TIMEOUT_S)
+            finally:
+                if self.runner is not None:
+                    self.runner.close()
+                if sitl is not None:
+                    sitl.stop()
+        if (self.out_dir / EPOCHS_FILENAME).exists():
+            self._judge(result)
+        if interrupted:
+            raise KeyboardInterrupt
+        return result
+
+    def _fly(self, channel: NeighbourChannel) -> RunResult:
+        mission = self.mission
+        assert self.runner is not None
+        sysids = mission.system_ids()
+        self.runner.start()
+        start_t_us = self._wait_ready(channel, sysids)
+        epoch = start_epoch(mission, start_t_us)
+        plan = flight_plan(mission, start_t_us)
+        timeline = [
+            epoch_record(epoch),
+            {"time_us": start_t_us, "phase": "takeoff"},
+            {"time_us": plan.land_t_us, "phase": "land"},
+        ]
+        (self.out_dir / EPOCHS_FILENAME).write_text("".join(json.dumps(r) + "\n" for r in timeline))
+        channel.publish_epoch(epoch)
+        wall_start = time.monotonic()
+        limit_t_us = start_t_us + round(mission.timing.time_limit_s * 1e6)
+        reasons: list[str] = []
+        sim_t_us = start_t_us
+        next_progress = 0.0
+        while not self.runner.done():
+            self.runner.join(0.05)
+            sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
+            if sim_t_us > limit_t_us and not self.stop.is_set():
+                reasons.append(
+                    f"time limit: the mission did not end within {mission.timing.time_limit_s:g} s"
+                )
+                self.stop.set()
+            now = time.monotonic()
+            if now >= next_progress:
+                next_progress = now + _PROGRESS_PERIOD_S
+                self._show_progress(
+                    channel, _RunView(epoch, plan.land_t_us, start_t_us), sim_t_us, now - wall_start
+                )
+        if self.progress is not None:
+            self.progress("\n")
+        wall_s = time.monotonic() - wall_start
+        outcomes = self.runner.outcomes()
+        for sysid in sysids:
+            outcome = outcomes.get(sysid)
+            if outcome is None:
+                reasons.append(f"vehicle {sysid}: its agent ended without an outcome (lost)")
+            elif outcome.status != "landed":
+                reasons.append(outcome.reason)
+        return RunResult(
+            not reasons, reasons, self.out_dir, {}, outcomes, wall_s, (sim_t_us - start_t_us) / 1e6
+        )
+
+    def _latest_states(self, channel: NeighbourChannel) -> dict:
+        states = {}
+        for sysid in self.mission.system_ids():
+            entry = channel.latest(sysid)
+            if entry is not None:
+                states[sysid] = entry[0]
+        return states
+
+    def _wait_ready(self, channel: NeighbourChannel, sysids: tuple[int, ...]) -> int:
+        """Wait until every agent streams with its vehicle armed; the start step to announce.
+
+        Raises:
+            UserError: an agent failed preflight (naming the vehicle), or the timeout passed.
+        """
+        assert self.runner is not None
+        deadline = time.monotonic() + _PREFLIGHT_TIMEOUT_S
+        period = self.mission.timing.control_period_us
+        while True:
+            failures = self.runner.failures()
+            if failures:
+                raise UserError("preflight failed: " + "; ".join(failures))
+            states = self._latest_states(channel)
+            ready = [s for s in sysids if s in states and (states[s].flags & _READY) == _READY]
+            if len(ready) == len(sysids):
+                latest = max(s.t_us for s in states.values())
+                earliest = -(-(latest + _START_MARGIN_STEPS * period) // period) * period
+                return max(NOMINAL_START_T_US, earliest)
+            if time.monotonic() > deadline:
+                missing = sorted(set(sysids) - set(ready))
+                raise UserError(
+                    f"preflight failed: vehicles {missing} were not armed and streaming within "
+                    f"{_PREFLIGHT_TIMEOUT_S:g} s."
+                )
+            self.runner.join(0.02)
+
+    def _show_progress(self, channel: NeighbourChannel, view: _RunView, sim_t_us: int, wall_s: float) -> None:
+        if self.on_progress is not None:
+            self.on_progress(sim_t_us / 1e6)
+        if self.progress is None:
+            return
+        states = self._latest_states(channel)
+        epoch = view.epoch
+        leader = epoch.leader_of_team[0]
+        worst = math.nan
+        if leader in states:
+            p0 = np.asarray(states[leader].pos_enu_m)
+            errors = [
+                float(np.linalg.norm(np.asarray(s.pos_enu_m) - p0 - np.asarray(epoch.offsets_enu_m[sysid])))
+                for sysid, s in states.items()
+                if sysid != leader
+            ]
+            worst = max(errors, default=math.nan)
+        phase = "takeoff/formation" if sim_t_us < view.land_t_us else "land"
+        rtf = (sim_t_us - view.start_t_us) / 1e6 / wall_s if wall_s > 0 else 0.0
+        self.progress(
+            f"\rt={sim_t_us / 1e6:7.2f} s  {phase:<17}  worst formation error {worst:6.3f} m  "
+            f"{rtf:5.1f}x real time"
+        )
+
+    def _judge(self, result: RunResult) -> None:
+        """Compute metrics and figures from the logs and add the metric-based failures."""
+        try:
+            process_run(self.out_dir, figures=self.mission.outputs.plots)
+            result.metrics = json.loads((self.out_dir / "metrics.json").read_text())
+        except UserError as error:
+            result.reasons.append(f"metrics could not be computed: {error}")
+            result.ok = False
+            return
+        collisions = (result.metrics.get("collisions") or {}).get("count", 0)
+        if collisions:
+            result.reasons.append(f"{collisions} collision(s) reported by the vehicles")
+        goal = result.metrics.get("goal")
+        radius = self.mission.reference.acceptance_radius_m
+        if goal is not None and (goal.get("error_m") is None or goal["error_m"] > radius):
+            result.reasons.append(
+                f"goal not reached: the leader ended {goal.get('error_m')} m from it "
+                f"(acceptance {radius:g} m)"
+            )
+        result.ok = not result.reasons
+
+
+def print_progress(text: str) -> None:
+    """Write a progress fragment to stderr (the CLI passes this only when stderr is a terminal)."""
+    sys.stderr.write(text)
+    sys.stderr.flush()
