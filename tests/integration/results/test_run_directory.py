@@ -105,9 +105,10 @@ def test_metrics_json_reports_the_logged_flight(run_dir: Path) -> None:
     assert values["collisions"]["count"] == 4  # every synthetic vehicle reports the crash once
     assert [e["sysid"] for e in values["collisions"]["events"]] == [1, 2, 3, 4]
     assert values["collisions"]["events"][0]["t_s"] == 6.0
-    assert values["separation"]["min_m"] == pytest.approx(
-        2.0, abs=1e-5
-    )  # vehicles 2 and 3 (or 3 and 4) at 2 m
+    # Closest: vehicle 2 at t = 0, at (−2, −2) + (1, 0) from the leader.
+    assert values["separation"]["min_m"] == pytest.approx(5**0.5, abs=1e-5)
+    assert values["separation"]["pair"] == [1, 2]
+    assert values["separation"]["t_s"] == 0.0
     assert values["separation"]["required_m"] == 1.0
     assert values["obstacles"] is None
     assert values["goal"] is None
