@@ -52,9 +52,8 @@ import json
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -63,10 +62,8 @@ from gcs.logs import TLOG_SUFFIX, sysid_of_tlog
 from gcs.telemetry import VehicleTelemetry, read_tlog
 from protocols.errors import UserError
 from protocols.mavlink_profile import PARAM_MAX_THRUST_N
+from protocols.mission import Mission, load_mission
 from protocols.world import Obstacle
-
-if TYPE_CHECKING:
-    from protocols.mission import Mission
 
 METRICS_FILENAME = "metrics.json"
 EPOCHS_FILENAME = "epochs.jsonl"
@@ -91,7 +88,8 @@ class RunSpec:
         min_separation_m: the configured minimum vehicle–vehicle distance.
         disturbances_s: ``(start_s, end_s)`` of each wind gust.
         rotate_with_heading: formation offsets rotate with the leader's yaw.
-        max_thrust_n: maximum collective thrust of a vehicle, used when its log lacks the parameter.
+        max_thrust_n: maximum collective thrust of each vehicle by system id (None: unknown), used
+            when its log lacks the VEH_THR_MAX_N parameter.
     """
 
     goal_enu_m: Vec3 | None = None
@@ -100,7 +98,7 @@ class RunSpec:
     min_separation_m: float | None = None
     disturbances_s: tuple[tuple[float, float], ...] = ()
     rotate_with_heading: bool = False
-    max_thrust_n: float | None = None
+    max_thrust_n: Mapping[int, float | None] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -207,22 +205,19 @@ def spec_from_mission_file(path: Path) -> RunSpec:
     """The metrics' view of a mission file; an empty spec when the run has no mission copy."""
     if not path.is_file():
         return RunSpec()
-    from protocols.mission import load_mission  # the mission schema lands in parallel
-
     return spec_from_mission(load_mission(path))
 
 
 def spec_from_mission(mission: Mission) -> RunSpec:
     """The metrics' view of a validated mission: goal, obstacles, margins, gust windows, rules."""
-    world = mission.world()
     return RunSpec(
         goal_enu_m=tuple(mission.reference.points_m()[-1]),
-        obstacles=tuple(world.obstacles),
+        obstacles=tuple(mission.obstacles),
         obstacle_margin_m=mission.safety.obstacle_margin_m,
         min_separation_m=mission.safety.min_separation_m,
-        disturbances_s=tuple((g.start_s, g.end_s) for g in world.wind.gusts),
+        disturbances_s=tuple((g.start_s, g.end_s) for g in mission.wind.gusts),
         rotate_with_heading=mission.rotate_with_heading,
-        max_thrust_n=mission.vehicle_model.max_thrust_n,
+        max_thrust_n={s: mission.model_of(s).max_thrust_n for s in mission.system_ids()},
     )
 
 
@@ -310,7 +305,7 @@ def _energy(run: Run) -> dict[str, object]:
     per_vehicle: dict[int, float | None] = {}
     max_thrust: dict[int, float | None] = {}
     for sysid, v in sorted(run.vehicles.items()):
-        t_max = v.params.get(PARAM_MAX_THRUST_N, run.spec.max_thrust_n)
+        t_max = v.params.get(PARAM_MAX_THRUST_N, run.spec.max_thrust_n.get(sysid))
         max_thrust[sysid] = t_max
         per_vehicle[sysid] = (
             None if t_max is None else metrics.thrust_impulse_n_s(v.motor_t_s, v.motor_fraction, t_max)
