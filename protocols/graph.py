@@ -147,12 +147,15 @@ def complete_edges(n: int) -> list[Edge]:
 
 
 def ring_edges(n: int) -> list[Edge]:
-    """Vehicle i neighbours i+1, and the last closes the ring to the first (a path for n = 2)."""
+    """Vehicle i neighbours i+1, and the last closes the ring to the first (one edge for n = 2).
+
+    Edges come as (lower, higher) pairs, sorted, like every edge list of this module.
+    """
     if n < 2:
         return []
     if n == 2:
         return [(0, 1)]
-    return [(i, (i + 1) % n) for i in range(n)]
+    return sorted((min(i, (i + 1) % n), max(i, (i + 1) % n)) for i in range(n))
 
 
 def nearest_k_edges(points_m: ArrayLike, k: int) -> list[Edge]:
