@@ -198,14 +198,14 @@ class Mission(Section):
         )
 
     def summary(self) -> str:
-        """One line: swarm, vehicles, leaders, default formation, topology λ2, obstacles, goal."""
+        """One line: swarm, vehicles, leaders, default formation, topology λ2 and min eig, obstacles, goal."""
         leaders = ", ".join(self.vehicle(i).name for i in self.leader_ids())
         report = self.topology_report()
         goal = tuple(round(c, 3) for c in self.reference.points_m()[-1])
         return (
             f"swarm {self.swarm}: {len(self.vehicles)} vehicles, leaders {leaders}, "
             f"formation {self.default_formation} ({len(self.formations)} defined), "
-            f"topology {self.topology.kind} λ2={report.lambda2:.3f}, "
+            f"topology {self.topology.kind} λ2={report.lambda2:.3f} min eig(L+G^L)={report.min_eig:.3f}, "
             f"{len(self.obstacles)} obstacle{'s' if len(self.obstacles) != 1 else ''}, goal {goal}"
         )
 

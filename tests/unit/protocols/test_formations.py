@@ -48,7 +48,7 @@ def test_grid_columns() -> None:
     np.testing.assert_array_equal(offsets[:, :2], [[0, 0], [0, -2], [0, -4], [-2, 0], [-2, -2], [-2, -4]])
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
 @given(
     st.sampled_from(KINDS),
     st.integers(1, 40),

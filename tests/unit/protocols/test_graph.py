@@ -88,7 +88,7 @@ def test_interaction_matrix_is_invertible_exactly_when_report_is_ok() -> None:
     assert np.linalg.matrix_rank(graph.interaction_matrix(4, edges, [0, 2])) == 4
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
 @given(connected_graphs(), st.data())
 def test_a_connected_graph_with_a_leader_passes(
     sample: tuple[int, list[graph.Edge]], data: st.DataObject
@@ -103,7 +103,7 @@ def test_a_connected_graph_with_a_leader_passes(
     assert np.linalg.matrix_rank(graph.interaction_matrix(n, edges, leaders)) == n
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
 @given(connected_graphs(max_n=8), connected_graphs(max_n=8), st.data())
 def test_a_component_without_its_leader_fails_and_is_named(
     first: tuple[int, list[graph.Edge]], second: tuple[int, list[graph.Edge]], data: st.DataObject
@@ -122,7 +122,7 @@ def test_a_component_without_its_leader_fails_and_is_named(
     assert report.lambda2 == 0.0
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=80, deadline=None, derandomize=True, database=None)
 @given(st.integers(1, 9), st.data())
 def test_unreachable_matches_a_graph_search(n: int, data: st.DataObject) -> None:
     pairs = data.draw(st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), max_size=2 * n))
