@@ -35,6 +35,7 @@ BoolArray = NDArray[np.bool_]
 
 ARMABLE_MODES = frozenset({CopterMode.GUIDED, CopterMode.LOITER})
 MAX_TAKEOFF_ALTITUDE_M = 1000.0
+_GUIDED, _LAND, _RTL = int(CopterMode.GUIDED), int(CopterMode.LAND), int(CopterMode.RTL)
 
 
 class Autopilot:
@@ -189,66 +190,74 @@ class Autopilot:
 
     def offboard_active(self) -> BoolArray:
         """(N,) armed, GUIDED, following setpoints and not in failsafe: what lockstep waits for."""
-        return self.armed & (self.mode == CopterMode.GUIDED) & self.following
+        return self.armed & (self.mode == _GUIDED) & self.following
 
     def landing(self) -> BoolArray:
         """(N,) armed and descending to land (LAND, or RTL over home)."""
         mode = self.mode
-        return self.armed & ((mode == CopterMode.LAND) | ((mode == CopterMode.RTL) & self.rtl_descending))
+        return self.armed & ((mode == _LAND) | ((mode == _RTL) & self.rtl_descending))
 
     def update(self, t_us: int, events: list[FleetEvent]) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """Advance the state machine to ``t_us`` and return this step's setpoints.
+        """Advance the state machine to ``t_us`` and return this step's setpoints (read only).
 
         Returns:
             ``(euler_d_rad (3, N), thrust_n (N,), motors_on (N,))``.
         """
         self._transitions(t_us, events)
+        hold = self.armed & ~self.offboard_active()
+        if not hold.any():
+            return self.setpoint_euler_rad, self.setpoint_thrust_n, self.armed
         state = self._state
-        follow = self.offboard_active()
-        euler_d = self.setpoint_euler_rad.copy()
-        thrust = self.setpoint_thrust_n.copy()
-        hold = self.armed & ~follow
-        if hold.any():
-            landing = self.landing()
-            demand = self._hold.velocity_demand(state[POSITION], self.target_enu_m)
-            demand[2] = np.where(landing, -self.params.autopilot.land_speed_mps, demand[2])
-            hold_euler, hold_thrust = self._hold.setpoint(state[VELOCITY], demand, self.target_yaw_rad)
-            idle = self._on_ground & (self.target_enu_m[2] <= self.params.autopilot.takeoff_reached_m)
-            idle |= self._on_ground & landing
-            hold_euler[:2, idle] = 0.0
-            hold_thrust[idle] = self.params.autopilot.idle_thrust_fraction * self._weight_n
-            euler_d = np.where(hold, hold_euler, euler_d)
-            thrust = np.where(hold, hold_thrust, thrust)
+        autopilot = self.params.autopilot
+        landing = self.landing()
+        demand = self._hold.velocity_demand(state[POSITION], self.target_enu_m)
+        demand[2] = np.where(landing, -autopilot.land_speed_mps, demand[2])
+        hold_euler, hold_thrust = self._hold.setpoint(state[VELOCITY], demand, self.target_yaw_rad)
+        idle = self._on_ground & ((self.target_enu_m[2] <= autopilot.takeoff_reached_m) | landing)
+        hold_euler[:2, idle] = 0.0
+        hold_thrust[idle] = autopilot.idle_thrust_fraction * self._weight_n
+        euler_d = np.where(hold, hold_euler, self.setpoint_euler_rad)
+        thrust = np.where(hold, hold_thrust, self.setpoint_thrust_n)
         return euler_d, thrust, self.armed
 
     def _transitions(self, t_us: int, events: list[FleetEvent]) -> None:
-        guided = self.mode == CopterMode.GUIDED
-        fresh = (self.last_setpoint_us >= 0) & (t_us - self.last_setpoint_us <= self._timeout_us)
+        """The mode logic of one step; the common all-offboard case costs a few array operations."""
+        fresh = (t_us - self.last_setpoint_us <= self._timeout_us) & (self.last_setpoint_us >= 0)
+        guided = self.mode == _GUIDED
         start = self.armed & guided & fresh & ~self.following
         if start.any():
             self.following |= start
             self.failsafe &= ~start
             self.takeoff_active &= ~start
         lost = self.following & ~fresh
-        for i in np.flatnonzero(lost):
-            self.following[i] = False
-            self.failsafe[i] = True
-            self.failsafe_since_us[i] = t_us
-            self._hold_here(i)
-            events.append(
-                FleetEvent(
-                    int(i), EventKind.FAILSAFE, Severity.WARNING, "Failsafe: setpoints lost, holding", t_us
+        if lost.any():
+            for i in np.flatnonzero(lost):
+                self.following[i] = False
+                self.failsafe[i] = True
+                self.failsafe_since_us[i] = t_us
+                self._hold_here(int(i))
+                events.append(
+                    _event(i, EventKind.FAILSAFE, Severity.WARNING, "Failsafe: setpoints lost, holding", t_us)
                 )
-            )
-        expired = self.failsafe & (t_us - self.failsafe_since_us >= self._land_after_us)
-        for i in np.flatnonzero(expired):
-            self.set_mode(int(i), CopterMode.LAND)
-            events.append(
-                FleetEvent(
-                    int(i), EventKind.FAILSAFE, Severity.CRITICAL, "Failsafe: no setpoints, landing", t_us
+        if self.failsafe.any():
+            for i in np.flatnonzero(self.failsafe & (t_us - self.failsafe_since_us >= self._land_after_us)):
+                self.set_mode(int(i), CopterMode.LAND)
+                events.append(
+                    _event(i, EventKind.FAILSAFE, Severity.CRITICAL, "Failsafe: no setpoints, landing", t_us)
                 )
+                events.append(_event(i, EventKind.MODE, Severity.INFO, "Mode LAND", t_us))
+        if (self.armed & ~guided).any():
+            self._landing_transitions(t_us, events)
+        if self.takeoff_active.any():
+            reached = self.takeoff_active & (
+                np.abs(self._state[Z] - self.target_enu_m[2]) <= self.params.autopilot.takeoff_reached_m
             )
-        rtl = self.armed & (self.mode == CopterMode.RTL) & ~self.rtl_descending
+            for i in np.flatnonzero(reached):
+                self.takeoff_active[i] = False
+                events.append(_event(i, EventKind.TAKEOFF_DONE, Severity.INFO, "Takeoff complete", t_us))
+
+    def _landing_transitions(self, t_us: int, events: list[FleetEvent]) -> None:
+        rtl = self.armed & (self.mode == _RTL) & ~self.rtl_descending
         if rtl.any():
             offset = self._state[POSITION][:2] - self.home_xy_m
             self.rtl_descending |= rtl & (
@@ -256,10 +265,8 @@ class Autopilot:
             )
         for i in np.flatnonzero(self.landing() & self._on_ground):
             self._disarm(int(i))
-            events.append(FleetEvent(int(i), EventKind.LANDED, Severity.INFO, "Landed, disarmed", t_us))
-        reached = self.takeoff_active & (
-            np.abs(self._state[Z] - self.target_enu_m[2]) <= self.params.autopilot.takeoff_reached_m
-        )
-        for i in np.flatnonzero(reached):
-            self.takeoff_active[i] = False
-            events.append(FleetEvent(int(i), EventKind.TAKEOFF_DONE, Severity.INFO, "Takeoff complete", t_us))
+            events.append(_event(i, EventKind.LANDED, Severity.INFO, "Landed, disarmed", t_us))
+
+
+def _event(i: np.integer | int, kind: EventKind, severity: Severity, text: str, t_us: int) -> FleetEvent:
+    return FleetEvent(int(i), kind, severity, text, t_us)

@@ -35,13 +35,25 @@ VELOCITY = slice(7, 12, 2)  # ẋ, ẏ, ż
 _GROUND_RESET = np.array([ROLL, ROLL_RATE, PITCH, PITCH_RATE, YAW_RATE, VX, VY, VZ])
 
 
+# Row gathers that turn the model into a few whole-array operations (see derivative()).
+_COUPLING_LEFT = np.array([PITCH_RATE, ROLL_RATE, ROLL_RATE])  # θ̇, φ̇, φ̇
+_COUPLING_RIGHT = np.array([YAW_RATE, YAW_RATE, PITCH_RATE])  # ψ̇, ψ̇, θ̇
+# The trig table rows: 0-2 sin φ, θ, ψ; 3-5 cos φ, θ, ψ; 6 one; 7 −sin φ; 8 zero. Then
+# [Ux, Uy, Uz] = P[0:3] + P[3:6] with P = T[F1] T[F2] T[F3] (Eq. 11's thrust direction):
+# Ux = cφ sθ cψ + sφ sψ, Uy = cφ sθ sψ − sφ cψ, Uz = cφ cθ.
+_TRIG_ROWS = 9
+_F1 = np.array([3, 3, 3, 0, 7, 8])
+_F2 = np.array([1, 1, 4, 2, 5, 8])
+_F3 = np.array([5, 2, 6, 6, 6, 8])
+
+
 @dataclass(frozen=True)
 class ModelConstants:
     """The coefficients of Eq. 11–12 derived from :class:`VehicleParams`.
 
     Attributes:
-        a: (a1, a3, a5): inertia coupling, a1 = (Jy − Jz)/Jx, a3 = (Jz − Jx)/Jy, a5 = (Jx − Jy)/Jz.
-        gyro: (a2, a4) = (Jr/Jx, −Jr/Jy), rad/s² per (rad/s)².
+        a: (3, 1) inertia coupling (a1, a3, a5) = ((Jy − Jz)/Jx, (Jz − Jx)/Jy, (Jx − Jy)/Jz).
+        gyro: (3, 1) gyroscopic gains (a2, a4, 0) = (Jr/Jx, −Jr/Jy, 0), 1/s per rad/s of Ω.
         b: (3, 1) torque gains (b1, b2, b3) = (l/Jx, l/Jy, 1/Jz).
         mix: (4, 4) Eq. 12, ``[u1, u2, u3, u4] = mix @ ω²`` (u1..u3 in N, u4 in N·m).
         drag_per_mass: (3, 1) linear drag over mass, 1/s.
@@ -49,8 +61,8 @@ class ModelConstants:
         gravity_mps2: g.
     """
 
-    a: tuple[float, float, float]
-    gyro: tuple[float, float]
+    a: FloatArray
+    gyro: FloatArray
     b: FloatArray
     mix: FloatArray
     drag_per_mass: FloatArray
@@ -71,8 +83,8 @@ class ModelConstants:
             ]
         )
         return cls(
-            a=((jy - jz) / jx, (jz - jx) / jy, (jx - jy) / jz),
-            gyro=(vehicle.jr_kg_m2 / jx, -vehicle.jr_kg_m2 / jy),
+            a=np.array([[(jy - jz) / jx], [(jz - jx) / jy], [(jx - jy) / jz]]),
+            gyro=np.array([[vehicle.jr_kg_m2 / jx], [-vehicle.jr_kg_m2 / jy], [0.0]]),
             b=np.array([[vehicle.arm_m / jx], [vehicle.arm_m / jy], [1.0 / jz]]),
             mix=mix,
             drag_per_mass=np.asarray(vehicle.drag_n_per_mps, dtype=float)[:, None] / vehicle.mass_kg,
@@ -88,7 +100,7 @@ class StepInputs:
     Attributes:
         thrust_per_mass: (N,) u1/m, m/s².
         torque_acc: (3, N) b ⊙ [u2, u3, u4], rad/s².
-        gyro_omega: (2, N) [a2 Ω, a4 Ω], 1/s.
+        gyro_omega: (3, N) [a2 Ω, a4 Ω, 0], 1/s.
         acc_const: (3, N) the acceleration that does not depend on the state: drag of the wind
             (c/m) w minus gravity on z, m/s².
     """
@@ -97,6 +109,24 @@ class StepInputs:
     torque_acc: FloatArray
     gyro_omega: FloatArray
     acc_const: FloatArray
+
+
+class Workspace:
+    """Scratch arrays for :func:`derivative` and :func:`coupling_acceleration` for N vehicles.
+
+    Only a speed device: passing one avoids allocating the temporaries at every call.
+    """
+
+    def __init__(self, count: int) -> None:
+        """Allocate for ``count`` vehicles."""
+        self.left = np.empty((3, count))
+        self.right = np.empty((3, count))
+        self.trig = np.empty((_TRIG_ROWS, count))
+        self.trig[6] = 1.0
+        self.trig[8] = 0.0
+        self.f1 = np.empty((6, count))
+        self.f2 = np.empty((6, count))
+        self.drag = np.empty((3, count))
 
 
 def rotor_forces(rotor_speed_rad_s: FloatArray, constants: ModelConstants) -> FloatArray:
@@ -111,31 +141,32 @@ def gyro_speed(rotor_speed_rad_s: FloatArray) -> FloatArray:
 
 
 def coupling_acceleration(
-    rates: FloatArray, gyro_omega: FloatArray, constants: ModelConstants, out: FloatArray | None = None
+    state: FloatArray,
+    gyro_omega: FloatArray,
+    constants: ModelConstants,
+    out: FloatArray | None = None,
+    work: Workspace | None = None,
 ) -> FloatArray:
     """The angular accelerations that are not torque inputs: inertia coupling and gyroscopic terms.
 
     ``[a1 θ̇ψ̇ + a2 θ̇Ω, a3 φ̇ψ̇ + a4 φ̇Ω, a5 φ̇θ̇]`` (3, N) in rad/s², shared by the model and by
-    the backstepping controller, which cancels exactly these terms (Eq. 23).
+    the backstepping controller, which cancels exactly these terms (Eq. 23). Computed as
+    ``[θ̇, φ̇, φ̇] ⊙ (a ⊙ [ψ̇, ψ̇, θ̇] + [a2 Ω, a4 Ω, 0])``.
 
     Args:
-        rates: (3, N) Euler rates [φ̇, θ̇, ψ̇], rad/s.
-        gyro_omega: (2, N) the products [a2 Ω, a4 Ω] (see :class:`StepInputs`), 1/s.
+        state: (12, N) state (only the rates are read).
+        gyro_omega: (3, N) the products [a2 Ω, a4 Ω, 0] (see :class:`StepInputs`), 1/s.
         constants: model coefficients.
-        out: optional (3, N) buffer.
+        out: optional (3, N) result buffer.
+        work: optional scratch buffers.
     """
-    a1, a3, a5 = constants.a
-    result = np.empty_like(rates) if out is None else out
-    roll_rate, pitch_rate, yaw_rate = rates
-    np.multiply(a1, yaw_rate, out=result[0])
-    result[0] += gyro_omega[0]
-    result[0] *= pitch_rate
-    np.multiply(a3, yaw_rate, out=result[1])
-    result[1] += gyro_omega[1]
-    result[1] *= roll_rate
-    np.multiply(roll_rate, pitch_rate, out=result[2])
-    result[2] *= a5
-    return result
+    work = Workspace(state.shape[1]) if work is None else work
+    result = np.empty((3, state.shape[1])) if out is None else out
+    state.take(_COUPLING_LEFT, axis=0, out=work.left)
+    state.take(_COUPLING_RIGHT, axis=0, out=work.right)
+    work.right *= constants.a
+    work.right += gyro_omega
+    return np.multiply(work.left, work.right, out=result)
 
 
 def step_inputs(
@@ -148,34 +179,43 @@ def step_inputs(
     return StepInputs(
         thrust_per_mass=forces[0] / constants.mass_kg,
         torque_acc=constants.b * forces[1:],
-        gyro_omega=np.array(constants.gyro)[:, None] * gyro_speed(rotor_speed_rad_s),
+        gyro_omega=constants.gyro * gyro_speed(rotor_speed_rad_s),
         acc_const=acc_const,
     )
 
 
 def derivative(
-    state: FloatArray, inputs: StepInputs, constants: ModelConstants, out: FloatArray | None = None
+    state: FloatArray,
+    inputs: StepInputs,
+    constants: ModelConstants,
+    out: FloatArray | None = None,
+    work: Workspace | None = None,
 ) -> FloatArray:
     """The model's right-hand side ``ẋ = f(x, u)`` (Eq. 11 corrected) for a (12, N) state.
 
-    Pure: the result depends only on the arguments (``out`` is just where it is written).
+    Pure: the result depends only on the arguments (``out`` and ``work`` are only where it is
+    written and where temporaries live). About twenty whole-array operations, whatever N is.
     """
+    work = Workspace(state.shape[1]) if work is None else work
     d = np.empty_like(state) if out is None else out
     d[0::2] = state[1::2]
-    coupling_acceleration(state[ANGLE_RATES], inputs.gyro_omega, constants, out=d[ANGLE_RATES])
-    d[ANGLE_RATES] += inputs.torque_acc
-    sin = np.sin(state[ANGLES])
-    cos = np.cos(state[ANGLES])
-    (s_roll, s_pitch, s_yaw), (c_roll, c_pitch, c_yaw) = sin, cos
+    angular = d[ANGLE_RATES]
+    coupling_acceleration(state, inputs.gyro_omega, constants, out=angular, work=work)
+    angular += inputs.torque_acc
+    trig = work.trig
+    np.sin(state[ANGLES], out=trig[0:3])
+    np.cos(state[ANGLES], out=trig[3:6])
+    np.negative(trig[0], out=trig[7])
+    trig.take(_F1, axis=0, out=work.f1)
+    trig.take(_F2, axis=0, out=work.f2)
+    work.f1 *= work.f2
+    trig.take(_F3, axis=0, out=work.f2)
+    work.f1 *= work.f2
     acc = d[VELOCITY]
-    cr_sp = c_roll * s_pitch
-    np.multiply(cr_sp, c_yaw, out=acc[0])
-    acc[0] += s_roll * s_yaw
-    np.multiply(cr_sp, s_yaw, out=acc[1])
-    acc[1] -= s_roll * c_yaw
-    np.multiply(c_roll, c_pitch, out=acc[2])
+    np.add(work.f1[0:3], work.f1[3:6], out=acc)
     acc *= inputs.thrust_per_mass
-    acc -= constants.drag_per_mass * state[VELOCITY]
+    np.multiply(constants.drag_per_mass, state[VELOCITY], out=work.drag)
+    acc -= work.drag
     acc += inputs.acc_const
     return d
 
@@ -203,22 +243,22 @@ class Rk4Integrator:
         self.constants = constants
         self._k = np.empty((4, STATE_SIZE, count))
         self._stage = np.empty((STATE_SIZE, count))
+        self._work = Workspace(count)
 
     def step(self, state: FloatArray, inputs: StepInputs, dt_s: float) -> None:
         """Advance ``state`` (12, N) by ``dt_s`` seconds in place, inputs held constant."""
         k1, k2, k3, k4 = self._k
-        stage = self._stage
-        constants = self.constants
-        derivative(state, inputs, constants, out=k1)
+        stage, work, constants = self._stage, self._work, self.constants
+        derivative(state, inputs, constants, k1, work)
         np.multiply(k1, 0.5 * dt_s, out=stage)
         stage += state
-        derivative(stage, inputs, constants, out=k2)
+        derivative(stage, inputs, constants, k2, work)
         np.multiply(k2, 0.5 * dt_s, out=stage)
         stage += state
-        derivative(stage, inputs, constants, out=k3)
+        derivative(stage, inputs, constants, k3, work)
         np.multiply(k3, dt_s, out=stage)
         stage += state
-        derivative(stage, inputs, constants, out=k4)
+        derivative(stage, inputs, constants, k4, work)
         k2 += k3
         k2 *= 2.0
         k2 += k1

@@ -146,7 +146,7 @@ class Fleet:
         self._dt_s = params.physics_step_us * 1e-6
         self._integrator = Rk4Integrator(self.count, self._constants)
         self._mixer = Mixer(params.vehicle, self._constants, self._dt_s)
-        self._attitude = BacksteppingAttitude(params.autopilot, self._constants)
+        self._attitude = BacksteppingAttitude(params.autopilot, self._constants, self.count)
         self._collisions = CollisionChecker(self.world, params.vehicle.radius_m)
         self._sensors.set_noise(params.noise)
         self._autopilot.set_params(params)
@@ -175,9 +175,10 @@ class Fleet:
         state = self._state
         t_us = self.time_us
         euler_d, thrust_n, motors_on = self._autopilot.update(t_us, events)
-        gyro = self._inputs.gyro_omega if self._inputs is not None else np.zeros((2, self.count))
+        gyro = self._inputs.gyro_omega if self._inputs is not None else np.zeros((3, self.count))
         forces = self._attitude.forces(state, euler_d, thrust_n, gyro)
-        forces[:, ~motors_on] = 0.0
+        if not motors_on.all():
+            forces[:, ~motors_on] = 0.0
         self._mixer.update(self._rotor_speed, forces)
         if not self._wind_field.is_constant:
             self._wind = self._wind_field.velocity(t_us, state[POSITION])
@@ -186,18 +187,22 @@ class Fleet:
         self.time_us = t_us + self.params.physics_step_us
         on_ground, impact = ground_contact(state)
         self._on_ground[...] = on_ground
-        self._check_crashes(impact, events)
+        self._check_crashes(on_ground, impact, events)
 
-    def _check_crashes(self, impact_mps: FloatArray, events: list[FleetEvent]) -> None:
+    def _check_crashes(
+        self, on_ground: NDArray[np.bool_], impact_mps: FloatArray, events: list[FleetEvent]
+    ) -> None:
         crashed = self._autopilot.crashed
         t_us = self.time_us
-        hard = np.flatnonzero((impact_mps > self.params.vehicle.crash_speed_mps) & ~crashed)
-        for i in hard:
-            self._crash(int(i), f"Crash: hit the ground at {impact_mps[i]:.1f} m/s", events, t_us)
+        if on_ground.any():
+            for i in np.flatnonzero((impact_mps > self.params.vehicle.crash_speed_mps) & ~crashed):
+                self._crash(int(i), f"Crash: hit the ground at {impact_mps[i]:.1f} m/s", events, t_us)
         pos = self._state[POSITION]
-        for i in np.flatnonzero(self._collisions.obstacle_contacts(pos) & ~crashed):
-            self._crash(int(i), "Crash: hit an obstacle", events, t_us)
-        for i, j in self._collisions.vehicle_contacts(pos, ~self._on_ground):
+        touching = self._collisions.obstacle_contacts(pos)
+        if touching.any():
+            for i in np.flatnonzero(touching & ~crashed):
+                self._crash(int(i), "Crash: hit an obstacle", events, t_us)
+        for i, j in self._collisions.vehicle_contacts(pos, ~on_ground):
             for me, other in ((int(i), int(j)), (int(j), int(i))):
                 if not crashed[me]:
                     self._crash(

@@ -49,7 +49,11 @@ class CollisionChecker:
             return np.empty((0, 2), dtype=np.intp)
         if count <= PAIR_MATRIX_MAX:
             offset = pos_enu_m[:, :, None] - pos_enu_m[:, None, :]
-            close = np.einsum("kij,kij->ij", offset, offset) < limit * limit
+            distance_sq = np.einsum("kij,kij->ij", offset, offset)
+            distance_sq.flat[:: count + 1] = np.inf
+            close = distance_sq < limit * limit
+            if not close.any():
+                return np.empty((0, 2), dtype=np.intp)
             pairs = np.argwhere(np.triu(close, k=1))
         else:
             pairs = cKDTree(pos_enu_m.T).query_pairs(limit, output_type="ndarray").astype(np.intp)
