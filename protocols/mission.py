@@ -23,7 +23,7 @@ from protocols import graph
 from protocols.errors import UserError
 from protocols.mission_checks import mission_problems
 from protocols.mission_derive import effective_model, formation_offsets, leader_indices, topology_edges
-from protocols.mission_file import Document, describe, read_mission_document, resolve_location
+from protocols.mission_file import Document, describe, format_path, read_mission_document, resolve_location
 from protocols.mission_models import (
     NAME_PATTERN,
     SITL,
@@ -111,7 +111,10 @@ class Mission(Section):
             raise PydanticCustomError(
                 "mission_cross_field",
                 "{summary}",
-                {"summary": "; ".join(text for _, text in problems), "problems": problems},
+                {
+                    "summary": "; ".join(f"{format_path(path)}: {text}" for path, text in problems),
+                    "problems": problems,
+                },
             )
         return self
 

@@ -93,19 +93,22 @@ def check_vehicle_models(mission: Mission) -> list[Problem]:
                     f"max_thrust_n (here or in vehicle_model), real autopilots do not report them",
                 )
             )
-    for path, model in [(("vehicle_model",), mission.vehicle_model)] + [
-        (("vehicles", i, "model"), v.model) for i, v in enumerate(vehicles) if v.model is not None
-    ]:
-        if model.mass_kg is not None and model.max_thrust_n is not None:
-            weight = model.mass_kg * _GRAVITY_MPS2
-            if model.max_thrust_n <= weight:
-                problems.append(
-                    (
-                        path,
-                        f"max_thrust_n {model.max_thrust_n} N cannot lift the weight {weight:.3f} N "
-                        f"of mass_kg {model.mass_kg} (give a larger max_thrust_n)",
-                    )
+    reported: set[Path] = set()
+    for index, vehicle in enumerate(vehicles):
+        model = effective_model(mission.vehicle_model, vehicle.model)
+        path: Path = ("vehicles", index, "model") if vehicle.model is not None else ("vehicle_model",)
+        if model.mass_kg is None or model.max_thrust_n is None or path in reported:
+            continue
+        weight = model.mass_kg * _GRAVITY_MPS2
+        if model.max_thrust_n <= weight:
+            reported.add(path)
+            problems.append(
+                (
+                    path,
+                    f"max_thrust_n {model.max_thrust_n} N cannot lift the weight {weight:.3f} N "
+                    f"of mass_kg {model.mass_kg} (give a larger max_thrust_n)",
                 )
+            )
     return problems
 
 

@@ -139,6 +139,13 @@ def test_vehicle_model_overrides_field_by_field() -> None:
     assert (mission.model_of(1).mass_kg, mission.model_of(1).max_thrust_n) == (0.3, 6.0)
 
 
+def test_a_merged_vehicle_model_must_lift_its_vehicle() -> None:
+    data = with_changes(vehicle_model={"max_thrust_n": 3.0})
+    data["vehicles"][2]["model"] = {"mass_kg": 0.5}
+    with pytest.raises(ValidationError, match=r"vehicles\[2\]\.model: max_thrust_n 3.0 N cannot lift"):
+        Mission.model_validate(data)
+
+
 @pytest.mark.parametrize(
     ("topology", "edges"),
     [
