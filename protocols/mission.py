@@ -74,7 +74,7 @@ class Mission(Section):
         reference: the leaders' reference path.
         obstacles, wind, home: the world (protocols/world.py models).
         gains, safety, timing, outputs, planner, zenoh: see their models.
-        vehicle_model: mass and thrust shared by every vehicle without its own ``model``.
+        vehicle_model: mass and thrust of every vehicle, where its own ``model`` leaves a field out.
     """
 
     swarm: Annotated[str, Field(pattern=NAME_PATTERN, max_length=64)]
