@@ -272,9 +272,15 @@ class Agent:
             config = control_config(self.mission, *self._vehicle_model(router))
             self._request_streams(router)
             router.set_mode(CopterMode.GUIDED)
+            # A ground setpoint before arming: the vehicle then follows our zero thrust from the
+            # step it arms, instead of idling its motors for however long the command takes in
+            # wall time (which would make the energy metric differ between runs).
+            self._send_setpoint(router, self._next_step(router), _LEVEL_Q, 0.0)
             router.arm()
         except (CommandError, LinkTimeoutError, LinkClosedError) as error:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {error}")
+        except _FlightEnded as ended:
+            return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {ended.reason}")
         try:
             epoch = self._hold_until_start(router, channel)
             plan = flight_plan(self.mission, epoch.switch_t_us)
