@@ -4,7 +4,8 @@ Figures (PNG, 100 dpi, written into the run directory):
 
 * ``trajectories_3d.png``: every vehicle's 3-D path (ENU), start and end marked.
 * ``formation_errors.png``: each follower's formation error on x, y, z and its norm against time,
-  with the 0.1 m convergence threshold, formation switches and gust windows marked.
+  with the 0.1 m convergence threshold, gust windows (shaded), formation switches (dotted) and
+  the start of landing (dash-dot) marked.
 * ``wind.png`` (when a vehicle reported wind): the air velocity each vehicle flew in, per axis.
 * ``top_view.png`` (runs with obstacles), like the paper's figures 12/14/16: obstacles, their
   inflated safety margins, every vehicle's path, formation snapshots (each follower joined to its
@@ -30,7 +31,7 @@ from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Polygon as PolygonPatch
 
 from gcs.core import metrics
-from gcs.results import Run
+from gcs.results import LAND_PHASE, Run
 from protocols.geometry import distance_to_obstacles
 from protocols.world import Circle, Obstacle, Polygon, Segment
 
@@ -58,11 +59,14 @@ def _save(figure: Figure, path: Path) -> Path:
 
 
 def _mark_events(ax: Axes, run: Run) -> None:
-    """Shade gust windows and draw a dotted line at each formation switch."""
+    """Shade gust windows, a dotted line at each formation switch, dash-dot where landing starts."""
     for start, end in run.spec.disturbances_s:
         ax.axvspan(start, end, color="tab:orange", alpha=0.15, linewidth=0)
     for epoch in run.epochs[1:]:
         ax.axvline(epoch.t_s, color="0.5", linestyle=":", linewidth=1)
+    land = run.phase_start_s(LAND_PHASE)
+    if land is not None:
+        ax.axvline(land, color="0.3", linestyle="-.", linewidth=1)
 
 
 def plot_trajectories_3d(run: Run, track: metrics.SwarmTrack, path: Path) -> Path:

@@ -24,16 +24,21 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
   ``convergence_after_liftoff_s`` (the first epoch's settling time minus ``liftoff_s``);
   ``steady_state_rms_m``, ``steady_state_rms_axis_m`` [x, y, z] and ``steady_state_peak_m`` pooled
   over every epoch's steady part; ``peak_m`` the largest follower error after the first epoch
-  settled (what turbulence or a disturbance did to a formation that had formed).
+  settled (what turbulence or a disturbance did to a formation that had formed), and
+  ``cruise_peak_m`` the largest from the ``cruise`` phase (the end of the climb) to landing
+  (null without a ``cruise`` phase record).
 * ``epochs``: per epoch ``epoch``, ``formation``, ``cause``, ``start_s``, ``end_s``, ``teams``
   {team: [sysids]}, ``leaders`` {team: sysid}, ``converged_at_s``, ``convergence_time_s``,
   ``steady_rms_m``, ``steady_rms_axis_m``, ``steady_peak_m``.
 * ``switches``: every epoch after the first: ``t_s``, ``epoch``, ``from``, ``to`` (formation
   names), ``teams`` (count after), ``cause``, ``duration_s`` (its convergence time, null if the
   new formation never settled).
-* ``disturbances``: per wind gust of the mission: ``start_s``, ``end_s``, ``peak_m``,
+* ``disturbances``: per wind gust of the mission (gusts that overlap or touch are one
+  disturbance, from the first start to the last end): ``start_s``, ``end_s``, ``peak_m``,
   ``peak_t_s``, ``peak_axis_m``, ``recovery_time_s`` (searched until the next formation switch or
-  the end of the flight, whichever is first; null if not recovered by then).
+  the end of the flight, whichever is first; null if not recovered by then) and
+  ``leader_path_deviation_m``, the leader's largest distance from its path over the same span
+  (null when ``leader_path`` is).
 * ``separation``: ``min_m``, ``t_s``, ``pair`` [sysid, sysid], ``required_m`` (mission minimum).
 * ``obstacles``: null without obstacles, else ``min_clearance_m`` (signed, vehicle centre to the
   obstacle boundary), ``t_s``, ``sysid``, ``obstacle`` (index in the mission), ``margin_m``.
@@ -42,6 +47,9 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
 * ``goal``: null without a goal, else ``target_enu_m``, ``leader`` (leader of the lowest team in
   the last epoch), ``at_s`` (``flight_end_s``), ``error_m``, ``horizontal_error_m``,
   ``min_error_m`` (closest the leader came).
+* ``leader_path``: null when the run switched formation or the mission gives no path (the planner
+  re-plans then), else ``leader`` and ``max_deviation_m``: the largest distance of the first
+  leader from the mission's path (start, top of climb, waypoints) between lift-off and landing.
 * ``energy``: ``per_vehicle_n_s`` {sysid: ∫ u1 dt}, ``total_n_s``, ``max_thrust_n`` {sysid: the
   T_max used, from the vehicle's VEH_THR_MAX_N parameter in the log, else the mission's}.
 """
@@ -70,6 +78,7 @@ EPOCHS_FILENAME = "epochs.jsonl"
 MISSION_FILENAME = "mission.yaml"
 SCHEMA_VERSION = 1
 LAND_PHASE = "land"
+CRUISE_PHASE = "cruise"
 LIFTOFF_HEIGHT_M = 0.2
 _DECIMALS = 6
 _COLLISION_TEXT = re.compile(r"crash|collision|collided", re.IGNORECASE)
@@ -90,6 +99,8 @@ class RunSpec:
         rotate_with_heading: formation offsets rotate with the leader's yaw.
         max_thrust_n: maximum collective thrust of each vehicle by system id (None: unknown), used
             when its log lacks the VEH_THR_MAX_N parameter.
+        leader_path_enu_m: the first leader's planned path: its start, the top of the climb, then
+            the mission's waypoints (ENU metres).
     """
 
     goal_enu_m: Vec3 | None = None
@@ -99,6 +110,7 @@ class RunSpec:
     disturbances_s: tuple[tuple[float, float], ...] = ()
     rotate_with_heading: bool = False
     max_thrust_n: Mapping[int, float | None] = field(default_factory=dict)
+    leader_path_enu_m: tuple[Vec3, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -130,11 +142,15 @@ class Run:
             yaws_rad=[v.euler_rad[:, 2] for v in telemetry],
         )
 
+    def phase_start_s(self, name: str) -> float | None:
+        """When the first phase record called ``name`` starts, or None."""
+        return min((t for t, phase in self.phases if phase == name), default=None)
+
     def flight_end_s(self, track: metrics.SwarmTrack) -> float:
         """Start of the landing phase, or the last logged time."""
-        lands = [t for t, phase in self.phases if phase == LAND_PHASE]
+        land = self.phase_start_s(LAND_PHASE)
         last = float(track.t_s[-1]) if track.t_s.size else 0.0
-        return min(lands) if lands else last
+        return land if land is not None else last
 
 
 def _ints(mapping: Mapping[str, object]) -> dict[int, int]:
@@ -208,14 +224,33 @@ def spec_from_mission_file(path: Path) -> RunSpec:
     return spec_from_mission(load_mission(path))
 
 
+def merged_windows(windows: Sequence[tuple[float, float]]) -> tuple[tuple[float, float], ...]:
+    """Time windows with the overlapping or touching ones merged, in time order."""
+    merged: list[tuple[float, float]] = []
+    for start, end in sorted(windows):
+        if merged and start <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], end))
+        else:
+            merged.append((start, end))
+    return tuple(merged)
+
+
+def _leader_path(mission: Mission) -> tuple[Vec3, ...]:
+    start = mission.vehicle(mission.leader_ids()[0]).initial_position_m
+    climb = mission.reference.climb_altitude_m
+    points = [tuple(start)] + ([(start[0], start[1], climb)] if climb is not None else [])
+    return tuple((float(p[0]), float(p[1]), float(p[2])) for p in points + mission.reference.points_m())
+
+
 def spec_from_mission(mission: Mission) -> RunSpec:
     """The metrics' view of a validated mission: goal, obstacles, margins, gust windows, rules."""
     return RunSpec(
+        leader_path_enu_m=_leader_path(mission),
         goal_enu_m=tuple(mission.reference.points_m()[-1]),
         obstacles=tuple(mission.obstacles),
         obstacle_margin_m=mission.safety.obstacle_margin_m,
         min_separation_m=mission.safety.min_separation_m,
-        disturbances_s=tuple((g.start_s, g.end_s) for g in mission.wind.gusts),
+        disturbances_s=merged_windows([(g.start_s, g.end_s) for g in mission.wind.gusts]),
         rotate_with_heading=mission.rotate_with_heading,
         max_thrust_n={s: mission.model_of(s).max_thrust_n for s in mission.system_ids()},
     )
@@ -270,6 +305,39 @@ def _segment_end(run: Run, t_s: float, flight_end_s: float) -> float:
     """End of the formation segment containing ``t_s``: the next switch, or the end of the flight."""
     later = [e.t_s for e in run.epochs if e.t_s > t_s]
     return min([flight_end_s, *later])
+
+
+def _leader_deviation(run: Run, track: metrics.SwarmTrack) -> metrics.FloatArray | None:
+    """Cross-track error of the first leader from the mission path, while no switch re-planned it."""
+    if not run.spec.leader_path_enu_m or len(run.epochs) != 1:
+        return None
+    leader = run.epochs[0].leader_of_team[min(run.epochs[0].leader_of_team)]
+    return metrics.path_deviation_m(
+        track.pos_enu_m[track.row(leader)], np.asarray(run.spec.leader_path_enu_m)
+    )
+
+
+def _max_in(
+    t_s: metrics.FloatArray, values: metrics.FloatArray | None, start_s: float, end_s: float
+) -> float | None:
+    if values is None:
+        return None
+    span = values[(t_s >= start_s) & (t_s <= end_s)]
+    return float(np.nanmax(span)) if np.isfinite(span).any() else None
+
+
+def _disturbances(
+    run: Run, errors: metrics.FormationErrors, deviation: metrics.FloatArray | None, flight_end_s: float
+) -> list[dict[str, object]]:
+    entries = []
+    for start, end in run.spec.disturbances_s:
+        window_end = _segment_end(run, end, flight_end_s)
+        response = metrics.disturbance_response(errors, start, end, window_end)
+        until = window_end if response.recovery_time_s is None else end + response.recovery_time_s
+        entries.append(
+            {**asdict(response), "leader_path_deviation_m": _max_in(errors.t_s, deviation, start, until)}
+        )
+    return entries
 
 
 def _peak_after(errors: metrics.FormationErrors, start_s: float | None, end_s: float) -> float | None:
@@ -333,6 +401,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
             else None
         ),
         "peak_m": _peak_after(errors, first.converged_at_s if first else None, flight_end),
+        "cruise_peak_m": _peak_after(errors, run.phase_start_s(CRUISE_PHASE), flight_end),
         **_pooled_steady(errors, settled),
     }
     epochs = [
@@ -365,10 +434,8 @@ def compute_metrics(run: Run) -> dict[str, object]:
         for k, (e, _, c) in enumerate(entries)
         if k > 0
     ]
-    disturbances = [
-        asdict(metrics.disturbance_response(errors, start, end, _segment_end(run, end, flight_end)))
-        for start, end in run.spec.disturbances_s
-    ]
+    deviation = _leader_deviation(run, track)
+    disturbances = _disturbances(run, errors, deviation, flight_end)
     closest = metrics.min_vehicle_distance(track)
     clearance = metrics.min_obstacle_clearance(track, run.spec.obstacles) if run.spec.obstacles else None
     collisions = [
@@ -404,6 +471,12 @@ def compute_metrics(run: Run) -> dict[str, object]:
         },
         "collisions": {"count": len(collisions), "events": collisions},
         "goal": _goal(run, track, flight_end),
+        "leader_path": None
+        if deviation is None
+        else {
+            "leader": run.epochs[0].leader_of_team[min(run.epochs[0].leader_of_team)],
+            "max_deviation_m": _max_in(track.t_s, deviation, liftoff or 0.0, flight_end),
+        },
         "energy": _energy(run),
     }
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from protocols.geometry import distance_to_obstacles
+from protocols.geometry import distance_to_obstacles, point_segment_distance
 from protocols.world import Obstacle
 
 FloatArray = NDArray[np.float64]
@@ -320,6 +320,21 @@ def min_obstacle_clearance(track: SwarmTrack, obstacles: Sequence[Obstacle]) -> 
     flat, index = np.unravel_index(np.argmin(clearance), clearance.shape)
     row, k = np.unravel_index(valid[flat], track.pos_enu_m.shape[:2])
     return Closest(float(clearance[flat, index]), float(track.t_s[k]), track.sysids[row], int(index))
+
+
+def path_deviation_m(points_enu_m: FloatArray, path_enu_m: FloatArray) -> FloatArray:
+    """Distance of each point (K, 3) from the polyline through ``path_enu_m`` (V, 3): the cross-track error.
+
+    Being time-free, it judges where a vehicle flew against where its path runs, whatever its
+    progress along it; NaN points give NaN.
+    """
+    points = np.asarray(points_enu_m, dtype=float)
+    path = np.asarray(path_enu_m, dtype=float).reshape(-1, 3)
+    starts, ends = (path[:-1], path[1:]) if len(path) > 1 else (path, path)
+    distance = np.full(points.shape[0], np.nan)
+    finite = np.isfinite(points).all(axis=-1)
+    distance[finite] = point_segment_distance(points[finite], starts, ends).min(axis=1)
+    return distance
 
 
 def thrust_impulse_n_s(t_s: FloatArray, motor_fraction: FloatArray, max_thrust_n: float) -> float:

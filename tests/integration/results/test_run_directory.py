@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import socket
 import subprocess
 import sys
@@ -66,7 +67,11 @@ def run_dir(tmp_path: Path) -> Path:
         tmp_path / "run",
         duration_s=8.0,
         events={6.0: "Crash: vehicle hit vehicle 3"},
-        phases=[{"time_us": 0, "phase": "takeoff"}, {"time_us": 7_000_000, "phase": "land"}],
+        phases=[
+            {"time_us": 0, "phase": "takeoff"},
+            {"time_us": 5_000_000, "phase": "cruise"},
+            {"time_us": 7_000_000, "phase": "land"},
+        ],
     )
 
 
@@ -101,6 +106,8 @@ def test_metrics_json_reports_the_logged_flight(run_dir: Path) -> None:
         <= synthetic.EXPECTED_CONVERGENCE_S + 0.02
     )
     assert values["formation"]["converged"] is True
+    peak_from_cruise = synthetic.E0_M * math.exp(-5.0 / synthetic.TAU_S)
+    assert values["formation"]["cruise_peak_m"] == pytest.approx(peak_from_cruise, abs=1e-6)
     assert values["switches"] == []
     assert values["collisions"]["count"] == 4  # every synthetic vehicle reports the crash once
     assert [e["sysid"] for e in values["collisions"]["events"]] == [1, 2, 3, 4]

@@ -211,3 +211,10 @@ def test_interpolation_keeps_gaps_undefined_and_takes_yaw_the_short_way() -> Non
     assert track.yaw_rad[0, 2] == pytest.approx(math.pi)
     assert metrics.position_at(track, 2, 0.7) is None
     np.testing.assert_allclose(metrics.position_at(track, 2, 1.7), [5.5, 0, 0])
+
+
+def test_path_deviation_is_the_cross_track_distance_to_the_polyline() -> None:
+    path = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 10.0, 10.0]])  # climb, then north
+    points = np.array([[0.5, 0.0, 5.0], [0.0, 5.0, 10.3], [0.0, 12.0, 10.0], [np.nan, 0.0, 0.0]])
+    np.testing.assert_allclose(metrics.path_deviation_m(points, path), [0.5, 0.3, 2.0, np.nan])
+    np.testing.assert_allclose(metrics.path_deviation_m(points[:1], path[:1]), [math.hypot(0.5, 5.0)])
