@@ -8,6 +8,11 @@ Vehicle i with neighbours Nᵢ and formation offsets dᵢ₀ (so dᵢⱼ = dᵢ�
 
 The same averages of the neighbours' velocities and (commanded) accelerations give ``v̄ᵢᵈ`` and
 ``āᵢᵈ``: the fed-forward terms that let a follower move with the formation instead of behind it.
+A leader feeds forward its reference's acceleration ``r̈`` only, not its neighbours'
+accelerations: theirs already contain the leader's own command (they follow it), so averaging them
+back closes a loop of gain close to one with a control period of delay. In closed loop on the SITL
+(complete graph, w = 1) that loop sustained an 8-s circling of the whole swarm of ±0.25 m; with
+``r̈`` alone it is gone and nothing else changes (the positions and velocities keep Eq. 8).
 At consensus (every ``xⱼ = r + dⱼ₀``) each ``x̄ᵢᵈ`` is exactly the vehicle's slot ``r + dᵢ₀``.
 Whether a topology lets every vehicle reach a leader is checked by ``protocols.graph``.
 """
@@ -51,7 +56,7 @@ def consensus_reference(
         own_offset_m: this vehicle's offset dᵢ₀ (3,), already in ENU (see :func:`rotate_offsets`).
         neighbour_pos_enu_m: (K, 3) neighbours' positions at this step.
         neighbour_vel_enu_mps: (K, 3) their velocities.
-        neighbour_acc_enu_mps2: (K, 3) their commanded accelerations (fed forward).
+        neighbour_acc_enu_mps2: (K, 3) their commanded accelerations (fed forward by a follower).
         neighbour_offsets_m: (K, 3) their offsets dⱼ₀ in ENU.
         leader_reference: the reference r(t) if this vehicle is a leader; None for a follower.
         leader_neighbour_weight: ``w`` of the leader form (ignored for a follower).
@@ -82,5 +87,5 @@ def consensus_reference(
     return ReferenceSample(
         (w * sums[0] + leader_reference.pos_enu_m + own) / norm,
         (w * sums[1] + leader_reference.vel_enu_mps) / norm,
-        (w * sums[2] + leader_reference.acc_enu_mps2) / norm,
+        leader_reference.acc_enu_mps2.copy(),
     )

@@ -119,9 +119,12 @@ class ControlConfig:
         thrust: mass, thrust and tilt limits of the inversion (from the vehicle's parameters).
         leader_neighbour_weight: weight ``w`` in [0, 1] of a leader's neighbours in the leader form
             of Eq. 8, ``x̄ = (w Σⱼ(xⱼ + dᵢⱼ) + r + dᵢ₀) / (w |Nᵢ| + 1)``. ``w = 1`` is the paper's
-            "leaders can be affected by followers"; ``w = 0`` makes the leader track ``r`` alone. The
-            default 0.25 lets a leader wait a little for a lagging formation while keeping its
-            path error small.
+            "leaders can be affected by followers" and ``w = 0`` makes the leader track ``r`` alone.
+            The pinning to ``r`` is ``1 / (w |Nᵢ| + 1)``, so a large ``w`` multiplies the leader's
+            path error under any common disturbance: on S2 (complete graph of four) the leader's
+            worst deviation from ``r`` in the gust was 0.06 m at w = 0, 0.12 m at w = 0.25 and
+            0.28 m at w = 1, with the same formation errors. The default 0.25 keeps the paper's
+            coupling (the leader leans towards a lagging formation) at a small path cost.
         rotate_offsets_with_heading: rotate formation-frame offsets by the formation heading (Eq. 25)
             instead of reading them as ENU offsets.
     """

@@ -145,3 +145,18 @@ def test_mismatched_rows_are_refused() -> None:
 def test_rotate_offsets_turns_about_z_and_keeps_height() -> None:
     rotated = rotate_offsets([[1.0, 0.0, 2.0], [0.0, -3.0, 0.0]], np.pi / 2.0)
     np.testing.assert_allclose(rotated, [[0.0, 1.0, 2.0], [3.0, 0.0, 0.0]], atol=1e-12)
+
+
+def test_leader_feeds_forward_its_reference_acceleration_only() -> None:
+    """Averaging the neighbours' commands (which follow the leader's) back into it would close a loop."""
+    reference = ReferenceSample(np.zeros(3), np.zeros(3), np.array([0.1, -0.2, 0.3]))
+    target = consensus_reference(
+        [0.0] * 3,
+        [[1.0, 0.0, 0.0]],
+        [[0.5, 0.0, 0.0]],
+        [[4.0, 4.0, 4.0]],
+        [[0.0] * 3],
+        leader_reference=reference,
+    )
+    np.testing.assert_allclose(target.acc_enu_mps2, [0.1, -0.2, 0.3])
+    np.testing.assert_allclose(target.vel_enu_mps, [0.25, 0.0, 0.0])
