@@ -222,6 +222,8 @@ def _problem_lines(document: Document, error: ValidationError) -> list[str]:
             continue
         location = resolve_location(document.data, item["loc"])
         message = item["msg"].removeprefix("Value error, ")
+        if item["type"] == "missing" and location and isinstance(location[-1], int):
+            message = f"the list is too short: item [{location[-1]}] is missing"
         if item["type"] == "extra_forbidden":
             message = "unknown field (check its spelling; the schema is printed by `swarm-gcs schema`)"
         lines.append(describe(document, location, message))

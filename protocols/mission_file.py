@@ -28,16 +28,26 @@ class Document:
     lines: dict[tuple[str, ...], int] = field(default_factory=dict)
 
 
-def _index_lines(node: yaml.Node, prefix: tuple[str, ...], lines: dict[tuple[str, ...], int]) -> None:
-    lines[prefix] = node.start_mark.line + 1
+def _index_lines(
+    node: yaml.Node, prefix: tuple[str, ...], lines: dict[tuple[str, ...], int], duplicates: list[str]
+) -> None:
+    """Record the 1-based line of every field path below ``prefix``; note keys given twice.
+
+    A mapping entry's line is its key's. YAML itself would silently keep the last of a repeated key.
+    """
     if isinstance(node, yaml.MappingNode):
         for key_node, value_node in node.value:
             key = (*prefix, str(key_node.value))
-            _index_lines(value_node, key, lines)
-            lines[key] = key_node.start_mark.line + 1
+            line = key_node.start_mark.line + 1
+            if key in lines:
+                duplicates.append(f"line {line}: {'.'.join(key)} (first on line {lines[key]})")
+                continue
+            lines[key] = line
+            _index_lines(value_node, key, lines, duplicates)
     elif isinstance(node, yaml.SequenceNode):
         for index, item in enumerate(node.value):
-            _index_lines(item, (*prefix, str(index)), lines)
+            lines[(*prefix, str(index))] = item.start_mark.line + 1
+            _index_lines(item, (*prefix, str(index)), lines, duplicates)
 
 
 def read_mission_document(path: str | Path) -> Document:
@@ -69,7 +79,13 @@ def read_mission_document(path: str | Path) -> Document:
             problem = getattr(error, "problem", None) or "syntax error"
             raise UserError(f"{file_path}{line}: not valid YAML: {problem}.") from error
         if node is not None:
-            _index_lines(node, (), lines)
+            duplicates: list[str] = []
+            lines[()] = node.start_mark.line + 1
+            _index_lines(node, (), lines, duplicates)
+            if duplicates:
+                raise UserError(
+                    f"{file_path}: keys given twice (only the last would count): {'; '.join(duplicates)}."
+                )
     if data is None:
         raise UserError(f"{file_path}: the mission file is empty.")
     if not isinstance(data, dict):

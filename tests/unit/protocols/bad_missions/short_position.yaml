@@ -1,4 +1,4 @@
-# expect: .yaml:7: vehicles[3].initial_position_m[2]: Field required
+# expect: .yaml:7: vehicles[3].initial_position_m[2]: the list is too short: item [2] is missing
 swarm: test
 vehicles:
   - {system_id: 1, name: L, role: leader, initial_position_m: [0, 0, 0]}
