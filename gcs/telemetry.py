@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gcs.logs import sysid_of_tlog
 from protocols.errors import UserError
@@ -35,17 +35,6 @@ PWM_MIN_US = 1000.0  # SERVO_OUTPUT_RAW of a stopped rotor
 PWM_SPAN_US = 1000.0  # PWM_MIN_US + PWM_SPAN_US is a rotor at ω_max
 ROTOR_COUNT = 4
 _UINT32_SPAN = 2**32
-
-_TYPES = [
-    "LOCAL_POSITION_NED",
-    "ATTITUDE",
-    "SERVO_OUTPUT_RAW",
-    "WIND",
-    "HEARTBEAT",
-    "EXTENDED_SYS_STATE",
-    "STATUSTEXT",
-    "PARAM_VALUE",
-]
 
 
 @dataclass(frozen=True)
@@ -100,11 +89,19 @@ class VehicleTelemetry:
     params: dict[str, float] = field(default_factory=dict)
 
 
-def wind_enu_from_wind_message(direction_deg: float, speed_mps: float, speed_z_mps: float) -> FloatArray:
-    """ENU air velocity from the WIND message's from-direction, horizontal speed and NED vertical speed."""
-    towards = np.deg2rad(direction_deg)
-    north, east = -speed_mps * np.cos(towards), -speed_mps * np.sin(towards)
-    return ned_to_enu(np.array([north, east, speed_z_mps]))
+def wind_enu_from_wind_message(
+    direction_deg: ArrayLike, speed_mps: ArrayLike, speed_z_mps: ArrayLike
+) -> FloatArray:
+    """ENU air velocity from the WIND message's from-direction, horizontal speed and NED vertical speed.
+
+    Accepts scalars or arrays (one message per element); the vector is on the last axis.
+    """
+    origin = np.deg2rad(np.asarray(direction_deg, dtype=float))
+    speed = np.asarray(speed_mps, dtype=float)
+    north, east = -speed * np.cos(origin), -speed * np.sin(origin)
+    return ned_to_enu(
+        np.stack(np.broadcast_arrays(north, east, np.asarray(speed_z_mps, dtype=float)), axis=-1)
+    )
 
 
 class _Series:
@@ -128,7 +125,10 @@ class _Series:
 
 
 class _Reader:
-    """Accumulates one vehicle's messages in log order (a dispatch table keyed by message type)."""
+    """Accumulates one vehicle's messages in log order (a dispatch table keyed by message type).
+
+    Handlers keep the wire values; :meth:`result` converts frames and units once, on whole arrays.
+    """
 
     def __init__(self, sysid: int) -> None:
         self.sysid = sysid
@@ -159,13 +159,10 @@ class _Reader:
         return time_boot_ms / 1000.0
 
     def on_local_position_ned(self, msg: mavlink.MAVLink_message) -> None:
-        pos = ned_to_enu([msg.x, msg.y, msg.z])
-        vel = ned_to_enu([msg.vx, msg.vy, msg.vz])
-        self.position.add(self._boot_time(msg.time_boot_ms), (*pos, *vel))
+        self.position.add(self._boot_time(msg.time_boot_ms), (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
 
     def on_attitude(self, msg: mavlink.MAVLink_message) -> None:
-        euler = euler_paper_from_ned([msg.roll, msg.pitch, msg.yaw])
-        self.attitude.add(self._boot_time(msg.time_boot_ms), tuple(euler))
+        self.attitude.add(self._boot_time(msg.time_boot_ms), (msg.roll, msg.pitch, msg.yaw))
 
     def on_servo_output_raw(self, msg: mavlink.MAVLink_message) -> None:
         if msg.time_usec < self._servo_last_us:
@@ -173,11 +170,10 @@ class _Reader:
         self._servo_last_us = msg.time_usec
         t_s = (msg.time_usec + self._servo_wraps * _UINT32_SPAN) / 1e6
         self.stream_s = max(self.stream_s, t_s)
-        pwm = np.array([msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw], dtype=float)
-        self.motors.add(t_s, tuple(np.clip((pwm - PWM_MIN_US) / PWM_SPAN_US, 0.0, 1.0)))
+        self.motors.add(t_s, (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw))
 
     def on_wind(self, msg: mavlink.MAVLink_message) -> None:
-        self.wind.add(self.stream_s, tuple(wind_enu_from_wind_message(msg.direction, msg.speed, msg.speed_z)))
+        self.wind.add(self.stream_s, (msg.direction, msg.speed, msg.speed_z))
 
     def on_heartbeat(self, msg: mavlink.MAVLink_message) -> None:
         armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -193,23 +189,23 @@ class _Reader:
         self.params[str(msg.param_id).rstrip("\x00")] = float(msg.param_value)
 
     def result(self) -> VehicleTelemetry:
-        t, pos_vel = self.position.arrays()
-        att_t, euler = self.attitude.arrays()
-        motor_t, motors = self.motors.arrays()
+        t, pos_vel_ned = self.position.arrays()
+        att_t, euler_ned = self.attitude.arrays()
+        motor_t, pwm = self.motors.arrays()
         wind_t, wind = self.wind.arrays()
         status_t, status = self.status.arrays()
         landed_t, landed = self.landed.arrays()
         return VehicleTelemetry(
             sysid=self.sysid,
             t_s=t,
-            pos_enu_m=pos_vel[:, :3],
-            vel_enu_mps=pos_vel[:, 3:],
+            pos_enu_m=ned_to_enu(pos_vel_ned[:, :3]),
+            vel_enu_mps=ned_to_enu(pos_vel_ned[:, 3:]),
             att_t_s=att_t,
-            euler_rad=euler,
+            euler_rad=euler_paper_from_ned(euler_ned),
             motor_t_s=motor_t,
-            motor_fraction=motors,
+            motor_fraction=np.clip((pwm - PWM_MIN_US) / PWM_SPAN_US, 0.0, 1.0),
             wind_t_s=wind_t,
-            wind_enu_mps=wind,
+            wind_enu_mps=wind_enu_from_wind_message(wind[:, 0], wind[:, 1], wind[:, 2]),
             status_t_s=status_t,
             armed=status[:, 0].astype(bool),
             mode=status[:, 1].astype(np.int64),
@@ -238,13 +234,15 @@ def read_tlog(path: str | Path, sysid: int | None = None) -> VehicleTelemetry:
     connection = mavutil.mavlink_connection(str(path))
     reader: _Reader | None = _Reader(wanted) if wanted is not None else None
     try:
-        while (msg := connection.recv_match(type=_TYPES)) is not None:
+        while (msg := connection.recv_msg()) is not None:
+            kind = msg.get_type()
             if reader is None:
-                if msg.get_type() != "HEARTBEAT":
+                if kind != "HEARTBEAT":
                     continue
                 reader = _Reader(msg.get_srcSystem())
-            if msg.get_srcSystem() == reader.sysid:
-                reader.handlers[msg.get_type()](msg)
+            handler = reader.handlers.get(kind)
+            if handler is not None and msg.get_srcSystem() == reader.sysid:
+                handler(msg)
     finally:
         connection.close()
     if reader is None:
