@@ -47,7 +47,7 @@ from protocols.thrust_vector import ThrustLimits
 _ATTITUDE_AND_THRUST = 0b0000_0111
 _LEVEL_Q = (1.0, 0.0, 0.0, 0.0)
 _HEARTBEAT_PERIOD_S = 1.0
-_DISARM_WAIT_S = 30.0
+_DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
 
 NOMINAL_START_T_US = 5_000_000
 """Simulated time of the first flight step when every vehicle is ready by then (the usual case).
@@ -130,12 +130,14 @@ class AgentOutcome:
             ``failed`` (preflight or a command refused).
         reason: one sentence for the report.
         lost: system ids of vehicles this agent found silent.
+        landed: the vehicle was seen disarmed at the end (on the ground).
     """
 
     sysid: int
     status: str
     reason: str
     lost: tuple[int, ...] = ()
+    landed: bool = False
 
 
 @dataclass(frozen=True)
@@ -285,11 +287,12 @@ class Agent:
             epoch = self._hold_until_start(router, channel)
             plan = flight_plan(self.mission, epoch.switch_t_us)
             self._fly(router, channel, config, epoch, plan)
-        except _FlightEnded as aborted:
-            self._land(router)
-            return AgentOutcome(self.sysid, aborted.status, aborted.reason, aborted.lost)
-        self._land(router)
-        return AgentOutcome(self.sysid, "landed", f"{self.name} flew the mission and landed")
+        except _FlightEnded as ended:
+            landed = self._land(router)
+            return AgentOutcome(self.sysid, ended.status, ended.reason, ended.lost, landed)
+        if not self._land(router):
+            return AgentOutcome(self.sysid, "failed", f"{self.name} did not disarm after landing")
+        return AgentOutcome(self.sysid, "landed", f"{self.name} flew the mission and landed", landed=True)
 
     def _vehicle_model(self, router: Router) -> tuple[float, float]:
         """Mass (kg) and maximum thrust (N): from the mission, else the vehicle's parameters."""
@@ -488,12 +491,13 @@ class Agent:
             )
         return fresh
 
-    def _land(self, router: Router) -> None:
-        """Switch to LAND and wait (wall clock) for the vehicle to disarm on the ground."""
+    def _land(self, router: Router) -> bool:
+        """Switch to LAND and wait (wall clock) for the vehicle to disarm; True once it has."""
         try:
             router.set_mode(CopterMode.LAND)
             deadline_s = self.clock_s() + _DISARM_WAIT_S
             while router.status.armed and self.clock_s() < deadline_s and not router.link_lost():
                 router.pump(0.1)
         except (CommandError, LinkTimeoutError, LinkClosedError):
-            pass
+            return False
+        return not router.status.armed

@@ -171,7 +171,7 @@ class ProcessAgents:
                 record = json.loads(line)
             except json.JSONDecodeError:
                 continue
-            return AgentOutcome(record["sysid"], record["status"], record["reason"], tuple(record["lost"]))
+            return AgentOutcome(**{**record, "lost": tuple(record["lost"])})
         return None
 
     def outcomes(self) -> dict[int, AgentOutcome]:

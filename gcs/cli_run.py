@@ -4,6 +4,7 @@ vehicle's agent as its own process, as the run starts it with ``--agents process
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import signal
 import sys
@@ -106,6 +107,5 @@ def agent_command(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
     outcome = Agent(mission, args.vehicle, AgentSettings(connection, channel, args.out), stop=stop).run()
-    print(json.dumps({"sysid": outcome.sysid, "status": outcome.status, "reason": outcome.reason,
-                      "lost": list(outcome.lost)}), flush=True)  # fmt: skip
+    print(json.dumps(dataclasses.asdict(outcome)), flush=True)
     return 0 if outcome.status == "landed" else 1

@@ -1,0 +1,35 @@
+"""Helpers for the whole-mission scenario tests: fly a mission file into a temporary run directory."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gcs.supervisor import RunResult, Supervisor
+
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+
+Flight = Callable[..., RunResult]
+
+
+@pytest.fixture(scope="module")
+def fly(tmp_path_factory: pytest.TempPathFactory) -> Flight:
+    """Fly ``missions/<name>.yaml`` (or a given path) with the real SITL subprocess, sockets and zenoh."""
+
+    def run(mission: str | Path, agents: str = "threads", **options: object) -> RunResult:
+        path = Path(mission) if isinstance(mission, Path) else MISSIONS / f"{mission}.yaml"
+        out_dir = tmp_path_factory.mktemp(f"{path.stem}-{agents}")
+        return Supervisor(path, out_dir, agents=agents, **options).run()  # type: ignore[arg-type]
+
+    return run
+
+
+def edited_mission(source: str, target: Path, edit: Callable[[dict], None]) -> Path:
+    """Write a copy of ``missions/<source>.yaml`` changed by ``edit`` (a function of the YAML dict)."""
+    document = yaml.safe_load((MISSIONS / f"{source}.yaml").read_text())
+    edit(document)
+    target.write_text(yaml.safe_dump(document))
+    return target
