@@ -43,7 +43,8 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
 * ``obstacles``: null without obstacles, else ``min_clearance_m`` (signed, vehicle centre to the
   obstacle boundary), ``t_s``, ``sysid``, ``obstacle`` (index in the mission), ``margin_m``.
 * ``collisions``: ``count`` and ``events`` [{``t_s``, ``sysid``, ``severity``, ``text``}]: the
-  vehicles' STATUSTEXT reports of a crash or collision.
+  vehicles' STATUSTEXT reports of a crash or collision (the word "crash", "collision" or
+  "collided"; "crashed: ..." refusals of commands are not new collisions).
 * ``goal``: null without a goal, else ``target_enu_m``, ``leader`` (leader of the lowest team in
   the last epoch), ``at_s`` (``flight_end_s``), ``error_m``, ``horizontal_error_m``,
   ``min_error_m`` (closest the leader came).
@@ -81,7 +82,9 @@ LAND_PHASE = "land"
 CRUISE_PHASE = "cruise"
 LIFTOFF_HEIGHT_M = 0.2
 _DECIMALS = 6
-_COLLISION_TEXT = re.compile(r"crash|collision|collided", re.IGNORECASE)
+# "Crash: hit an obstacle", "Crash: collided with vehicle 3" (our SITL), "Crash: Disarming"
+# (ArduPilot); not "crashed: no mode change", the refusal of a command to a crashed vehicle.
+_COLLISION_TEXT = re.compile(r"\b(crash|collision|collided)\b", re.IGNORECASE)
 
 Vec3 = tuple[float, float, float]
 

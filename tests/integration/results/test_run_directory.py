@@ -66,7 +66,7 @@ def run_dir(tmp_path: Path) -> Path:
     return synthetic.write_run(
         tmp_path / "run",
         duration_s=8.0,
-        events={6.0: "Crash: vehicle hit vehicle 3"},
+        events={6.0: "Crash: collided with vehicle 3", 6.5: "crashed: no mode change"},
         phases=[
             {"time_us": 0, "phase": "takeoff"},
             {"time_us": 5_000_000, "phase": "cruise"},
