@@ -227,17 +227,6 @@ def spec_from_mission_file(path: Path) -> RunSpec:
     return spec_from_mission(load_mission(path))
 
 
-def merged_windows(windows: Sequence[tuple[float, float]]) -> tuple[tuple[float, float], ...]:
-    """Time windows with the overlapping or touching ones merged, in time order."""
-    merged: list[tuple[float, float]] = []
-    for start, end in sorted(windows):
-        if merged and start <= merged[-1][1]:
-            merged[-1] = (merged[-1][0], max(merged[-1][1], end))
-        else:
-            merged.append((start, end))
-    return tuple(merged)
-
-
 def _leader_path(mission: Mission) -> tuple[Vec3, ...]:
     start = mission.vehicle(mission.leader_ids()[0]).initial_position_m
     climb = mission.reference.climb_altitude_m
@@ -253,7 +242,7 @@ def spec_from_mission(mission: Mission) -> RunSpec:
         obstacles=tuple(mission.obstacles),
         obstacle_margin_m=mission.safety.obstacle_margin_m,
         min_separation_m=mission.safety.min_separation_m,
-        disturbances_s=merged_windows([(g.start_s, g.end_s) for g in mission.wind.gusts]),
+        disturbances_s=metrics.merged_windows([(g.start_s, g.end_s) for g in mission.wind.gusts]),
         rotate_with_heading=mission.rotate_with_heading,
         max_thrust_n={s: mission.model_of(s).max_thrust_n for s in mission.system_ids()},
     )
@@ -287,23 +276,6 @@ def _teams(epoch: metrics.Epoch) -> dict[int, list[int]]:
     return teams
 
 
-def _pooled_steady(
-    errors: metrics.FormationErrors, settled: Sequence[tuple[float, float]]
-) -> dict[str, object]:
-    mask = np.zeros(errors.t_s.shape, dtype=bool)
-    for start, end in settled:
-        mask |= (errors.t_s >= start) & (errors.t_s < end)
-    values = errors.error_enu_m[:, mask].reshape(-1, 3)
-    values = values[np.isfinite(values).all(axis=-1)]
-    if values.size == 0:
-        return {"steady_state_rms_m": None, "steady_state_rms_axis_m": None, "steady_state_peak_m": None}
-    return {
-        "steady_state_rms_m": math.sqrt(float(np.mean(np.sum(values**2, axis=-1)))),
-        "steady_state_rms_axis_m": np.sqrt(np.mean(values**2, axis=0)).tolist(),
-        "steady_state_peak_m": float(np.max(np.linalg.norm(values, axis=-1))),
-    }
-
-
 def _segment_end(run: Run, t_s: float, flight_end_s: float) -> float:
     """End of the formation segment containing ``t_s``: the next switch, or the end of the flight."""
     later = [e.t_s for e in run.epochs if e.t_s > t_s]
@@ -320,15 +292,6 @@ def _leader_deviation(run: Run, track: metrics.SwarmTrack) -> metrics.FloatArray
     )
 
 
-def _max_in(
-    t_s: metrics.FloatArray, values: metrics.FloatArray | None, start_s: float, end_s: float
-) -> float | None:
-    if values is None:
-        return None
-    span = values[(t_s >= start_s) & (t_s <= end_s)]
-    return float(np.nanmax(span)) if np.isfinite(span).any() else None
-
-
 def _disturbances(
     run: Run, errors: metrics.FormationErrors, deviation: metrics.FloatArray | None, flight_end_s: float
 ) -> list[dict[str, object]]:
@@ -338,16 +301,26 @@ def _disturbances(
         response = metrics.disturbance_response(errors, start, end, window_end)
         until = window_end if response.recovery_time_s is None else end + response.recovery_time_s
         entries.append(
-            {**asdict(response), "leader_path_deviation_m": _max_in(errors.t_s, deviation, start, until)}
+            {
+                **asdict(response),
+                "leader_path_deviation_m": None
+                if deviation is None
+                else metrics.max_between(errors.t_s, deviation, start, until),
+            }
         )
     return entries
 
 
-def _peak_after(errors: metrics.FormationErrors, start_s: float | None, end_s: float) -> float | None:
-    if start_s is None:
-        return None
-    worst = errors.worst_m()[(errors.t_s >= start_s) & (errors.t_s < end_s)]
-    return float(np.nanmax(worst)) if np.isfinite(worst).any() else None
+def _worst_from(errors: metrics.FormationErrors, start_s: float | None, end_s: float) -> float | None:
+    return None if start_s is None else metrics.max_between(errors.t_s, errors.worst_m(), start_s, end_s)
+
+
+def _steady_fields(prefix: str, steady: metrics.SteadyState | None) -> dict[str, object]:
+    return {
+        f"{prefix}rms_m": None if steady is None else steady.rms_m,
+        f"{prefix}rms_axis_m": None if steady is None else steady.rms_axis_m,
+        f"{prefix}peak_m": None if steady is None else steady.peak_m,
+    }
 
 
 def _goal(run: Run, track: metrics.SwarmTrack, flight_end_s: float) -> dict[str, object] | None:
@@ -403,9 +376,9 @@ def compute_metrics(run: Run) -> dict[str, object]:
             if first is not None and first.converged_at_s is not None and liftoff is not None
             else None
         ),
-        "peak_m": _peak_after(errors, first.converged_at_s if first else None, flight_end),
-        "cruise_peak_m": _peak_after(errors, run.phase_start_s(CRUISE_PHASE), flight_end),
-        **_pooled_steady(errors, settled),
+        "peak_m": _worst_from(errors, first.converged_at_s if first else None, flight_end),
+        "cruise_peak_m": _worst_from(errors, run.phase_start_s(CRUISE_PHASE), flight_end),
+        **_steady_fields("steady_state_", metrics.steady_state(errors, settled)),
     }
     epochs = [
         {
@@ -418,9 +391,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
             "leaders": dict(e.leader_of_team),
             "converged_at_s": c.converged_at_s,
             "convergence_time_s": c.convergence_time_s,
-            "steady_rms_m": c.steady_rms_m,
-            "steady_rms_axis_m": c.steady_rms_axis_m,
-            "steady_peak_m": c.steady_peak_m,
+            **_steady_fields("steady_", c.steady),
         }
         for e, end, c in entries
     ]
@@ -478,7 +449,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
         if deviation is None
         else {
             "leader": run.epochs[0].leader_of_team[min(run.epochs[0].leader_of_team)],
-            "max_deviation_m": _max_in(track.t_s, deviation, liftoff or 0.0, flight_end),
+            "max_deviation_m": metrics.max_between(track.t_s, deviation, liftoff or 0.0, flight_end),
         },
         "energy": _energy(run),
     }

@@ -119,14 +119,21 @@ class FormationErrors:
 
 
 @dataclass(frozen=True)
+class SteadyState:
+    """Formation error statistics over followers and samples once formed (metres)."""
+
+    rms_m: float
+    rms_axis_m: tuple[float, float, float]
+    peak_m: float
+
+
+@dataclass(frozen=True)
 class Convergence:
-    """How one stretch of flight settled (see the module docstring)."""
+    """How one stretch of flight settled (see the module docstring); None where it never did."""
 
     converged_at_s: float | None
     convergence_time_s: float | None
-    steady_rms_m: float | None
-    steady_rms_axis_m: tuple[float, float, float] | None
-    steady_peak_m: float | None
+    steady: SteadyState | None
 
 
 @dataclass(frozen=True)
@@ -149,6 +156,23 @@ class Closest:
     t_s: float
     a: int
     b: int
+
+
+def merged_windows(windows: Sequence[tuple[float, float]]) -> tuple[tuple[float, float], ...]:
+    """Time windows with the overlapping or touching ones merged, in time order."""
+    merged: list[tuple[float, float]] = []
+    for start, end in sorted(windows):
+        if merged and start <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], end))
+        else:
+            merged.append((start, end))
+    return tuple(merged)
+
+
+def max_between(t_s: FloatArray, values: FloatArray, start_s: float, end_s: float) -> float | None:
+    """Largest defined value with ``start_s <= t <= end_s``, or None."""
+    span = np.asarray(values)[(t_s >= start_s) & (t_s <= end_s)]
+    return float(np.nanmax(span)) if np.isfinite(span).any() else None
 
 
 def interpolate_track(
@@ -234,26 +258,32 @@ def _settled_from(t_s: FloatArray, worst_m: FloatArray, threshold_m: float) -> f
     return None if later.size == 0 else float(t_s[above[-1] + 1 + later[0]])
 
 
+def steady_state(errors: FormationErrors, windows: Sequence[tuple[float, float]]) -> SteadyState | None:
+    """Error statistics pooled over every follower and every sample in the ``[start, end)`` windows."""
+    mask = np.zeros(errors.t_s.shape, dtype=bool)
+    for start, end in windows:
+        mask |= (errors.t_s >= start) & (errors.t_s < end)
+    values = errors.error_enu_m[:, mask].reshape(-1, 3)
+    values = values[np.isfinite(values).all(axis=-1)]
+    if values.size == 0:
+        return None
+    rms_axis = np.sqrt(np.mean(values**2, axis=0))
+    return SteadyState(
+        rms_m=float(np.sqrt(np.mean(np.sum(values**2, axis=-1)))),
+        rms_axis_m=(float(rms_axis[0]), float(rms_axis[1]), float(rms_axis[2])),
+        peak_m=float(np.max(np.linalg.norm(values, axis=-1))),
+    )
+
+
 def convergence(
     errors: FormationErrors, start_s: float, end_s: float, threshold_m: float = CONVERGENCE_THRESHOLD_M
 ) -> Convergence:
     """Convergence time and steady-state error of the followers over ``[start_s, end_s)``."""
     window = (errors.t_s >= start_s) & (errors.t_s < end_s)
-    t = errors.t_s[window]
-    settled = _settled_from(t, errors.worst_m()[window], threshold_m)
+    settled = _settled_from(errors.t_s[window], errors.worst_m()[window], threshold_m)
     if settled is None:
-        return Convergence(None, None, None, None, None)
-    steady = errors.error_enu_m[:, window][:, t >= settled]
-    finite = np.isfinite(steady).all(axis=-1)
-    values = steady[finite]
-    rms_axis = np.sqrt(np.mean(values**2, axis=0))
-    return Convergence(
-        converged_at_s=settled,
-        convergence_time_s=settled - start_s,
-        steady_rms_m=float(np.sqrt(np.mean(np.sum(values**2, axis=-1)))),
-        steady_rms_axis_m=(float(rms_axis[0]), float(rms_axis[1]), float(rms_axis[2])),
-        steady_peak_m=float(np.max(np.linalg.norm(values, axis=-1))),
-    )
+        return Convergence(None, None, None)
+    return Convergence(settled, settled - start_s, steady_state(errors, [(settled, end_s)]))
 
 
 def disturbance_response(

@@ -51,16 +51,16 @@ def test_exponentially_decaying_error_converges_when_it_crosses_the_threshold() 
     assert expected < result.convergence_time_s <= expected + DT
     t = _grid(20.0)
     steady = synthetic.E0_M * np.exp(-t[(t >= result.converged_at_s) & (t < 20.0)] / synthetic.TAU_S)
-    assert result.steady_rms_m == pytest.approx(math.sqrt(np.mean(steady**2)))
-    assert result.steady_rms_axis_m[0] == pytest.approx(result.steady_rms_m)
-    assert result.steady_rms_axis_m[1:] == (0.0, 0.0)
-    assert result.steady_peak_m == pytest.approx(steady[0])
-    assert result.steady_peak_m < metrics.CONVERGENCE_THRESHOLD_M
+    assert result.steady.rms_m == pytest.approx(math.sqrt(np.mean(steady**2)))
+    assert result.steady.rms_axis_m[0] == pytest.approx(result.steady.rms_m)
+    assert result.steady.rms_axis_m[1:] == (0.0, 0.0)
+    assert result.steady.peak_m == pytest.approx(steady[0])
+    assert result.steady.peak_m < metrics.CONVERGENCE_THRESHOLD_M
 
 
 def test_error_that_never_settles_has_no_convergence() -> None:
     errors = metrics.formation_errors(_track(synthetic.diamond), [DIAMOND], rotate_with_heading=False)
-    assert metrics.convergence(errors, 0.0, 3.0) == metrics.Convergence(None, None, None, None, None)
+    assert metrics.convergence(errors, 0.0, 3.0) == metrics.Convergence(None, None, None)
 
 
 def test_convergence_is_measured_from_each_epoch_start() -> None:
