@@ -57,7 +57,8 @@ def fly(
         if setpoint is not None:
             euler, thrust = setpoint(fleet)
             for i in indices if indices is not None else range(fleet.count):
-                assert fleet.set_attitude_target(i, euler, thrust).accepted
+                outcome = fleet.set_attitude_target(i, euler, thrust)
+                assert outcome.accepted or outcome.reason == "crashed", outcome.reason
         events.extend(fleet.step(CONTROL_PERIOD_US))
     return events
 

@@ -1,0 +1,104 @@
+"""Crashes: hard landings, obstacles and vehicle–vehicle contact, and what a crashed vehicle does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from protocols.mavlink_profile import CopterMode
+from protocols.world import Circle, Polygon, Segment, World
+from sitl.core import EventKind, MavResult
+from sitl.core.world import PAIR_MATRIX_MAX, CollisionChecker
+from tests.unit.sitl.conftest import fly, hover_fraction, make_fleet, offboard
+
+
+def _crashes(events: list) -> list[tuple[int, str]]:
+    return [(e.index, e.text) for e in events if e.kind is EventKind.CRASH]
+
+
+def _pitch_forward(fleet) -> tuple[np.ndarray, float]:
+    return np.array([0.0, 0.2, 0.0]), hover_fraction(fleet.params) / np.cos(0.2)
+
+
+def test_flying_into_a_circle_obstacle_crashes_the_vehicle() -> None:
+    world = World(obstacles=[Circle(center_m=(4.0, 0.0), radius_m=1.0)])
+    fleet = make_fleet(world=world, positions=[(0.0, 0.0, 3.0)])
+    offboard(fleet)
+    events = fly(fleet, 3.0, _pitch_forward)
+    assert _crashes(events) == [(0, "Crash: hit an obstacle")]
+    telemetry = fleet.telemetry()
+    assert telemetry.crashed[0] and not telemetry.armed[0]
+    assert telemetry.rotor_speed_rad_s[0].max() == 0.0
+    fly(fleet, 3.0)
+    assert fleet.telemetry().pos_enu_m[0, 2] == 0.0  # fell to the ground
+    assert fleet.arm(0).result is MavResult.DENIED
+    assert "crashed" in fleet.arm(0).reason
+    assert fleet.set_attitude_target(0, np.zeros(3), 0.5).result is MavResult.DENIED
+
+
+def test_flying_over_a_low_obstacle_is_fine_but_into_a_wall_is_not() -> None:
+    world = World(
+        obstacles=[
+            Polygon(vertices_m=[(2.0, -1.0), (3.0, -1.0), (3.0, 1.0), (2.0, 1.0)], height_m=1.0),
+            Segment(start_m=(6.0, -5.0), end_m=(6.0, 5.0), thickness_m=0.2),
+        ]
+    )
+    fleet = make_fleet(world=world, positions=[(0.0, 0.0, 3.0)])
+    offboard(fleet)
+    crash_x = None
+    for _ in range(300):
+        events = fly(fleet, 0.02, _pitch_forward)
+        if events:
+            assert _crashes(events) == [(0, "Crash: hit an obstacle")]
+            crash_x = fleet.telemetry().pos_enu_m[0, 0]
+            break
+    assert crash_x is not None, "never reached the wall"
+    radius = fleet.params.vehicle.radius_m
+    assert 6.0 - 0.1 - radius < crash_x < 6.0 - 0.1  # touched the wall's face, not the low block
+
+
+def test_two_vehicles_that_meet_both_crash_and_name_each_other() -> None:
+    fleet = make_fleet(count=2, positions=[(0.0, 0.0, 3.0), (3.0, 0.0, 3.0)])
+    offboard(fleet)
+    events = fly(fleet, 3.0, _pitch_forward, indices=[0])
+    assert sorted(_crashes(events)) == [
+        (0, "Crash: collided with vehicle 2"),
+        (1, "Crash: collided with vehicle 1"),
+    ]
+
+
+def test_vehicles_resting_close_together_on_the_ground_do_not_crash() -> None:
+    fleet = make_fleet(count=2, positions=[(0.0, 0.0, 0.0), (0.3, 0.0, 0.0)])
+    events = fly(fleet, 1.0)
+    assert _crashes(events) == []
+
+
+def test_a_hard_landing_is_a_crash_and_a_soft_drop_is_not() -> None:
+    fleet = make_fleet(count=2, positions=[(0.0, 0.0, 2.0), (5.0, 0.0, 0.2)])
+    events = fly(fleet, 1.5)  # disarmed: both fall, 6.2 m/s and 2 m/s at impact
+    crashes = _crashes(events)
+    assert len(crashes) == 1 and crashes[0][0] == 0
+    speed = float(crashes[0][1].removeprefix("Crash: hit the ground at ").removesuffix(" m/s"))
+    assert speed > fleet.params.vehicle.crash_speed_mps
+    assert fleet.telemetry().crashed.tolist() == [True, False]
+    assert fleet.set_mode(1, CopterMode.GUIDED).accepted
+    assert fleet.arm(1).accepted
+
+
+@pytest.mark.parametrize(("count", "box_m"), [(PAIR_MATRIX_MAX - 6, 8.0), (PAIR_MATRIX_MAX + 300, 12.0)])
+def test_pair_search_finds_exactly_the_close_pairs(count: int, box_m: float) -> None:
+    """Both the distance matrix (small N) and the k-d tree (large N) find every pair, and only those."""
+    rng = np.random.default_rng(11)
+    positions = rng.uniform(0.0, box_m, size=(3, count))
+    airborne = rng.uniform(size=count) < 0.7
+    found = CollisionChecker(World(), 0.2).vehicle_contacts(positions, airborne)
+    offset = positions[:, :, None] - positions[:, None, :]
+    distance = np.sqrt((offset**2).sum(axis=0))
+    expected = {
+        (i, j)
+        for i in range(count)
+        for j in range(i + 1, count)
+        if distance[i, j] < 0.4 and (airborne[i] or airborne[j])
+    }
+    assert expected  # the sample has close pairs, so the test can fail
+    assert {tuple(pair) for pair in found.tolist()} == expected
