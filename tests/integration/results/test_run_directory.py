@@ -146,3 +146,18 @@ def test_plot_of_a_bad_directory_is_a_one_line_error(tmp_path: Path, make: str, 
     assert err.count("\n") == 1
     assert str(directory) in err
     assert "Traceback" not in err
+
+
+def test_mavlogdump_reads_our_tlogs(run_dir: Path) -> None:
+    """pymavlink's own log tool (what MAVProxy users reach for) reads every record."""
+    tool = Path(sys.executable).parent / "mavlogdump.py"
+    result = subprocess.run(
+        [sys.executable, str(tool), "--types", "LOCAL_POSITION_NED", str(tlog_path(run_dir, 3))],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert len(lines) == 8 * synthetic.RATE_HZ + 1
+    assert "time_boot_ms : 8000" in lines[-1]
