@@ -1,0 +1,409 @@
+"""Obstacles reduced to disks and capsules, with vectorised clearance of points and segments.
+
+The planner asks two questions millions of times: how far is this point from every obstacle, and
+how close does this straight segment come to any obstacle. Both have closed forms when every
+obstacle is a disk (a circle) or a capsule (a segment with a half-thickness; a polygon is its
+edges as capsules of zero half-thickness plus an inside test). This module makes that reduction
+once per mission and answers the questions for many points or segments at a time with numpy.
+
+Everything is in the mission's ENU horizontal plane, metres. Obstacle models are the ones of
+``protocols.world`` (``Circle``, ``Segment``, ``Polygon``); they are read by their ``kind`` and
+fields, so this module does not depend on how they are validated.
+
+Note for the owners of ``protocols.geometry``: point/segment clearance against the whole world is
+the same job as ``distance_to_obstacles`` and ``segment_clear``; this module also needs the
+per-segment minimum over many segments at once, which is why it exists until geometry offers it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+FloatArray = NDArray[np.float64]
+
+_NO_CLEARANCE = np.inf
+_NEAR_DISKS = 32  # disks tried first in a visibility fan (see _fan_clear_of_disks)
+
+
+def point_segment_distance(points: FloatArray, seg_a: FloatArray, seg_b: FloatArray) -> FloatArray:
+    """Distance from points to segments, broadcast over leading axes.
+
+    Args:
+        points: (..., 2) points, metres.
+        seg_a: (..., 2) first ends of the segments.
+        seg_b: (..., 2) second ends (may equal ``seg_a``: then the distance to that point).
+
+    Returns:
+        (...) distances, metres.
+    """
+    ab = seg_b - seg_a
+    ap = points - seg_a
+    denom = np.einsum("...i,...i->...", ab, ab)
+    t = np.einsum("...i,...i->...", ap, ab) / np.where(denom > 0.0, denom, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    closest = seg_a + t[..., None] * ab
+    return np.linalg.norm(points - closest, axis=-1)
+
+
+def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def segment_segment_distance(a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray) -> FloatArray:
+    """Minimum distance between segments [a, b] and [c, d], broadcast over leading axes.
+
+    Zero where they cross; otherwise the least of the four end-to-segment distances, which is
+    exact for non-crossing segments in the plane.
+    """
+    r = b - a
+    s = d - c
+    denom = _cross(r, s)
+    qp = c - a
+    safe = np.where(np.abs(denom) > 1e-12, denom, 1.0)
+    t = _cross(qp, s) / safe
+    u = _cross(qp, r) / safe
+    crossing = (np.abs(denom) > 1e-12) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+    dist = np.minimum(
+        np.minimum(point_segment_distance(a, c, d), point_segment_distance(b, c, d)),
+        np.minimum(point_segment_distance(c, a, b), point_segment_distance(d, a, b)),
+    )
+    return np.where(crossing, 0.0, dist)
+
+
+def _points_in_polygon(points: FloatArray, vertices: FloatArray) -> NDArray[np.bool_]:
+    """Even-odd rule: which of the (M, 2) points lie inside the simple polygon (V, 2)."""
+    x, y = points[:, 0:1], points[:, 1:2]
+    x0, y0 = vertices[:, 0], vertices[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    straddles = (y0 > y) != (y1 > y)
+    dy = np.where(y1 != y0, y1 - y0, 1.0)
+    x_cross = x0 + (y - y0) * (x1 - x0) / dy
+    return np.count_nonzero(straddles & (x < x_cross), axis=1) % 2 == 1
+
+
+@dataclass(frozen=True, eq=False)
+class ObstacleField:
+    """The mission's obstacles as disks and capsules (ENU metres), each tagged with its source.
+
+    Attributes:
+        disk_center_m: (D, 2) circle centres.
+        disk_radius_m: (D,) circle radii.
+        disk_source: (D,) index of the mission obstacle each disk came from.
+        capsule_a_m: (C, 2) first ends of segments (walls and polygon edges).
+        capsule_b_m: (C, 2) second ends.
+        capsule_radius_m: (C,) half-thickness of each capsule (0 for polygon edges).
+        capsule_source: (C,) index of the mission obstacle each capsule came from.
+        polygons_m: vertex arrays of the polygons, for the inside test.
+        polygon_source: index of the mission obstacle of each polygon.
+        descriptions: one short human description per mission obstacle, for messages.
+    """
+
+    disk_center_m: FloatArray
+    disk_radius_m: FloatArray
+    disk_source: NDArray[np.int64]
+    capsule_a_m: FloatArray
+    capsule_b_m: FloatArray
+    capsule_radius_m: FloatArray
+    capsule_source: NDArray[np.int64]
+    polygons_m: tuple[FloatArray, ...]
+    polygon_source: tuple[int, ...]
+    descriptions: tuple[str, ...]
+
+    @classmethod
+    def from_obstacles(cls, obstacles: Sequence[Any]) -> ObstacleField:
+        """Reduce ``protocols.world`` obstacles (circle, segment, polygon) to disks and capsules."""
+        centers, radii, disk_src = [], [], []
+        cap_a, cap_b, cap_r, cap_src = [], [], [], []
+        polygons, poly_src, descriptions = [], [], []
+        for index, obstacle in enumerate(obstacles):
+            kind = obstacle.kind
+            if kind == "circle":
+                centers.append(obstacle.center_m)
+                radii.append(obstacle.radius_m)
+                disk_src.append(index)
+                cx, cy = obstacle.center_m
+                descriptions.append(
+                    f"obstacle {index} (circle R {obstacle.radius_m:g} m at ({cx:g}, {cy:g}))"
+                )
+            elif kind == "segment":
+                cap_a.append(obstacle.start_m)
+                cap_b.append(obstacle.end_m)
+                cap_r.append(0.5 * obstacle.thickness_m)
+                cap_src.append(index)
+                (ax, ay), (bx, by) = obstacle.start_m, obstacle.end_m
+                descriptions.append(f"obstacle {index} (segment ({ax:g}, {ay:g})-({bx:g}, {by:g}))")
+            elif kind == "polygon":
+                vertices = np.asarray(obstacle.vertices_m, dtype=float)
+                polygons.append(vertices)
+                poly_src.append(index)
+                cap_a.extend(vertices)
+                cap_b.extend(np.roll(vertices, -1, axis=0))
+                cap_r.extend([0.0] * len(vertices))
+                cap_src.extend([index] * len(vertices))
+                descriptions.append(f"obstacle {index} (polygon of {len(vertices)} vertices)")
+            else:
+                raise ValueError(f"obstacle {index}: unknown kind {kind!r}")
+        return cls(
+            disk_center_m=np.asarray(centers, dtype=float).reshape(-1, 2),
+            disk_radius_m=np.asarray(radii, dtype=float).reshape(-1),
+            disk_source=np.asarray(disk_src, dtype=np.int64).reshape(-1),
+            capsule_a_m=np.asarray(cap_a, dtype=float).reshape(-1, 2),
+            capsule_b_m=np.asarray(cap_b, dtype=float).reshape(-1, 2),
+            capsule_radius_m=np.asarray(cap_r, dtype=float).reshape(-1),
+            capsule_source=np.asarray(cap_src, dtype=np.int64).reshape(-1),
+            polygons_m=tuple(polygons),
+            polygon_source=tuple(poly_src),
+            descriptions=tuple(descriptions),
+        )
+
+    @property
+    def is_empty(self) -> bool:
+        """True when the mission has no obstacles at all."""
+        return len(self.disk_radius_m) == 0 and len(self.capsule_radius_m) == 0
+
+    def subset(self, keep_sources: ArrayLike) -> ObstacleField:
+        """The obstacles whose source index is in ``keep_sources`` (indices and descriptions unchanged)."""
+        keep = np.asarray(keep_sources, dtype=np.int64).reshape(-1)
+        disks = np.isin(self.disk_source, keep)
+        caps = np.isin(self.capsule_source, keep)
+        polys = [k for k, src in enumerate(self.polygon_source) if src in set(keep.tolist())]
+        return ObstacleField(
+            disk_center_m=self.disk_center_m[disks],
+            disk_radius_m=self.disk_radius_m[disks],
+            disk_source=self.disk_source[disks],
+            capsule_a_m=self.capsule_a_m[caps],
+            capsule_b_m=self.capsule_b_m[caps],
+            capsule_radius_m=self.capsule_radius_m[caps],
+            capsule_source=self.capsule_source[caps],
+            polygons_m=tuple(self.polygons_m[k] for k in polys),
+            polygon_source=tuple(self.polygon_source[k] for k in polys),
+            descriptions=self.descriptions,
+        )
+
+    def near_polyline(self, points_m: ArrayLike, reach_m: float) -> ObstacleField:
+        """The obstacles that come within ``reach_m`` of the polyline through ``points_m``.
+
+        Lets later checks that stay within ``reach_m`` of a path ignore the rest of a large field.
+        """
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        a, b = pts[:-1], pts[1:]
+        near: list[NDArray[np.int64]] = []
+        if len(self.disk_radius_m):
+            d = point_segment_distance(self.disk_center_m[:, None, :], a[None], b[None]).min(axis=1)
+            near.append(self.disk_source[d - self.disk_radius_m <= reach_m])
+        if len(self.capsule_radius_m):
+            d = segment_segment_distance(
+                self.capsule_a_m[:, None, :], self.capsule_b_m[:, None, :], a[None], b[None]
+            ).min(axis=1)
+            near.append(self.capsule_source[d - self.capsule_radius_m <= reach_m])
+        return self.subset(np.concatenate(near) if near else np.zeros(0, dtype=np.int64))
+
+    def with_capsules(
+        self, a_m: ArrayLike, b_m: ArrayLike, radius_m: float, description: str
+    ) -> ObstacleField:
+        """A copy with extra capsules (e.g. a virtual wall that forces a team to one side).
+
+        The extra capsules share one new source index whose description is ``description``.
+        """
+        a = np.asarray(a_m, dtype=float).reshape(-1, 2)
+        b = np.asarray(b_m, dtype=float).reshape(-1, 2)
+        source = len(self.descriptions)
+        return ObstacleField(
+            disk_center_m=self.disk_center_m,
+            disk_radius_m=self.disk_radius_m,
+            disk_source=self.disk_source,
+            capsule_a_m=np.vstack([self.capsule_a_m, a]),
+            capsule_b_m=np.vstack([self.capsule_b_m, b]),
+            capsule_radius_m=np.concatenate([self.capsule_radius_m, np.full(len(a), radius_m)]),
+            capsule_source=np.concatenate([self.capsule_source, np.full(len(a), source)]),
+            polygons_m=self.polygons_m,
+            polygon_source=self.polygon_source,
+            descriptions=(*self.descriptions, description),
+        )
+
+    def point_clearance(self, points_m: ArrayLike) -> FloatArray:
+        """Clearance of each point from the nearest obstacle surface (negative inside), metres.
+
+        Args:
+            points_m: (M, 2) ENU points.
+
+        Returns:
+            (M,) clearances; +inf when there are no obstacles.
+        """
+        clearance, _ = self.point_clearance_and_source(points_m)
+        return clearance
+
+    def point_clearance_and_source(self, points_m: ArrayLike) -> tuple[FloatArray, NDArray[np.int64]]:
+        """Clearance of each point (as :meth:`point_clearance`) and the nearest obstacle's index (-1: none)."""
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        best = np.full(len(pts), _NO_CLEARANCE)
+        source = np.full(len(pts), -1, dtype=np.int64)
+        if len(self.disk_radius_m):
+            d = np.linalg.norm(pts[:, None, :] - self.disk_center_m[None, :, :], axis=-1) - self.disk_radius_m
+            source, best = _take_min(d, self.disk_source, best, source)
+        if len(self.capsule_radius_m):
+            d = (
+                point_segment_distance(pts[:, None, :], self.capsule_a_m[None], self.capsule_b_m[None])
+                - self.capsule_radius_m
+            )
+            source, best = _take_min(d, self.capsule_source, best, source)
+        for vertices, poly in zip(self.polygons_m, self.polygon_source, strict=True):
+            inside = _points_in_polygon(pts, vertices)
+            best = np.where(inside, -np.abs(best), best)
+            source = np.where(inside, poly, source)
+        return best, source
+
+    def points_are_clear(self, points_m: ArrayLike, clearance_m: float) -> NDArray[np.bool_]:
+        """Which points keep ``clearance_m`` from every obstacle; scales to many points and disks.
+
+        Disks are found through a k-d tree of their centres (only those within the largest radius
+        plus the clearance are compared), so memory stays proportional to the near pairs.
+        """
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        clear = np.ones(len(pts), dtype=bool)
+        if len(self.disk_radius_m):
+            reach = float(self.disk_radius_m.max()) + clearance_m
+            pairs = cKDTree(pts).sparse_distance_matrix(
+                cKDTree(self.disk_center_m), reach, output_type="ndarray"
+            )
+            blocked = pairs["v"] < self.disk_radius_m[pairs["j"]] + clearance_m
+            clear[pairs["i"][blocked]] = False
+        if len(self.capsule_radius_m) or self.polygons_m:
+            rows = np.flatnonzero(clear)
+            no_disks = ObstacleField(
+                disk_center_m=np.zeros((0, 2)),
+                disk_radius_m=np.zeros(0),
+                disk_source=np.zeros(0, dtype=np.int64),
+                capsule_a_m=self.capsule_a_m,
+                capsule_b_m=self.capsule_b_m,
+                capsule_radius_m=self.capsule_radius_m,
+                capsule_source=self.capsule_source,
+                polygons_m=self.polygons_m,
+                polygon_source=self.polygon_source,
+                descriptions=self.descriptions,
+            )
+            clear[rows] = no_disks.point_clearance(pts[rows]) >= clearance_m
+        return clear
+
+    def fan_is_clear(self, origin_m: ArrayLike, ends_m: ArrayLike, clearance_m: float) -> NDArray[np.bool_]:
+        """Which segments from one origin to each end keep ``clearance_m`` from every obstacle.
+
+        The fast test for a visibility search: it assumes the origin and every end are already
+        known to be at least ``clearance_m`` clear (graph nodes are), which reduces the disk test
+        to two matrix products.
+
+        Args:
+            origin_m: (2,) common start of the segments.
+            ends_m: (M, 2) other ends.
+            clearance_m: least distance to keep from every obstacle surface.
+
+        Returns:
+            (M,) booleans.
+        """
+        origin = np.asarray(origin_m, dtype=float).reshape(2)
+        ends = np.asarray(ends_m, dtype=float).reshape(-1, 2)
+        clear = np.ones(len(ends), dtype=bool)
+        if len(self.disk_radius_m):
+            clear = _fan_clear_of_disks(origin, ends, self.disk_center_m, self.disk_radius_m + clearance_m)
+        if len(self.capsule_radius_m) and np.any(clear):
+            rows = np.flatnonzero(clear)
+            d = (
+                segment_segment_distance(
+                    origin[None, None, :],
+                    ends[rows, None, :],
+                    self.capsule_a_m[None],
+                    self.capsule_b_m[None],
+                )
+                - self.capsule_radius_m
+            )
+            clear[rows] = np.min(d, axis=1) >= clearance_m
+        return clear
+
+    def segment_clearance(self, seg_a_m: ArrayLike, seg_b_m: ArrayLike) -> FloatArray:
+        """Least clearance along each straight segment, metres (≤ 0 where it touches an obstacle).
+
+        Polygons count only through their edges, so a segment lying wholly inside a polygon is
+        not detected; callers check one end point with :meth:`point_clearance`, which is enough
+        for any connected path that starts outside.
+
+        Args:
+            seg_a_m: (M, 2) first ends.
+            seg_b_m: (M, 2) second ends.
+
+        Returns:
+            (M,) clearances; +inf when there are no obstacles.
+        """
+        clearance, _ = self.segment_clearance_and_source(seg_a_m, seg_b_m)
+        return clearance
+
+    def segment_clearance_and_source(
+        self, seg_a_m: ArrayLike, seg_b_m: ArrayLike
+    ) -> tuple[FloatArray, NDArray[np.int64]]:
+        """Least clearance along each segment (as :meth:`segment_clearance`) and the obstacle it is to."""
+        a = np.asarray(seg_a_m, dtype=float).reshape(-1, 2)
+        b = np.asarray(seg_b_m, dtype=float).reshape(-1, 2)
+        best = np.full(len(a), _NO_CLEARANCE)
+        source = np.full(len(a), -1, dtype=np.int64)
+        if len(self.disk_radius_m):
+            d = (
+                point_segment_distance(self.disk_center_m[None, :, :], a[:, None, :], b[:, None, :])
+                - self.disk_radius_m
+            )
+            source, best = _take_min(d, self.disk_source, best, source)
+        if len(self.capsule_radius_m):
+            d = (
+                segment_segment_distance(
+                    a[:, None, :], b[:, None, :], self.capsule_a_m[None], self.capsule_b_m[None]
+                )
+                - self.capsule_radius_m
+            )
+            source, best = _take_min(d, self.capsule_source, best, source)
+        return best, source
+
+
+def _fan_clear_of_disks(
+    origin: FloatArray, ends: FloatArray, centers: FloatArray, radii: FloatArray
+) -> NDArray[np.bool_]:
+    """Which segments origin→end miss every disk, given that every end point is outside every disk.
+
+    With clear end points a disk meets a segment only if its centre projects inside the segment
+    and lies nearer than its radius to the segment's line, so matrix products decide it. The
+    disks nearest the origin are tried first: in a dense field they hide most ends, and only the
+    survivors are tested against the rest.
+    """
+    rel_ends = ends - origin
+    length = np.linalg.norm(rel_ends, axis=1)
+    direction = rel_ends / np.where(length > 0.0, length, 1.0)[:, None]
+    rel_centers = centers - origin
+    clear = np.ones(len(ends), dtype=bool)
+    if len(centers) > 2 * _NEAR_DISKS:
+        near = np.argpartition(np.einsum("ij,ij->i", rel_centers, rel_centers), _NEAR_DISKS)[:_NEAR_DISKS]
+        clear = ~_fan_hits(direction, length, rel_centers[near], radii[near])
+    rows = np.flatnonzero(clear)
+    clear[rows] = ~_fan_hits(direction[rows], length[rows], rel_centers, radii)
+    return clear
+
+
+def _fan_hits(
+    direction: FloatArray, length: FloatArray, rel_centers: FloatArray, radii: FloatArray
+) -> NDArray[np.bool_]:
+    """Whether each ray segment (unit direction, length) from the origin enters any disk."""
+    along = direction @ rel_centers.T
+    across = np.abs(direction[:, 0:1] * rel_centers[:, 1] - direction[:, 1:2] * rel_centers[:, 0])
+    return np.any((across < radii) & (along > 0.0) & (along < length[:, None]), axis=1)
+
+
+def _take_min(
+    distances: FloatArray, sources: NDArray[np.int64], best: FloatArray, best_source: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], FloatArray]:
+    """Fold an (M, K) distance matrix into the running per-row minimum and its source index."""
+    column = np.argmin(distances, axis=1)
+    value = distances[np.arange(len(distances)), column]
+    better = value < best
+    return np.where(better, sources[column], best_source), np.where(better, value, best)

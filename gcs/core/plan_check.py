@@ -1,0 +1,175 @@
+"""Kinematic rollout of a plan and its safety check: where every vehicle is, and how close it comes.
+
+The rollout applies the execution model written in :mod:`gcs.core.plan` (ideal tracking of each
+phase's references, straight-line transitions with a common progress over ``transition_m``) on a
+grid of swarm-leader arc lengths, so that the planner and the tests judge a plan by the motion it
+commands rather than by its slot tables. The check is exact for obstacles along each vehicle's
+polyline between grid points, and samples vehicle–vehicle distances at the grid points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.core.obstacle_field import FloatArray, ObstacleField
+from gcs.core.plan import Phase, Plan
+from gcs.core.polyline import Polyline
+
+
+def _rotate(headings_rad: FloatArray, offset_xy: FloatArray) -> FloatArray:
+    """Offsets (2,) rotated by each heading (T,), shape (T, 2)."""
+    c, s = np.cos(headings_rad), np.sin(headings_rad)
+    return np.column_stack([c * offset_xy[0] - s * offset_xy[1], s * offset_xy[0] + c * offset_xy[1]])
+
+
+def phase_positions(plan: Plan, phase: Phase, s_m: FloatArray) -> FloatArray:
+    """Where ``phase`` alone would put every vehicle at swarm-leader arc lengths ``s_m``, (T, N, 2).
+
+    Meaningful for ``s_m ≥ phase.trigger_s_m``; a team path is flown from the trigger onwards.
+    """
+    leader_path = Polyline.through(np.asarray(plan.leader_path_enu_m)[:, :2])
+    out = np.zeros((len(s_m), len(plan.sysids), 2))
+    column = {sysid: k for k, sysid in enumerate(plan.sysids)}
+    for team, head in phase.leader_of_team.items():
+        if head == plan.leader:
+            path, along = leader_path, s_m
+        else:
+            path = Polyline.through(np.asarray(phase.team_waypoints_enu_m[team])[:, :2])
+            along = s_m - phase.trigger_s_m
+        head_pos = path.at(along)
+        heading = path.heading(along)
+        for sysid, member_team in phase.team_of.items():
+            if member_team != team:
+                continue
+            offset = np.asarray(phase.offsets_m[sysid][:2], dtype=float)
+            if phase.offsets_frame[team] == "path":
+                out[:, column[sysid]] = head_pos + _rotate(heading, offset)
+            else:
+                out[:, column[sysid]] = head_pos + offset
+    return out
+
+
+def rollout(plan: Plan, s_m: FloatArray) -> FloatArray:
+    """Every vehicle's planned position at swarm-leader arc lengths ``s_m`` (increasing), (T, N, 2)."""
+    positions = phase_positions(plan, plan.phases[0], s_m)
+    for phase in plan.phases[1:]:
+        progress = np.clip((s_m - phase.trigger_s_m) / plan.transition_m, 0.0, 1.0)[:, None, None]
+        if np.any(progress > 0.0):
+            positions = positions + progress * (phase_positions(plan, phase, s_m) - positions)
+    return positions
+
+
+@dataclass(frozen=True)
+class Violation:
+    """The first place where a plan breaks a safety rule.
+
+    Attributes:
+        s_m: swarm-leader arc length where it happens, metres.
+        what: "clearance" (a vehicle too close to an obstacle) or "separation" (two vehicles).
+        sysids: the vehicle, or the two vehicles.
+        obstacle: index of the mission obstacle (clearance only; −1 otherwise, or ≥ the number of
+            mission obstacles for a virtual obstacle).
+        value_m: the clearance or distance found, metres.
+        position_m: where the (first) vehicle is then, ENU metres.
+    """
+
+    s_m: float
+    what: str
+    sysids: tuple[int, ...]
+    obstacle: int
+    value_m: float
+    position_m: tuple[float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class RolloutCheck:
+    """A rollout with its least clearance and separation per sample.
+
+    Attributes:
+        s_m: (T,) swarm-leader arc lengths.
+        positions_m: (T, N, 2) vehicle positions.
+        clearance_m: (T - 1, N) least obstacle clearance on each vehicle's move between samples.
+        clearance_source: (T - 1, N) obstacle index of that clearance (−1: no obstacle).
+        separation_m: (T,) least vehicle–vehicle distance at each sample.
+    """
+
+    s_m: FloatArray
+    positions_m: FloatArray
+    clearance_m: FloatArray
+    clearance_source: np.ndarray
+    separation_m: FloatArray
+
+    def distance_flown_m(self) -> float:
+        """Total distance flown by all vehicles over the rollout, metres."""
+        return float(np.sum(np.linalg.norm(np.diff(self.positions_m, axis=0), axis=-1)))
+
+    def first_violation(
+        self, sysids: tuple[int, ...], clearance_m: float, separation_m: float, from_s_m: float = -np.inf
+    ) -> Violation | None:
+        """The earliest sample at or after ``from_s_m`` breaking either rule, or None."""
+        bad_clear = np.flatnonzero(
+            np.any(self.clearance_m < clearance_m - 1e-9, axis=1) & (self.s_m[1:] >= from_s_m)
+        )
+        bad_sep = np.flatnonzero((self.separation_m < separation_m - 1e-9) & (self.s_m >= from_s_m))
+        first_clear = bad_clear[0] if len(bad_clear) else None
+        first_sep = bad_sep[0] if len(bad_sep) else None
+        if first_clear is None and first_sep is None:
+            return None
+        if first_sep is None or (first_clear is not None and first_clear + 1 <= first_sep):
+            t = int(first_clear)
+            vehicle = int(np.argmin(self.clearance_m[t]))
+            return Violation(
+                s_m=float(self.s_m[t + 1]),
+                what="clearance",
+                sysids=(sysids[vehicle],),
+                obstacle=int(self.clearance_source[t, vehicle]),
+                value_m=float(self.clearance_m[t, vehicle]),
+                position_m=tuple(self.positions_m[t + 1, vehicle]),
+            )
+        t = int(first_sep)
+        a, b = _closest_pair(self.positions_m[t])
+        return Violation(
+            s_m=float(self.s_m[t]),
+            what="separation",
+            sysids=(sysids[a], sysids[b]),
+            obstacle=-1,
+            value_m=float(self.separation_m[t]),
+            position_m=tuple(self.positions_m[t, a]),
+        )
+
+
+def _closest_pair(points: FloatArray) -> tuple[int, int]:
+    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    d[np.diag_indices(len(points))] = np.inf
+    a, b = np.unravel_index(np.argmin(d), d.shape)
+    return int(a), int(b)
+
+
+def check_plan(plan: Plan, field: ObstacleField, s_m: FloatArray) -> RolloutCheck:
+    """Roll ``plan`` out on ``s_m`` and measure clearance and separation along it."""
+    positions = rollout(plan, s_m)
+    count = positions.shape[1]
+    a = positions[:-1].reshape(-1, 2)
+    b = positions[1:].reshape(-1, 2)
+    clearance, source = field.segment_clearance_and_source(a, b)
+    start_clear, start_source = field.point_clearance_and_source(positions[0])
+    clearance = clearance.reshape(-1, count)
+    source = source.reshape(-1, count)
+    if len(clearance):
+        # A polygon wholly containing a move is caught by the end point's inside test.
+        clearance[0] = np.minimum(clearance[0], start_clear)
+        source[0] = np.where(start_clear < clearance[0] + 1e-12, start_source, source[0])
+    if count > 1:
+        i, j = np.triu_indices(count, k=1)
+        separation = np.min(np.linalg.norm(positions[:, i] - positions[:, j], axis=-1), axis=1)
+    else:
+        separation = np.full(len(s_m), np.inf)
+    return RolloutCheck(
+        s_m=s_m,
+        positions_m=positions,
+        clearance_m=clearance,
+        clearance_source=source,
+        separation_m=separation,
+    )

@@ -1,0 +1,56 @@
+"""A planar polyline parametrised by arc length: positions and smoothed headings at any distance along it.
+
+Plans are expressed along the leader's path by arc length (metres from its start), and team paths
+are followed by arc length from the moment a team forms, so both need ``at(s)`` and ``heading(s)``.
+Beyond either end the path holds its end point (a vehicle that has arrived hovers there).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gcs.core.obstacle_field import FloatArray
+
+_HEADING_BASE_M = 1.0  # headings are taken over a chord of twice this, so corners turn smoothly
+
+
+@dataclass(frozen=True, eq=False)
+class Polyline:
+    """Waypoints (P, 2) ENU metres, P ≥ 2, and their cumulative arc length (P,)."""
+
+    points_m: FloatArray
+    arc_m: FloatArray
+
+    @classmethod
+    def through(cls, points_m: ArrayLike) -> Polyline:
+        """The polyline through ``points_m``, dropping repeated points."""
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
+        pts = pts[keep]
+        if len(pts) == 1:
+            pts = np.vstack([pts, pts])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        return cls(points_m=pts, arc_m=arc)
+
+    @property
+    def length_m(self) -> float:
+        """Total length, metres."""
+        return float(self.arc_m[-1])
+
+    def at(self, s_m: ArrayLike) -> FloatArray:
+        """Points at arc lengths ``s_m`` (clamped to the ends), shape (..., 2)."""
+        s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
+        x = np.interp(s, self.arc_m, self.points_m[:, 0])
+        y = np.interp(s, self.arc_m, self.points_m[:, 1])
+        return np.stack([x, y], axis=-1)
+
+    def heading(self, s_m: ArrayLike) -> FloatArray:
+        """ENU heading (radians, 0 = east, counter-clockwise) of the chord around each ``s_m``."""
+        s = np.asarray(s_m, dtype=float)
+        lo = np.clip(s - _HEADING_BASE_M, 0.0, max(self.length_m - 2 * _HEADING_BASE_M, 0.0))
+        hi = np.minimum(lo + 2 * _HEADING_BASE_M, self.length_m)
+        d = self.at(hi) - self.at(lo)
+        return np.arctan2(d[..., 1], d[..., 0])

@@ -1,0 +1,158 @@
+"""Formation slots for topology switching, slot assignment and safe transitions between slot sets.
+
+Pure geometry on formation offsets (metres, relative to the swarm's leader): the slot sets of the
+avoidance topologies (a single file; two teams in single file side by side, ready to split), the
+assignment of vehicles to slots without crossings, the staging of a transition so that the
+minimum separation holds while vehicles move, and the consensus graph of each topology with its
+path-to-a-leader check.
+
+Transitions are modelled as every moving vehicle travelling the straight line from its old slot to
+its new one with a common progress τ ∈ [0, 1] in the leader's frame, which is how the formation
+controller converges when all vehicles share its gains. Under that model the least distance
+between two vehicles is exact (the distance from the origin to a segment of relative positions).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from itertools import combinations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from gcs.core.obstacle_field import FloatArray, point_segment_distance
+
+
+def rotation(heading_rad: float) -> FloatArray:
+    """2×2 rotation from the path frame (x along the heading, y to its left) to ENU."""
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    return np.array([[c, -s], [s, c]])
+
+
+def line_slots(count: int, spacing_m: float) -> FloatArray:
+    """Single file behind the leader in the path frame: slot k at (−k·spacing, 0); slot 0 is the leader's."""
+    return np.column_stack([-spacing_m * np.arange(count), np.zeros(count)])
+
+
+def split_slots(
+    main_count: int, side_count: int, spacing_m: float, side_sign: float
+) -> tuple[FloatArray, FloatArray]:
+    """Two files side by side in the path frame, the second ready to leave as its own team.
+
+    The second file starts one spacing behind the leader, so that the vehicles on that side of a
+    diamond or wedge reach their slots with short moves.
+
+    Args:
+        main_count: vehicles in the leader's file (slot 0 is the leader's).
+        side_count: vehicles in the other file, whose head (−spacing, side_sign·spacing) will lead it.
+        spacing_m: distance between neighbours in a file and between the files.
+        side_sign: +1 puts the second file to the left of the heading, −1 to the right.
+
+    Returns:
+        (slots (main_count + side_count, 2), team (main_count + side_count,) with 0 for the leader's
+        file and 1 for the other).
+    """
+    main = line_slots(main_count, spacing_m)
+    side = line_slots(side_count, spacing_m) + np.array([-spacing_m, side_sign * spacing_m])
+    team = np.concatenate([np.zeros(main_count, dtype=int), np.ones(side_count, dtype=int)])
+    return np.vstack([main, side]), team
+
+
+def assign_slots(current_m: FloatArray, slots_m: FloatArray, leader: int, leader_slot: int = 0) -> np.ndarray:
+    """Give every vehicle a slot, least total squared distance, the leader keeping ``leader_slot``.
+
+    Minimising the sum of squared distances makes the straight-line moves free of crossings
+    (two crossing moves could be swapped for a smaller sum).
+
+    Args:
+        current_m: (N, 2) current offsets of the vehicles (row = vehicle index).
+        slots_m: (N, 2) slot offsets.
+        leader: index of the leader vehicle.
+        leader_slot: index of the leader's slot (its offset is the origin of the others).
+
+    Returns:
+        (N,) slot index per vehicle.
+    """
+    count = len(current_m)
+    others = [i for i in range(count) if i != leader]
+    free = [k for k in range(count) if k != leader_slot]
+    cost = np.sum((current_m[others, None, :] - slots_m[None, free, :]) ** 2, axis=-1)
+    rows, cols = linear_sum_assignment(cost)
+    slot_of = np.full(count, leader_slot, dtype=int)
+    slot_of[np.asarray(others, dtype=int)[rows]] = np.asarray(free, dtype=int)[cols]
+    return slot_of
+
+
+def transition_min_distance(old_m: FloatArray, new_m: FloatArray) -> float:
+    """Least vehicle–vehicle distance while all vehicles move old → new with a common progress."""
+    count = len(old_m)
+    if count < 2:
+        return np.inf
+    i, j = np.triu_indices(count, k=1)
+    return float(np.min(point_segment_distance(np.zeros(2), old_m[i] - old_m[j], new_m[i] - new_m[j])))
+
+
+def stage_transition(
+    old_m: FloatArray, new_m: FloatArray, min_separation_m: float
+) -> list[FloatArray] | None:
+    """Split a transition into stages that each keep the minimum separation.
+
+    The first choice is one simultaneous move. When that brings two vehicles too close, the
+    largest group that can move together (others holding their slots) moves first, and so on.
+
+    Args:
+        old_m: (N, 2) offsets before.
+        new_m: (N, 2) offsets after.
+        min_separation_m: least vehicle–vehicle distance allowed at any moment.
+
+    Returns:
+        The slot sets after each stage (the last one is ``new_m``), or None when no order of
+        straight moves keeps the separation (for example, a target slot already too close).
+    """
+    current = np.array(old_m, dtype=float)
+    stages: list[FloatArray] = []
+    moving = [i for i in range(len(current)) if not np.allclose(current[i], new_m[i])]
+    while moving:
+        chosen = None
+        for size in range(len(moving), 0, -1):
+            for group in combinations(moving, size):
+                after = current.copy()
+                after[list(group)] = new_m[list(group)]
+                if transition_min_distance(current, after) >= min_separation_m:
+                    chosen = group
+                    break
+            if chosen is not None:
+                break
+        if chosen is None:
+            return None
+        current = current.copy()
+        current[list(chosen)] = new_m[list(chosen)]
+        stages.append(current)
+        moving = [i for i in moving if i not in chosen]
+    return stages
+
+
+def file_edges(order: Sequence[int]) -> list[tuple[int, int]]:
+    """Consensus edges of a single file: each vehicle with the one ahead of it (``order`` = head first)."""
+    return [(min(a, b), max(a, b)) for a, b in zip(order[:-1], order[1:], strict=True)]
+
+
+def every_vehicle_reaches_a_leader(
+    vehicles: Sequence[int], edges: Sequence[tuple[int, int]], leaders: Sequence[int]
+) -> bool:
+    """True when every vehicle has a path of (undirected) edges to some leader.
+
+    That is the condition under which the normalised interaction matrix of Eq. 10 is invertible.
+    """
+    neighbours: dict[int, set[int]] = {v: set() for v in vehicles}
+    for a, b in edges:
+        neighbours[a].add(b)
+        neighbours[b].add(a)
+    reached = set(leaders)
+    frontier = list(leaders)
+    while frontier:
+        for n in neighbours[frontier.pop()]:
+            if n not in reached:
+                reached.add(n)
+                frontier.append(n)
+    return reached >= set(vehicles)

@@ -1,0 +1,224 @@
+"""Shortest collision-free path in the plane (SelectOptimalPath of the paper's Algorithm 1).
+
+A visibility graph over the inflated obstacles, searched with A*. Each inflated disk (a circle, or
+an end of a wall or polygon edge, grown by the required clearance) is replaced by the regular
+polygon circumscribed about it, with vertices just outside; its corners are the graph's nodes.
+The number of corners per disk is the least that keeps the extra distance of a corner within
+``tolerance_m`` of the true inflated boundary, so the path found is at most that much wider than
+the true shortest one around each obstacle, and never closer than the clearance.
+
+The graph is never built whole: A* expands a node by testing sight lines only to the corners that
+could lie on a shortest path (corners whose polygon lies on one side of the sight line) and that
+would improve their tentative distance, all in one vectorised clearance query per expansion.
+
+``smooth_corners`` then rounds every corner with a circular arc that is verified clear, so that a
+vehicle can follow the path at cruise speed. ENU horizontal plane, metres throughout.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gcs.core.obstacle_field import FloatArray, ObstacleField
+
+_MIN_SIDES = 8
+_MAX_SIDES = 64
+_OUTSIDE_M = 1e-3  # corners sit this far outside the circumscribed polygon's inscribed circle
+_CLEAR_TOL_M = 1e-9
+
+
+def sides_for_tolerance(radius_m: float, tolerance_m: float) -> int:
+    """Least even number of sides whose circumscribed polygon stays within ``tolerance_m`` of the circle."""
+    if radius_m <= 0.0:
+        return _MIN_SIDES
+    sides = int(np.ceil(np.pi / np.arccos(radius_m / (radius_m + tolerance_m))))
+    sides += sides % 2
+    return int(np.clip(sides, _MIN_SIDES, _MAX_SIDES))
+
+
+def _corner_nodes(
+    field: ObstacleField, clearance_m: float, tolerance_m: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Corners of the circumscribed polygons of every inflated disk, with each corner's two neighbours.
+
+    Returns:
+        (points, previous, following), each (K, 2): a corner and the adjacent corners of its polygon.
+    """
+    centers = [field.disk_center_m, field.capsule_a_m, field.capsule_b_m]
+    radii = [field.disk_radius_m, field.capsule_radius_m, field.capsule_radius_m]
+    direction = field.capsule_b_m - field.capsule_a_m
+    cap_angle = np.arctan2(direction[:, 1], direction[:, 0]) + 0.5 * np.pi
+    phases = [np.zeros(len(field.disk_radius_m)), cap_angle, cap_angle]
+    points, previous, following = [], [], []
+    for center_set, radius_set, phase_set in zip(centers, radii, phases, strict=True):
+        for center, radius, phase in zip(center_set, radius_set, phase_set, strict=True):
+            inflated = radius + clearance_m
+            sides = sides_for_tolerance(inflated, tolerance_m)
+            angles = phase + 2.0 * np.pi * np.arange(sides) / sides
+            corner_radius = (inflated + _OUTSIDE_M) / np.cos(np.pi / sides)
+            ring = center + corner_radius * np.column_stack([np.cos(angles), np.sin(angles)])
+            points.append(ring)
+            previous.append(np.roll(ring, 1, axis=0))
+            following.append(np.roll(ring, -1, axis=0))
+    if not points:
+        empty = np.zeros((0, 2))
+        return empty, empty, empty
+    return np.vstack(points), np.vstack(previous), np.vstack(following)
+
+
+def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def shortest_path(
+    start_m: ArrayLike,
+    goal_m: ArrayLike,
+    field: ObstacleField,
+    clearance_m: float,
+    tolerance_m: float = 0.25,
+) -> FloatArray | None:
+    """Shortest polyline from start to goal that keeps ``clearance_m`` from every obstacle.
+
+    Args:
+        start_m: (2,) ENU start point; must itself be clear.
+        goal_m: (2,) ENU goal point; must itself be clear.
+        field: the obstacles.
+        clearance_m: least distance to keep from every obstacle surface (margin + vehicle radius).
+        tolerance_m: bound on how far outside the inflated boundary the path's corners may lie.
+
+    Returns:
+        (P, 2) waypoints from start to goal (the straight line when it is clear), or None when no
+        collision-free path exists (or the start or goal is not clear).
+    """
+    start = np.asarray(start_m, dtype=float)
+    goal = np.asarray(goal_m, dtype=float)
+    ends = np.vstack([start, goal])
+    if np.any(field.point_clearance(ends) < clearance_m - _CLEAR_TOL_M):
+        return None
+    if field.segment_clearance(start[None], goal[None])[0] >= clearance_m - _CLEAR_TOL_M:
+        return ends
+    corners, prev_corner, next_corner = _corner_nodes(field, clearance_m, tolerance_m)
+    keep = field.points_are_clear(corners, clearance_m)
+    corners, prev_corner, next_corner = corners[keep], prev_corner[keep], next_corner[keep]
+    nodes = np.vstack([ends, corners])
+    # Start and goal have no polygon: give them themselves as neighbours, which always passes the filter.
+    prev_all = np.vstack([ends, prev_corner])
+    next_all = np.vstack([ends, next_corner])
+    return _astar(nodes, prev_all, next_all, field, clearance_m)
+
+
+def _astar(
+    nodes: FloatArray, prev_all: FloatArray, next_all: FloatArray, field: ObstacleField, clearance_m: float
+) -> FloatArray | None:
+    """A* from node 0 to node 1 over sight lines tested lazily, one vectorised query per expansion."""
+    count = len(nodes)
+    heuristic = np.linalg.norm(nodes - nodes[1], axis=1)
+    cost = np.full(count, np.inf)
+    parent = np.full(count, -1, dtype=np.int64)
+    closed = np.zeros(count, dtype=bool)
+    cost[0] = 0.0
+    heap: list[tuple[float, int]] = [(float(heuristic[0]), 0)]
+    while heap:
+        _, u = heapq.heappop(heap)
+        if closed[u]:
+            continue
+        closed[u] = True
+        if u == 1:
+            return _trace(nodes, parent)
+        here = nodes[u]
+        to_node = nodes - here
+        supporting = _cross(to_node, prev_all - here) * _cross(to_node, next_all - here) >= 0.0
+        tentative = cost[u] + np.linalg.norm(to_node, axis=1)
+        candidates = np.flatnonzero(supporting & ~closed & (tentative < cost))
+        if len(candidates) == 0:
+            continue
+        visible = candidates[field.fan_is_clear(here, nodes[candidates], clearance_m - _CLEAR_TOL_M)]
+        cost[visible] = tentative[visible]
+        parent[visible] = u
+        for v in visible:
+            heapq.heappush(heap, (float(cost[v] + heuristic[v]), int(v)))
+    return None
+
+
+def _trace(nodes: FloatArray, parent: NDArray[np.int64]) -> FloatArray:
+    order = [1]
+    while order[-1] != 0:
+        order.append(int(parent[order[-1]]))
+    return nodes[order[::-1]]
+
+
+def path_length(path_m: FloatArray) -> float:
+    """Length of a polyline, metres."""
+    return float(np.sum(np.linalg.norm(np.diff(path_m, axis=0), axis=1)))
+
+
+def smooth_corners(
+    path_m: FloatArray,
+    field: ObstacleField,
+    clearance_m: float,
+    turn_radius_m: float,
+    max_chord_deg: float = 10.0,
+) -> FloatArray:
+    """Round each corner of a polyline with a circular arc that stays ``clearance_m`` clear.
+
+    Each arc is tangent to both legs of its corner, uses at most half of either leg (so arcs never
+    overlap) and at most ``turn_radius_m``; if its chords are not clear the radius is halved, up
+    to three times, and the corner is left sharp after that (the sharp corner is clear already).
+    Collinear points are dropped.
+
+    Args:
+        path_m: (P, 2) clear polyline, ENU metres.
+        field: the obstacles.
+        clearance_m: least distance to keep from every obstacle surface.
+        turn_radius_m: the turn radius wanted at cruise speed (v² / lateral acceleration).
+        max_chord_deg: arc discretisation, degrees of turn per chord.
+
+    Returns:
+        (Q, 2) polyline with the same end points.
+    """
+    out = [path_m[0]]
+    for i in range(1, len(path_m) - 1):
+        p0, p1, p2 = path_m[i - 1], path_m[i], path_m[i + 1]
+        leg_in, leg_out = p1 - p0, p2 - p1
+        len_in, len_out = float(np.linalg.norm(leg_in)), float(np.linalg.norm(leg_out))
+        if len_in < 1e-9 or len_out < 1e-9:
+            continue
+        d_in, d_out = leg_in / len_in, leg_out / len_out
+        turn = float(np.arctan2(_cross(d_in, d_out), float(d_in @ d_out)))
+        if abs(turn) < 1e-9:
+            continue
+        half_tan = np.tan(0.5 * abs(turn))
+        radius = min(turn_radius_m, 0.5 * min(len_in, len_out) / half_tan)
+        arc = None
+        for _ in range(4):
+            candidate = _fillet(p1, d_in, d_out, turn, radius, max_chord_deg)
+            if np.all(field.segment_clearance(candidate[:-1], candidate[1:]) >= clearance_m - _CLEAR_TOL_M):
+                arc = candidate
+                break
+            radius *= 0.5
+        out.extend(arc if arc is not None else [p1])
+    out.append(path_m[-1])
+    return np.asarray(out)
+
+
+def _fillet(
+    corner: FloatArray,
+    d_in: FloatArray,
+    d_out: FloatArray,
+    turn_rad: float,
+    radius_m: float,
+    max_chord_deg: float,
+) -> FloatArray:
+    """Points of the arc of radius ``radius_m`` tangent to both legs of a corner, in travel order."""
+    tangent_len = radius_m * np.tan(0.5 * abs(turn_rad))
+    start = corner - d_in * tangent_len
+    side = np.sign(turn_rad)
+    normal = side * np.array([-d_in[1], d_in[0]])
+    center = start + normal * radius_m
+    chords = max(1, int(np.ceil(np.degrees(abs(turn_rad)) / max_chord_deg)))
+    start_angle = np.arctan2(start[1] - center[1], start[0] - center[0])
+    angles = start_angle + side * abs(turn_rad) * np.arange(chords + 1) / chords
+    return center + radius_m * np.column_stack([np.cos(angles), np.sin(angles)])
