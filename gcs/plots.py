@@ -83,6 +83,9 @@ def plot_trajectories_3d(run: Run, track: metrics.SwarmTrack, path: Path) -> Pat
         ax.scatter(*pos[-1], color=_colour(row), marker="x")
     if run.spec.goal_enu_m is not None:
         ax.scatter(*run.spec.goal_enu_m, color="k", marker="*", s=80, label="goal")
+    finite = track.pos_enu_m[np.isfinite(track.pos_enu_m).all(axis=-1)]
+    if len(finite):
+        ax.set_box_aspect(np.maximum(np.ptp(finite, axis=0), 1.0))  # metres look alike on every axis
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
     ax.set_zlabel("z up (m)")
