@@ -6,8 +6,14 @@ Vehicle i with neighbours Nᵢ and formation offsets dᵢ₀ (so dᵢⱼ = dᵢ�
 * leader, pinned to its reference r: ``x̄ᵢᵈ = (w Σⱼ (xⱼ + dᵢⱼ) + r + dᵢ₀) / (w |Nᵢ| + 1)``,
   with the paper's Eq. 8 at ``w = 1`` and pure tracking of ``r + dᵢ₀`` at ``w = 0``.
 
-The same averages of the neighbours' velocities and (commanded) accelerations give ``v̄ᵢᵈ`` and
-``āᵢᵈ``: the fed-forward terms that let a follower move with the formation instead of behind it.
+The same average of the neighbours' velocities gives ``v̄ᵢᵈ``, and the average of the
+accelerations commanded by the follower's *upstream* neighbours (fewer hops to a leader) gives
+``āᵢᵈ``: the fed-forward term that lets a follower move with the formation instead of behind it.
+Averaging every neighbour's acceleration, as differentiating Eq. 8 literally would, closes loops
+on any graph with a cycle or a two-way edge: j's command reacts to i's motion and i feeds it back
+a control period later, with a loop gain near one. On the SITL a single file of five (a chain)
+then kept its altitudes oscillating by ±0.35 m at hover; fed forward along the acyclic
+upstream graph it settles, and at consensus ``āᵢᵈ = r̈`` all the same.
 A leader feeds forward its reference's acceleration ``r̈`` only, not its neighbours'
 accelerations: theirs already contain the leader's own command (they follow it), so averaging them
 back closes a loop of gain close to one with a control period of delay. In closed loop on the SITL
@@ -18,6 +24,9 @@ Whether a topology lets every vehicle reach a leader is checked by ``protocols.g
 """
 
 from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -40,6 +49,29 @@ def rotate_offsets(offsets_m: ArrayLike, heading_rad: float) -> FloatArray:
     return rotated
 
 
+def leader_hops(count: int, edges: Iterable[tuple[int, int]], leaders: Iterable[int]) -> NDArray[np.int64]:
+    """Hop distance of every vehicle to its nearest leader over undirected ``edges`` (−1: none).
+
+    A follower's upstream neighbours are those with fewer hops than itself; feeding forward only
+    their accelerations makes the feed-forward graph acyclic (see :func:`consensus_reference`).
+    """
+    table: list[list[int]] = [[] for _ in range(count)]
+    for a, b in edges:
+        table[a].append(b)
+        table[b].append(a)
+    hops = np.full(count, -1, dtype=np.int64)
+    frontier = deque(sorted(set(leaders)))
+    for leader in frontier:
+        hops[leader] = 0
+    while frontier:
+        i = frontier.popleft()
+        for j in table[i]:
+            if hops[j] < 0:
+                hops[j] = hops[i] + 1
+                frontier.append(j)
+    return hops
+
+
 def consensus_reference(
     own_offset_m: ArrayLike,
     neighbour_pos_enu_m: ArrayLike,
@@ -47,6 +79,7 @@ def consensus_reference(
     neighbour_acc_enu_mps2: ArrayLike,
     neighbour_offsets_m: ArrayLike,
     *,
+    neighbour_upstream: ArrayLike | None = None,
     leader_reference: ReferenceSample | None = None,
     leader_neighbour_weight: float = 1.0,
 ) -> ReferenceSample:
@@ -58,6 +91,9 @@ def consensus_reference(
         neighbour_vel_enu_mps: (K, 3) their velocities.
         neighbour_acc_enu_mps2: (K, 3) their commanded accelerations (fed forward by a follower).
         neighbour_offsets_m: (K, 3) their offsets dⱼ₀ in ENU.
+        neighbour_upstream: (K,) flags, True for a neighbour closer to a leader than this vehicle
+            (see :func:`leader_hops`); a follower averages only their accelerations.
+            None: all neighbours (the plain average, which loops on graphs with cycles).
         leader_reference: the reference r(t) if this vehicle is a leader; None for a follower.
         leader_neighbour_weight: ``w`` of the leader form (ignored for a follower).
 
@@ -73,15 +109,17 @@ def consensus_reference(
     if not vel.shape[0] == acc.shape[0] == offsets.shape[0] == count:
         raise ValueError("neighbour positions, velocities, accelerations and offsets must have one row each")
     relative = own - offsets  # dᵢⱼ = dᵢ₀ − dⱼ₀
-    sums = (
-        (pos + relative).sum(axis=0),
-        vel.sum(axis=0),
-        acc.sum(axis=0),
-    )
+    sums = ((pos + relative).sum(axis=0), vel.sum(axis=0))
     if leader_reference is None:
         if count == 0:
             raise ValueError("a follower needs at least one neighbour to form a consensus reference")
-        return ReferenceSample(sums[0] / count, sums[1] / count, sums[2] / count)
+        upstream = (
+            np.ones(count, dtype=bool) if neighbour_upstream is None else np.asarray(neighbour_upstream)
+        )
+        if upstream.shape != (count,) or not upstream.any():
+            raise ValueError("a follower needs one upstream flag per neighbour, at least one of them set")
+        acc_ff = acc[upstream].mean(axis=0)
+        return ReferenceSample(sums[0] / count, sums[1] / count, acc_ff)
     w = float(leader_neighbour_weight)
     norm = w * count + 1.0
     return ReferenceSample(

@@ -38,7 +38,6 @@ from gcs.core.plan_check import RolloutCheck, Violation, check_plan, rollout
 from gcs.core.polyline import Polyline
 from gcs.core.topology_switch import (
     assign_slots,
-    every_vehicle_reaches_a_leader,
     file_edges,
     line_slots,
     rotation,
@@ -47,6 +46,7 @@ from gcs.core.topology_switch import (
 )
 from gcs.core.visibility import shortest_path, smooth_corners
 from protocols.errors import UserError
+from protocols.graph import check_leader_paths
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,8 @@ class PlannerConfig:
         nominal_name: name of the nominal formation (e.g. "diamond").
         nominal_edges: consensus edges of the nominal formation (sysid pairs); None gives every
             follower an edge to the leader.
+        cost: what chooses between feasible topologies: "path_length" (total distance flown by
+            all vehicles) or "energy" (Σ ∫‖v‖² dt, the kinetic effort of the relative motion).
         turn_radius_m: corner rounding radius wanted on the paths.
         path_tolerance_m: how far a path may stray outside the inflated obstacles (polygonal
             approximation of circles).
@@ -97,6 +99,7 @@ class PlannerConfig:
     rotate_with_heading: bool = False
     nominal_name: str = "nominal"
     nominal_edges: tuple[tuple[int, int], ...] | None = None
+    cost: str = "energy"
     turn_radius_m: float = 5.0
     path_tolerance_m: float = 0.25
     sample_step_m: float = 0.25
@@ -161,6 +164,8 @@ def _validate(config: PlannerConfig) -> None:
     leader_offset = config.nominal_offsets_m[config.sysids.index(config.leader)]
     if np.linalg.norm(leader_offset) > 1e-9:
         raise UserError(f"planner: the leader's nominal offset must be (0, 0), not {leader_offset}.")
+    if config.cost not in ("path_length", "energy"):
+        raise UserError(f"planner: cost must be 'path_length' or 'energy', not {config.cost!r}.")
     for name in ("spacing_m", "cruise_speed_mps", "transition_time_s", "sample_step_m", "path_tolerance_m"):
         if getattr(config, name) <= 0.0:
             raise UserError(f"planner: {name} must be positive, got {getattr(config, name)}.")
@@ -298,10 +303,11 @@ def _phase(
     team_of = {sysids[v]: t for t, members in enumerate(teams) for v in members}
     leader_of_team = {t: sysids[members[0]] for t, members in enumerate(teams)}
     edge_tuple = tuple(sorted({_edge(a, b) for a, b in edges}))
+    local = {sysids[v]: k for members in teams for k, v in enumerate(members)}
     for t, members in enumerate(teams):
-        member_ids = [sysids[v] for v in members]
-        inner = [e for e in edge_tuple if e[0] in member_ids and e[1] in member_ids]
-        if not every_vehicle_reaches_a_leader(member_ids, inner, [leader_of_team[t]]):
+        member_ids = {sysids[v] for v in members}
+        inner = [(local[a], local[b]) for a, b in edge_tuple if a in member_ids and b in member_ids]
+        if not check_leader_paths(len(members), inner, [0]).ok:
             raise _Infeasible(f"formation {formation!r}: team {t} has a vehicle with no path to its leader")
     position = ctx.path.at(min(trigger_s_m, ctx.path.length_m))
     return Phase(
@@ -410,16 +416,18 @@ def _resolve(ctx: _Context, violation: Violation, cursor: float) -> tuple[list[P
 
 
 def _effort(ctx: _Context, candidate: _Candidate, window: FloatArray) -> float:
-    """Σ over vehicles of ∫‖v‖² dt across the window (m²/s): the kinetic effort the candidate costs.
+    """The candidate's cost over the window: total distance flown, or Σ ∫‖v‖² dt (m²/s).
 
-    At cruise speed everyone flies the same time, so the differences come from the relative
-    motion: formation changes (squared slot displacements over the transition time) and the
-    catch-up a longer team path causes.
+    At cruise speed everyone flies the same time, so the energy differences come from the
+    relative motion: formation changes (squared slot displacements over the transition time) and
+    the catch-up a longer team path causes.
     """
     positions = rollout(_plan_of(ctx, [*ctx.phases, *candidate.phases]), window)
+    steps = np.diff(positions, axis=0)
+    if ctx.config.cost == "path_length":
+        return float(np.sum(np.linalg.norm(steps, axis=-1)))
     dt = np.diff(window) / ctx.config.cruise_speed_mps
-    step = np.sum(np.diff(positions, axis=0) ** 2, axis=(1, 2))
-    return float(np.sum(step / dt))
+    return float(np.sum(np.sum(steps**2, axis=(1, 2)) / dt))
 
 
 def _describe(ctx: _Context, violation: Violation) -> str:

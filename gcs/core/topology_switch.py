@@ -3,8 +3,7 @@
 Pure geometry on formation offsets (metres, relative to the swarm's leader): the slot sets of the
 avoidance topologies (a single file; two teams in single file side by side, ready to split), the
 assignment of vehicles to slots without crossings, the staging of a transition so that the
-minimum separation holds while vehicles move, and the consensus graph of each topology with its
-path-to-a-leader check.
+minimum separation holds while vehicles move, and the consensus edges of a file.
 
 Transitions are modelled as every moving vehicle travelling the straight line from its old slot to
 its new one with a common progress τ ∈ [0, 1] in the leader's frame, which is how the formation
@@ -15,7 +14,7 @@ between two vehicles is exact (the distance from the origin to a segment of rela
 from __future__ import annotations
 
 from collections.abc import Sequence
-from itertools import combinations
+from itertools import combinations, pairwise
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -134,25 +133,4 @@ def stage_transition(
 
 def file_edges(order: Sequence[int]) -> list[tuple[int, int]]:
     """Consensus edges of a single file: each vehicle with the one ahead of it (``order`` = head first)."""
-    return [(min(a, b), max(a, b)) for a, b in zip(order[:-1], order[1:], strict=True)]
-
-
-def every_vehicle_reaches_a_leader(
-    vehicles: Sequence[int], edges: Sequence[tuple[int, int]], leaders: Sequence[int]
-) -> bool:
-    """True when every vehicle has a path of (undirected) edges to some leader.
-
-    That is the condition under which the normalised interaction matrix of Eq. 10 is invertible.
-    """
-    neighbours: dict[int, set[int]] = {v: set() for v in vehicles}
-    for a, b in edges:
-        neighbours[a].add(b)
-        neighbours[b].add(a)
-    reached = set(leaders)
-    frontier = list(leaders)
-    while frontier:
-        for n in neighbours[frontier.pop()]:
-            if n not in reached:
-                reached.add(n)
-                frontier.append(n)
-    return reached >= set(vehicles)
+    return [(min(a, b), max(a, b)) for a, b in pairwise(order)]

@@ -45,12 +45,15 @@ class NeighbourInput:
         vel_enu_mps: its velocity at this step (3,).
         acc_enu_mps2: the acceleration it commanded (its ``ControlOutput.acc_cmd_enu_mps2``) (3,).
         offset_m: its formation offset dⱼ₀, formation frame (3,).
+        upstream: True when it is closer to a leader than this vehicle (fewer hops, see
+            :func:`gcs.core.consensus.leader_hops`): only upstream accelerations are fed forward.
     """
 
     pos_enu_m: ArrayLike
     vel_enu_mps: ArrayLike
     acc_enu_mps2: ArrayLike
     offset_m: ArrayLike
+    upstream: bool
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,7 @@ def control_step(
         The setpoint and the commanded acceleration to publish.
 
     Raises:
-        ValueError: a follower (``reference`` None) without neighbours.
+        ValueError: a follower (``reference`` None) without neighbours, or without an upstream one.
     """
     own_offset = np.asarray(offset_m, dtype=float).reshape(3)
     nb_offsets = np.array([n.offset_m for n in neighbours], dtype=float).reshape(-1, 3)
@@ -124,6 +127,7 @@ def control_step(
         [n.vel_enu_mps for n in neighbours],
         [n.acc_enu_mps2 for n in neighbours],
         nb_offsets,
+        neighbour_upstream=np.array([n.upstream for n in neighbours], dtype=bool),
         leader_reference=reference,
         leader_neighbour_weight=config.leader_neighbour_weight,
     )
