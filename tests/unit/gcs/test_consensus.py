@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.core.consensus import consensus_reference, rotate_offsets
+from gcs.core.consensus import consensus_reference, leader_hops, rotate_offsets
 from gcs.core.reference import ReferenceSample
 
 coord = st.floats(-50.0, 50.0, allow_nan=False)
@@ -40,6 +40,7 @@ def _references(
 ) -> list[ReferenceSample]:
     n, edges, leaders, offsets, reference = swarm
     table = _neighbours(n, edges)
+    hops = leader_hops(n, edges, leaders)
     return [
         consensus_reference(
             offsets[i],
@@ -47,6 +48,7 @@ def _references(
             vel[table[i]],
             acc[table[i]],
             offsets[table[i]],
+            neighbour_upstream=hops[table[i]] < hops[i],
             leader_reference=reference if i in leaders else None,
             leader_neighbour_weight=weight,
         )
@@ -160,3 +162,38 @@ def test_leader_feeds_forward_its_reference_acceleration_only() -> None:
     )
     np.testing.assert_allclose(target.acc_enu_mps2, [0.1, -0.2, 0.3])
     np.testing.assert_allclose(target.vel_enu_mps, [0.25, 0.0, 0.0])
+
+
+@given(swarm=swarms())
+def test_every_follower_has_an_upstream_neighbour_and_the_feed_forward_graph_is_acyclic(swarm) -> None:
+    n, edges, leaders, _, _ = swarm
+    hops = leader_hops(n, edges, leaders)
+    table = _neighbours(n, edges)
+    assert np.all(hops[leaders] == 0)
+    for i in set(range(n)) - set(leaders):
+        assert hops[i] > 0
+        assert any(hops[j] == hops[i] - 1 for j in table[i])  # upstream means strictly fewer hops
+
+
+def test_leader_hops_marks_vehicles_without_a_path() -> None:
+    np.testing.assert_array_equal(leader_hops(4, [(0, 1), (2, 3)], [0]), [0, 1, -1, -1])
+
+
+def test_follower_feeds_forward_upstream_accelerations_only() -> None:
+    target = consensus_reference(
+        [0.0] * 3,
+        [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
+        [[0.0] * 3, [0.0] * 3],
+        [[2.0, 0.0, 0.0], [-6.0, 0.0, 0.0]],
+        [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
+        neighbour_upstream=[True, False],
+    )
+    np.testing.assert_allclose(target.acc_enu_mps2, [2.0, 0.0, 0.0])
+    plain = consensus_reference(
+        [0.0] * 3,
+        [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
+        [[0.0] * 3, [0.0] * 3],
+        [[2.0, 0.0, 0.0], [-6.0, 0.0, 0.0]],
+        [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
+    )
+    np.testing.assert_allclose(plain.acc_enu_mps2, [-2.0, 0.0, 0.0])

@@ -28,7 +28,7 @@ def test_leader_on_its_reference_hovers_level() -> None:
 
 def test_follower_behind_its_slot_pitches_towards_it() -> None:
     """Paper frame, yaw 0 faces east: a slot to the east needs a positive pitch θ (accelerates +x)."""
-    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO)
+    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO, upstream=True)
     out = control_step([-3.0, 0.0, 5.0], ZERO, [-2.0, 0.0, 0.0], [leader], None, config=CONFIG)
     assert out.law is ControlLaw.SLIDING_MODE
     np.testing.assert_allclose(out.target.pos_enu_m, [-2.0, 0.0, 5.0])
@@ -39,7 +39,7 @@ def test_follower_behind_its_slot_pitches_towards_it() -> None:
 
 def test_follower_south_of_its_slot_rolls_left_to_go_north() -> None:
     """FLU body at yaw 0: +y (north) is the body's left, reached with a negative roll φ (Ux sψ − Uy cψ)."""
-    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO)
+    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO, upstream=True)
     out = control_step([0.0, -1.0, 5.0], ZERO, ZERO, [leader], None, config=CONFIG)
     assert out.euler_rad[0] < 0.0
     assert out.acc_cmd_enu_mps2[1] > 0.0
@@ -76,7 +76,7 @@ def test_limit_acceleration_keeps_direction_and_clips_vertical() -> None:
 
 
 def test_offsets_rotate_with_the_formation_heading_when_asked() -> None:
-    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO)
+    leader = NeighbourInput([0.0, 0.0, 5.0], ZERO, ZERO, ZERO, upstream=True)
     config = ControlConfig(thrust=THRUST, rotate_offsets_with_heading=True)
     out = control_step(
         [0.0, 0.0, 5.0],
@@ -102,7 +102,7 @@ def test_offsets_rotate_with_the_formation_heading_when_asked() -> None:
 
 def test_leader_is_pulled_by_its_neighbours_by_the_configured_weight() -> None:
     # The follower at (−1, 0) with offset (−2, 0) implies the leader at (1, 0).
-    follower = NeighbourInput([-1.0, 0.0, 5.0], ZERO, ZERO, [-2.0, 0.0, 0.0])
+    follower = NeighbourInput([-1.0, 0.0, 5.0], ZERO, ZERO, [-2.0, 0.0, 0.0], upstream=False)
     for weight, expected_x in ((0.0, 0.0), (0.25, 0.2), (1.0, 0.5)):
         config = ControlConfig(thrust=THRUST, leader_neighbour_weight=weight)
         out = control_step([0.0, 0.0, 5.0], ZERO, ZERO, [follower], _still([0.0, 0.0, 5.0]), config=config)
@@ -118,3 +118,17 @@ def test_follower_without_neighbours_is_refused() -> None:
 def test_leader_weight_outside_unit_interval_is_refused(weight: float) -> None:
     with pytest.raises(ValueError, match="leader_neighbour_weight"):
         ControlConfig(thrust=THRUST, leader_neighbour_weight=weight)
+
+
+def test_follower_feeds_forward_only_its_upstream_neighbours_accelerations() -> None:
+    ahead = NeighbourInput([0.0, 0.0, 5.0], ZERO, [1.0, 0.0, 0.0], ZERO, upstream=True)
+    behind = NeighbourInput([-4.0, 0.0, 5.0], ZERO, [-3.0, 0.0, 0.0], [-4.0, 0.0, 0.0], upstream=False)
+    out = control_step([-2.0, 0.0, 5.0], ZERO, [-2.0, 0.0, 0.0], [ahead, behind], None, config=CONFIG)
+    np.testing.assert_allclose(out.target.pos_enu_m, [-2.0, 0.0, 5.0])
+    np.testing.assert_allclose(out.target.acc_enu_mps2, [1.0, 0.0, 0.0])
+
+
+def test_follower_without_an_upstream_neighbour_is_refused() -> None:
+    behind = NeighbourInput([-4.0, 0.0, 5.0], ZERO, ZERO, [-4.0, 0.0, 0.0], upstream=False)
+    with pytest.raises(ValueError, match="upstream"):
+        control_step([-2.0, 0.0, 5.0], ZERO, [-2.0, 0.0, 0.0], [behind], None, config=CONFIG)
