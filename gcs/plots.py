@@ -53,6 +53,12 @@ def _figure(width_in: float, height_in: float) -> Figure:
     return figure
 
 
+def _legend(ax: Axes, loc: str) -> None:
+    """A legend when something is labelled (matplotlib warns otherwise; our tests fail on warnings)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc=loc, fontsize="small")
+
+
 def _save(figure: Figure, path: Path) -> Path:
     figure.savefig(path, dpi=DPI)
     return path
@@ -90,7 +96,7 @@ def plot_trajectories_3d(run: Run, track: metrics.SwarmTrack, path: Path) -> Pat
     ax.set_ylabel("y north (m)")
     ax.set_zlabel("z up (m)")
     ax.set_title("Trajectories")
-    ax.legend(loc="upper left", fontsize="small")
+    _legend(ax, "upper left")
     return _save(figure, path)
 
 
@@ -111,7 +117,7 @@ def plot_formation_errors(run: Run, errors: metrics.FormationErrors, path: Path)
     axes[3].axhline(metrics.CONVERGENCE_THRESHOLD_M, color="k", linestyle="--", linewidth=1, label="0.1 m")
     axes[3].set_xlabel("time (s)")
     axes[0].set_title("Formation errors")
-    axes[0].legend(loc="upper right", fontsize="small")
+    _legend(axes[0], "upper right")
     return _save(figure, path)
 
 
@@ -131,7 +137,7 @@ def plot_wind(run: Run, path: Path) -> Path:
         ax.grid(True, alpha=0.3)
     axes[2].set_xlabel("time (s)")
     axes[0].set_title("Wind")
-    axes[0].legend(loc="upper right", fontsize="small")
+    _legend(axes[0], "upper right")
     return _save(figure, path)
 
 
@@ -165,7 +171,10 @@ def _draw_margins(ax: Axes, obstacles: Sequence[Obstacle], margin_m: float, boun
     xs, ys = np.linspace(x0, x1, _GRID_CELLS), np.linspace(y0, y1, _GRID_CELLS)
     gx, gy = np.meshgrid(xs, ys)
     clearance = distance_to_obstacles(np.column_stack([gx.ravel(), gy.ravel()]), list(obstacles))
-    ax.contour(gx, gy, clearance.reshape(gx.shape), levels=[margin_m], colors=_MARGIN_COLOUR, linestyles="--")
+    if clearance.min() < margin_m < clearance.max():  # else no contour to draw (obstacle below a cell)
+        ax.contour(
+            gx, gy, clearance.reshape(gx.shape), levels=[margin_m], colors=_MARGIN_COLOUR, linestyles="--"
+        )
 
 
 def _plot_bounds(run: Run, track: metrics.SwarmTrack) -> np.ndarray:
@@ -229,7 +238,10 @@ def plot_top_view(run: Run, track: metrics.SwarmTrack, path: Path) -> Path:
         k = int(np.clip(np.searchsorted(track.t_s, epoch.t_s), 0, track.t_s.size - 1))
         pos = track.pos_enu_m[:, k, :2]
         ax.scatter(pos[:, 0], pos[:, 1], marker="*", s=120, color="gold", edgecolors="k", zorder=4)
-        centre = np.nanmean(pos, axis=0)
+        finite = pos[np.isfinite(pos).all(axis=-1)]
+        if not len(finite):
+            continue
+        centre = finite.mean(axis=0)
         ax.annotate(
             f"→ {epoch.formation}", centre, textcoords="offset points", xytext=(8, 8), fontsize="small"
         )
@@ -242,7 +254,7 @@ def plot_top_view(run: Run, track: metrics.SwarmTrack, path: Path) -> Path:
     ax.set_ylabel("y north (m)")
     ax.set_title("Top view: paths, formation snapshots, switches (★)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    _legend(ax, "best")
     return _save(figure, path)
 
 
@@ -267,17 +279,22 @@ def plot_team_errors(run: Run, errors: metrics.FormationErrors, path: Path) -> P
         ax.axhline(metrics.CONVERGENCE_THRESHOLD_M, color="k", linestyle="--", linewidth=1)
         ax.set_ylabel(f"team {team}\n‖e‖ (m)")
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize="small")
+        _legend(ax, "upper right")
     axes[-1].set_xlabel("time (s)")
     axes[0].set_title("Formation errors per team")
     return _save(figure, path)
 
 
 def render_figures(run: Run, out_dir: Path | None = None) -> list[Path]:
-    """Draw every figure that applies to the run into ``out_dir`` (the run directory by default)."""
+    """Draw every figure that applies to the run into ``out_dir`` (the run directory by default).
+
+    Returns the files written: none when no vehicle logged a position.
+    """
     out = Path(out_dir) if out_dir is not None else run.directory
     out.mkdir(parents=True, exist_ok=True)
     track = run.track()
+    if track.t_s.size == 0:
+        return []  # no vehicle reported a position: nothing to draw
     errors = metrics.formation_errors(track, run.epochs, run.spec.rotate_with_heading)
     written = [
         plot_trajectories_3d(run, track, out / "trajectories_3d.png"),

@@ -161,3 +161,21 @@ def test_mavlogdump_reads_our_tlogs(run_dir: Path) -> None:
     lines = result.stdout.splitlines()
     assert len(lines) == 8 * synthetic.RATE_HZ + 1
     assert "time_boot_ms : 8000" in lines[-1]
+
+
+def test_metrics_of_logs_without_telemetry_are_all_undefined_not_errors(tmp_path: Path) -> None:
+    for sysid in (1, 2):
+        (tmp_path / f"vehicle-{sysid}.tlog").write_bytes(b"")
+    (tmp_path / "epochs.jsonl").write_text(
+        json.dumps(synthetic.epoch_record(0, 0, "pair", {2: (1.0, 0.0, 0.0)}, "start")) + "\n",
+        encoding="utf-8",
+    )
+    values = json.loads(
+        metrics_json(compute_metrics(load_run(tmp_path, RunSpec(goal_enu_m=(0.0, 0.0, 1.0)))))
+    )
+    assert values["vehicles"] == [1, 2]
+    assert values["duration_s"] is None
+    assert values["formation"]["converged"] is False
+    assert values["separation"]["min_m"] is None
+    assert values["goal"]["error_m"] is None
+    assert values["energy"]["total_n_s"] is None

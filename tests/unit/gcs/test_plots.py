@@ -62,3 +62,22 @@ def test_a_calm_run_without_obstacles_gets_only_the_trajectory_and_error_figures
     written = render_figures(load_run(directory, RunSpec()))
     assert [p.name for p in written] == ["trajectories_3d.png", "formation_errors.png"]
     assert all(p.stat().st_size > 10_000 for p in written)
+
+
+def test_a_vehicle_that_never_reported_leaves_a_gap_not_an_error(tmp_path: Path) -> None:
+    """Warnings are errors in this suite, so this also proves the figures draw without any."""
+    directory = synthetic.write_run(tmp_path, duration_s=1.0)
+    (directory / "vehicle-4.tlog").write_bytes(b"")
+    run = load_run(directory, RunSpec(obstacles=OBSTACLES, obstacle_margin_m=1.0))
+    assert [p.name for p in render_figures(run)] == [
+        "trajectories_3d.png",
+        "formation_errors.png",
+        "top_view.png",
+        "team_errors.png",
+    ]
+
+
+def test_a_run_without_any_position_draws_nothing(tmp_path: Path) -> None:
+    for sysid in (1, 2):
+        (tmp_path / f"vehicle-{sysid}.tlog").write_bytes(b"")
+    assert render_figures(load_run(tmp_path, RunSpec(obstacles=OBSTACLES, obstacle_margin_m=1.0))) == []
