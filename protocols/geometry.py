@@ -23,7 +23,6 @@ from numpy.typing import ArrayLike, NDArray
 from protocols.world import Circle, Obstacle, Polygon, Segment
 
 FloatArray = NDArray[np.float64]
-_EPS = 1e-12
 
 
 @dataclass(frozen=True)
@@ -90,9 +89,10 @@ class ObstacleSet:
 def point_segment_distance(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
     """Distance from each of M points (M, 2) to each of S segments (S, 2)-(S, 2): shape (M, S)."""
     direction = end - start
-    length_sq = np.maximum(np.einsum("sk,sk->s", direction, direction), _EPS)
+    length_sq = np.einsum("sk,sk->s", direction, direction)
+    safe_length_sq = np.where(length_sq > 0.0, length_sq, 1.0)  # a point-like segment: t = 0
     rel = points[:, None, :] - start[None, :, :]
-    t = np.clip(np.einsum("msk,sk->ms", rel, direction) / length_sq, 0.0, 1.0)
+    t = np.clip(np.einsum("msk,sk->ms", rel, direction) / safe_length_sq, 0.0, 1.0)
     closest = rel - t[..., None] * direction[None, :, :]
     return np.sqrt(np.einsum("msk,msk->ms", closest, closest))
 

@@ -1,0 +1,128 @@
+"""Clearance geometry: points and segments against circles, walls and polygons (2-D and 3-D)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from protocols.geometry import (
+    ObstacleSet,
+    distance_to_obstacles,
+    obstacle_clearance,
+    segment_clear,
+    segments_clearance,
+)
+from protocols.world import Circle, Polygon, Segment
+
+CIRCLE = Circle(center_m=(0.0, 0.0), radius_m=1.0)
+WALL = Segment(start_m=(5.0, -1.0), end_m=(5.0, 1.0), thickness_m=0.2)
+SQUARE = Polygon(vertices_m=[(10.0, 0.0), (12.0, 0.0), (12.0, 2.0), (10.0, 2.0)], height_m=3.0)
+# An L shape (concave), clockwise on purpose.
+ELL = Polygon(vertices_m=[(20.0, 0.0), (20.0, 4.0), (22.0, 4.0), (22.0, 2.0), (24.0, 2.0), (24.0, 0.0)])
+OBSTACLES = [CIRCLE, WALL, SQUARE, ELL]
+
+
+@pytest.mark.parametrize(
+    ("point", "obstacle", "expected"),
+    [
+        ((3.0, 0.0), CIRCLE, 2.0),
+        ((0.0, 0.5), CIRCLE, -0.5),
+        ((4.0, 0.0), WALL, 0.9),
+        ((5.0, 3.0), WALL, 1.9),  # beyond the end: distance to the end point, less half the width
+        ((5.0, 0.5), WALL, -0.1),
+        ((11.0, 1.0), SQUARE, -1.0),
+        ((13.0, 1.0), SQUARE, 1.0),
+        ((13.0, 3.0), SQUARE, np.sqrt(2.0)),
+        ((23.0, 3.0), ELL, 1.0),  # in the notch: outside
+        ((21.0, 3.0), ELL, -1.0),
+        ((23.0, 1.0), ELL, -1.0),
+    ],
+)
+def test_signed_point_clearance(point: tuple[float, float], obstacle, expected: float) -> None:
+    assert obstacle_clearance(np.array([point]), [obstacle])[0, 0] == pytest.approx(expected)
+
+
+def test_clearance_matrix_is_ordered_like_the_obstacle_set() -> None:
+    points = np.array([[3.0, 0.0], [11.0, 1.0]])
+    clearance = obstacle_clearance(points, OBSTACLES)
+    assert clearance.shape == (2, 4)
+    np.testing.assert_allclose(clearance, obstacle_clearance(points, ObstacleSet.from_obstacles(OBSTACLES)))
+    np.testing.assert_allclose(distance_to_obstacles(points, OBSTACLES), clearance.min(axis=1))
+
+
+def test_points_above_an_obstacle_with_a_height_are_clear_of_it() -> None:
+    points = np.array([[11.0, 1.0, 5.0], [11.0, 1.0, 2.0], [13.0, 1.0, 4.0], [13.0, 1.0, 1.0]])
+    clearance = obstacle_clearance(points, [SQUARE])[:, 0]
+    np.testing.assert_allclose(clearance, [2.0, -1.0, np.sqrt(2.0), 1.0])
+    # Unbounded obstacles ignore the altitude.
+    assert obstacle_clearance(np.array([[3.0, 0.0, 100.0]]), [CIRCLE])[0, 0] == pytest.approx(2.0)
+
+
+def test_no_obstacles_means_infinite_clearance() -> None:
+    assert distance_to_obstacles(np.zeros((3, 2)), []).tolist() == [np.inf] * 3
+    assert segment_clear((0, 0), (10, 10), [])
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "margin", "clear"),
+    [
+        ((-5.0, 2.0), (30.0, 2.5), 0.0, False),  # grazes the square's top edge and the ELL
+        ((-5.0, 5.0), (30.0, 5.0), 0.5, True),
+        ((-5.0, 1.5), (-5.0, 8.0), 0.0, True),
+        ((-3.0, 1.5), (3.0, 1.5), 0.0, True),  # passes 0.5 m above the circle
+        ((-3.0, 1.5), (3.0, 1.5), 0.6, False),  # ... not with a 0.6 m sweep
+        ((4.0, -5.0), (6.0, 5.0), 0.0, False),  # crosses the wall
+        ((10.5, 0.5), (11.5, 1.5), 0.0, False),  # entirely inside the square
+        ((22.5, 2.5), (23.5, 3.5), 0.0, True),  # inside the L's notch
+        ((22.5, 2.5), (23.5, 3.5), 0.6, False),
+    ],
+)
+def test_segment_clear(a, b, margin: float, clear: bool) -> None:
+    assert segment_clear(a, b, OBSTACLES, margin) is clear
+
+
+def test_segments_over_low_obstacles_are_clear_at_altitude() -> None:
+    a, b = (9.0, 1.0), (13.0, 1.0)
+    assert not segment_clear(a, b, [SQUARE])
+    assert segment_clear(a, b, [SQUARE], altitude_m=3.5)
+    tall = CIRCLE.model_copy(update={"center_m": (11.0, 5.0)})  # unbounded, 3 m from the segment
+    assert segment_clear(a, b, [SQUARE, tall], altitude_m=3.5)
+    assert not segment_clear(a, b, [SQUARE, tall], margin=3.5, altitude_m=3.5)
+
+
+coordinate = st.floats(min_value=-10.0, max_value=30.0, allow_nan=False)
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(st.tuples(coordinate, coordinate), st.tuples(coordinate, coordinate))
+def test_segment_clearance_is_the_least_clearance_along_the_segment(a, b) -> None:
+    """For circles and walls the segment clearance equals the minimum over points of the segment."""
+    samples = np.linspace(0.0, 1.0, 4001)[:, None]
+    points = np.asarray(a) + samples * (np.asarray(b) - np.asarray(a))
+    for obstacle in (CIRCLE, WALL):
+        dense = obstacle_clearance(points, [obstacle])[:, 0].min()
+        exact = segments_clearance(np.array([a]), np.array([b]), [obstacle])[0]
+        assert exact <= dense + 1e-9
+        assert dense - exact < 0.02  # the dense sampling is at most this coarse
+    # Polygons: the sign is right (<= 0 exactly when some point of the segment is inside or on it).
+    for polygon in (SQUARE, ELL):
+        touches = obstacle_clearance(points, [polygon])[:, 0].min() <= 0.0
+        exact = segments_clearance(np.array([a]), np.array([b]), [polygon])[0]
+        if touches:
+            assert exact <= 0.01
+        else:
+            assert exact > 0.0
+
+
+def test_segments_clearance_is_vectorised_over_segments() -> None:
+    starts = np.array([[-5.0, 5.0], [4.0, -5.0], [9.0, 1.0]])
+    ends = np.array([[30.0, 5.0], [6.0, 5.0], [13.0, 1.0]])
+    result = segments_clearance(starts, ends, OBSTACLES)
+    assert result.shape == (3,)
+    for k in range(3):
+        assert result[k] == pytest.approx(
+            segments_clearance(starts[k : k + 1], ends[k : k + 1], OBSTACLES)[0]
+        )
+    assert result[0] == pytest.approx(1.0)  # the ELL's top at y = 4
