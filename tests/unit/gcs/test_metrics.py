@@ -218,3 +218,39 @@ def test_path_deviation_is_the_cross_track_distance_to_the_polyline() -> None:
     points = np.array([[0.5, 0.0, 5.0], [0.0, 5.0, 10.3], [0.0, 12.0, 10.0], [np.nan, 0.0, 0.0]])
     np.testing.assert_allclose(metrics.path_deviation_m(points, path), [0.5, 0.3, 2.0, np.nan])
     np.testing.assert_allclose(metrics.path_deviation_m(points[:1], path[:1]), [math.hypot(0.5, 5.0)])
+
+
+@settings(max_examples=30, deadline=None)
+@given(tau=st.floats(0.2, 3.0), e0=st.floats(0.15, 5.0))
+def test_convergence_time_of_any_exponential_decay(tau: float, e0: float) -> None:
+    """``e0 exp(−t/τ)`` drops below 0.1 m at ``τ ln(e0 / 0.1)``: found within one sample."""
+
+    def decaying(sysid: int, t: float) -> np.ndarray:
+        lead = synthetic.leader_position(t)
+        return (
+            lead
+            if sysid == 1
+            else lead + np.asarray(synthetic.OFFSETS[sysid]) + [0.0, 0.0, e0 * math.exp(-t / tau)]
+        )
+
+    errors = metrics.formation_errors(_track(decaying, 20.0), [DIAMOND], False)
+    expected = tau * math.log(e0 / metrics.CONVERGENCE_THRESHOLD_M)
+    assert expected < metrics.convergence(errors, 0.0, 20.0).convergence_time_s <= expected + DT
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), count=st.integers(2, 7))
+def test_minimum_distance_matches_brute_force(seed: int, count: int) -> None:
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-5.0, 5.0, size=(count, 30, 3))
+    pos[rng.random(pos.shape[:2]) < 0.1] = np.nan  # missing samples are skipped
+    track = metrics.SwarmTrack(np.arange(30) / 50.0, tuple(range(1, count + 1)), pos, np.zeros((count, 30)))
+    gaps = np.linalg.norm(pos[:, None] - pos[None, :], axis=-1)
+    gaps[np.arange(count), np.arange(count)] = np.inf
+    expected = np.nanmin(gaps)
+    closest = metrics.min_vehicle_distance(track)
+    assert closest.distance_m == pytest.approx(expected)
+    a, b = closest.a - 1, closest.b - 1
+    assert np.linalg.norm(pos[a, round(closest.t_s * 50)] - pos[b, round(closest.t_s * 50)]) == pytest.approx(
+        expected
+    )
