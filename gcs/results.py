@@ -10,8 +10,9 @@ A run directory holds what the supervisor wrote during the mission:
     {"<sysid>": [x, y, z]}, "team_of": {"<sysid>": team}, "leader_of_team": {"<team>": sysid},
     "cause": str}`` (``time_us`` is the simulated time it takes effect, the codec's
     ``switch_t_us``; any further keys are ignored);
-  - a phase: ``{"time_us": int, "phase": str}`` (e.g. ``takeoff``, ``formation``, ``land``). The
-    first ``land`` phase ends the judged flight: formation metrics and the goal error stop there.
+  - a phase: ``{"time_us": int, "phase": str}``: ``takeoff``, ``cruise`` (the climb is over and
+    the formation flies its path) and ``land`` are used, other names are ignored. The first
+    ``land`` phase ends the judged flight: formation metrics and the goal error stop there.
 
 ``metrics.json`` (schema 1; keys sorted, floats rounded to 6 decimals, ``null`` for what is
 undefined, no wall-clock values, so the same logs always give the same bytes). Times in seconds
@@ -41,7 +42,8 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
   (null when ``leader_path`` is).
 * ``separation``: ``min_m``, ``t_s``, ``pair`` [sysid, sysid], ``required_m`` (mission minimum).
 * ``obstacles``: null without obstacles, else ``min_clearance_m`` (signed, vehicle centre to the
-  obstacle boundary), ``t_s``, ``sysid``, ``obstacle`` (index in the mission), ``margin_m``.
+  obstacle's surface, in 3-D: an obstacle with a height is a prism), ``t_s``, ``sysid``,
+  ``obstacle`` (index in the mission), ``margin_m``.
 * ``collisions``: ``count`` and ``events`` [{``t_s``, ``sysid``, ``severity``, ``text``}]: the
   vehicles' STATUSTEXT reports of a crash or collision (the word "crash", "collision" or
   "collided"; "crashed: ..." refusals of commands are not new collisions).
