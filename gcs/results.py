@@ -30,7 +30,8 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
   (null without a ``cruise`` phase record).
 * ``epochs``: per epoch ``epoch``, ``formation``, ``cause``, ``start_s``, ``end_s``, ``teams``
   {team: [sysids]}, ``leaders`` {team: sysid}, ``converged_at_s``, ``convergence_time_s``,
-  ``steady_rms_m``, ``steady_rms_axis_m``, ``steady_peak_m``.
+  ``steady_rms_m``, ``steady_rms_axis_m``, ``steady_peak_m``, ``min_separation_m`` (closest
+  approach of any two vehicles during the epoch, its transition included).
 * ``switches``: every epoch after the first: ``t_s``, ``epoch``, ``from``, ``to`` (formation
   names), ``teams`` (count after), ``cause``, ``duration_s`` (its convergence time, null if the
   new formation never settled).
@@ -313,6 +314,10 @@ def _disturbances(
     return entries
 
 
+def _distance(closest: metrics.Closest | None) -> float | None:
+    return None if closest is None else closest.distance_m
+
+
 def _worst_from(errors: metrics.FormationErrors, start_s: float | None, end_s: float) -> float | None:
     return None if start_s is None else metrics.max_between(errors.t_s, errors.worst_m(), start_s, end_s)
 
@@ -394,6 +399,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
             "converged_at_s": c.converged_at_s,
             "convergence_time_s": c.convergence_time_s,
             **_steady_fields("steady_", c.steady),
+            "min_separation_m": _distance(metrics.min_vehicle_distance(track.between(e.t_s, end))),
         }
         for e, end, c in entries
     ]

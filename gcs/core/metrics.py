@@ -87,6 +87,11 @@ class SwarmTrack:
         """Row index of vehicle ``sysid``."""
         return self.sysids.index(sysid)
 
+    def between(self, start_s: float, end_s: float) -> SwarmTrack:
+        """The samples with ``start_s <= t < end_s``."""
+        keep = (self.t_s >= start_s) & (self.t_s < end_s)
+        return SwarmTrack(self.t_s[keep], self.sysids, self.pos_enu_m[:, keep], self.yaw_rad[:, keep])
+
 
 @dataclass(frozen=True)
 class FormationErrors:

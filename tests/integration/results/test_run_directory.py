@@ -115,6 +115,7 @@ def test_metrics_json_reports_the_logged_flight(run_dir: Path) -> None:
     # Closest: vehicle 2 at t = 0, at (−2, −2) + (1, 0) from the leader.
     assert values["separation"]["min_m"] == pytest.approx(5**0.5, abs=1e-5)
     assert values["separation"]["pair"] == [1, 2]
+    assert epoch["min_separation_m"] == values["separation"]["min_m"]
     assert values["separation"]["t_s"] == 0.0
     assert values["separation"]["required_m"] == 1.0
     assert values["obstacles"] is None

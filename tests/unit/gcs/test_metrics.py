@@ -254,3 +254,12 @@ def test_minimum_distance_matches_brute_force(seed: int, count: int) -> None:
     assert np.linalg.norm(pos[a, round(closest.t_s * 50)] - pos[b, round(closest.t_s * 50)]) == pytest.approx(
         expected
     )
+
+
+def test_a_track_slice_keeps_the_half_open_window() -> None:
+    track = _track(synthetic.diamond, 2.0)
+    part = track.between(0.5, 1.0)
+    assert part.t_s[0] == 0.5
+    assert part.t_s[-1] == pytest.approx(1.0 - DT)
+    assert part.pos_enu_m.shape == (4, part.t_s.size, 3)
+    np.testing.assert_array_equal(part.pos_enu_m, track.pos_enu_m[:, 25:50])
