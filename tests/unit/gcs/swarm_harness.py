@@ -24,7 +24,7 @@ from protocols.frames import normalised_thrust
 from protocols.graph import complete_edges
 from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
 from protocols.thrust_vector import ThrustLimits
-from protocols.world import Gust, Wind, World
+from protocols.world import Gust, Turbulence, Wind, World
 from sitl.core.fleet import Fleet
 from sitl.core.params import SimParams
 
@@ -42,6 +42,10 @@ S2_WIND = Wind(
         Gust(start_s=20.0, end_s=22.5, peak_mps=(1.0, -1.0, 0.5), shape="half_sine"),
         Gust(start_s=22.5, end_s=25.0, peak_mps=(-1.0, 1.0, -0.5), shape="half_sine"),
     ]
+)
+# missions/paper-s2-turbulence.yaml: the gust plus Dryden turbulence that differs per vehicle.
+S2_TURBULENCE = S2_WIND.model_copy(
+    update={"turbulence": Turbulence(intensity_mps=(0.3, 0.3, 0.15), length_scale_m=(200.0, 200.0, 50.0))}
 )
 
 
@@ -197,7 +201,7 @@ def fly_s1(
 
 def main() -> None:
     """Print the S1/S2 figures: ``python -m tests.unit.gcs.swarm_harness`` from the repository root."""
-    for name, wind in (("S1", Wind()), ("S2", S2_WIND)):
+    for name, wind in (("S1", Wind()), ("S2", S2_WIND), ("S2 turbulence", S2_TURBULENCE)):
         flight, _ = fly_s1(wind)
         liftoff, settled = flight.liftoff_s(), flight.settled_s()
         deviation = np.linalg.norm(flight.pos_enu_m[:, 0] - flight.leader_target_m, axis=1)
