@@ -12,8 +12,11 @@ which :mod:`gcs.core.plan_check` models and verifies:
 - A vehicle leading a team other than the swarm leader's flies that team's waypoints at cruise
   speed, from its position at the phase's start, beginning when the phase takes effect.
 - Every other vehicle holds ``offsets_m`` from its team leader: fixed ENU offsets when its team's
-  ``offsets_frame`` is ``"enu"``, or offsets in the team leader's path frame (x along its heading,
-  y to the left) when ``"path"``.
+  ``offsets_frame`` is ``"enu"``; offsets in the team leader's path frame (x along its heading,
+  y to the left) when ``"path"``; and when ``"trail"`` (single file), the point of the team
+  leader's path ``-x`` metres behind the team leader (y is 0), so that a file follows exactly where
+  its leader flew. Before the start of a path the trail continues straight back along its first
+  direction; a trail stops where its leader stops.
 - At a phase change every vehicle moves from where the previous phase put it to where the new
   one puts it within ``transition_m`` of leader travel (transition time × cruise speed), all with
   the same progress; the plan is checked under exactly that model.
@@ -26,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-OffsetFrame = Literal["enu", "path"]
+OffsetFrame = Literal["enu", "path", "trail"]
 Vec3 = tuple[float, float, float]
 
 
@@ -44,8 +47,8 @@ class Phase:
         leader_of_team: team number → sysid of its leader.
         offsets_m: sysid → offset from its team leader (0 for team leaders), metres, in its
             team's ``offsets_frame``; z is 0.
-        offsets_frame: team → "enu" (offsets fixed in the world) or "path" (rotating with the
-            team leader's heading).
+        offsets_frame: team → "enu" (offsets fixed in the world), "path" (rotating with the
+            team leader's heading) or "trail" (x metres behind along the team leader's path).
         edges: undirected consensus edges (sysid pairs, smaller first); every vehicle has a path
             along them to its team leader.
         team_waypoints_enu_m: team → waypoints for each team not led by the swarm leader, flown

@@ -44,7 +44,10 @@ def phase_positions(plan: Plan, phase: Phase, s_m: FloatArray) -> FloatArray:
             if member_team != team:
                 continue
             offset = np.asarray(phase.offsets_m[sysid][:2], dtype=float)
-            if phase.offsets_frame[team] == "path":
+            frame = phase.offsets_frame[team]
+            if frame == "trail":
+                out[:, column[sysid]] = path.at_extended(np.minimum(along, path.length_m) + offset[0])
+            elif frame == "path":
                 out[:, column[sysid]] = head_pos + _rotate(heading, offset)
             else:
                 out[:, column[sysid]] = head_pos + offset

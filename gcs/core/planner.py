@@ -115,6 +115,11 @@ class PlannerConfig:
         return self.transition_time_s * self.cruise_speed_mps
 
 
+# Paths are planned this much wider than the clearance, so that the safety check, which samples
+# them by arc length and so cuts their corners by a few millimetres, finds them clear.
+_PLANNING_ALLOWANCE_M = 0.05
+
+
 class _Infeasible(Exception):
     """Raised inside the planner when no plan exists; turned into a PlanResult."""
 
@@ -187,13 +192,14 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
                 f"the leader's {label} ({point[0]:g}, {point[1]:g}) is {value[0]:.2f} m from "
                 f"{full_field.descriptions[source[0]]}, less than the clearance {clearance:g} m"
             )
-    raw = shortest_path(start, goal, full_field, clearance, config.path_tolerance_m)
+    planning = clearance + _PLANNING_ALLOWANCE_M
+    raw = shortest_path(start, goal, full_field, planning, config.path_tolerance_m)
     if raw is None:
         raise _Infeasible(
             f"no collision-free path for the leader from ({start[0]:g}, {start[1]:g}) to "
             f"({goal[0]:g}, {goal[1]:g}) keeping {clearance:g} m from every obstacle"
         )
-    path = Polyline.through(smooth_corners(raw, full_field, clearance, config.turn_radius_m))
+    path = Polyline.through(smooth_corners(raw, full_field, planning, config.turn_radius_m))
     count = len(config.sysids)
     reach = (count + 1) * config.spacing_m + float(np.max(np.linalg.norm(config.nominal_offsets_m, axis=1)))
     field = full_field.near_polyline(path.points_m, reach + clearance)
@@ -465,16 +471,16 @@ def _line_candidate(
     edges = [(config.sysids[a], config.sysids[b]) for a, b in file_edges(order)]
     cause = f"{what}: single file behind the leader"
 
-    def make(label: str, s: float, offsets: np.ndarray, _last: bool) -> Phase:
-        return _phase(ctx, label, s, [order], offsets, "path", edges, cause)
+    def make(label: str, s: float, offsets: np.ndarray, last: bool) -> Phase:
+        return _phase(ctx, label, s, [order], offsets, "trail" if last else "path", edges, cause)
 
     switch = _staged(ctx, current, target, trigger, "line", make)
     hold_from = trigger + len(switch) * config.transition_m
-    return _with_return(ctx, "line", switch, target, hold_from, trigger)
+    return _with_return(ctx, "line", switch, hold_from, trigger)
 
 
-# How each team of a split keeps station: "file" (single file behind its leader, rotating with its
-# heading) or "hold" (the offsets it had at the split, fixed in ENU). Main team first.
+# How each team of a split keeps station: "file" (single file trailing its leader along its path)
+# or "hold" (the offsets it had at the split, fixed in ENU). Main team first.
 _SPLIT_MODES = (("file", "file"), ("hold", "file"), ("file", "hold"), ("hold", "hold"))
 
 
@@ -519,15 +525,13 @@ def _split_candidate(
             line_slots(len(members), config.spacing_m)[slot_of] if mode == "file" else rel @ to_enu
         )
         files.append([members[k] for k in np.argsort(slot_of)])
-    frames = tuple("path" if mode == "file" else "enu" for mode in modes)
+    frames = tuple("trail" if mode == "file" else "enu" for mode in modes)
     file_pairs = [(sysids[a], sysids[b]) for f in files for a, b in file_edges(f)]
     cause = f"{what}: two teams passing on either side"
     team_path = _team_path(ctx, violation, trigger, head)
     split = _phase(ctx, "split", trigger, files, offsets, frames, file_pairs, cause, {1: team_path.points_m})
     s_merge = trigger + team_path.length_m
-    at_merge = rollout(_plan_of(ctx, [*ctx.phases, split]), np.array([s_merge]))[0]
-    heading = float(ctx.path.heading(min(s_merge, ctx.path.length_m)))
-    merged = (at_merge - at_merge[leader]) @ rotation(heading)
+    merged = _relative_path_frame(ctx, [*ctx.phases, split], s_merge)
     merge_cause = (
         f"team 1 (leader {sysids[head]}) has passed {ctx.descriptions[violation.obstacle]}: teams re-merge"
     )
@@ -541,7 +545,7 @@ def _split_candidate(
         [*file_pairs, (config.leader, sysids[head])],
         merge_cause,
     )
-    return _with_return(ctx, "split", [split, merge], merged, s_merge + config.transition_m, trigger)
+    return _with_return(ctx, "split", [split, merge], s_merge + config.transition_m, trigger)
 
 
 def _obstacle_side(ctx: _Context, violation: Violation) -> float:
@@ -574,10 +578,11 @@ def _team_path(ctx: _Context, violation: Violation, s_split: float, head: int) -
     wall = ctx.path.at(_grid(s_split, rejoin, 1.0))
     wall_radius = max(config.min_separation_m - clearance, 0.0)
     field = ctx.field.with_capsules(wall[:-1], wall[1:], wall_radius, "the leader's team")
-    raw = shortest_path(start, end, field, clearance, config.path_tolerance_m)
+    planning = clearance + _PLANNING_ALLOWANCE_M
+    raw = shortest_path(start, end, field, planning, config.path_tolerance_m)
     if raw is None:
         raise _Infeasible("no path for a second team on the obstacle's other side")
-    return Polyline.through(smooth_corners(raw, field, clearance, config.turn_radius_m))
+    return Polyline.through(smooth_corners(raw, field, planning, config.turn_radius_m))
 
 
 def _blocked_end(ctx: _Context, s_m: float) -> float:
@@ -591,7 +596,7 @@ def _blocked_end(ctx: _Context, s_m: float) -> float:
 
 
 def _with_return(
-    ctx: _Context, name: str, switch: list[Phase], hold: np.ndarray, hold_from: float, trigger: float
+    ctx: _Context, name: str, switch: list[Phase], hold_from: float, trigger: float
 ) -> _Candidate:
     """Complete a candidate with the earliest safe return to the nominal formation.
 
@@ -606,7 +611,7 @@ def _with_return(
         k = int(np.searchsorted(ctx.s_grid, s_ret))
         if not np.all(ctx.nominal_clear[k : k + ahead + 1]):
             continue
-        back = _return_phases(ctx, hold, float(s_ret), name)
+        back = _return_phases(ctx, _relative_path_frame(ctx, [*ctx.phases, *switch], float(s_ret)), float(s_ret), name)
         if back is None:
             continue
         end = float(s_ret) + len(back) * config.transition_m
@@ -625,8 +630,15 @@ def _with_return(
     )
 
 
+def _relative_path_frame(ctx: _Context, phases: Sequence[Phase], s_m: float) -> np.ndarray:
+    """Where ``phases`` put every vehicle at ``s_m``, relative to the leader, in its path frame (N, 2)."""
+    at = rollout(_plan_of(ctx, phases), np.array([s_m]))[0]
+    leader = ctx.config.sysids.index(ctx.config.leader)
+    return (at - at[leader]) @ rotation(float(ctx.path.heading(min(s_m, ctx.path.length_m))))
+
+
 def _return_phases(ctx: _Context, hold: np.ndarray, s_ret: float, name: str) -> list[Phase] | None:
-    """Staged phases from the holding slots (path frame) back to the nominal formation at ``s_ret``."""
+    """Staged phases from where the vehicles are (``hold``, path frame) to the nominal formation at ``s_ret``."""
     config = ctx.config
     heading = float(ctx.path.heading(min(s_ret, ctx.path.length_m)))
     nominal = np.asarray(config.nominal_offsets_m, dtype=float)

@@ -47,6 +47,14 @@ class Polyline:
         y = np.interp(s, self.arc_m, self.points_m[:, 1])
         return np.stack([x, y], axis=-1)
 
+    def at_extended(self, s_m: ArrayLike) -> FloatArray:
+        """Like :meth:`at`, but before the start the path continues straight back along its first leg."""
+        s = np.asarray(s_m, dtype=float)
+        first = self.points_m[1] - self.points_m[0]
+        length = float(np.linalg.norm(first))
+        direction = first / length if length > 0.0 else np.zeros(2)
+        return self.at(s) + np.minimum(s, 0.0)[..., None] * direction
+
     def heading(self, s_m: ArrayLike) -> FloatArray:
         """ENU heading (radians, 0 = east, counter-clockwise) of the chord around each ``s_m``."""
         s = np.asarray(s_m, dtype=float)
