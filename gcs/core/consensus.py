@@ -6,19 +6,19 @@ Vehicle i with neighbours Nᵢ and formation offsets dᵢ₀ (so dᵢⱼ = dᵢ�
 * leader, pinned to its reference r: ``x̄ᵢᵈ = (w Σⱼ (xⱼ + dᵢⱼ) + r + dᵢ₀) / (w |Nᵢ| + 1)``,
   with the paper's Eq. 8 at ``w = 1`` and pure tracking of ``r + dᵢ₀`` at ``w = 0``.
 
-The same average of the neighbours' velocities gives ``v̄ᵢᵈ``, and the average of the
-accelerations commanded by the follower's *upstream* neighbours (fewer hops to a leader) gives
-``āᵢᵈ``: the fed-forward term that lets a follower move with the formation instead of behind it.
-Averaging every neighbour's acceleration, as differentiating Eq. 8 literally would, closes loops
-on any graph with a cycle or a two-way edge: j's command reacts to i's motion and i feeds it back
-a control period later, with a loop gain near one. On the SITL a single file of five (a chain)
-then kept its altitudes oscillating by ±0.35 m at hover; fed forward along the acyclic
-upstream graph it settles, and at consensus ``āᵢᵈ = r̈`` all the same.
-A leader feeds forward its reference's acceleration ``r̈`` only, not its neighbours'
-accelerations: theirs already contain the leader's own command (they follow it), so averaging them
-back closes a loop of gain close to one with a control period of delay. In closed loop on the SITL
-(complete graph, w = 1) that loop sustained an 8-s circling of the whole swarm of ±0.25 m; with
-``r̈`` alone it is gone and nothing else changes (the positions and velocities keep Eq. 8).
+The same average of the neighbours' velocities gives ``v̄ᵢᵈ``. The fed-forward acceleration
+``āᵢᵈ``, which lets a vehicle move with the formation instead of behind it, departs from a literal
+time derivative of Eq. 8 in two places, both to keep the feed-forward graph acyclic:
+
+* a follower averages the accelerations commanded by its *upstream* neighbours only (fewer hops
+  to a leader, :func:`leader_hops`). Averaging every neighbour closes a loop on any two-way edge:
+  j's command reacts to i's motion and i feeds it back a control period later, with a loop gain
+  near one. On the SITL a single file of five (a chain) kept its altitudes oscillating by
+  ±0.35 m at hover that way; fed forward upstream only, it settles.
+* a leader feeds forward its reference's ``r̈`` only. Its neighbours' commands already contain
+  its own (they follow it); averaging them back (complete graph, w = 1) sustained an 8 s
+  circling of the whole swarm of ±0.25 m on the SITL.
+
 At consensus (every ``xⱼ = r + dⱼ₀``) each ``x̄ᵢᵈ`` is exactly the vehicle's slot ``r + dᵢ₀``.
 Whether a topology lets every vehicle reach a leader is checked by ``protocols.graph``.
 """
@@ -34,19 +34,6 @@ from numpy.typing import ArrayLike, NDArray
 from gcs.core.reference import ReferenceSample
 
 FloatArray = NDArray[np.float64]
-
-
-def rotate_offsets(offsets_m: ArrayLike, heading_rad: float) -> FloatArray:
-    """Formation-frame offsets (..., 3) rotated about z by the formation heading (Eq. 25), in ENU.
-
-    Heading 0 means the formation frame is ENU itself; the vertical component is not rotated.
-    """
-    offsets = np.asarray(offsets_m, dtype=float)
-    c, s = np.cos(heading_rad), np.sin(heading_rad)
-    rotated = offsets.copy()
-    rotated[..., 0] = c * offsets[..., 0] - s * offsets[..., 1]
-    rotated[..., 1] = s * offsets[..., 0] + c * offsets[..., 1]
-    return rotated
 
 
 def leader_hops(count: int, edges: Iterable[tuple[int, int]], leaders: Iterable[int]) -> NDArray[np.int64]:
@@ -86,7 +73,7 @@ def consensus_reference(
     """The consensus reference ``(x̄ᵢᵈ, v̄ᵢᵈ, āᵢᵈ)`` of Eq. 8 for one vehicle, ENU.
 
     Args:
-        own_offset_m: this vehicle's offset dᵢ₀ (3,), already in ENU (see :func:`rotate_offsets`).
+        own_offset_m: this vehicle's offset dᵢ₀ (3,), already in ENU (rotated if the mission asks).
         neighbour_pos_enu_m: (K, 3) neighbours' positions at this step.
         neighbour_vel_enu_mps: (K, 3) their velocities.
         neighbour_acc_enu_mps2: (K, 3) their commanded accelerations (fed forward by a follower).

@@ -19,11 +19,12 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gcs.core.consensus import consensus_reference, rotate_offsets
+from gcs.core.consensus import consensus_reference
 from gcs.core.formation import sliding_mode_acceleration
 from gcs.core.gains import AccelerationLimits, ControlConfig
 from gcs.core.position import backstepping_acceleration
 from gcs.core.reference import ReferenceSample
+from protocols.formations import rotate_about_z
 from protocols.thrust_vector import acceleration_from_attitude, attitude_from_acceleration
 
 FloatArray = NDArray[np.float64]
@@ -119,8 +120,8 @@ def control_step(
     own_offset = np.asarray(offset_m, dtype=float).reshape(3)
     nb_offsets = np.array([n.offset_m for n in neighbours], dtype=float).reshape(-1, 3)
     if config.rotate_offsets_with_heading:
-        own_offset = rotate_offsets(own_offset, formation_heading_rad)
-        nb_offsets = rotate_offsets(nb_offsets, formation_heading_rad)
+        own_offset = rotate_about_z(own_offset, formation_heading_rad)
+        nb_offsets = rotate_about_z(nb_offsets, formation_heading_rad)
     target = consensus_reference(
         own_offset,
         [n.pos_enu_m for n in neighbours],

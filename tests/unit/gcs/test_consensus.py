@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.core.consensus import consensus_reference, leader_hops, rotate_offsets
+from gcs.core.consensus import consensus_reference, leader_hops
 from gcs.core.reference import ReferenceSample
 
 coord = st.floats(-50.0, 50.0, allow_nan=False)
@@ -142,11 +142,6 @@ def test_follower_without_neighbours_is_refused() -> None:
 def test_mismatched_rows_are_refused() -> None:
     with pytest.raises(ValueError, match="one row each"):
         consensus_reference([0.0] * 3, [[0.0] * 3], [[0.0] * 3, [0.0] * 3], [[0.0] * 3], [[0.0] * 3])
-
-
-def test_rotate_offsets_turns_about_z_and_keeps_height() -> None:
-    rotated = rotate_offsets([[1.0, 0.0, 2.0], [0.0, -3.0, 0.0]], np.pi / 2.0)
-    np.testing.assert_allclose(rotated, [[0.0, 1.0, 2.0], [3.0, 0.0, 0.0]], atol=1e-12)
 
 
 def test_leader_feeds_forward_its_reference_acceleration_only() -> None:
