@@ -1,5 +1,8 @@
 """The per-vehicle control step: role → law, frames of the setpoint, limits, published acceleration."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -132,3 +135,18 @@ def test_follower_without_an_upstream_neighbour_is_refused() -> None:
     behind = NeighbourInput([-4.0, 0.0, 5.0], ZERO, ZERO, [-4.0, 0.0, 0.0], upstream=False)
     with pytest.raises(ValueError, match="upstream"):
         control_step([-2.0, 0.0, 5.0], ZERO, [-2.0, 0.0, 0.0], [behind], None, config=CONFIG)
+
+
+def test_control_core_imports_without_io_modules() -> None:
+    """The control core is pure: it imports with zenoh, pymavlink, sockets and the SITL blocked."""
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in {'zenoh', 'pymavlink', 'socket', 'sitl'}:\n"
+        "            raise ImportError(f'blocked: {name}')\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "import gcs.core.vehicle_control, gcs.core.reference, gcs.core.consensus\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
