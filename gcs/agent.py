@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs.core.consensus import leader_hops
 from gcs.core.gains import AccelerationLimits, ControlConfig, FormationGains, PositionGains
 from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
@@ -45,7 +46,10 @@ from protocols.thrust_vector import ThrustLimits
 
 # SET_ATTITUDE_TARGET type_mask: attitude and thrust given, body rates ignored (bits 0-2).
 _ATTITUDE_AND_THRUST = 0b0000_0111
-_LEVEL_Q = (1.0, 0.0, 0.0, 0.0)
+# Thrust only (attitude bit 7 set too): on the ground the autopilot keeps a level attitude at its
+# own heading, so no motor spins to turn the vehicle towards a heading we guessed.
+_THRUST_ONLY = _ATTITUDE_AND_THRUST | 0b1000_0000
+_UNUSED_Q = (1.0, 0.0, 0.0, 0.0)
 _HEARTBEAT_PERIOD_S = 1.0
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
 
@@ -112,6 +116,20 @@ def flight_plan(mission: Mission, start_t_us: int) -> FlightPlan:
     )
     touchdown_t_us = _whole_step(descent.end_s + SETTLE_ON_GROUND_S, mission.timing.control_period_us)
     return FlightPlan(cruise, descent, start_t_us, land_t_us, touchdown_t_us)
+
+
+def leader_hops_of(epoch: FormationEpoch) -> dict[int, int]:
+    """Hops from every vehicle of an epoch to its nearest leader over the epoch's neighbour graph.
+
+    A follower feeds forward only the accelerations of neighbours with fewer hops (upstream), which
+    keeps the feed-forward acyclic (see ``gcs.core.consensus.leader_hops``).
+    """
+    ids = sorted(epoch.team_of)
+    index = {sysid: i for i, sysid in enumerate(ids)}
+    edges = [(index[a], index[b]) for a, b in epoch.edges if a in index and b in index]
+    leaders = [index[sysid] for sysid in epoch.leader_of_team.values() if sysid in index]
+    hops = leader_hops(len(ids), edges, leaders)
+    return {sysid: int(hops[index[sysid]]) for sysid in ids}
 
 
 def _whole_step(t_s: float, period_us: int) -> int:
@@ -277,7 +295,7 @@ class Agent:
             # A ground setpoint before arming: the vehicle then follows our zero thrust from the
             # step it arms, instead of idling its motors for however long the command takes in
             # wall time (which would make the energy metric differ between runs).
-            self._send_setpoint(router, self._next_step(router), _LEVEL_Q, 0.0)
+            self._send_ground_setpoint(router, self._next_step(router))
             router.arm()
         except (CommandError, LinkTimeoutError, LinkClosedError) as error:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {error}")
@@ -376,13 +394,25 @@ class Agent:
     def _is_initial_leader(self) -> bool:
         return self.sysid in self.mission.leader_ids()
 
-    def _send_setpoint(self, router: Router, t_ms: int, q_wxyz: tuple[float, ...], thrust: float) -> None:
+    def _send_setpoint(
+        self,
+        router: Router,
+        t_ms: int,
+        q_wxyz: tuple[float, ...],
+        thrust: float,
+        mask: int = _ATTITUDE_AND_THRUST,
+    ) -> None:
+        """SET_ATTITUDE_TARGET answering stamp ``t_ms`` (NED quaternion, normalised thrust)."""
         router.link.send(
             mavlink.MAVLink_set_attitude_target_message(
-                t_ms, self.sysid, router.target_component, _ATTITUDE_AND_THRUST, q_wxyz, 0.0, 0.0, 0.0, thrust
+                t_ms, self.sysid, router.target_component, mask, q_wxyz, 0.0, 0.0, 0.0, thrust
             )
         )
         self._answered_ms = t_ms
+
+    def _send_ground_setpoint(self, router: Router, t_ms: int) -> None:
+        """Zero thrust, attitude left to the autopilot: stay on the ground, motors stopped."""
+        self._send_setpoint(router, t_ms, _UNUSED_Q, 0.0, _THRUST_ONLY)
 
     # --- phases -------------------------------------------------------------------------------
 
@@ -411,10 +441,10 @@ class Agent:
                 channel.wait_for_epoch(0, 0.05)
                 router.pump(0.0)
                 if not self.lockstep:
-                    self._send_setpoint(router, t_ms, _LEVEL_Q, 0.0)
+                    self._send_ground_setpoint(router, t_ms)
                 continue
             self._publish(channel, t_ms, None, flags)
-            self._send_setpoint(router, t_ms, _LEVEL_Q, 0.0)
+            self._send_ground_setpoint(router, t_ms)
 
     def _fly(
         self,
@@ -429,11 +459,13 @@ class Agent:
         flags = StateFlags.ARMED | StateFlags.OFFBOARD
         max_thrust_n = config.thrust.max_thrust_n / self.mission.safety.max_thrust_fraction
         t_ms = epoch.switch_t_us // 1000
+        hops = leader_hops_of(epoch)
         while True:
             t_us = t_ms * 1000
             newer = channel.epoch_at(t_us)
             if newer is not None and newer.epoch != epoch.epoch:
                 epoch = newer
+                hops = leader_hops_of(epoch)
             neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
             if neighbours_of != channel.neighbours:
                 channel.set_neighbours(neighbours_of)
@@ -451,7 +483,13 @@ class Agent:
                 self._vel_enu,
                 offsets[self.sysid],
                 [
-                    NeighbourInput(s.pos_enu_m, s.vel_enu_mps, s.acc_enu_mps2, offsets[s.sysid])
+                    NeighbourInput(
+                        s.pos_enu_m,
+                        s.vel_enu_mps,
+                        s.acc_enu_mps2,
+                        offsets[s.sysid],
+                        hops[s.sysid] < hops[self.sysid],
+                    )
                     for _, s in sorted(states.items())
                 ],
                 plan.reference_at(t_us) if is_leader else None,

@@ -199,7 +199,10 @@ class ProcessAgents:
     def close(self) -> None:
         self._stop.set()
         self.join(_STOP_TIMEOUT_S)
+        self.outcomes()  # read every outcome before the pipes close
         for process in self._processes.values():
             if process.poll() is None:
                 process.kill()
                 process.wait()
+            if process.stdout is not None:
+                process.stdout.close()

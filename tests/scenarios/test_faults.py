@@ -28,6 +28,7 @@ def test_vehicle_that_never_appears_fails_preflight_naming_it(tmp_path: Path) ->
 
     def unreachable_f3(document: dict) -> None:
         document["vehicles"][3]["connection"] = endpoint
+        document["vehicles"][3]["model"] = {"mass_kg": 0.26, "max_thrust_n": 7.7}
 
     mission = edited_mission("paper-s1-diamond", tmp_path / "absent.yaml", unreachable_f3)
     with pytest.raises(UserError, match=rf"preflight failed: vehicle 4 \(F3\): cannot open .*{endpoint}"):

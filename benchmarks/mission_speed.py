@@ -1,0 +1,112 @@
+"""How fast the mission run flies in lockstep: S1, and grid formations of 16, 64 and 128 vehicles.
+
+Run by hand (it takes minutes and loads both cores):
+
+    python benchmarks/mission_speed.py                 # S1 and grids of 16, 64, 128
+    python benchmarks/mission_speed.py --grids 16      # S1 and one grid
+
+For each run it prints the wall time of the flight (start announcement to the last vehicle
+disarmed), its simulated duration, the real-time factor, and the GCS cost per vehicle per control
+step: the CPU time of this process (the agents run as threads here; the simulator is a separate
+process and not counted) divided by vehicles × control steps. Targets (issue 4): S1 ≥ 20x real
+time; 64 vehicles at 50 Hz faster than real time on the project's 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from gcs.supervisor import RunResult, Supervisor
+
+S1 = Path(__file__).resolve().parents[1] / "missions" / "paper-s1-diamond.yaml"
+GRID_SPACING_M = 2.0
+LEG_M = 5.0
+ALTITUDE_M = 3.0
+
+
+def grid_mission(count: int) -> dict:
+    """A grid of ``count`` vehicles (leader at a corner) that climbs and flies a straight leg north.
+
+    Vehicles start on their slots, so the run measures the cost of flying a formation, not of
+    forming one; the neighbour graph is each vehicle's 4 nearest (a complete graph of 128 vehicles
+    would cost 128² state decodes a step and is not what a swarm that size would use).
+    """
+    columns = math.ceil(math.sqrt(count))
+    offsets = {}
+    vehicles = []
+    for i in range(count):
+        row, column = divmod(i, columns)
+        offset = [-GRID_SPACING_M * column, -GRID_SPACING_M * row, 0.0]
+        name = f"V{i + 1}"
+        offsets[name] = offset
+        vehicles.append(
+            {
+                "system_id": i + 1,
+                "name": name,
+                "role": "leader" if i == 0 else "follower",
+                "initial_position_m": offset,
+            }
+        )
+    return {
+        "swarm": f"bench-grid-{count}",
+        "vehicles": vehicles,
+        "formations": {"grid": {"kind": "custom", "offsets_m": offsets}},
+        "topology": {"kind": "nearest_k", "k": 4},
+        "reference": {
+            "goal_m": [0.0, LEG_M, ALTITUDE_M],
+            "climb_altitude_m": ALTITUDE_M,
+            "climb_speed_mps": 1.0,
+            "cruise_speed_mps": 1.0,
+            "acceptance_radius_m": 0.5,
+        },
+        "timing": {"clock": "lockstep", "time_limit_s": 120},
+        "outputs": {"plots": False},
+    }
+
+
+def measure(mission_path: Path, out_dir: Path, vehicles: int) -> tuple[RunResult, float]:
+    """Fly one mission; the result and this process's CPU seconds during it."""
+    cpu0 = time.process_time()
+    result = Supervisor(mission_path, out_dir).run()
+    return result, time.process_time() - cpu0
+
+
+def report(label: str, result: RunResult, cpu_s: float, vehicles: int, period_us: int) -> None:
+    """Print one line of figures."""
+    steps = result.sim_s * 1e6 / period_us
+    per_step_us = cpu_s / max(steps * vehicles, 1) * 1e6
+    rtf = result.sim_s / result.wall_s if result.wall_s > 0 else float("nan")
+    status = "ok" if result.ok else "FAILED: " + "; ".join(result.reasons)
+    print(
+        f"{label:<12} vehicles {vehicles:4d}  flight {result.sim_s:6.1f} s simulated in {result.wall_s:6.1f} s "
+        f"wall  = {rtf:6.2f}x real time  GCS CPU {per_step_us:7.0f} us/vehicle/step  {status}",
+        flush=True,
+    )
+
+
+def main() -> None:
+    """Run the benchmark (see the module docstring)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--grids", type=int, nargs="*", default=[16, 64, 128], help="grid sizes to fly")
+    parser.add_argument("--skip-s1", action="store_true", help="fly only the grids")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="mission-speed-") as tmp:
+        root = Path(tmp)
+        if not args.skip_s1:
+            result, cpu_s = measure(S1, root / "s1", 4)
+            report("S1", result, cpu_s, 4, 20000)
+        for count in args.grids:
+            path = root / f"grid-{count}.yaml"
+            path.write_text(yaml.safe_dump(grid_mission(count)))
+            result, cpu_s = measure(path, root / f"grid-{count}", count)
+            report(f"grid {count}", result, cpu_s, count, 20000)
+
+
+if __name__ == "__main__":
+    main()
