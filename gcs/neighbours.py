@@ -172,7 +172,11 @@ class _Store:
     alive: set[int] = field(default_factory=set)
     gone: set[int] = field(default_factory=set)
     events: list[PresenceEvent] = field(default_factory=list)
-    stats: ChannelStats = field(default_factory=ChannelStats)
+    published: int = 0
+    received: int = 0
+    epochs_received: int = 0
+    malformed: int = 0
+    last_error: str = ""
 
 
 def _zenoh_config(config: ChannelConfig) -> zenoh.Config:
@@ -224,6 +228,7 @@ class NeighbourChannel:
         self._neighbours = self._checked_neighbours(neighbours)
         self._closed = False
         self._seq = 0
+        self._sysid_of_key: dict[str, int] = {}
         try:
             self._session = zenoh.open(_zenoh_config(self._config))
         except zenoh.ZError as error:
@@ -254,6 +259,11 @@ class NeighbourChannel:
             raise
 
     # -- identity and topology ---------------------------------------------------------------
+
+    @property
+    def swarm(self) -> str:
+        """The swarm id this channel belongs to."""
+        return self._swarm
 
     @property
     def own_sysid(self) -> int:
@@ -296,7 +306,7 @@ class NeighbourChannel:
             raise ValueError(f"vehicle {self._own}'s channel cannot publish a state of vehicle {state.sysid}")
         self._state_pub.put(encode_state(state))
         with self._lock:
-            self._store.stats = _bump(self._store.stats, published=1)
+            self._store.published += 1
 
     def next_seq(self) -> int:
         """A fresh sequence number for the next published state (wraps at 2³²)."""
@@ -343,7 +353,11 @@ class NeighbourChannel:
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
-        sysid = keys.sysid_from_state_key(self._swarm, key)
+        sysid = self._sysid_of_key.get(key)
+        if sysid is None:
+            sysid = keys.sysid_from_state_key(self._swarm, key)
+            if sysid is not None:  # at most 255 valid keys, so the cache stays small
+                self._sysid_of_key[key] = sysid
         if sysid == self._own:
             return
         try:
@@ -360,12 +374,13 @@ class NeighbourChannel:
             steps[state.t_us] = state
             while len(steps) > self._config.step_history:
                 steps.popitem(last=False)
-            self._store.stats = _bump(self._store.stats, received=1)
+            self._store.received += 1
             self._changed.notify_all()
 
     def _count_malformed(self, reason: str) -> None:
         with self._lock:
-            self._store.stats = _bump(self._store.stats, malformed=1, last_error=reason)
+            self._store.malformed += 1
+            self._store.last_error = reason
 
     # -- formation epochs ------------------------------------------------------------------------
 
@@ -405,7 +420,7 @@ class NeighbourChannel:
         with self._changed:
             # The first announcement of a number wins; a repeat does not rewrite history.
             self._store.epochs.setdefault(epoch.epoch, epoch)
-            self._store.stats = _bump(self._store.stats, epochs_received=1)
+            self._store.epochs_received += 1
             self._changed.notify_all()
 
     # -- presence --------------------------------------------------------------------------------
@@ -472,7 +487,10 @@ class NeighbourChannel:
     def stats(self) -> ChannelStats:
         """A snapshot of the channel's counters."""
         with self._lock:
-            return self._store.stats
+            store = self._store
+            return ChannelStats(
+                store.published, store.received, store.epochs_received, store.malformed, store.last_error
+            )
 
     def close(self) -> None:
         """Withdraw the liveliness token and close the session; safe to call more than once."""
@@ -487,10 +505,3 @@ class NeighbourChannel:
 
     def __exit__(self, *_exc: object) -> None:
         self.close()
-
-
-def _bump(stats: ChannelStats, last_error: str | None = None, **increments: int) -> ChannelStats:
-    values = {name: getattr(stats, name) + step for name, step in increments.items()}
-    if last_error is not None:
-        values["last_error"] = last_error
-    return ChannelStats(**{**stats.__dict__, **values})

@@ -87,6 +87,10 @@ _KNOWN_FLAGS = int(
 )
 
 
+_ROLES = {int(role): role for role in Role}
+_FLAG_VALUES = {bits: StateFlags(bits) for bits in range(_KNOWN_FLAGS + 1)}
+
+
 def _uint(name: str, value: object, maximum: int, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
         raise CodecError(f"{name} must be an integer in {minimum}..{maximum}, got {value!r}")
@@ -169,22 +173,49 @@ class NeighbourState:
     flags: StateFlags = StateFlags.NONE
 
     def __post_init__(self) -> None:
-        checked = {
-            "seq": _uint("seq", self.seq, MAX_U32),
-            "t_us": _uint("t_us", self.t_us, MAX_U64),
-            "sysid": _sysid("sysid", self.sysid),
-            "pos_enu_m": _vector3("pos_enu_m", self.pos_enu_m),
-            "vel_enu_mps": _vector3("vel_enu_mps", self.vel_enu_mps),
-            "acc_enu_mps2": _vector3("acc_enu_mps2", self.acc_enu_mps2),
-            "euler_rad": _vector3("euler_rad", self.euler_rad),
-            "thrust_n": _real("thrust_n", self.thrust_n),
-            "role": _enum("role", Role, self.role),
-            "team": _uint("team", self.team, MAX_U8),
-            "formation_epoch": _uint("formation_epoch", self.formation_epoch, MAX_U32),
-            "flags": _flags(self.flags),
-        }
-        for name, value in checked.items():
-            object.__setattr__(self, name, value)
+        # Each step publishes and decodes one of these per neighbour, so the common case (exact
+        # types, in range, finite) is checked inline; anything else goes through the converters,
+        # which normalise (numpy arrays, IntEnum) or raise naming the field.
+        for name, minimum, maximum in _STATE_INTEGERS:
+            value = getattr(self, name)
+            if type(value) is not int or not minimum <= value <= maximum:
+                object.__setattr__(self, name, _uint(name, value, maximum, minimum))
+        for name in _STATE_VECTORS:
+            value = getattr(self, name)
+            if not _is_finite_vector3(value):
+                object.__setattr__(self, name, _vector3(name, value))
+        thrust = self.thrust_n
+        if type(thrust) is not float or not math.isfinite(thrust):
+            object.__setattr__(self, "thrust_n", _real("thrust_n", thrust))
+        if type(self.role) is not Role:
+            object.__setattr__(self, "role", _enum("role", Role, self.role))
+        flags = self.flags
+        if type(flags) is not StateFlags or int(flags) & ~_KNOWN_FLAGS:
+            object.__setattr__(self, "flags", _flags(flags))
+
+
+_STATE_INTEGERS = (
+    ("seq", 0, MAX_U32),
+    ("t_us", 0, MAX_U64),
+    ("sysid", 1, MAX_U8),
+    ("team", 0, MAX_U8),
+    ("formation_epoch", 0, MAX_U32),
+)
+_STATE_VECTORS = ("pos_enu_m", "vel_enu_mps", "acc_enu_mps2", "euler_rad")
+
+
+def _is_finite_vector3(value: object) -> bool:
+    if type(value) is not tuple or len(value) != 3:
+        return False
+    x, y, z = value
+    return (
+        type(x) is float
+        and type(y) is float
+        and type(z) is float
+        and math.isfinite(x)
+        and math.isfinite(y)
+        and math.isfinite(z)
+    )
 
 
 @dataclass(frozen=True)
@@ -310,21 +341,34 @@ def decode_state(payload: bytes) -> NeighbourState:
     fields = _STATE_BODY.unpack_from(payload, _HEADER.size)
     seq, t_us, sysid = fields[0:3]
     reals = fields[3:16]
-    role, team, epoch, flags = fields[16:20]
-    return NeighbourState(
-        seq=seq,
-        t_us=t_us,
-        sysid=sysid,
-        pos_enu_m=reals[0:3],
-        vel_enu_mps=reals[3:6],
-        acc_enu_mps2=reals[6:9],
-        euler_rad=reals[9:12],
-        thrust_n=reals[12],
-        role=role,
-        team=team,
-        formation_epoch=epoch,
-        flags=flags,
-    )
+    role_value, team, epoch, flag_value = fields[16:20]
+    values = {
+        "seq": seq,
+        "t_us": t_us,
+        "sysid": sysid,
+        "pos_enu_m": reals[0:3],
+        "vel_enu_mps": reals[3:6],
+        "acc_enu_mps2": reals[6:9],
+        "euler_rad": reals[9:12],
+        "thrust_n": reals[12],
+        "role": _ROLES.get(role_value, role_value),
+        "team": team,
+        "formation_epoch": epoch,
+        "flags": _FLAG_VALUES.get(flag_value, flag_value),
+    }
+    if (
+        sysid == 0
+        or role_value not in _ROLES
+        or flag_value not in _FLAG_VALUES
+        or not all(map(math.isfinite, reals))
+    ):
+        return NeighbourState(**values)  # raises CodecError naming the field
+    # struct yields exact ints (in range by their widths) and floats, and the checks above cover
+    # the rest, so the constructor would only repeat them: build the frozen object directly (the
+    # decoder runs once per neighbour per control step).
+    state = object.__new__(NeighbourState)
+    state.__dict__.update(values)
+    return state
 
 
 def encode_epoch(epoch: FormationEpoch) -> bytes:

@@ -39,13 +39,9 @@ def hub() -> Iterator[tuple[NeighbourChannel, str]]:
     channel.close()
 
 
-def swarm_of(channel: NeighbourChannel) -> str:
-    return channel._swarm
-
-
 def test_states_flow_both_ways(hub: tuple[NeighbourChannel, str], spawn_peer) -> None:
     channel, endpoint = hub
-    peer = spawn_peer(swarm_of(channel), 2, [1], connect=[endpoint])
+    peer = spawn_peer(channel.swarm, 2, [1], connect=[endpoint])
     assert channel.wait_for_presence([2], WAIT_S) == frozenset()
     assert peer.call(op="wait_presence", ids=[1], timeout_s=WAIT_S) == {"absent": []}
 
@@ -67,8 +63,8 @@ def test_step_wait_blocks_for_a_late_publisher_then_releases(
 ) -> None:
     channel, endpoint = hub
     channel.set_neighbours([2, 3])
-    prompt = spawn_peer(swarm_of(channel), 2, [], connect=[endpoint])
-    late = spawn_peer(swarm_of(channel), 3, [], connect=[endpoint])
+    prompt = spawn_peer(channel.swarm, 2, [], connect=[endpoint])
+    late = spawn_peer(channel.swarm, 3, [], connect=[endpoint])
     assert channel.wait_for_presence([2, 3], WAIT_S) == frozenset()
     prompt.call(op="publish", t_us=STEP_US)
 
@@ -91,7 +87,7 @@ def test_a_killed_process_is_reported_gone_within_the_presence_timeout(
     hub: tuple[NeighbourChannel, str], spawn_peer
 ) -> None:
     channel, endpoint = hub
-    peer = spawn_peer(swarm_of(channel), 2, [], connect=[endpoint], presence_timeout_s=PRESENCE_TIMEOUT_S)
+    peer = spawn_peer(channel.swarm, 2, [], connect=[endpoint], presence_timeout_s=PRESENCE_TIMEOUT_S)
     assert channel.wait_for_presence([2], WAIT_S) == frozenset()
     assert [(e.sysid, e.kind) for e in channel.presence_events()] == [(2, PresenceKind.JOINED)]
 
@@ -112,7 +108,7 @@ def test_a_frozen_process_is_reported_gone_when_the_lease_expires(
 ) -> None:
     """SIGSTOP keeps the TCP link open, as a lost host or cable would: only the lease notices."""
     channel, endpoint = hub
-    peer = spawn_peer(swarm_of(channel), 2, [], connect=[endpoint], presence_timeout_s=PRESENCE_TIMEOUT_S)
+    peer = spawn_peer(channel.swarm, 2, [], connect=[endpoint], presence_timeout_s=PRESENCE_TIMEOUT_S)
     assert channel.wait_for_presence([2], WAIT_S) == frozenset()
     peer.process.send_signal(signal.SIGSTOP)
     try:
@@ -144,7 +140,7 @@ def test_gossip_connects_peers_directly_and_the_mesh_survives_the_first_listener
 
 def test_malformed_payloads_are_counted_and_dropped(hub: tuple[NeighbourChannel, str]) -> None:
     channel, endpoint = hub
-    swarm = swarm_of(channel)
+    swarm = channel.swarm
     config = zenoh.Config()
     config.insert_json5("mode", '"peer"')
     config.insert_json5("scouting/multicast/enabled", "false")
@@ -180,7 +176,7 @@ def test_formation_epochs_reach_every_agent_and_neighbours_change(hub: tuple[Nei
     channel, endpoint = hub
     clock = [100.0]
     other = NeighbourChannel(
-        swarm_of(channel), 2, [1], ChannelConfig(connect=[endpoint]), clock_s=lambda: clock[0]
+        channel.swarm, 2, [1], ChannelConfig(connect=[endpoint]), clock_s=lambda: clock[0]
     )
     try:
         assert other.wait_for_presence([1], WAIT_S) == frozenset()
