@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gcs.core.gains import AccelerationLimits, ControlConfig
-from gcs.core.reference import ReferenceSample
+from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
 from gcs.core.vehicle_control import ControlLaw, NeighbourInput, control_step, limit_acceleration
 from protocols.thrust_vector import ThrustLimits
 
@@ -150,3 +150,14 @@ def test_control_core_imports_without_io_modules() -> None:
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
+
+
+def test_new_leader_reference_from_the_current_state_keeps_the_command_continuous() -> None:
+    """A team leader after a topology switch: a reference started from its state asks for no jump."""
+    pos, vel, acc = np.array([5.0, 5.0, 10.0]), np.array([0.4, 0.3, 0.0]), np.array([0.2, -0.1, 0.0])
+    reference = LeaderReference(
+        pos, [[5.0, 20.0, 10.0]], ReferenceProfile(), t0_s=30.0, start_vel_enu_mps=vel, start_acc_enu_mps2=acc
+    )
+    config = ControlConfig(thrust=THRUST, leader_neighbour_weight=0.0)
+    out = control_step(pos, vel, ZERO, [], reference.sample(30.0), config=config)
+    np.testing.assert_allclose(out.acc_cmd_enu_mps2, acc, atol=1e-9)
