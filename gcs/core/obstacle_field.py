@@ -240,7 +240,7 @@ class ObstacleField:
         return clearance
 
     def point_clearance_and_source(self, points_m: ArrayLike) -> tuple[FloatArray, NDArray[np.int64]]:
-        """Clearance of each point (as :meth:`point_clearance`) and the nearest obstacle's index (-1: none)."""
+        """Clearance of each point (see :meth:`point_clearance`) and its nearest obstacle (-1: none)."""
         pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
         best = np.full(len(pts), _NO_CLEARANCE)
         source = np.full(len(pts), -1, dtype=np.int64)

@@ -25,7 +25,7 @@ works the result says why, in a sentence starting "no feasible path: ", and no e
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any
@@ -41,7 +41,6 @@ from gcs.core.topology_switch import (
     file_edges,
     line_slots,
     rotation,
-    split_slots,
     stage_transition,
 )
 from gcs.core.visibility import shortest_path, smooth_corners
@@ -120,7 +119,7 @@ class PlannerConfig:
 _PLANNING_ALLOWANCE_M = 0.05
 
 
-class _Infeasible(Exception):
+class _InfeasibleError(Exception):
     """Raised inside the planner when no plan exists; turned into a PlanResult."""
 
 
@@ -154,7 +153,7 @@ def plan_mission(config: PlannerConfig, obstacles: Sequence[Any]) -> PlanResult:
     _validate(config)
     try:
         return PlanResult(plan=_plan(config, ObstacleField.from_obstacles(obstacles)))
-    except _Infeasible as reason:
+    except _InfeasibleError as reason:
         return PlanResult(plan=None, problem=f"no feasible path: {reason}")
 
 
@@ -188,14 +187,14 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
     for label, point in (("start", start), ("goal", goal)):
         value, source = full_field.point_clearance_and_source(point[None])
         if value[0] < clearance:
-            raise _Infeasible(
+            raise _InfeasibleError(
                 f"the leader's {label} ({point[0]:g}, {point[1]:g}) is {value[0]:.2f} m from "
                 f"{full_field.descriptions[source[0]]}, less than the clearance {clearance:g} m"
             )
     planning = clearance + _PLANNING_ALLOWANCE_M
     raw = shortest_path(start, goal, full_field, planning, config.path_tolerance_m)
     if raw is None:
-        raise _Infeasible(
+        raise _InfeasibleError(
             f"no collision-free path for the leader from ({start[0]:g}, {start[1]:g}) to "
             f"({goal[0]:g}, {goal[1]:g}) keeping {clearance:g} m from every obstacle"
         )
@@ -292,8 +291,9 @@ def _phase(
     ctx: _Context,
     formation: str,
     trigger_s_m: float,
+    *,
     teams: Sequence[Sequence[int]],
-    offsets_xy: np.ndarray,
+    offsets: np.ndarray,
     frame: OffsetFrame | Sequence[OffsetFrame],
     edges: Sequence[tuple[int, int]],
     cause: str,
@@ -302,7 +302,7 @@ def _phase(
     """Build a phase from vehicle indices (team lists, head first) and check its topology.
 
     Args:
-        offsets_xy: (N, 2) per vehicle index, relative to its team's head.
+        offsets: (N, 2) per vehicle index, relative to its team's head.
     """
     config = ctx.config
     sysids = config.sysids
@@ -314,7 +314,9 @@ def _phase(
         member_ids = {sysids[v] for v in members}
         inner = [(local[a], local[b]) for a, b in edge_tuple if a in member_ids and b in member_ids]
         if not check_leader_paths(len(members), inner, [0]).ok:
-            raise _Infeasible(f"formation {formation!r}: team {t} has a vehicle with no path to its leader")
+            raise _InfeasibleError(
+                f"formation {formation!r}: team {t} has a vehicle with no path to its leader"
+            )
     position = ctx.path.at(min(trigger_s_m, ctx.path.length_m))
     return Phase(
         formation=formation,
@@ -322,7 +324,7 @@ def _phase(
         trigger_enu_m=(float(position[0]), float(position[1]), float(config.altitude_m)),
         team_of=team_of,
         leader_of_team=leader_of_team,
-        offsets_m={sysids[v]: (float(x), float(y), 0.0) for v, (x, y) in enumerate(offsets_xy)},
+        offsets_m={sysids[v]: (float(x), float(y), 0.0) for v, (x, y) in enumerate(offsets)},
         offsets_frame=dict(enumerate([frame] * len(teams) if isinstance(frame, str) else frame)),
         edges=edge_tuple,
         team_waypoints_enu_m={t: _lift(w, config.altitude_m) for t, w in (team_waypoints or {}).items()},
@@ -364,8 +366,9 @@ def _staged(
     current: np.ndarray,
     target: np.ndarray,
     s_from: float,
+    *,
     name: str,
-    make_phase: Any,
+    make_phase: Callable[[str, float, np.ndarray, bool], Phase],
 ) -> list[Phase]:
     """Phases of a staged transition from ``current`` to ``target`` (path-frame offsets).
 
@@ -373,7 +376,7 @@ def _staged(
     """
     stages = stage_transition(current, target, ctx.config.min_separation_m)
     if stages is None:
-        raise _Infeasible(
+        raise _InfeasibleError(
             f"no order of straight moves reaches the {name} slots keeping the minimum separation"
         )
     phases = []
@@ -396,7 +399,6 @@ class _Candidate:
 
 def _resolve(ctx: _Context, violation: Violation, cursor: float) -> tuple[list[Phase], float]:
     """Choose the topology that gets the swarm past ``violation``; return its phases and window end."""
-    config = ctx.config
     what = _describe(ctx, violation)
     trigger = _trigger(ctx, violation, cursor)
     current = _offsets_in_path_frame(ctx, ctx.phases[-1], trigger)
@@ -404,17 +406,17 @@ def _resolve(ctx: _Context, violation: Violation, cursor: float) -> tuple[list[P
     builders = {"line": lambda: _line_candidate(ctx, violation, trigger, current, what)}
     for modes in _SPLIT_MODES:
         builders[f"split ({modes[0]}/{modes[1]})"] = partial(
-            _split_candidate, ctx, violation, trigger, current, what, modes
+            _split_candidate, ctx, violation, trigger, current, what, modes=modes
         )
     for name, build in builders.items():
         try:
             outcomes[name] = build()
-        except _Infeasible as reason:
+        except _InfeasibleError as reason:
             outcomes[name] = str(reason)
     feasible = [c for c in outcomes.values() if isinstance(c, _Candidate)]
     if not feasible:
         reasons = "; ".join(f"{name}: {outcome}" for name, outcome in outcomes.items())
-        raise _Infeasible(f"{what}, and no topology gets past it ({reasons})")
+        raise _InfeasibleError(f"{what}, and no topology gets past it ({reasons})")
     common_end = max(c.window_end_m for c in feasible)
     window = ctx.s_grid[(ctx.s_grid >= trigger) & (ctx.s_grid <= common_end)]
     best = min(feasible, key=lambda c: _effort(ctx, c, window))
@@ -472,9 +474,10 @@ def _line_candidate(
     cause = f"{what}: single file behind the leader"
 
     def make(label: str, s: float, offsets: np.ndarray, last: bool) -> Phase:
-        return _phase(ctx, label, s, [order], offsets, "trail" if last else "path", edges, cause)
+        frame = "trail" if last else "path"
+        return _phase(ctx, label, s, teams=[order], offsets=offsets, frame=frame, edges=edges, cause=cause)
 
-    switch = _staged(ctx, current, target, trigger, "line", make)
+    switch = _staged(ctx, current, target, trigger, name="line", make_phase=make)
     hold_from = trigger + len(switch) * config.transition_m
     return _with_return(ctx, "line", switch, hold_from, trigger)
 
@@ -490,6 +493,7 @@ def _split_candidate(
     trigger: float,
     current: np.ndarray,
     what: str,
+    *,
     modes: tuple[str, str],
 ) -> _Candidate:
     """Two teams: the leader's, in file on its path, and one on the obstacle's other side.
@@ -503,7 +507,7 @@ def _split_candidate(
     config = ctx.config
     sysids = config.sysids
     if len(sysids) < 3:
-        raise _Infeasible("fewer than three vehicles cannot form two teams")
+        raise _InfeasibleError("fewer than three vehicles cannot form two teams")
     leader = sysids.index(config.leader)
     side = _obstacle_side(ctx, violation)
     # Sides and fronts are judged along the stretch's overall direction, not the path's first bend.
@@ -529,7 +533,17 @@ def _split_candidate(
     file_pairs = [(sysids[a], sysids[b]) for f in files for a, b in file_edges(f)]
     cause = f"{what}: two teams passing on either side"
     team_path = _team_path(ctx, violation, trigger, head)
-    split = _phase(ctx, "split", trigger, files, offsets, frames, file_pairs, cause, {1: team_path.points_m})
+    split = _phase(
+        ctx,
+        "split",
+        trigger,
+        teams=files,
+        offsets=offsets,
+        frame=frames,
+        edges=file_pairs,
+        cause=cause,
+        team_waypoints={1: team_path.points_m},
+    )
     s_merge = trigger + team_path.length_m
     merged = _relative_path_frame(ctx, [*ctx.phases, split], s_merge)
     merge_cause = (
@@ -539,11 +553,11 @@ def _split_candidate(
         ctx,
         "merged",
         s_merge,
-        [files[0] + files[1]],
-        merged,
-        "path",
-        [*file_pairs, (config.leader, sysids[head])],
-        merge_cause,
+        teams=[files[0] + files[1]],
+        offsets=merged,
+        frame="path",
+        edges=[*file_pairs, (config.leader, sysids[head])],
+        cause=merge_cause,
     )
     return _with_return(ctx, "split", [split, merge], s_merge + config.transition_m, trigger)
 
@@ -560,7 +574,7 @@ def _obstacle_side(ctx: _Context, violation: Violation) -> float:
 
 
 def _team_path(ctx: _Context, violation: Violation, s_split: float, head: int) -> Polyline:
-    """The second team's path: from its leader's position around the obstacle's other side to its nominal slot.
+    """The second team's path: from its leader's position, round the obstacle's far side, to its slot.
 
     The leader's path over the stretch is added as a virtual wall (inflated to the minimum
     separation) so that the team keeps to its own side and away from the leader's team.
@@ -569,7 +583,7 @@ def _team_path(ctx: _Context, violation: Violation, s_split: float, head: int) -
     clearance = config.clearance_m
     rejoin = min(_blocked_end(ctx, violation.s_m) + config.transition_m, ctx.path.length_m)
     if rejoin <= s_split:
-        raise _Infeasible("the obstacle is passed before the teams could split")
+        raise _InfeasibleError("the obstacle is passed before the teams could split")
     start = rollout(_plan_of(ctx, ctx.phases), np.array([s_split]))[0, head]
     heading = float(ctx.path.heading(rejoin))
     end = (
@@ -581,12 +595,12 @@ def _team_path(ctx: _Context, violation: Violation, s_split: float, head: int) -
     planning = clearance + _PLANNING_ALLOWANCE_M
     raw = shortest_path(start, end, field, planning, config.path_tolerance_m)
     if raw is None:
-        raise _Infeasible("no path for a second team on the obstacle's other side")
+        raise _InfeasibleError("no path for a second team on the obstacle's other side")
     return Polyline.through(smooth_corners(raw, field, planning, config.turn_radius_m))
 
 
 def _blocked_end(ctx: _Context, s_m: float) -> float:
-    """End of the stretch, starting at ``s_m``, where the nominal formation is not clear over the look-ahead."""
+    """End of the stretch from ``s_m`` on where the nominal formation is not clear over the look-ahead."""
     ahead = int(np.ceil(ctx.config.look_ahead_m / ctx.config.sample_step_m))
     clear = ctx.nominal_clear
     for k in range(int(np.searchsorted(ctx.s_grid, s_m)), len(clear)):
@@ -611,7 +625,9 @@ def _with_return(
         k = int(np.searchsorted(ctx.s_grid, s_ret))
         if not np.all(ctx.nominal_clear[k : k + ahead + 1]):
             continue
-        back = _return_phases(ctx, _relative_path_frame(ctx, [*ctx.phases, *switch], float(s_ret)), float(s_ret), name)
+        back = _return_phases(
+            ctx, _relative_path_frame(ctx, [*ctx.phases, *switch], float(s_ret)), float(s_ret), name
+        )
         if back is None:
             continue
         end = float(s_ret) + len(back) * config.transition_m
@@ -624,8 +640,8 @@ def _with_return(
         if violation is None:
             return _Candidate(name=name, phases=(*switch, *back), window_end_m=end)
         if violation.s_m < s_ret:
-            raise _Infeasible(f"the {name} formation is not safe either: {_describe(ctx, violation)}")
-    raise _Infeasible(
+            raise _InfeasibleError(f"the {name} formation is not safe either: {_describe(ctx, violation)}")
+    raise _InfeasibleError(
         f"the swarm cannot return from the {name} formation to {config.nominal_name} before the end"
     )
 
@@ -638,7 +654,7 @@ def _relative_path_frame(ctx: _Context, phases: Sequence[Phase], s_m: float) -> 
 
 
 def _return_phases(ctx: _Context, hold: np.ndarray, s_ret: float, name: str) -> list[Phase] | None:
-    """Staged phases from where the vehicles are (``hold``, path frame) to the nominal formation at ``s_ret``."""
+    """Staged phases from where the vehicles are (``hold``, path frame) to the nominal formation."""
     config = ctx.config
     heading = float(ctx.path.heading(min(s_ret, ctx.path.length_m)))
     nominal = np.asarray(config.nominal_offsets_m, dtype=float)
@@ -649,17 +665,18 @@ def _return_phases(ctx: _Context, hold: np.ndarray, s_ret: float, name: str) -> 
     if stages is None:
         return None
     cause = f"look-ahead of {config.look_ahead_m:g} m clear: back from {name} to {config.nominal_name}"
-    everyone = [[leader] + [v for v in range(len(config.sysids)) if v != leader]]
     edges = _nominal_edges(config, slot_of)
+    everyone = [leader] + [v for v in range(len(config.sysids)) if v != leader]
     phases = [
         _phase(
             ctx,
             f"{config.nominal_name} stage {k + 1}/{len(stages)}",
             s_ret + k * config.transition_m,
-            offsets,
-            "path",
-            edges,
-            cause,
+            teams=[everyone],
+            offsets=offsets,
+            frame="path",
+            edges=edges,
+            cause=cause,
         )
         for k, offsets in enumerate(stages[:-1])
     ]

@@ -1,7 +1,7 @@
 """Formation slots for topology switching, slot assignment and safe transitions between slot sets.
 
 Pure geometry on formation offsets (metres, relative to the swarm's leader): the slot sets of the
-avoidance topologies (a single file; two teams in single file side by side, ready to split), the
+avoidance topologies (a single file), the
 assignment of vehicles to slots without crossings, the staging of a transition so that the
 minimum separation holds while vehicles move, and the consensus edges of a file.
 
@@ -31,30 +31,6 @@ def rotation(heading_rad: float) -> FloatArray:
 def line_slots(count: int, spacing_m: float) -> FloatArray:
     """Single file behind the leader in the path frame: slot k at (−k·spacing, 0); slot 0 is the leader's."""
     return np.column_stack([-spacing_m * np.arange(count), np.zeros(count)])
-
-
-def split_slots(
-    main_count: int, side_count: int, spacing_m: float, side_sign: float
-) -> tuple[FloatArray, FloatArray]:
-    """Two files side by side in the path frame, the second ready to leave as its own team.
-
-    The second file starts one spacing behind the leader, so that the vehicles on that side of a
-    diamond or wedge reach their slots with short moves.
-
-    Args:
-        main_count: vehicles in the leader's file (slot 0 is the leader's).
-        side_count: vehicles in the other file, whose head (−spacing, side_sign·spacing) will lead it.
-        spacing_m: distance between neighbours in a file and between the files.
-        side_sign: +1 puts the second file to the left of the heading, −1 to the right.
-
-    Returns:
-        (slots (main_count + side_count, 2), team (main_count + side_count,) with 0 for the leader's
-        file and 1 for the other).
-    """
-    main = line_slots(main_count, spacing_m)
-    side = line_slots(side_count, spacing_m) + np.array([-spacing_m, side_sign * spacing_m])
-    team = np.concatenate([np.zeros(main_count, dtype=int), np.ones(side_count, dtype=int)])
-    return np.vstack([main, side]), team
 
 
 def assign_slots(current_m: FloatArray, slots_m: FloatArray, leader: int, leader_slot: int = 0) -> np.ndarray:

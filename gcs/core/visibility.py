@@ -194,7 +194,7 @@ def smooth_corners(
         radius = min(turn_radius_m, 0.5 * min(len_in, len_out) / half_tan)
         arc = None
         for _ in range(4):
-            candidate = _fillet(p1, d_in, d_out, turn, radius, max_chord_deg)
+            candidate = _fillet(p1, d_in, turn_rad=turn, radius_m=radius, max_chord_deg=max_chord_deg)
             if np.all(field.segment_clearance(candidate[:-1], candidate[1:]) >= clearance_m - _CLEAR_TOL_M):
                 arc = candidate
                 break
@@ -207,7 +207,7 @@ def smooth_corners(
 def _fillet(
     corner: FloatArray,
     d_in: FloatArray,
-    d_out: FloatArray,
+    *,
     turn_rad: float,
     radius_m: float,
     max_chord_deg: float,

@@ -128,7 +128,10 @@ def test_no_obstacles_keeps_the_nominal_formation() -> None:
 
 def test_enclosed_goal_gives_a_clear_outcome() -> None:
     _, config = _load("paper-s3-case1-split.yaml")
-    ring = [Circle(center_m=(50 + 8 * np.cos(a), 15 + 8 * np.sin(a)), radius_m=2.5) for a in np.linspace(0, 6.2, 12)]
+    ring = [
+        Circle(center_m=(50 + 8 * np.cos(a), 15 + 8 * np.sin(a)), radius_m=2.5)
+        for a in np.linspace(0, 6.2, 12)
+    ]
     result = plan_mission(config, ring)
     assert result == PlanResult(plan=None, problem=result.problem)
     assert result.problem.startswith("no feasible path: ")

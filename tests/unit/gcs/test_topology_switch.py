@@ -8,7 +8,6 @@ from gcs.core.topology_switch import (
     assign_slots,
     file_edges,
     line_slots,
-    split_slots,
     stage_transition,
     transition_min_distance,
 )
@@ -17,11 +16,8 @@ from protocols.graph import check_leader_paths
 DIAMOND = np.array([[0.0, 0.0], [-10.0, 10.0], [-20.0, 0.0], [-10.0, -10.0]])  # path frame, leader first
 
 
-def test_line_and_split_slots() -> None:
+def test_line_slots() -> None:
     np.testing.assert_allclose(line_slots(3, 5.0), [[0, 0], [-5, 0], [-10, 0]])
-    slots, team = split_slots(2, 2, 10.0, -1.0)
-    np.testing.assert_allclose(slots, [[0, 0], [-10, 0], [-10, -10], [-20, -10]])
-    assert team.tolist() == [0, 0, 1, 1]
 
 
 def test_assignment_keeps_the_leader_and_does_not_cross() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from protocols.world import Circle, Polygon, Segment
 def _min_clearance(path: np.ndarray, obstacles: list, step_m: float = 0.05) -> float:
     """Least clearance along a polyline, measured with the shared geometry module (independent)."""
     points = [path[0]]
-    for a, b in zip(path[:-1], path[1:], strict=True):
+    for a, b in pairwise(path):
         n = max(2, int(np.ceil(np.linalg.norm(b - a) / step_m)))
         points.extend(a + (b - a) * t for t in np.linspace(0.0, 1.0, n)[1:])
     return float(np.min(distance_to_obstacles(np.asarray(points), obstacles)))
@@ -51,7 +53,9 @@ def test_around_walls_and_polygons() -> None:
 
 
 def test_enclosed_goal_has_no_path() -> None:
-    ring = [Circle(center_m=(10 * np.cos(a), 10 * np.sin(a)), radius_m=2.0) for a in np.linspace(0, 2 * np.pi, 16)]
+    ring = [
+        Circle(center_m=(10 * np.cos(a), 10 * np.sin(a)), radius_m=2.0) for a in np.linspace(0, 2 * np.pi, 16)
+    ]
     assert shortest_path((50.0, 0.0), (0.0, 0.0), ObstacleField.from_obstacles(ring), 1.0) is None
 
 
