@@ -261,18 +261,20 @@ class Agent:
         """
         if self.settings.run_dir is not None:
             self._log = TlogWriter(tlog_path(self.settings.run_dir, self.sysid))
-        link = VehicleLink(self.settings.connection, name=self.name, sink=self._log_message)
-        router = Router(link, self.sysid, link_loss_timeout_s=self.mission.safety.link_loss_timeout_s)
-        router.on("LOCAL_POSITION_NED", self._on_local_position)
-        router.on("ATTITUDE", self._on_attitude)
-        channel = NeighbourChannel(
-            self.mission.swarm, self.sysid, self.mission.neighbours()[self.sysid], self.settings.channel
-        )
         try:
-            return self._run(router, channel)
+            link = VehicleLink(self.settings.connection, name=self.name, sink=self._log_message)
+            try:
+                router = Router(link, self.sysid, link_loss_timeout_s=self.mission.safety.link_loss_timeout_s)
+                router.on("LOCAL_POSITION_NED", self._on_local_position)
+                router.on("ATTITUDE", self._on_attitude)
+                neighbours = self.mission.neighbours()[self.sysid]
+                with NeighbourChannel(
+                    self.mission.swarm, self.sysid, neighbours, self.settings.channel
+                ) as channel:
+                    return self._run(router, channel)
+            finally:
+                link.close()
         finally:
-            channel.close()
-            link.close()
             if self._log is not None:
                 self._log.close()
 
