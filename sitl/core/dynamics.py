@@ -56,6 +56,8 @@ class ModelConstants:
         gyro: (3, 1) gyroscopic gains (a2, a4, 0) = (Jr/Jx, −Jr/Jy, 0), 1/s per rad/s of Ω.
         b: (3, 1) torque gains (b1, b2, b3) = (l/Jx, l/Jy, 1/Jz).
         mix: (4, 4) Eq. 12, ``[u1, u2, u3, u4] = mix @ ω²`` (u1..u3 in N, u4 in N·m).
+        input_matrix: (4, 4) ``diag(1/m, b1, b2, b3) @ mix``: ω² to [u1/m, b1 u2, b2 u3, b3 u4].
+        gyro_signs: (4,) Ω = gyro_signs @ ω = ω1 − ω2 + ω3 − ω4.
         drag_per_mass: (3, 1) linear drag over mass, 1/s.
         mass_kg: m.
         gravity_mps2: g.
@@ -65,6 +67,8 @@ class ModelConstants:
     gyro: FloatArray
     b: FloatArray
     mix: FloatArray
+    input_matrix: FloatArray
+    gyro_signs: FloatArray
     drag_per_mass: FloatArray
     mass_kg: float
     gravity_mps2: float
@@ -82,11 +86,14 @@ class ModelConstants:
                 [-kd, kd, -kd, kd],
             ]
         )
+        b = np.array([[vehicle.arm_m / jx], [vehicle.arm_m / jy], [1.0 / jz]])
         return cls(
             a=np.array([[(jy - jz) / jx], [(jz - jx) / jy], [(jx - jy) / jz]]),
             gyro=np.array([[vehicle.jr_kg_m2 / jx], [-vehicle.jr_kg_m2 / jy], [0.0]]),
-            b=np.array([[vehicle.arm_m / jx], [vehicle.arm_m / jy], [1.0 / jz]]),
+            b=b,
             mix=mix,
+            input_matrix=np.vstack([[1.0 / vehicle.mass_kg], b]) * mix,
+            gyro_signs=np.array([1.0, -1.0, 1.0, -1.0]),
             drag_per_mass=np.asarray(vehicle.drag_n_per_mps, dtype=float)[:, None] / vehicle.mass_kg,
             mass_kg=vehicle.mass_kg,
             gravity_mps2=vehicle.gravity_mps2,
@@ -134,12 +141,6 @@ def rotor_forces(rotor_speed_rad_s: FloatArray, constants: ModelConstants) -> Fl
     return constants.mix @ np.square(rotor_speed_rad_s)
 
 
-def gyro_speed(rotor_speed_rad_s: FloatArray) -> FloatArray:
-    """The gyroscopic rotor speed Ω = ω1 − ω2 + ω3 − ω4 (N,), rad/s."""
-    w = rotor_speed_rad_s
-    return w[0] - w[1] + w[2] - w[3]
-
-
 def coupling_acceleration(
     state: FloatArray,
     gyro_omega: FloatArray,
@@ -169,18 +170,29 @@ def coupling_acceleration(
     return np.multiply(work.left, work.right, out=result)
 
 
+def wind_acceleration(wind_enu_mps: FloatArray, constants: ModelConstants) -> FloatArray:
+    """The state-independent acceleration (3, N): drag of the wind (c/m) w, minus g on z, m/s²."""
+    acc = constants.drag_per_mass * wind_enu_mps
+    acc[2] -= constants.gravity_mps2
+    return acc
+
+
 def step_inputs(
-    rotor_speed_rad_s: FloatArray, wind_enu_mps: FloatArray, constants: ModelConstants
+    rotor_speed_rad_s: FloatArray,
+    wind_enu_mps: FloatArray,
+    constants: ModelConstants,
+    acc_const: FloatArray | None = None,
 ) -> StepInputs:
-    """Form the per-step constants from rotor speeds (4, N) in rad/s and the wind (3, N) in m/s."""
-    forces = rotor_forces(rotor_speed_rad_s, constants)
-    acc_const = constants.drag_per_mass * wind_enu_mps
-    acc_const[2] -= constants.gravity_mps2
+    """Form the per-step constants from rotor speeds (4, N) in rad/s and the wind (3, N) in m/s.
+
+    ``acc_const`` may pass :func:`wind_acceleration` of an unchanged wind to save recomputing it.
+    """
+    scaled = constants.input_matrix @ np.square(rotor_speed_rad_s)
     return StepInputs(
-        thrust_per_mass=forces[0] / constants.mass_kg,
-        torque_acc=constants.b * forces[1:],
-        gyro_omega=constants.gyro * gyro_speed(rotor_speed_rad_s),
-        acc_const=acc_const,
+        thrust_per_mass=scaled[0],
+        torque_acc=scaled[1:],
+        gyro_omega=constants.gyro * (constants.gyro_signs @ rotor_speed_rad_s),
+        acc_const=wind_acceleration(wind_enu_mps, constants) if acc_const is None else acc_const,
     )
 
 

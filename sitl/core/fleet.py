@@ -41,7 +41,9 @@ from sitl.core.dynamics import (
     Rk4Integrator,
     StepInputs,
     ground_contact,
+    rotor_forces,
     step_inputs,
+    wind_acceleration,
 )
 from sitl.core.events import CommandOutcome, EventKind, FleetEvent, Severity, denied
 from sitl.core.mixer import Mixer
@@ -137,8 +139,8 @@ class Fleet:
         self._rotor_speed = np.zeros((4, count))
         self._on_ground, _ = ground_contact(self._state)
         self._autopilot = Autopilot(params, self._state, self._on_ground, pos[:, :2].T)
-        self._apply_params(params)
         self._wind = self._wind_field.velocity(0, self._state[POSITION])
+        self._apply_params(params)
 
     def _apply_params(self, params: SimParams) -> None:
         self.params = params
@@ -151,6 +153,7 @@ class Fleet:
         self._sensors.set_noise(params.noise)
         self._autopilot.set_params(params)
         self._inputs: StepInputs | None = None
+        self._wind_acc = wind_acceleration(self._wind, self._constants)
 
     # ----- time -----------------------------------------------------------------------------
 
@@ -182,7 +185,8 @@ class Fleet:
         self._mixer.update(self._rotor_speed, forces)
         if not self._wind_field.is_constant:
             self._wind = self._wind_field.velocity(t_us, state[POSITION])
-        self._inputs = step_inputs(self._rotor_speed, self._wind, self._constants)
+            self._wind_acc = wind_acceleration(self._wind, self._constants)
+        self._inputs = step_inputs(self._rotor_speed, self._wind, self._constants, self._wind_acc)
         self._integrator.step(state, self._inputs, self._dt_s)
         self.time_us = t_us + self.params.physics_step_us
         on_ground, impact = ground_contact(state)
@@ -198,9 +202,8 @@ class Fleet:
             for i in np.flatnonzero((impact_mps > self.params.vehicle.crash_speed_mps) & ~crashed):
                 self._crash(int(i), f"Crash: hit the ground at {impact_mps[i]:.1f} m/s", events, t_us)
         pos = self._state[POSITION]
-        touching = self._collisions.obstacle_contacts(pos)
-        if touching.any():
-            for i in np.flatnonzero(touching & ~crashed):
+        if self._collisions.has_obstacles:
+            for i in np.flatnonzero(self._collisions.obstacle_contacts(pos) & ~crashed):
                 self._crash(int(i), "Crash: hit an obstacle", events, t_us)
         for i, j in self._collisions.vehicle_contacts(pos, ~on_ground):
             for me, other in ((int(i), int(j)), (int(j), int(i))):
@@ -314,7 +317,7 @@ class Fleet:
             vel_enu_mps=vel,
             euler_rad=euler,
             euler_rates_rad_s=rates,
-            thrust_n=self.params.vehicle.k_thrust * np.square(self._rotor_speed).sum(axis=0),
+            thrust_n=rotor_forces(self._rotor_speed, self._constants)[0],
             rotor_speed_rad_s=self._rotor_speed.T.copy(),
             armed=autopilot.armed.copy(),
             mode=autopilot.mode.copy(),

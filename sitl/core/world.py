@@ -2,9 +2,15 @@
 
 A vehicle is a sphere of radius r (``VehicleParams.radius_m``). It touches an obstacle when its
 signed clearance to it (3-D, so flying over a low obstacle is fine) is below r, and another
-vehicle when their centres are closer than 2r. The pair check is an O(N²) numpy distance matrix
-up to ``PAIR_MATRIX_MAX`` vehicles and a k-d tree (scipy) beyond, so N = 1000 stays cheap.
-Vehicles both resting on the ground (e.g. placed close together before takeoff) do not count.
+vehicle when their centres are closer than 2r. Vehicles both resting on the ground (e.g. placed
+close together before takeoff) do not count.
+
+The pair check runs every physics step, so it keeps a Verlet list: all pairs closer than
+2r + ``VERLET_SKIN_M`` when it was built (a distance matrix up to ``PAIR_MATRIX_MAX`` vehicles, a
+k-d tree from scipy beyond). A pair outside the list was at least 2r + skin apart, so it cannot
+touch before some vehicle has moved half the skin; until then each step only measures the listed
+pairs (usually none in a formation metres apart), and the list is rebuilt as soon as any vehicle
+has moved that far. Exact, and for N = 1000 a few array operations per step.
 """
 
 from __future__ import annotations
@@ -18,44 +24,65 @@ from protocols.world import World
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+PairArray = NDArray[np.intp]
 
-PAIR_MATRIX_MAX = 256
+PAIR_MATRIX_MAX = 64
+VERLET_SKIN_M = 1.0
+
+
+def close_pairs(pos_enu_m: FloatArray, limit_m: float) -> PairArray:
+    """(P, 2) index pairs ``i < j`` of the (3, N) positions closer than ``limit_m``, sorted by row."""
+    count = pos_enu_m.shape[1]
+    if count <= PAIR_MATRIX_MAX:
+        offset = pos_enu_m[:, :, None] - pos_enu_m[:, None, :]
+        close = np.einsum("kij,kij->ij", offset, offset) < limit_m * limit_m
+        return np.argwhere(np.triu(close, k=1))
+    pairs = cKDTree(pos_enu_m.T).query_pairs(limit_m, output_type="ndarray").astype(np.intp)
+    pairs = np.sort(pairs.reshape(-1, 2), axis=1)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
 class CollisionChecker:
-    """Finds contacts for vehicles of one radius in one world."""
+    """Finds contacts for N vehicles of one radius in one world (keeps the pair list between steps)."""
 
     def __init__(self, world: World, radius_m: float) -> None:
         """Group the world's obstacles once; ``radius_m`` is the vehicles' collision radius."""
         self._obstacles = ObstacleSet.from_obstacles(world.obstacles)
+        self._limit_m = 2.0 * radius_m
         self._radius_m = radius_m
+        self._built_at: FloatArray | None = None
+        self._candidates: PairArray = np.empty((0, 2), dtype=np.intp)
+
+    @property
+    def has_obstacles(self) -> bool:
+        """False in an empty world (the obstacle check can then be skipped)."""
+        return self._obstacles.count > 0
 
     def obstacle_contacts(self, pos_enu_m: FloatArray) -> BoolArray:
         """(N,) whether each vehicle at ``pos_enu_m`` (3, N) touches an obstacle."""
-        if self._obstacles.count == 0:
+        if not self.has_obstacles:
             return np.zeros(pos_enu_m.shape[1], dtype=bool)
         return distance_to_obstacles(pos_enu_m.T, self._obstacles) < self._radius_m
 
-    def vehicle_contacts(self, pos_enu_m: FloatArray, airborne: BoolArray) -> NDArray[np.intp]:
+    def vehicle_contacts(self, pos_enu_m: FloatArray, airborne: BoolArray) -> PairArray:
         """(P, 2) index pairs ``i < j`` of vehicles closer than twice the radius.
 
         Args:
-            pos_enu_m: (3, N) positions.
+            pos_enu_m: (3, N) positions, m.
             airborne: (N,) flags; a pair counts when at least one of the two is airborne.
         """
-        count = pos_enu_m.shape[1]
-        limit = 2.0 * self._radius_m
-        if count < 2 or not airborne.any():
+        if pos_enu_m.shape[1] < 2:
             return np.empty((0, 2), dtype=np.intp)
-        if count <= PAIR_MATRIX_MAX:
-            offset = pos_enu_m[:, :, None] - pos_enu_m[:, None, :]
-            distance_sq = np.einsum("kij,kij->ij", offset, offset)
-            distance_sq.flat[:: count + 1] = np.inf
-            close = distance_sq < limit * limit
-            if not close.any():
-                return np.empty((0, 2), dtype=np.intp)
-            pairs = np.argwhere(np.triu(close, k=1))
-        else:
-            pairs = cKDTree(pos_enu_m.T).query_pairs(limit, output_type="ndarray").astype(np.intp)
-            pairs.sort(axis=1)
+        if self._built_at is None or self._moved_half_the_skin(pos_enu_m):
+            self._candidates = close_pairs(pos_enu_m, self._limit_m + VERLET_SKIN_M)
+            self._built_at = pos_enu_m.copy()
+        candidates = self._candidates
+        if candidates.shape[0] == 0:
+            return candidates
+        offset = pos_enu_m[:, candidates[:, 0]] - pos_enu_m[:, candidates[:, 1]]
+        pairs = candidates[np.einsum("kp,kp->p", offset, offset) < self._limit_m * self._limit_m]
         return pairs[airborne[pairs[:, 0]] | airborne[pairs[:, 1]]]
+
+    def _moved_half_the_skin(self, pos_enu_m: FloatArray) -> bool:
+        moved = pos_enu_m - self._built_at
+        return bool(np.einsum("kn,kn->n", moved, moved).max() > (0.5 * VERLET_SKIN_M) ** 2)

@@ -8,7 +8,7 @@ import pytest
 from protocols.mavlink_profile import CopterMode
 from protocols.world import Circle, Polygon, Segment, World
 from sitl.core import EventKind, MavResult
-from sitl.core.world import PAIR_MATRIX_MAX, CollisionChecker
+from sitl.core.world import CollisionChecker
 from tests.unit.sitl.conftest import fly, hover_fraction, make_fleet, offboard
 
 
@@ -85,20 +85,37 @@ def test_a_hard_landing_is_a_crash_and_a_soft_drop_is_not() -> None:
     assert fleet.arm(1).accepted
 
 
-@pytest.mark.parametrize(("count", "box_m"), [(PAIR_MATRIX_MAX - 6, 8.0), (PAIR_MATRIX_MAX + 300, 12.0)])
+def _brute_force_pairs(positions: np.ndarray, airborne: np.ndarray, limit: float) -> set[tuple[int, int]]:
+    offset = positions[:, :, None] - positions[:, None, :]
+    distance = np.sqrt((offset**2).sum(axis=0))
+    close = np.argwhere(np.triu(distance < limit, k=1))
+    return {(int(i), int(j)) for i, j in close if airborne[i] or airborne[j]}
+
+
+@pytest.mark.parametrize(("count", "box_m"), [(4, 0.6), (60, 4.0), (250, 8.0), (1000, 30.0)])
 def test_pair_search_finds_exactly_the_close_pairs(count: int, box_m: float) -> None:
-    """Both the distance matrix (small N) and the k-d tree (large N) find every pair, and only those."""
+    """The distance matrix (small N) and the k-d tree (large N) find every close pair, and only those."""
     rng = np.random.default_rng(11)
     positions = rng.uniform(0.0, box_m, size=(3, count))
     airborne = rng.uniform(size=count) < 0.7
     found = CollisionChecker(World(), 0.2).vehicle_contacts(positions, airborne)
-    offset = positions[:, :, None] - positions[:, None, :]
-    distance = np.sqrt((offset**2).sum(axis=0))
-    expected = {
-        (i, j)
-        for i in range(count)
-        for j in range(i + 1, count)
-        if distance[i, j] < 0.4 and (airborne[i] or airborne[j])
-    }
+    expected = _brute_force_pairs(positions, airborne, 0.4)
     assert expected  # the sample has close pairs, so the test can fail
     assert {tuple(pair) for pair in found.tolist()} == expected
+
+
+@pytest.mark.parametrize("count", [30, 300])
+def test_the_kept_pair_list_stays_exact_while_vehicles_move(count: int) -> None:
+    """Random walks of up to 0.3 m per call: the Verlet list must be rebuilt in time, never miss a pair."""
+    rng = np.random.default_rng(5)
+    positions = rng.uniform(0.0, 2.0 * np.sqrt(count), size=(3, count))
+    airborne = np.ones(count, dtype=bool)
+    checker = CollisionChecker(World(), 0.2)
+    seen = 0
+    for _ in range(60):
+        positions = positions + rng.uniform(-0.3, 0.3, size=positions.shape) / np.sqrt(3.0)
+        found = {tuple(pair) for pair in checker.vehicle_contacts(positions, airborne).tolist()}
+        expected = _brute_force_pairs(positions, airborne, 0.4)
+        assert found == expected
+        seen += len(expected)
+    assert seen > 0
