@@ -20,6 +20,7 @@ All functions accept arrays with the vector on the last axis, so a whole swarm c
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,9 @@ _PITCH_YAW_SIGN = np.array([1.0, -1.0, -1.0])
 
 def wrap_angle(angle_rad: ArrayLike) -> FloatArray:
     """Wrap angles to [−π, π) so that yaw errors take the short way round."""
-    return (np.asarray(angle_rad, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    wrapped = (np.asarray(angle_rad, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    # Just below −π the modulo can round up to 2π; fold that one value back into the range.
+    return np.where(wrapped >= np.pi, wrapped - 2.0 * np.pi, wrapped)
 
 
 def enu_to_ned(vec_enu: ArrayLike) -> FloatArray:
@@ -109,10 +112,13 @@ def euler_from_quaternion(q_wxyz: ArrayLike) -> FloatArray:
     """Z-Y-X Euler angles ``[roll, pitch, yaw]`` from a quaternion ``[w, x, y, z]``.
 
     The quaternion is normalised first; callers that must reject non-unit input check
-    :func:`is_unit_quaternion` before calling.
+    :func:`is_unit_quaternion` before calling. At pitch ±90° roll and yaw are not separable; scipy
+    then sets roll to zero and warns. A vehicle can be there, so that is a result, not a warning.
     """
     rotation = Rotation.from_quat(np.asarray(q_wxyz, dtype=float), scalar_first=True)
-    return rotation.as_euler("ZYX")[..., ::-1]
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Gimbal lock detected", category=UserWarning)
+        return rotation.as_euler("ZYX")[..., ::-1]
 
 
 def is_unit_quaternion(q_wxyz: ArrayLike, tolerance: float = 1e-3) -> bool:

@@ -177,11 +177,11 @@ class PositionGains(Section):
     """
 
     k7: PositiveFloat = 2.0  # x position error
-    k8: PositiveFloat = 2.0  # x velocity error
+    k8: PositiveFloat = 4.5  # x velocity error
     k9: PositiveFloat = 2.0  # y position error
-    k10: PositiveFloat = 2.0  # y velocity error
-    k11: PositiveFloat = 3.0  # z position error
-    k12: PositiveFloat = 3.0  # z velocity error
+    k10: PositiveFloat = 4.5  # y velocity error
+    k11: PositiveFloat = 2.5  # z position error
+    k12: PositiveFloat = 5.0  # z velocity error
 
 
 class FormationGains(Section):
@@ -191,14 +191,14 @@ class FormationGains(Section):
     ``a = ẍ̄ᵈ + λ ė + η sat(s/Φ) + k s``.
     """
 
-    lambda_per_s: PositiveFloat = 1.5  # λ, slope of the sliding surface
+    lambda_per_s: PositiveFloat = 2.5  # λ, slope of the sliding surface
     eta_mps2: PositiveFloat = 0.5  # η, reaching gain
-    k_per_s: PositiveFloat = 2.0  # k, proportional reaching gain
-    phi_mps: PositiveFloat = 0.1  # Φ, boundary layer width against chattering
+    k_per_s: PositiveFloat = 3.0  # k, proportional reaching gain
+    phi_mps: PositiveFloat = 0.5  # Φ, boundary layer width against chattering
 
 
 class Gains(Section):
-    """Controller gains carried by the mission (the control engineer tunes the defaults)."""
+    """Controller gains carried by the mission; the defaults are tuned on the SITL (S1 settles in about 2 s)."""
 
     position: PositionGains = PositionGains()
     formation: FormationGains = FormationGains()

@@ -189,20 +189,10 @@ def test_wrap_angle_lands_in_half_open_range_and_keeps_the_direction(angle: floa
     assert math.sin(wrapped) == pytest.approx(math.sin(angle), abs=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="frames.wrap_angle bug (reported): just below -pi, (a + pi) % 2pi rounds to 2pi and gives +pi",
-)
 def test_wrap_angle_just_below_minus_pi_stays_in_the_half_open_range() -> None:
     assert float(frames.wrap_angle(np.nextafter(-math.pi, -4.0))) < math.pi
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=UserWarning,
-    reason="frames.euler_from_quaternion (reported): scipy warns 'Gimbal lock detected' at pitch ±90°, "
-    "which pytest's warnings-as-errors turns into an exception for any caller",
-)
 def test_euler_from_quaternion_at_gimbal_lock_does_not_warn() -> None:
     q = frames.quaternion_from_euler([0.1, math.pi / 2, 0.3])
     pitch = frames.euler_from_quaternion(q)[1]
