@@ -198,7 +198,7 @@ class FormationGains(Section):
 
 
 class Gains(Section):
-    """Controller gains carried by the mission; the defaults are tuned on the SITL (S1 settles in about 2 s)."""
+    """Controller gains carried by the mission; defaults tuned on the SITL (S1 settles in about 2 s)."""
 
     position: PositionGains = PositionGains()
     formation: FormationGains = FormationGains()
