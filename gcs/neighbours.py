@@ -223,7 +223,9 @@ class NeighbourChannel:
         self._config = config or ChannelConfig()
         self._clock_s = clock_s
         self._lock = threading.Lock()
-        self._changed = threading.Condition(self._lock)
+        # Threads blocked in _wait_until, each on a lock of its own that a notifier releases (once:
+        # a lock is registered once); cheaper than a Condition on the per-step path.
+        self._waiters: list[threading.Lock] = []
         self._store = _Store()
         self._neighbours = self._checked_neighbours(neighbours)
         self._closed = False
@@ -285,9 +287,10 @@ class NeighbourChannel:
     def set_neighbours(self, ids: Iterable[int]) -> None:
         """Listen to ``ids`` from now on (at a formation epoch). States already received are kept."""
         checked = self._checked_neighbours(ids)
-        with self._changed:
+        with self._lock:
             self._neighbours = checked
-            self._changed.notify_all()
+            waiters = self._take_waiters()
+        _release(waiters)
 
     @property
     def zid(self) -> str:
@@ -327,7 +330,7 @@ class NeighbourChannel:
     def wait_for_step(self, t_us: int, timeout_s: float) -> dict[int, NeighbourState]:
         """Block until every current neighbour has published its state of step ``t_us``.
 
-        Wakes on every arrival (condition variable, no polling). Ends early if a neighbour that is
+        Wakes on every arrival (no polling). Ends early if a neighbour that is
         still missing has left the swarm.
 
         Returns:
@@ -337,18 +340,22 @@ class NeighbourChannel:
             StepTimeoutError: after ``timeout_s`` seconds, or when a missing neighbour left; it names
                 the missing vehicles and carries the states that did arrive.
         """
-        deadline = time.monotonic() + timeout_s
-        with self._changed:
-            while True:
-                missing = frozenset(n for n in self._neighbours if t_us not in self._store.by_step.get(n, {}))
-                gone = missing & self._store.gone
-                remaining = deadline - time.monotonic()
-                if not missing or gone or remaining <= 0.0:
-                    break
-                self._changed.wait(remaining)
-            received = {n: self._store.by_step[n][t_us] for n in self._neighbours - missing}
-        if missing:
-            raise StepTimeoutError(t_us, missing, gone, received)
+        by_step, gone_ids = self._store.by_step, self._store.gone
+
+        def missing() -> frozenset[int]:
+            return frozenset(n for n in self._neighbours if t_us not in by_step.get(n, ()))
+
+        def ready() -> bool:
+            lacking = missing()
+            return not lacking or not lacking.isdisjoint(gone_ids)
+
+        self._wait_until(ready, timeout_s)
+        with self._lock:
+            lacking = missing()
+            gone = lacking & gone_ids
+            received = {n: by_step[n][t_us] for n in self._neighbours - lacking}
+        if lacking:
+            raise StepTimeoutError(t_us, lacking, frozenset(gone), received)
         return received
 
     def _on_state(self, sample: zenoh.Sample) -> None:
@@ -368,14 +375,15 @@ class NeighbourChannel:
             self._count_malformed(f"{key}: {error}")
             return
         now_s = self._clock_s()
-        with self._changed:
+        with self._lock:
             self._store.latest[sysid] = (state, now_s)
             steps = self._store.by_step.setdefault(sysid, OrderedDict())
             steps[state.t_us] = state
-            while len(steps) > self._config.step_history:
+            if len(steps) > self._config.step_history:
                 steps.popitem(last=False)
             self._store.received += 1
-            self._changed.notify_all()
+            waiters = self._take_waiters()
+        _release(waiters)
 
     def _count_malformed(self, reason: str) -> None:
         with self._lock:
@@ -402,14 +410,11 @@ class NeighbourChannel:
 
     def wait_for_epoch(self, epoch: int, timeout_s: float) -> FormationEpoch | None:
         """Block until an epoch numbered ``epoch`` or higher is known; return it, or None at the timeout."""
-        deadline = time.monotonic() + timeout_s
-        with self._changed:
-            while not self._store.epochs or max(self._store.epochs) < epoch:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    return None
-                self._changed.wait(remaining)
-            return self._store.epochs[max(self._store.epochs)]
+        epochs = self._store.epochs
+        self._wait_until(lambda: bool(epochs) and max(epochs) >= epoch, timeout_s)
+        with self._lock:
+            newest = max(epochs, default=-1)
+            return epochs[newest] if newest >= epoch else None
 
     def _on_epoch(self, sample: zenoh.Sample) -> None:
         try:
@@ -417,11 +422,12 @@ class NeighbourChannel:
         except CodecError as error:
             self._count_malformed(f"{sample.key_expr}: {error}")
             return
-        with self._changed:
+        with self._lock:
             # The first announcement of a number wins; a repeat does not rewrite history.
             self._store.epochs.setdefault(epoch.epoch, epoch)
             self._store.epochs_received += 1
-            self._changed.notify_all()
+            waiters = self._take_waiters()
+        _release(waiters)
 
     # -- presence --------------------------------------------------------------------------------
 
@@ -442,27 +448,17 @@ class NeighbourChannel:
         Wait for this before the first :meth:`publish_state`: zenoh drops a publication for which
         it knows no subscriber yet, and a peer's token arrives after its subscriptions.
         """
-        wanted = frozenset(ids)
-        deadline = time.monotonic() + timeout_s
-        with self._changed:
-            while True:
-                absent = wanted - self._store.alive
-                remaining = deadline - time.monotonic()
-                if not absent or remaining <= 0.0:
-                    return absent
-                self._changed.wait(remaining)
+        wanted, alive = frozenset(ids), self._store.alive
+        self._wait_until(lambda: wanted <= alive, timeout_s)
+        with self._lock:
+            return wanted - alive
 
     def wait_until_gone(self, ids: Iterable[int], timeout_s: float) -> frozenset[int]:
         """Block until the agents of ``ids`` are absent; return those still present at the timeout."""
-        wanted = frozenset(ids)
-        deadline = time.monotonic() + timeout_s
-        with self._changed:
-            while True:
-                present = wanted & self._store.alive
-                remaining = deadline - time.monotonic()
-                if not present or remaining <= 0.0:
-                    return present
-                self._changed.wait(remaining)
+        wanted, alive = frozenset(ids), self._store.alive
+        self._wait_until(lambda: wanted.isdisjoint(alive), timeout_s)
+        with self._lock:
+            return wanted & alive
 
     def _on_presence(self, sample: zenoh.Sample) -> None:
         sysid = keys.sysid_from_liveliness_key(self._swarm, str(sample.key_expr))
@@ -470,7 +466,7 @@ class NeighbourChannel:
             return
         joined = sample.kind == zenoh.SampleKind.PUT
         now_s = self._clock_s()
-        with self._changed:
+        with self._lock:
             if joined:
                 self._store.alive.add(sysid)
                 self._store.gone.discard(sysid)
@@ -479,7 +475,35 @@ class NeighbourChannel:
                 self._store.gone.add(sysid)
             kind = PresenceKind.JOINED if joined else PresenceKind.LEFT
             self._store.events.append(PresenceEvent(sysid, kind, now_s))
-            self._changed.notify_all()
+            waiters = self._take_waiters()
+        _release(waiters)
+
+    # -- waiting -----------------------------------------------------------------------------
+
+    def _wait_until(self, ready: Callable[[], bool], timeout_s: float) -> None:
+        """Block until ``ready()`` (called with the lock held) is true or ``timeout_s`` has passed.
+
+        Every change to the store wakes the waiters (no polling); callers read the outcome under
+        the lock afterwards, so a timeout and a last-moment arrival give the same answer.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                remaining = deadline - time.monotonic()
+                if ready() or remaining <= 0.0:
+                    return
+                wake = threading.Lock()
+                wake.acquire()
+                self._waiters.append(wake)
+            if not wake.acquire(timeout=remaining):
+                with self._lock:
+                    if wake in self._waiters:
+                        self._waiters.remove(wake)
+
+    def _take_waiters(self) -> list[threading.Lock]:
+        """Unregister every waiter (lock held); release them with :func:`_release` after unlocking."""
+        waiters, self._waiters = self._waiters, []
+        return waiters
 
     # -- statistics and shutdown -------------------------------------------------------------
 
@@ -505,3 +529,9 @@ class NeighbourChannel:
 
     def __exit__(self, *_exc: object) -> None:
         self.close()
+
+
+def _release(waiters: list[threading.Lock]) -> None:
+    """Wake the threads blocked on ``waiters`` (outside the store lock, so they find it free)."""
+    for wake in waiters:
+        wake.release()

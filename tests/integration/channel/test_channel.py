@@ -214,3 +214,29 @@ def test_formation_epochs_reach_every_agent_and_neighbours_change(hub: tuple[Nei
         other.close()
         other.close()  # idempotent
     assert channel.wait_until_gone([2], WAIT_S) == frozenset()
+
+
+def test_several_threads_may_wait_at_once(hub: tuple[NeighbourChannel, str]) -> None:
+    channel, endpoint = hub
+    other = NeighbourChannel(channel.swarm, 2, [1], ChannelConfig(connect=[endpoint]))
+    try:
+        assert other.wait_for_presence([1], WAIT_S) == frozenset()
+        assert channel.wait_for_presence([2], WAIT_S) == frozenset()
+        results: list[object] = []
+        waiters = [
+            threading.Thread(target=lambda: results.append(channel.wait_for_step(STEP_US, WAIT_S))),
+            threading.Thread(target=lambda: results.append(channel.wait_for_step(STEP_US, WAIT_S))),
+            threading.Thread(target=lambda: results.append(channel.wait_for_epoch(1, WAIT_S))),
+        ]
+        for waiter in waiters:
+            waiter.start()
+        other.publish_state(state_for(2, STEP_US, 0))
+        epoch = FormationEpoch(1, "diamond", 0, {1: 0, 2: 0}, {0: 1}, {1: (0, 0, 0), 2: (-2, -2, 0)})
+        other.publish_epoch(epoch)
+        for waiter in waiters:
+            waiter.join(WAIT_S + 5)
+            assert not waiter.is_alive()
+        expected = {2: state_for(2, STEP_US, 0)}
+        assert sorted(map(repr, results)) == sorted(map(repr, [expected, expected, epoch]))
+    finally:
+        other.close()
