@@ -184,7 +184,7 @@ def test_thrust_scaling_clips_and_rejects_a_non_positive_maximum() -> None:
 @given(st.floats(-1e4, 1e4))
 def test_wrap_angle_lands_in_half_open_range_and_keeps_the_direction(angle: float) -> None:
     wrapped = float(frames.wrap_angle(angle))
-    assert -math.pi <= wrapped <= math.pi  # half-open except for the rounding case below
+    assert -math.pi <= wrapped < math.pi
     assert math.cos(wrapped) == pytest.approx(math.cos(angle), abs=1e-9)
     assert math.sin(wrapped) == pytest.approx(math.sin(angle), abs=1e-9)
 
@@ -193,7 +193,8 @@ def test_wrap_angle_just_below_minus_pi_stays_in_the_half_open_range() -> None:
     assert float(frames.wrap_angle(np.nextafter(-math.pi, -4.0))) < math.pi
 
 
-def test_euler_from_quaternion_at_gimbal_lock_does_not_warn() -> None:
+def test_euler_from_quaternion_at_gimbal_lock_does_not_warn_and_keeps_the_rotation() -> None:
     q = frames.quaternion_from_euler([0.1, math.pi / 2, 0.3])
-    pitch = frames.euler_from_quaternion(q)[1]
-    assert pitch == pytest.approx(math.pi / 2)
+    euler = frames.euler_from_quaternion(q)  # a warning would be an error here (pyproject)
+    assert euler[1] == pytest.approx(math.pi / 2)
+    np.testing.assert_allclose(zyx_matrix(euler), zyx_matrix(np.array([0.1, math.pi / 2, 0.3])), atol=1e-7)
