@@ -12,13 +12,19 @@ This is the only module that imports zenoh (its Python API changes between relea
 * publishes and receives formation epochs;
 * declares a liveliness token for its vehicle and turns the others' tokens into join and leave
   events. zenoh drops the token of a process whose TCP link closes at once (a killed process's
-  sockets are closed by the kernel); a peer that vanishes without closing (a host or cable lost)
-  is noticed when the transport lease expires, so the lease is set to ``presence_timeout_s``.
+  sockets are closed by the kernel: measured about 4 ms after SIGKILL on loopback); a peer that
+  vanishes without closing (a host or cable lost; a SIGSTOPped process in the tests) is noticed
+  when the transport lease expires (zenoh's default is 10 s), so the lease is set to
+  ``presence_timeout_s`` (measured: gone 1.00 s after SIGSTOP with 1 s, 0.50 s with 0.5 s; it
+  rejoins by itself within milliseconds of SIGCONT). Every session of a swarm should use the
+  same ``presence_timeout_s``: each side expires the other by the lease the other announced.
 
 Mesh: in peer mode one agent (or the supervisor) listens on a well-known endpoint and the others
 connect to it; zenoh's gossip then tells every peer of the others and they connect directly
-(each peer listens on an ephemeral loopback port for that), so traffic is peer to peer and the
-mesh survives the loss of the first listener. Multicast scouting is off by default: sessions stay
+(each peer listens on an ephemeral loopback port for that). Verified in the tests: two agents
+that only know the first listener's endpoint appear in each other's direct peer list, and their
+states still flow after the first listener is killed. A BLOCK publication to a frozen peer can
+block until that peer's lease expires, never longer. Multicast scouting is off by default: sessions stay
 private to the endpoints given. For agents on several machines, give listen endpoints on the
 machine's address, or use client mode to a zenoh router.
 
