@@ -383,7 +383,9 @@ class NeighbourChannel:
         now_s = self._clock_s()
         with self._lock:
             self._store.latest[sysid] = (state, now_s)
-            steps = self._store.by_step.setdefault(sysid, OrderedDict())
+            steps = self._store.by_step.get(sysid)
+            if steps is None:
+                steps = self._store.by_step[sysid] = OrderedDict()
             steps[state.t_us] = state
             if len(steps) > self._config.step_history:
                 steps.popitem(last=False)
