@@ -14,10 +14,12 @@
    straight-line transitions that keep the minimum separation (slots assigned by
    ``linear_sum_assignment`` on squared distances, so moves do not cross), and returns to the
    nominal formation (re-merging the teams first) at the first point where the nominal
-   formation's look-ahead is clear and the whole return is safe.
+   formation is clear up to the look-ahead past the return and the whole return is safe.
 3. Every candidate is checked by rolling the whole plan out; among the safe ones the planner
-   takes the one of least total distance flown by all vehicles (the cost). Then it moves on to
-   the next place where the plan is not clear.
+   takes the one of least cost over a common stretch: the total distance flown by all vehicles
+   (``cost="path_length"``, the default) or Σ ∫‖v‖² dt (``"energy"``), a split having to be
+   cheaper than the single file by ``split_margin``. Then it moves on to the next place where
+   the plan is not clear.
 
 Every topology is checked for the path-to-a-leader condition before it is used. When nothing
 works the result says why, in a sentence starting "no feasible path: ", and no exception escapes.
@@ -75,6 +77,9 @@ class PlannerConfig:
             follower an edge to the leader.
         cost: what chooses between feasible topologies: "path_length" (total distance flown by
             all vehicles) or "energy" (Σ ∫‖v‖² dt, the kinetic effort of the relative motion).
+        split_margin: a split into teams is taken only when it costs at least this fraction less
+            than the best single-team candidate: teams do not share states, so a split must pay
+            for the robustness it gives up.
         turn_radius_m: corner rounding radius wanted on the paths.
         path_tolerance_m: how far a path may stray outside the inflated obstacles (polygonal
             approximation of circles).
@@ -98,7 +103,8 @@ class PlannerConfig:
     rotate_with_heading: bool = False
     nominal_name: str = "nominal"
     nominal_edges: tuple[tuple[int, int], ...] | None = None
-    cost: str = "energy"
+    cost: str = "path_length"
+    split_margin: float = 0.05
     turn_radius_m: float = 5.0
     path_tolerance_m: float = 0.25
     sample_step_m: float = 0.25
@@ -168,6 +174,8 @@ def _validate(config: PlannerConfig) -> None:
     leader_offset = config.nominal_offsets_m[config.sysids.index(config.leader)]
     if np.linalg.norm(leader_offset) > 1e-9:
         raise UserError(f"planner: the leader's nominal offset must be (0, 0), not {leader_offset}.")
+    if not 0.0 <= config.split_margin < 1.0:
+        raise UserError(f"planner: split_margin must be in [0, 1), got {config.split_margin}.")
     if config.cost not in ("path_length", "energy"):
         raise UserError(f"planner: cost must be 'path_length' or 'energy', not {config.cost!r}.")
     for name in ("spacing_m", "cruise_speed_mps", "transition_time_s", "sample_step_m", "path_tolerance_m"):
@@ -419,7 +427,8 @@ def _resolve(ctx: _Context, violation: Violation, cursor: float) -> tuple[list[P
         raise _InfeasibleError(f"{what}, and no topology gets past it ({reasons})")
     common_end = max(c.window_end_m for c in feasible)
     window = ctx.s_grid[(ctx.s_grid >= trigger) & (ctx.s_grid <= common_end)]
-    best = min(feasible, key=lambda c: _effort(ctx, c, window))
+    discount = {True: 1.0, False: 1.0 - ctx.config.split_margin}
+    best = min(feasible, key=lambda c: _effort(ctx, c, window) / discount[c.name == "line"])
     return list(best.phases), best.window_end_m
 
 
@@ -615,7 +624,8 @@ def _with_return(
     """Complete a candidate with the earliest safe return to the nominal formation.
 
     The return starts at the first point from ``hold_from`` on where the nominal formation is
-    clear over the look-ahead and the whole candidate, return included, rolls out safely.
+    clear from there to the look-ahead beyond the end of the return (so that it is not left again
+    at once) and the whole candidate, return included, rolls out safely.
     """
     config = ctx.config
     step = max(4 * config.sample_step_m, 1.0)
@@ -631,6 +641,8 @@ def _with_return(
         if back is None:
             continue
         end = float(s_ret) + len(back) * config.transition_m
+        if not np.all(ctx.nominal_clear[k : int(np.searchsorted(ctx.s_grid, end + config.look_ahead_m)) + 1]):
+            continue  # the nominal formation would have to be left again right after the return
         phases = [*ctx.phases, *switch, *back]
         window = ctx.s_grid[
             (ctx.s_grid >= trigger - config.sample_step_m) & (ctx.s_grid <= end + config.sample_step_m)

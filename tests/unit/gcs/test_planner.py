@@ -109,13 +109,30 @@ def test_case2_goes_into_a_line_through_the_gap_and_back() -> None:
     _assert_safe(plan, config, mission.obstacles)
 
 
-def test_case3_is_safe_and_ends_in_the_diamond() -> None:
+def test_case3_holds_the_line_past_the_wall_then_reforms() -> None:
     mission, config = _load("paper-s3-case3-gap-wall.yaml")
     result = plan_mission(config, mission.obstacles)
     assert result.feasible, result.problem
-    _assert_topologies_valid(result.plan)
-    _assert_reaches_goal_in_nominal(result.plan, config)
-    _assert_safe(result.plan, config, mission.obstacles)
+    plan = result.plan
+    names = [p.formation.split(" stage")[0] for p in plan.phases]
+    assert "split" not in names
+    first_line = names.index("line")
+    back = next(p for p in plan.phases[first_line:] if p.formation.startswith("diamond"))
+    assert all(n == "line" for n in names[first_line : names.index("diamond", first_line)])
+    wall_y = mission.obstacles[2].start_m[1]
+    assert back.trigger_enu_m[1] < wall_y  # the leader is past the wall before the diamond returns
+    _assert_topologies_valid(plan)
+    _assert_reaches_goal_in_nominal(plan, config)
+    _assert_safe(plan, config, mission.obstacles)
+
+
+def test_split_margin_prefers_one_team_on_a_near_tie() -> None:
+    mission, config = _load("paper-s3-case1-split.yaml")
+    assert "split" in [p.formation for p in plan_mission(config, mission.obstacles).plan.phases]
+    # A split that must be 90 % cheaper than the single file is never worth it here.
+    cautious = plan_mission(replace(config, split_margin=0.9), mission.obstacles)
+    assert cautious.feasible
+    assert "split" not in [p.formation for p in cautious.plan.phases]
 
 
 def test_no_obstacles_keeps_the_nominal_formation() -> None:
