@@ -210,7 +210,8 @@ class NeighbourChannel:
         neighbours: the system ids this agent listens to now (see :meth:`set_neighbours`).
         config: how to join the zenoh network.
         clock_s: seconds by which ages and presence events are measured (monotonic; inject a
-            simulated clock in tests).
+            simulated clock in tests). It is called on zenoh's threads too, so it must be
+            thread-safe.
 
     Raises:
         UserError: bad ids, or zenoh could not open a session with the given endpoints.
