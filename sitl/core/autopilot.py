@@ -76,6 +76,8 @@ class Autopilot:
         self.setpoint_thrust_n = np.zeros(count)
         self.target_enu_m = np.array(state[POSITION])
         self.target_yaw_rad = np.array(state[YAW])
+        self._hold_euler = np.zeros((3, count))
+        self._hold_thrust = np.zeros(count)
         self.set_params(params)
 
     def set_params(self, params: SimParams) -> None:
@@ -86,12 +88,15 @@ class Autopilot:
         self._weight_n = vehicle.mass_kg * vehicle.gravity_mps2
         self._timeout_us = round(params.failsafe.setpoint_timeout_s * 1e6)
         self._land_after_us = round(params.failsafe.land_after_s * 1e6)
+        self._hold_period_us = round(1e6 / params.autopilot.hold_rate_hz)
+        self._next_hold_us = -1
 
     # ----- commands -------------------------------------------------------------------------
 
     def _hold_here(self, i: int) -> None:
         self.target_enu_m[:, i] = self._state[POSITION, i]
         self.target_yaw_rad[i] = self._state[YAW, i]
+        self._next_hold_us = -1  # targets changed: recompute the hold at the next step
 
     def arm(self, i: int) -> CommandOutcome:
         """Arm vehicle ``i`` (it then holds or idles where it is)."""
@@ -207,6 +212,15 @@ class Autopilot:
         hold = self.armed & ~self.offboard_active()
         if not hold.any():
             return self.setpoint_euler_rad, self.setpoint_thrust_n, self.armed
+        if t_us >= self._next_hold_us:
+            self._update_hold()
+            self._next_hold_us = t_us + self._hold_period_us
+        euler_d = np.where(hold, self._hold_euler, self.setpoint_euler_rad)
+        thrust = np.where(hold, self._hold_thrust, self.setpoint_thrust_n)
+        return euler_d, thrust, self.armed
+
+    def _update_hold(self) -> None:
+        """Recompute the position hold's setpoints for every vehicle (used where holding)."""
         state = self._state
         autopilot = self.params.autopilot
         landing = self.landing()
@@ -216,9 +230,7 @@ class Autopilot:
         idle = self._on_ground & ((self.target_enu_m[2] <= autopilot.takeoff_reached_m) | landing)
         hold_euler[:2, idle] = 0.0
         hold_thrust[idle] = autopilot.idle_thrust_fraction * self._weight_n
-        euler_d = np.where(hold, hold_euler, self.setpoint_euler_rad)
-        thrust = np.where(hold, hold_thrust, self.setpoint_thrust_n)
-        return euler_d, thrust, self.armed
+        self._hold_euler, self._hold_thrust = hold_euler, hold_thrust
 
     def _transitions(self, t_us: int, events: list[FleetEvent]) -> None:
         """The mode logic of one step; the common all-offboard case costs a few array operations."""
@@ -260,9 +272,10 @@ class Autopilot:
         rtl = self.armed & (self.mode == _RTL) & ~self.rtl_descending
         if rtl.any():
             offset = self._state[POSITION][:2] - self.home_xy_m
-            self.rtl_descending |= rtl & (
-                np.hypot(offset[0], offset[1]) <= self.params.autopilot.rtl_arrive_m
-            )
+            arrived = rtl & (np.hypot(offset[0], offset[1]) <= self.params.autopilot.rtl_arrive_m)
+            if arrived.any():
+                self.rtl_descending |= arrived
+                self._next_hold_us = -1
         for i in np.flatnonzero(self.landing() & self._on_ground):
             self._disarm(int(i))
             events.append(_event(i, EventKind.LANDED, Severity.INFO, "Landed, disarmed", t_us))
