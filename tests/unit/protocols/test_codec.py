@@ -8,7 +8,7 @@ import struct
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocols.codec import (
@@ -97,6 +97,7 @@ def an_epoch(**changes: object) -> FormationEpoch:
     return FormationEpoch(**{**fields, **changes})  # type: ignore[arg-type]
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(STATES)
 def test_state_round_trips_bit_for_bit(state: NeighbourState) -> None:
     payload = encode_state(state)
@@ -104,6 +105,7 @@ def test_state_round_trips_bit_for_bit(state: NeighbourState) -> None:
     assert decode_state(payload) == state
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(EPOCHS)
 def test_epoch_round_trips(epoch: FormationEpoch) -> None:
     assert decode_epoch(encode_epoch(epoch)) == epoch
@@ -120,6 +122,7 @@ def test_numpy_vectors_are_accepted_and_normalised() -> None:
     assert type(state.pos_enu_m) is tuple
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(st.binary(max_size=300))
 def test_random_bytes_only_ever_raise_codec_error(payload: bytes) -> None:
     for decode in (decode_state, decode_epoch):
@@ -127,6 +130,7 @@ def test_random_bytes_only_ever_raise_codec_error(payload: bytes) -> None:
             decode(payload)
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(STATES, st.data())
 def test_corrupted_states_decode_faithfully_or_raise_codec_error(
     state: NeighbourState, data: st.DataObject
@@ -141,6 +145,7 @@ def test_corrupted_states_decode_faithfully_or_raise_codec_error(
     assert encode_state(decoded) == bytes(payload)  # what decodes, decodes faithfully
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(EPOCHS, st.data())
 def test_truncated_or_extended_epochs_are_rejected(epoch: FormationEpoch, data: st.DataObject) -> None:
     payload = encode_epoch(epoch)

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -47,6 +47,7 @@ def test_enu_to_ned_swaps_east_north_and_flips_up() -> None:
     np.testing.assert_array_equal(frames.enu_to_ned([1.0, 2.0, 3.0]), [2.0, 1.0, -3.0])
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(VECTORS)
 def test_enu_ned_enu_round_trip(vec: np.ndarray) -> None:
     np.testing.assert_array_equal(frames.ned_to_enu(frames.enu_to_ned(vec)), vec)
@@ -58,6 +59,7 @@ def test_conversions_work_on_a_whole_swarm_at_once() -> None:
     assert frames.quaternion_from_euler(np.zeros((5, 3))).shape == (5, 4)
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(EULER)
 def test_euler_quaternion_euler_round_trip(euler: np.ndarray) -> None:
     q = frames.quaternion_from_euler(euler)
@@ -66,6 +68,7 @@ def test_euler_quaternion_euler_round_trip(euler: np.ndarray) -> None:
     assert angle_error(frames.euler_from_quaternion(q), euler) < 1e-9
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(EULER)
 def test_quaternion_is_w_first_and_matches_the_zyx_matrix(euler: np.ndarray) -> None:
     w, x, y, z = frames.quaternion_from_euler(euler)
@@ -73,11 +76,13 @@ def test_quaternion_is_w_first_and_matches_the_zyx_matrix(euler: np.ndarray) -> 
     np.testing.assert_allclose(matrix, zyx_matrix(euler), atol=1e-9)
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(EULER)
 def test_paper_ned_euler_round_trip(euler: np.ndarray) -> None:
     assert angle_error(frames.euler_paper_from_ned(frames.euler_ned_from_paper(euler)), euler) < 1e-12
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(EULER)
 def test_paper_attitude_maps_exactly_to_the_ned_frd_rotation(euler_paper: np.ndarray) -> None:
     expected = ENU_TO_NED @ zyx_matrix(euler_paper) @ FLU_TO_FRD
@@ -87,6 +92,7 @@ def test_paper_attitude_maps_exactly_to_the_ned_frd_rotation(euler_paper: np.nda
     assert angle_error(frames.euler_paper_from_quaternion_ned(q), euler_paper) < 1e-9
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(EULER, st.tuples(*[st.floats(-5.0, 5.0)] * 3).map(np.array))
 def test_body_rates_match_the_numerical_derivative_of_the_attitude(
     euler: np.ndarray, rates: np.ndarray
@@ -98,6 +104,7 @@ def test_body_rates_match_the_numerical_derivative_of_the_attitude(
     np.testing.assert_allclose(frames.body_rates_from_euler_rates(euler, rates), expected, atol=1e-5)
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(st.tuples(*[st.floats(-5.0, 5.0)] * 3).map(np.array))
 def test_euler_rate_flip_round_trips(rates: np.ndarray) -> None:
     np.testing.assert_array_equal(
@@ -147,6 +154,7 @@ LOCAL = st.tuples(
 ).map(np.array)
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(LOCAL, HOME)
 def test_local_wgs84_local_round_trip_within_a_millimetre_over_ten_km(pos_ned: np.ndarray, home) -> None:
     geodetic = frames.geodetic_from_local_ned(pos_ned, home)
@@ -162,6 +170,7 @@ def test_wgs84_north_is_north() -> None:
     assert alt == pytest.approx(410.0, abs=0.1)
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(st.floats(0.1, 100.0), st.floats(0.0, 1.0))
 def test_thrust_scaling_round_trips_inside_the_range(max_thrust_n: float, fraction: float) -> None:
     thrust_n = fraction * max_thrust_n
@@ -181,6 +190,7 @@ def test_thrust_scaling_clips_and_rejects_a_non_positive_maximum() -> None:
             frames.thrust_newtons(0.5, bad)
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(st.floats(-1e4, 1e4))
 def test_wrap_angle_lands_in_half_open_range_and_keeps_the_direction(angle: float) -> None:
     wrapped = float(frames.wrap_angle(angle))

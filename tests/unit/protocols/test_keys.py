@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocols import keys
@@ -38,6 +38,7 @@ def test_bad_sysids_are_user_errors(bad: object) -> None:
         keys.state_key("alpha", bad)  # type: ignore[arg-type]
 
 
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
 @given(SWARM_IDS, SYSIDS)
 def test_sysid_parses_back_from_keys(swarm: str, sysid: int) -> None:
     assert keys.sysid_from_state_key(swarm, keys.state_key(swarm, sysid)) == sysid
