@@ -73,7 +73,6 @@ class EventKind(Enum):
 
     CRASH = "crash"
     LANDED = "landed"
-    DISARMED = "disarmed"
     FAILSAFE = "failsafe"
     MODE = "mode"
     TAKEOFF_DONE = "takeoff_done"
