@@ -278,7 +278,8 @@ class Autopilot:
                 self._next_hold_us = -1
         for i in np.flatnonzero(self.landing() & self._on_ground):
             self._disarm(int(i))
-            events.append(_event(i, EventKind.LANDED, Severity.INFO, "Landed, disarmed", t_us))
+            events.append(_event(i, EventKind.LANDED, Severity.INFO, "Landed", t_us))
+            events.append(_event(i, EventKind.DISARMED, Severity.INFO, "Disarmed", t_us))
 
 
 def _event(i: np.integer | int, kind: EventKind, severity: Severity, text: str, t_us: int) -> FleetEvent:

@@ -69,10 +69,15 @@ class Severity(IntEnum):
 
 
 class EventKind(Enum):
-    """What happened, for code that reacts to events (the text is for people)."""
+    """What happened, for code that reacts to events (the text is for people).
+
+    DISARMED is sent when the autopilot disarms by itself (after a touchdown in LAND or RTL), not
+    for a commanded disarm, whose caller knows; MODE likewise only for autonomous mode changes.
+    """
 
     CRASH = "crash"
     LANDED = "landed"
+    DISARMED = "disarmed"
     FAILSAFE = "failsafe"
     MODE = "mode"
     TAKEOFF_DONE = "takeoff_done"

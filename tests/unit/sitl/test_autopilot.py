@@ -54,7 +54,7 @@ def test_land_descends_and_disarms_on_touchdown() -> None:
     fleet.step(20_000)
     assert fleet.telemetry().landed_state[0] == LandedState.LANDING
     events = fly_until(fleet, lambda f: not f.telemetry().armed[0], 15.0)
-    assert EventKind.LANDED in _kinds(events)
+    assert _kinds(events) == [EventKind.LANDED, EventKind.DISARMED]
     telemetry = fleet.telemetry()
     assert telemetry.pos_enu_m[0, 2] == 0.0
     np.testing.assert_allclose(telemetry.pos_enu_m[0, :2], [1.0, 2.0], atol=0.05)
