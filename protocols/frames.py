@@ -20,7 +20,6 @@ All functions accept arrays with the vector on the last axis, so a whole swarm c
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,9 +115,7 @@ def euler_from_quaternion(q_wxyz: ArrayLike) -> FloatArray:
     then sets roll to zero and warns. A vehicle can be there, so that is a result, not a warning.
     """
     rotation = Rotation.from_quat(np.asarray(q_wxyz, dtype=float), scalar_first=True)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Gimbal lock detected", category=UserWarning)
-        return rotation.as_euler("ZYX")[..., ::-1]
+    return rotation.as_euler("ZYX", suppress_warnings=True)[..., ::-1]
 
 
 def is_unit_quaternion(q_wxyz: ArrayLike, tolerance: float = 1e-3) -> bool:
