@@ -196,6 +196,65 @@ def step_inputs(
     )
 
 
+class _Views:
+    """Row views of one (state, derivative, workspace) triple, made once and reused.
+
+    Slicing costs about as much as a small array operation; the integrator calls the model with
+    the same few buffers every step, so it keeps their views instead of re-slicing each time.
+    """
+
+    __slots__ = (
+        "acc_out",
+        "angles",
+        "angular_out",
+        "cos",
+        "even_out",
+        "f1_head",
+        "f1_tail",
+        "neg_sin_roll",
+        "odd",
+        "out",
+        "sin",
+        "sin_roll",
+        "state",
+        "velocity",
+        "work",
+    )
+
+    def __init__(self, state: FloatArray, out: FloatArray, work: Workspace) -> None:
+        self.state, self.out, self.work = state, out, work
+        self.odd, self.angles, self.velocity = state[1::2], state[ANGLES], state[VELOCITY]
+        self.even_out, self.angular_out, self.acc_out = out[0::2], out[ANGLE_RATES], out[VELOCITY]
+        trig = work.trig
+        self.sin, self.cos, self.sin_roll, self.neg_sin_roll = trig[0:3], trig[3:6], trig[0], trig[7]
+        self.f1_head, self.f1_tail = work.f1[0:3], work.f1[3:6]
+
+
+def _evaluate(v: _Views, inputs: StepInputs, constants: ModelConstants) -> FloatArray:
+    work = v.work
+    np.copyto(v.even_out, v.odd)
+    angular = v.angular_out
+    coupling_acceleration(v.state, inputs.gyro_omega, constants, out=angular, work=work)
+    angular += inputs.torque_acc
+    trig = work.trig
+    np.sin(v.angles, out=v.sin)
+    np.cos(v.angles, out=v.cos)
+    np.negative(v.sin_roll, out=v.neg_sin_roll)
+    f1, f2 = work.f1, work.f2
+    trig.take(_F1, axis=0, out=f1)
+    trig.take(_F2, axis=0, out=f2)
+    f1 *= f2
+    trig.take(_F3, axis=0, out=f2)
+    f1 *= f2
+    acc = v.acc_out
+    np.add(v.f1_head, v.f1_tail, out=acc)
+    acc *= inputs.thrust_per_mass
+    np.multiply(constants.drag_per_mass, v.velocity, out=work.drag)
+    acc -= work.drag
+    acc += inputs.acc_const
+    return v.out
+
+
 def derivative(
     state: FloatArray,
     inputs: StepInputs,
@@ -206,30 +265,13 @@ def derivative(
     """The model's right-hand side ``ẋ = f(x, u)`` (Eq. 11 corrected) for a (12, N) state.
 
     Pure: the result depends only on the arguments (``out`` and ``work`` are only where it is
-    written and where temporaries live). About twenty whole-array operations, whatever N is.
+    written and where temporaries live). About twenty whole-array operations, whatever N is:
+    ``ṗ = v``; the angular accelerations are :func:`coupling_acceleration` plus the torque
+    inputs; ``v̇ = (u1/m) [Ux, Uy, Uz] − (c/m) v + (c/m) w − g e_z`` with the thrust direction
+    ``[Ux, Uy, Uz]`` formed from a table of sines and cosines by row gathers.
     """
-    work = Workspace(state.shape[1]) if work is None else work
     d = np.empty_like(state) if out is None else out
-    d[0::2] = state[1::2]
-    angular = d[ANGLE_RATES]
-    coupling_acceleration(state, inputs.gyro_omega, constants, out=angular, work=work)
-    angular += inputs.torque_acc
-    trig = work.trig
-    np.sin(state[ANGLES], out=trig[0:3])
-    np.cos(state[ANGLES], out=trig[3:6])
-    np.negative(trig[0], out=trig[7])
-    trig.take(_F1, axis=0, out=work.f1)
-    trig.take(_F2, axis=0, out=work.f2)
-    work.f1 *= work.f2
-    trig.take(_F3, axis=0, out=work.f2)
-    work.f1 *= work.f2
-    acc = d[VELOCITY]
-    np.add(work.f1[0:3], work.f1[3:6], out=acc)
-    acc *= inputs.thrust_per_mass
-    np.multiply(constants.drag_per_mass, state[VELOCITY], out=work.drag)
-    acc -= work.drag
-    acc += inputs.acc_const
-    return d
+    return _evaluate(_Views(state, d, Workspace(state.shape[1]) if work is None else work), inputs, constants)
 
 
 def model_derivative(
@@ -256,21 +298,27 @@ class Rk4Integrator:
         self._k = np.empty((4, STATE_SIZE, count))
         self._stage = np.empty((STATE_SIZE, count))
         self._work = Workspace(count)
+        self._stage_views = [_Views(self._stage, k, self._work) for k in self._k[1:]]
+        self._state_views: _Views | None = None
 
     def step(self, state: FloatArray, inputs: StepInputs, dt_s: float) -> None:
         """Advance ``state`` (12, N) by ``dt_s`` seconds in place, inputs held constant."""
         k1, k2, k3, k4 = self._k
-        stage, work, constants = self._stage, self._work, self.constants
-        derivative(state, inputs, constants, k1, work)
+        stage, constants = self._stage, self.constants
+        views = self._state_views
+        if views is None or views.state is not state:
+            views = self._state_views = _Views(state, k1, self._work)
+        v2, v3, v4 = self._stage_views
+        _evaluate(views, inputs, constants)
         np.multiply(k1, 0.5 * dt_s, out=stage)
         stage += state
-        derivative(stage, inputs, constants, k2, work)
+        _evaluate(v2, inputs, constants)
         np.multiply(k2, 0.5 * dt_s, out=stage)
         stage += state
-        derivative(stage, inputs, constants, k3, work)
+        _evaluate(v3, inputs, constants)
         np.multiply(k3, dt_s, out=stage)
         stage += state
-        derivative(stage, inputs, constants, k4, work)
+        _evaluate(v4, inputs, constants)
         k2 += k3
         k2 *= 2.0
         k2 += k1
