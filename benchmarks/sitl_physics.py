@@ -12,12 +12,15 @@ For each fleet size it prints the cost of one 2 ms physics step in three setting
 * ``hold``: every vehicle hovering in LOITER on the onboard position hold.
 
 ``ratio`` is fleet / bare (target: within 2x), ``rtf`` the real-time factor of the physics alone.
+On a busy shared machine pass ``--cpu`` to time with the process's CPU clock instead of the wall
+clock (what the code costs, without the time other processes take the core away).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -27,6 +30,7 @@ from sitl.core import Fleet, SimParams
 from sitl.core.dynamics import bare_physics_steps
 
 CONTROL_PERIOD_US = 20_000
+Clock = Callable[[], float]
 
 
 def _fleet(count: int, mode: CopterMode) -> Fleet:
@@ -38,7 +42,7 @@ def _fleet(count: int, mode: CopterMode) -> Fleet:
     return fleet
 
 
-def _time_fleet(fleet: Fleet, periods: int, send_setpoints: bool) -> float:
+def _time_fleet(fleet: Fleet, periods: int, send_setpoints: bool, clock: Clock) -> float:
     """Seconds per physics step spent in ``Fleet.step`` (sending the setpoints is not counted)."""
     vehicle = fleet.params.vehicle
     thrust = vehicle.mass_kg * vehicle.gravity_mps2 / vehicle.max_thrust_n
@@ -48,20 +52,20 @@ def _time_fleet(fleet: Fleet, periods: int, send_setpoints: bool) -> float:
         if send_setpoints:
             for i in range(fleet.count):
                 fleet.set_attitude_target(i, level, thrust)
-        start = time.perf_counter()
+        start = clock()
         fleet.step(CONTROL_PERIOD_US)
-        elapsed += time.perf_counter() - start
+        elapsed += clock() - start
     return elapsed / (periods * CONTROL_PERIOD_US // fleet.params.physics_step_us)
 
 
-def _time_bare(count: int, steps: int) -> float:
+def _time_bare(count: int, steps: int, clock: Clock) -> float:
     params = SimParams()
     state = np.zeros((12, count))
     state[10] = 10.0
     rotors = np.full((4, count), params.vehicle.hover_omega_rad_s)
-    start = time.perf_counter()
+    start = clock()
     bare_physics_steps(state, rotors, np.zeros((3, count)), params.vehicle, dt_s=2e-3, steps=steps)
-    return (time.perf_counter() - start) / steps
+    return (clock() - start) / steps
 
 
 def main() -> None:
@@ -70,7 +74,9 @@ def main() -> None:
     parser.add_argument("--counts", type=int, nargs="+", default=[1, 4, 10, 100, 1000])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--periods", type=int, default=25, help="control periods per repeat")
+    parser.add_argument("--cpu", action="store_true", help="time with the process CPU clock")
     args = parser.parse_args()
+    clock = time.process_time if args.cpu else time.perf_counter
     step_s = SimParams().physics_step_us * 1e-6
     header = ("N", "bare us", "offboard us", "ratio", "rtf", "hold us", "ratio", "rtf")
     print(" ".join(f"{name:>{width}}" for name, width in zip(header, (5, 9, 12, 6, 6, 9, 6, 6), strict=True)))
@@ -78,9 +84,9 @@ def main() -> None:
         offboard_fleet = _fleet(count, CopterMode.GUIDED)
         hold_fleet = _fleet(count, CopterMode.LOITER)
         steps = args.periods * CONTROL_PERIOD_US // SimParams().physics_step_us
-        bare = min(_time_bare(count, steps) for _ in range(args.repeats))
-        offboard = min(_time_fleet(offboard_fleet, args.periods, True) for _ in range(args.repeats))
-        hold = min(_time_fleet(hold_fleet, args.periods, False) for _ in range(args.repeats))
+        bare = min(_time_bare(count, steps, clock) for _ in range(args.repeats))
+        offboard = min(_time_fleet(offboard_fleet, args.periods, True, clock) for _ in range(args.repeats))
+        hold = min(_time_fleet(hold_fleet, args.periods, False, clock) for _ in range(args.repeats))
         print(
             f"{count:>5} {bare * 1e6:>9.1f} {offboard * 1e6:>12.1f} {offboard / bare:>6.2f}"
             f" {step_s / offboard:>6.1f} {hold * 1e6:>9.1f} {hold / bare:>6.2f} {step_s / hold:>6.1f}"
