@@ -5,10 +5,11 @@ Run by hand (it takes minutes and loads both cores):
     python benchmarks/mission_speed.py                 # S1 and grids of 16, 64, 128
     python benchmarks/mission_speed.py --grids 16      # S1 and one grid
 
-For each run it prints the wall time of the flight (start announcement to the last vehicle
-disarmed), its simulated duration, the real-time factor, and the GCS cost per vehicle per control
-step: the CPU time of this process (the agents run as threads here; the simulator is a separate
-process and not counted) divided by vehicles × control steps. Targets (issue 4): S1 ≥ 20x real
+For each run it prints the wall time of the lockstep flight (start step to touchdown step), its
+simulated duration and real-time factor, the wall time of the whole run (with the landing, paced at
+real time), and the GCS cost per vehicle per control step: the CPU time of this process (agents as
+threads, their zenoh sessions, the supervisor; the simulator is a separate process and not
+counted) divided by vehicles × control steps. Targets (issue 4): S1 ≥ 20x real
 time; 64 vehicles at 50 Hz faster than real time on the project's 2-core machine.
 """
 
@@ -81,11 +82,13 @@ def report(label: str, result: RunResult, cpu_s: float, vehicles: int, period_us
     """Print one line of figures."""
     steps = result.sim_s * 1e6 / period_us
     per_step_us = cpu_s / max(steps * vehicles, 1) * 1e6
-    rtf = result.sim_s / result.wall_s if result.wall_s > 0 else float("nan")
+    sim_s, wall_s = result.lockstep_sim_s, result.lockstep_wall_s
+    rtf = sim_s / wall_s if wall_s > 0 else float("nan")
     status = "ok" if result.ok else "FAILED: " + "; ".join(result.reasons)
     print(
-        f"{label:<12} vehicles {vehicles:4d}  flight {result.sim_s:6.1f} s simulated in {result.wall_s:6.1f} s "
-        f"wall  = {rtf:6.2f}x real time  GCS CPU {per_step_us:7.0f} us/vehicle/step  {status}",
+        f"{label:<8} vehicles {vehicles:4d}  lockstep flight {sim_s:5.1f} s simulated in {wall_s:6.2f} s "
+        f"= {rtf:6.2f}x real time  (whole run incl. landing {result.wall_s:5.1f} s)  "
+        f"GCS CPU {per_step_us:6.0f} us/vehicle/step  {status}",
         flush=True,
     )
 

@@ -56,7 +56,10 @@ class RunResult:
         metrics: the parsed ``metrics.json`` (empty if it could not be computed).
         outcomes: each agent's outcome, by system id.
         wall_s: wall-clock duration of the flight (start announcement to last landing).
-        sim_s: simulated duration of the same span.
+        sim_s: simulated duration from the start to the last state an agent published.
+        lockstep_wall_s: wall-clock time from the start to the touchdown step: the formation
+            flight proper, which lockstep paces (the landing after it runs at the idle pace).
+        lockstep_sim_s: simulated time of the same span.
     """
 
     ok: bool
@@ -66,6 +69,8 @@ class RunResult:
     outcomes: dict[int, AgentOutcome] = field(default_factory=dict)
     wall_s: float = 0.0
     sim_s: float = 0.0
+    lockstep_wall_s: float = 0.0
+    lockstep_sim_s: float = 0.0
 
 
 def free_tcp_port() -> int:
@@ -220,10 +225,14 @@ class Supervisor:
         limit_t_us = start_t_us + round(mission.timing.time_limit_s * 1e6)
         reasons: list[str] = []
         sim_t_us = start_t_us
+        last_flight_step_us = plan.touchdown_t_us - mission.timing.control_period_us
+        lockstep_wall_s = 0.0
         next_progress = 0.0
         while not self.runner.done():
             self.runner.join(0.05)
             sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
+            if sim_t_us >= last_flight_step_us and not lockstep_wall_s:
+                lockstep_wall_s = time.monotonic() - wall_start
             if sim_t_us > limit_t_us and not self.stop.is_set():
                 reasons.append(
                     f"time limit: the mission did not end within {mission.timing.time_limit_s:g} s"
@@ -246,7 +255,15 @@ class Supervisor:
             elif outcome.status != "landed":
                 reasons.append(outcome.reason)
         return RunResult(
-            not reasons, reasons, self.out_dir, {}, outcomes, wall_s, (sim_t_us - start_t_us) / 1e6
+            not reasons,
+            reasons,
+            self.out_dir,
+            {},
+            outcomes,
+            wall_s,
+            (sim_t_us - start_t_us) / 1e6,
+            lockstep_wall_s,
+            (last_flight_step_us - start_t_us) / 1e6 if lockstep_wall_s else 0.0,
         )
 
     def _latest_states(self, channel: NeighbourChannel) -> dict:
