@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from protocols.errors import UserError
-from protocols.frames import thrust_newtons
+from protocols.frames import thrust_newtons, wrap_angle
 from protocols.mavlink_profile import CopterMode, system_id_for_index
 from protocols.world import World
 from sitl.core.attitude_control import BacksteppingAttitude
@@ -301,12 +301,13 @@ class Fleet:
         return self._state.copy()
 
     def telemetry(self) -> FleetTelemetry:
-        """What every vehicle reports now (sensor noise applied where configured)."""
+        """What every vehicle reports now (sensor noise applied where configured, angles wrapped)."""
         state = self._state
         autopilot = self._autopilot
         pos, vel, euler, rates = self._sensors.measure(
             state[POSITION].T, state[VELOCITY].T, state[ANGLES].T, state[ANGLE_RATES].T
         )
+        euler = wrap_angle(euler)  # the state's ψ keeps counting turns; report it in [−π, π)
         landed = np.full(self.count, int(LandedState.IN_AIR), dtype=np.int64)
         landed[autopilot.landing()] = LandedState.LANDING
         landed[autopilot.takeoff_active] = LandedState.TAKEOFF

@@ -37,7 +37,7 @@ class FleetTelemetry:
         t_us: simulated time, µs.
         pos_enu_m: (N, 3) position, m.
         vel_enu_mps: (N, 3) velocity, m/s.
-        euler_rad: (N, 3) attitude [φ, θ, ψ], rad.
+        euler_rad: (N, 3) attitude [φ, θ, ψ], rad, each wrapped to [−π, π).
         euler_rates_rad_s: (N, 3) Euler-angle rates, rad/s (not body rates).
         thrust_n: (N,) collective thrust the rotors produce, N.
         rotor_speed_rad_s: (N, 4) rotor speeds ω1..ω4, rad/s.

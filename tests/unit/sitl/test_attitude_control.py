@@ -84,3 +84,8 @@ def test_yaw_turns_the_short_way_across_the_wrap() -> None:
     fleet.set_attitude_target(0, np.array([0.0, 0.0, -np.pi + 0.1]), hover_fraction(fleet.params))
     fleet.step(20 * STEP_US)
     assert fleet.true_state()[YAW_RATE, 0] > 0.0  # increasing through +π, not back through 0
+    for _ in range(50):
+        fleet.set_attitude_target(0, np.array([0.0, 0.0, -np.pi + 0.1]), None)
+        fleet.step(10 * STEP_US)
+    assert fleet.true_state()[YAW, 0] == pytest.approx(np.pi + 0.1, abs=0.01)  # the state counts on
+    assert fleet.telemetry().euler_rad[0, 2] == pytest.approx(-np.pi + 0.1, abs=0.01)  # reported wrapped
