@@ -141,6 +141,7 @@ class _Context:
     nominal_clear: np.ndarray  # (T,) nominal formation safe at each sample
     descriptions: tuple[str, ...]
     phases: list[Phase] = field(default_factory=list)
+    hold_until_m: float = 0.0  # earliest return to the nominal formation allowed (back-tracking)
 
 
 def plan_mission(config: PlannerConfig, obstacles: Sequence[Any]) -> PlanResult:
@@ -226,13 +227,41 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
     base = _plan_of(ctx, [nominal])
     ctx.nominal_clear = _safe_samples(ctx, check_plan(base, field, s_grid))
     cursor = 0.0
+    resolved: list[tuple[int, Violation, float]] = []  # (phases before, violation, cursor) per stretch
     while True:
         check = check_plan(_plan_of(ctx, ctx.phases), field, s_grid)
         violation = check.first_violation(config.sysids, clearance, config.min_separation_m, cursor)
         if violation is None:
             return _finish(ctx, check)
-        phases, cursor = _resolve(ctx, violation, cursor)
+        try:
+            start = (len(ctx.phases), violation, cursor)
+            phases, cursor = _resolve(ctx, violation, cursor)
+        except _InfeasibleError as later:
+            start, phases, cursor = _backtrack(ctx, resolved, _blocked_end(ctx, violation.s_m), later)
+        resolved.append(start)
         ctx.phases.extend(phases)
+
+
+def _backtrack(
+    ctx: _Context, resolved: list[tuple[int, Violation, float]], hold_until_m: float, reason: _InfeasibleError
+) -> tuple[tuple[int, Violation, float], list[Phase], float]:
+    """Re-plan earlier stretches so that their topology is flown on until ``hold_until_m``.
+
+    Tries the latest stretch first, then earlier ones (dropping the stretches after them), and
+    raises ``reason`` when none can hold that long.
+    """
+    while resolved:
+        start = resolved.pop()
+        del ctx.phases[start[0] :]
+        ctx.hold_until_m = hold_until_m
+        try:
+            phases, cursor = _resolve(ctx, start[1], start[2])
+        except _InfeasibleError:
+            continue
+        finally:
+            ctx.hold_until_m = 0.0
+        return start, phases, cursor
+    raise reason
 
 
 def _grid(s_from: float, s_to: float, step: float) -> FloatArray:
@@ -406,30 +435,47 @@ class _Candidate:
 
 
 def _resolve(ctx: _Context, violation: Violation, cursor: float) -> tuple[list[Phase], float]:
-    """Choose the topology that gets the swarm past ``violation``; return its phases and window end."""
+    """Choose the topology that gets the swarm past ``violation``; return its phases and window end.
+
+    The switch is tried first where the leader detects the obstacle, then later in steps of half
+    a transition (a switch may have to wait until the formation change itself is clear), up to
+    the point where the nominal formation stops being safe.
+    """
     what = _describe(ctx, violation)
-    trigger = _trigger(ctx, violation, cursor)
+    first = _trigger(ctx, violation, cursor)
+    step = max(0.5 * ctx.config.transition_m, ctx.config.sample_step_m)
+    first_outcomes: dict[str, _Candidate | str] | None = None
+    for trigger in np.arange(first, max(first, violation.s_m) + 1e-9, step):
+        outcomes = _candidates(ctx, violation, float(trigger), what)
+        first_outcomes = first_outcomes or outcomes
+        feasible = [c for c in outcomes.values() if isinstance(c, _Candidate)]
+        if feasible:
+            common_end = max(c.window_end_m for c in feasible)
+            window = ctx.s_grid[(ctx.s_grid >= trigger) & (ctx.s_grid <= common_end)]
+            discount = {True: 1.0, False: 1.0 - ctx.config.split_margin}
+            best = min(feasible, key=lambda c: _effort(ctx, c, window) / discount[c.name == "line"])
+            return list(best.phases), best.window_end_m
+    reasons = "; ".join(f"{name}: {outcome}" for name, outcome in (first_outcomes or {}).items())
+    raise _InfeasibleError(f"{what}, and no topology gets past it ({reasons})")
+
+
+def _candidates(
+    ctx: _Context, violation: Violation, trigger: float, what: str
+) -> dict[str, _Candidate | str]:
+    """Every candidate topology switching at ``trigger``: the candidate, or why it fails."""
     current = _offsets_in_path_frame(ctx, ctx.phases[-1], trigger)
-    outcomes: dict[str, _Candidate | str] = {}
-    builders = {"line": lambda: _line_candidate(ctx, violation, trigger, current, what)}
+    builders = {"line": partial(_line_candidate, ctx, violation, trigger, current, what)}
     for modes in _SPLIT_MODES:
         builders[f"split ({modes[0]}/{modes[1]})"] = partial(
             _split_candidate, ctx, violation, trigger, current, what, modes=modes
         )
+    outcomes: dict[str, _Candidate | str] = {}
     for name, build in builders.items():
         try:
             outcomes[name] = build()
         except _InfeasibleError as reason:
             outcomes[name] = str(reason)
-    feasible = [c for c in outcomes.values() if isinstance(c, _Candidate)]
-    if not feasible:
-        reasons = "; ".join(f"{name}: {outcome}" for name, outcome in outcomes.items())
-        raise _InfeasibleError(f"{what}, and no topology gets past it ({reasons})")
-    common_end = max(c.window_end_m for c in feasible)
-    window = ctx.s_grid[(ctx.s_grid >= trigger) & (ctx.s_grid <= common_end)]
-    discount = {True: 1.0, False: 1.0 - ctx.config.split_margin}
-    best = min(feasible, key=lambda c: _effort(ctx, c, window) / discount[c.name == "line"])
-    return list(best.phases), best.window_end_m
+    return outcomes
 
 
 def _effort(ctx: _Context, candidate: _Candidate, window: FloatArray) -> float:
@@ -631,7 +677,7 @@ def _with_return(
     step = max(4 * config.sample_step_m, 1.0)
     ahead = int(np.ceil(config.look_ahead_m / config.sample_step_m))
     last_start = ctx.s_grid[-1] - (len(config.sysids) + 1) * config.transition_m
-    for s_ret in np.arange(hold_from, last_start, step):
+    for s_ret in np.arange(max(hold_from, ctx.hold_until_m), last_start, step):
         k = int(np.searchsorted(ctx.s_grid, s_ret))
         if not np.all(ctx.nominal_clear[k : k + ahead + 1]):
             continue

@@ -66,7 +66,7 @@ def _random_field(rng: np.random.Generator) -> list:
 
 
 @pytest.mark.parametrize("count", [4, 6])
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("seed", range(15))
 def test_random_solvable_fields_are_planned_safely(count: int, seed: int) -> None:
     obstacles = _random_field(np.random.default_rng(1000 * count + seed))
     config = _config(count)
