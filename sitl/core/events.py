@@ -46,11 +46,6 @@ def denied(reason: str) -> CommandOutcome:
     return CommandOutcome(MavResult.DENIED, reason)
 
 
-def temporarily_rejected(reason: str) -> CommandOutcome:
-    """A refusal that may succeed later (e.g. the vehicle is still busy)."""
-    return CommandOutcome(MavResult.TEMPORARILY_REJECTED, reason)
-
-
 def unsupported(reason: str) -> CommandOutcome:
     """A command or mode the SITL does not implement."""
     return CommandOutcome(MavResult.UNSUPPORTED, reason)
