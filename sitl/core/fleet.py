@@ -93,6 +93,9 @@ def _start_poses(
 class Fleet:
     """N quadrotors, their autopilots and their world, advanced in whole physics steps.
 
+    Not thread-safe: the shell calls it from one thread (commands between steps). Vehicles start
+    disarmed in LOITER; one placed above the ground falls unless armed before the first step.
+
     Attributes:
         count: number of vehicles N.
         time_us: simulated time, µs since start.
