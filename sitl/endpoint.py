@@ -88,7 +88,7 @@ class VehicleEndpoint:
         self.last_setpoint_time_boot_ms: int | None = None
         """The ``time_boot_ms`` echoed by the last accepted SET_ATTITUDE_TARGET (lockstep)."""
         self.failsafe_active = False
-        """Set by the simulator from fleet events; HEARTBEAT reports CRITICAL while true."""
+        """Set by a failsafe event, cleared by a setpoint or disarming; HEARTBEAT says CRITICAL."""
         self._fleet = fleet
         self._packer = mavlink.MAVLink(None, self.system_id, AUTOPILOT_COMPONENT_ID)
         self._parsers: dict[Hashable, mavlink.MAVLink] = {}
@@ -237,6 +237,7 @@ class VehicleEndpoint:
             self.counters.rejected_setpoints += 1
             return
         self.last_setpoint_time_boot_ms = int(message.time_boot_ms)
+        self.failsafe_active = False
 
     def on_request_data_stream(self, message: Any) -> None:
         """REQUEST_DATA_STREAM: set (or stop) a group of streams, ArduPilot's grouping."""

@@ -11,6 +11,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from protocols.mavlink_profile import CopterMode
+from sitl.core.events import CommandOutcome, FleetEvent
 
 
 class FleetLike(Protocol):
@@ -19,33 +20,33 @@ class FleetLike(Protocol):
     time_us: int
     count: int
 
-    def step(self, duration_us: int) -> list[Any]:
+    def step(self, duration_us: int) -> list[FleetEvent]:
         """Advance by whole physics steps; returns the events that happened."""
         ...
 
-    def arm(self, i: int) -> Any:
-        """Arm vehicle ``i``; returns a CommandOutcome."""
+    def arm(self, i: int) -> CommandOutcome:
+        """Arm vehicle ``i``."""
         ...
 
-    def disarm(self, i: int, force: bool = False) -> Any:
-        """Disarm vehicle ``i`` (``force`` also in flight); returns a CommandOutcome."""
+    def disarm(self, i: int, force: bool = False) -> CommandOutcome:
+        """Disarm vehicle ``i`` (``force`` also in flight)."""
         ...
 
-    def set_mode(self, i: int, mode: CopterMode) -> Any:
-        """Switch vehicle ``i`` to ``mode``; returns a CommandOutcome."""
+    def set_mode(self, i: int, mode: CopterMode) -> CommandOutcome:
+        """Switch vehicle ``i`` to ``mode``."""
         ...
 
-    def takeoff(self, i: int, altitude_m: float) -> Any:
-        """Take vehicle ``i`` off to ``altitude_m`` above home; returns a CommandOutcome."""
+    def takeoff(self, i: int, altitude_m: float) -> CommandOutcome:
+        """Take vehicle ``i`` off to ``altitude_m`` above home."""
         ...
 
-    def land(self, i: int) -> Any:
-        """Land vehicle ``i``; returns a CommandOutcome."""
+    def land(self, i: int) -> CommandOutcome:
+        """Land vehicle ``i``."""
         ...
 
     def set_attitude_target(
         self, i: int, euler_rad: np.ndarray | None, thrust_normalised: float | None
-    ) -> Any:
+    ) -> CommandOutcome:
         """Set the paper-frame attitude and 0..1 thrust setpoint (None keeps the previous one)."""
         ...
 
@@ -66,6 +67,6 @@ class FleetLike(Protocol):
         ...
 
 
-def outcome_result(outcome: Any) -> tuple[int, str]:
+def outcome_result(outcome: CommandOutcome) -> tuple[int, str]:
     """A ``CommandOutcome`` as ``(MAV_RESULT, reason)``; the reason is empty when accepted."""
-    return int(outcome), str(getattr(outcome, "reason", "") or "")
+    return int(outcome.result), outcome.reason

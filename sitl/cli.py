@@ -1,0 +1,142 @@
+"""``swarm-gcs sitl``: run N simulated quadrotors, each a MAVLink 2 vehicle on its own port.
+
+Prints one line per vehicle (``vehicle <sysid> tcp:<addr>:<port> [udp:<addr>:<port>]``), then
+``ready``, and serves until SIGINT or SIGTERM, which stop it cleanly (exit status 0). A GCS starts
+this command as a subprocess and parses those lines; ``--tcp-base-port 0`` gives every vehicle a
+free port, which the lines then report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+from types import FrameType
+from typing import Any, NoReturn
+
+from protocols.errors import UserError
+from protocols.mavlink_profile import DEFAULT_BIND_ADDRESS, TCP_BASE_PORT, TCP_PORT_STRIDE
+from sitl.clock import ClockMode
+
+_MAX_PORT = 65535
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``sitl`` subcommand to the ``swarm-gcs`` parser."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "sitl",
+        help="run simulated quadrotors that speak MAVLink 2",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
+    parser.add_argument("--count", type=int, default=1, help="number of vehicles (default 1)")
+    parser.add_argument("--world", help="world file (YAML or JSON): obstacles, wind, home, start poses")
+    parser.add_argument(
+        "--clock",
+        choices=[mode.value for mode in ClockMode],
+        default=ClockMode.LOCKSTEP.value,
+        help="lockstep: wait for every offboard vehicle's setpoint each control period (default); "
+        "realtime: follow the wall clock",
+    )
+    parser.add_argument(
+        "--speedup",
+        type=float,
+        default=1.0,
+        help="simulated seconds per wall-clock second in real time, and in lockstep while no vehicle "
+        "is under offboard control; 'inf' runs as fast as possible (default 1)",
+    )
+    parser.add_argument(
+        "--tcp-base-port",
+        type=int,
+        default=TCP_BASE_PORT,
+        help=f"vehicle i serves TCP on this + {TCP_PORT_STRIDE}·i; 0 picks free ports "
+        f"(default {TCP_BASE_PORT})",
+    )
+    parser.add_argument(
+        "--udp-base-port", type=int, help="vehicle i also sends UDP to this + i (e.g. 14540); off by default"
+    )
+    parser.add_argument("--bind", default=DEFAULT_BIND_ADDRESS, help="address to serve on")
+    parser.add_argument("--physics-step-us", type=int, default=2000, help="RK4 step in µs (default 2000)")
+    parser.add_argument(
+        "--control-period-us",
+        type=int,
+        default=20000,
+        help="simulated time per step and telemetry period in µs, a multiple of the physics step "
+        "(default 20000)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the noise and turbulence generators")
+    parser.add_argument(
+        "--grace-s",
+        type=float,
+        default=0.5,
+        help="lockstep: wall-clock seconds to wait for missing setpoints before advancing (default 0.5)",
+    )
+    parser.error = _one_line_error  # type: ignore[method-assign]
+    parser.set_defaults(func=run)
+
+
+def _one_line_error(message: str) -> NoReturn:
+    print(f"swarm-gcs sitl: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _check_arguments(args: argparse.Namespace) -> None:
+    if args.count < 1:
+        raise UserError(f"--count must be at least 1, got {args.count}.")
+    if not args.speedup > 0.0:
+        raise UserError(f"--speedup must be positive (or inf), got {args.speedup}.")
+    if not (args.grace_s > 0.0 and math.isfinite(args.grace_s)):
+        raise UserError(f"--grace-s must be a positive number of seconds, got {args.grace_s}.")
+    if args.physics_step_us <= 0 or args.control_period_us <= 0:
+        raise UserError("--physics-step-us and --control-period-us must be positive.")
+    if args.control_period_us % args.physics_step_us:
+        raise UserError(
+            f"--control-period-us ({args.control_period_us}) must be a whole number of physics steps "
+            f"(--physics-step-us {args.physics_step_us})."
+        )
+    last_tcp = args.tcp_base_port + TCP_PORT_STRIDE * (args.count - 1)
+    if args.tcp_base_port and not (args.tcp_base_port > 0 and last_tcp <= _MAX_PORT):
+        raise UserError(
+            f"--tcp-base-port {args.tcp_base_port} puts {args.count} vehicles outside ports 1–{_MAX_PORT}."
+        )
+    if args.udp_base_port is not None and not (0 < args.udp_base_port <= _MAX_PORT - args.count + 1):
+        raise UserError(
+            f"--udp-base-port {args.udp_base_port} puts {args.count} vehicles outside ports 1–{_MAX_PORT}."
+        )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the simulator from the arguments, print the endpoints and serve until stopped."""
+    _check_arguments(args)
+    from sitl.factory import build_simulator
+
+    simulator = build_simulator(
+        count=args.count,
+        world_path=args.world,
+        clock=ClockMode(args.clock),
+        speedup=args.speedup,
+        grace_s=args.grace_s,
+        bind_address=args.bind,
+        tcp_base_port=args.tcp_base_port,
+        udp_base_port=args.udp_base_port,
+        physics_step_us=args.physics_step_us,
+        control_period_us=args.control_period_us,
+        seed=args.seed,
+    )
+    stop_requested = False
+
+    def request_stop(_signum: int, _frame: FrameType | None) -> None:
+        nonlocal stop_requested
+        stop_requested = True
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with simulator:
+            for line in simulator.endpoint_lines():
+                print(line)
+            print("ready", flush=True)
+            simulator.run(lambda: stop_requested)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0

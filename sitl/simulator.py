@@ -1,0 +1,221 @@
+"""N simulated vehicles on the network: one Fleet, one MAVLink endpoint and transport per vehicle.
+
+The step loop, in a fixed order each control period (rotorpy's lesson: one step order):
+
+1. physics: ``Fleet.step(control_period_us)`` (whole physics steps);
+2. events: crash, failsafe, landed … become STATUSTEXTs of the vehicle concerned;
+3. telemetry: one ``Fleet.telemetry()``, converted for all vehicles at once
+   (:func:`sitl.wire.wire_state`), then each endpoint queues what its stream schedule says is due,
+   stamped with the new simulated time;
+4. commands: sockets are served until the pacer (:mod:`sitl.clock`) allows the next period.
+
+Telemetry is read exactly once per control period, so sensor noise draws do not depend on wall
+time and lockstep runs replay exactly. The loop runs in the calling thread; :meth:`Simulator.run`
+stops when its ``should_stop`` callable says so, which lets tests run it in a thread and the CLI
+stop it from a signal handler.
+"""
+
+from __future__ import annotations
+
+import selectors
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from protocols import frames
+from protocols.errors import UserError
+from protocols.mavlink_profile import DEFAULT_MESSAGE_RATES_HZ, system_id_for_index, tcp_port, udp_port
+from sitl.clock import Pacer
+from sitl.core.events import EventKind, FleetEvent
+from sitl.endpoint import VehicleEndpoint
+from sitl.fleet_adapter import FleetLike
+from sitl.transport import VehicleTransport, dispatch
+from sitl.wire import WireState, wire_state
+
+PARAM_OMEGA_MAX = "VEH_OMEGA_MAX"
+"""The Fleet parameter giving the rotor speed limit (the PWM full scale of SERVO_OUTPUT_RAW)."""
+
+_MAX_POLL_S = 0.05  # upper bound on one wait, so a stop request is seen promptly
+
+
+@dataclass(frozen=True)
+class VehiclePorts:
+    """Where one vehicle is served.
+
+    Attributes:
+        tcp: ``(host, port)`` of its TCP server; port 0 picks a free port.
+        udp_target: ``(host, port)`` it sends UDP to, or None for TCP only.
+    """
+
+    tcp: tuple[str, int]
+    udp_target: tuple[str, int] | None = None
+
+
+def conventional_ports(
+    count: int, bind_address: str, tcp_base_port: int, udp_base_port: int | None
+) -> list[VehiclePorts]:
+    """Ports by convention: TCP ``base + 10·i`` (ArduPilot), UDP towards ``base + i`` (PX4).
+
+    A TCP base port of 0 gives every vehicle a free port of its own.
+    """
+    return [
+        VehiclePorts(
+            (bind_address, tcp_port(i, tcp_base_port) if tcp_base_port else 0),
+            None if udp_base_port is None else (bind_address, udp_port(i, udp_base_port)),
+        )
+        for i in range(count)
+    ]
+
+
+class Simulator:
+    """The fleet, its endpoints and sockets, and the paced step loop.
+
+    Args:
+        fleet: the simulated vehicles (``sitl.core.fleet.Fleet`` or anything with its contract).
+        ports: one entry per vehicle.
+        pacer: when the next control period may run (lockstep or real time).
+        control_period_us: simulated time per step, µs; a whole number of physics steps.
+        home: the origin of the local NED frame (the world's home).
+        rates_hz: default stream rates by message name.
+
+    Raises:
+        UserError: a port cannot be opened (the message names the vehicle and the address).
+    """
+
+    def __init__(
+        self,
+        fleet: FleetLike,
+        ports: Sequence[VehiclePorts],
+        pacer: Pacer,
+        control_period_us: int,
+        home: frames.GeoPoint,
+        *,
+        rates_hz: dict[str, float] = DEFAULT_MESSAGE_RATES_HZ,
+    ) -> None:
+        if len(ports) != fleet.count:
+            raise ValueError(f"{len(ports)} port entries for {fleet.count} vehicles")
+        if control_period_us <= 0:
+            raise UserError(f"the control period must be positive, got {control_period_us} µs.")
+        self.fleet = fleet
+        self.control_period_us = control_period_us
+        self._pacer = pacer
+        self._home = home
+        self._selector = selectors.DefaultSelector()
+        self.endpoints = [VehicleEndpoint(i, fleet, rates_hz) for i in range(fleet.count)]
+        self.transports: list[VehicleTransport] = []
+        try:
+            for endpoint, where in zip(self.endpoints, ports, strict=True):
+                self.transports.append(
+                    VehicleTransport(
+                        self._selector, where.tcp, where.udp_target, endpoint.receive, endpoint.forget_peer
+                    )
+                )
+        except OSError as error:
+            self.close()
+            sysid = system_id_for_index(len(self.transports))
+            host, port = ports[len(self.transports)].tcp
+            raise UserError(
+                f"vehicle {sysid}: cannot serve TCP {host}:{port} ({error.strerror}); "
+                "choose another --tcp-base-port or --bind address."
+            ) from error
+        self._offboard: list[bool] = [False] * fleet.count
+        self.wire: WireState | None = None
+        """The telemetry of the current step in wire units (None until :meth:`start`)."""
+
+    # ---- lifecycle ----------------------------------------------------------------------------
+
+    def endpoint_lines(self) -> list[str]:
+        """One line per vehicle, ``vehicle <sysid> tcp:<addr>:<port> [udp:<addr>:<port>]``."""
+        lines = []
+        for endpoint, transport in zip(self.endpoints, self.transports, strict=True):
+            host, port = transport.tcp_address
+            line = f"vehicle {endpoint.system_id} tcp:{host}:{port}"
+            if transport.udp_target is not None:
+                line += f" udp:{transport.udp_target[0]}:{transport.udp_target[1]}"
+            lines.append(line)
+        return lines
+
+    def start(self) -> None:
+        """Publish the telemetry of the initial state (time 0), so tools see the vehicles at once."""
+        self._publish()
+        self._flush()
+
+    def run(self, should_stop: Callable[[], bool]) -> None:
+        """Serve and step until ``should_stop()`` is true (checked at least every 50 ms)."""
+        if self.wire is None:
+            self.start()
+        while not should_stop():
+            self.serve_once()
+
+    def serve_once(self) -> bool:
+        """Serve the sockets and, if the pacer allows, run one control period.
+
+        Returns:
+            True when simulated time advanced.
+        """
+        t_us = self.fleet.time_us
+        delay = self._pacer.delay_s(t_us, any(self._offboard), self.all_answered())
+        if delay > 0.0:
+            dispatch(self._selector, min(delay, _MAX_POLL_S))
+            self._flush()
+            return False
+        dispatch(self._selector, 0.0)
+        self.step()
+        return True
+
+    def close(self) -> None:
+        """Close every socket."""
+        for transport in self.transports:
+            transport.close()
+        self.transports = []
+        self._selector.close()
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    # ---- one control period -------------------------------------------------------------------
+
+    @property
+    def offboard(self) -> list[bool]:
+        """Which vehicles were under offboard control at the current step (they gate lockstep)."""
+        return list(self._offboard)
+
+    def all_answered(self) -> bool:
+        """True when every offboard vehicle's last setpoint echoes the current ``time_boot_ms``."""
+        t_ms = self.fleet.time_us // 1000
+        return all(
+            endpoint.last_setpoint_time_boot_ms == t_ms
+            for endpoint, offboard in zip(self.endpoints, self._offboard, strict=True)
+            if offboard
+        )
+
+    def step(self) -> None:
+        """Simulate one control period, announce its events, and publish telemetry."""
+        for event in self.fleet.step(self.control_period_us):
+            self._announce(event)
+        self._publish()
+        self._pacer.advanced(self.fleet.time_us)
+        self._flush()
+
+    def _announce(self, event: FleetEvent) -> None:
+        endpoint = self.endpoints[event.index]
+        endpoint.announce(int(event.severity), event.text)
+        if event.kind is EventKind.FAILSAFE:
+            endpoint.failsafe_active = True
+        elif event.kind is EventKind.DISARMED:
+            endpoint.failsafe_active = False
+
+    def _publish(self) -> None:
+        telemetry = self.fleet.telemetry()
+        self._offboard = [bool(flag) for flag in telemetry.offboard_active]
+        self.wire = wire_state(telemetry, self._home, self.fleet.get_param(PARAM_OMEGA_MAX))
+        for endpoint in self.endpoints:
+            endpoint.publish(self.wire)
+
+    def _flush(self) -> None:
+        for endpoint, transport in zip(self.endpoints, self.transports, strict=True):
+            packets = endpoint.take_outgoing()
+            if packets:
+                transport.send(packets)
