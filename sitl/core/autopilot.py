@@ -1,9 +1,10 @@
 """The onboard autopilot's state machine: arming, modes, takeoff, landing, RTL and failsafes.
 
-Per-vehicle flags are arrays, so the per-step logic is a handful of vectorised operations; the
-rare transitions (a failsafe, a touchdown) loop only over the vehicles they concern, to say so in
-an event. Each physics step :meth:`Autopilot.update` decides, for every vehicle, the attitude and
-thrust setpoint that the backstepping loop then tracks:
+Per-vehicle flags are arrays, so the logic is a handful of vectorised operations; the rare
+transitions (a failsafe, a touchdown) loop only over the vehicles they concern, to say so in an
+event. :meth:`Autopilot.update` gives, every physics step and for every vehicle, the attitude and
+thrust setpoint that the backstepping loop then tracks; the outer loop behind it (mode logic and
+position hold) runs at ``outer_rate_hz`` and at the first step after any command:
 
 * armed in GUIDED and following fresh SET_ATTITUDE_TARGETs: the last setpoint (offboard);
 * otherwise armed: the position hold towards a target (LOITER, GUIDED before its first setpoint
@@ -78,6 +79,8 @@ class Autopilot:
         self.target_yaw_rad = np.array(state[YAW])
         self._hold_euler = np.zeros((3, count))
         self._hold_thrust = np.zeros(count)
+        self._holding = np.zeros(count, dtype=bool)
+        self._any_holding = False
         self.set_params(params)
 
     def set_params(self, params: SimParams) -> None:
@@ -88,15 +91,19 @@ class Autopilot:
         self._weight_n = vehicle.mass_kg * vehicle.gravity_mps2
         self._timeout_us = round(params.failsafe.setpoint_timeout_s * 1e6)
         self._land_after_us = round(params.failsafe.land_after_s * 1e6)
-        self._hold_period_us = round(1e6 / params.autopilot.hold_rate_hz)
-        self._next_hold_us = -1
+        self._tick_us = round(1e6 / params.autopilot.outer_rate_hz)
+        self._changed()
+
+    def _changed(self) -> None:
+        """Flags or targets changed outside the outer loop: run it at the next physics step."""
+        self._next_tick_us = -1
 
     # ----- commands -------------------------------------------------------------------------
 
     def _hold_here(self, i: int) -> None:
         self.target_enu_m[:, i] = self._state[POSITION, i]
         self.target_yaw_rad[i] = self._state[YAW, i]
-        self._next_hold_us = -1  # targets changed: recompute the hold at the next step
+        self._changed()
 
     def arm(self, i: int) -> CommandOutcome:
         """Arm vehicle ``i`` (it then holds or idles where it is)."""
@@ -118,6 +125,7 @@ class Autopilot:
         if not self._on_ground[i] and not force:
             return denied("in flight: land first, or force the disarm")
         self._disarm(i)
+        self._changed()
         return ACCEPTED
 
     def _disarm(self, i: int) -> None:
@@ -184,12 +192,14 @@ class Autopilot:
         if thrust_n is not None:
             self.setpoint_thrust_n[i] = thrust_n
         self.last_setpoint_us[i] = t_us
+        self._changed()
         return ACCEPTED
 
     def mark_crashed(self, i: int) -> None:
         """Crash vehicle ``i``: motors off for good."""
         self.crashed[i] = True
         self._disarm(i)
+        self._changed()
 
     # ----- per step -------------------------------------------------------------------------
 
@@ -208,15 +218,17 @@ class Autopilot:
         Returns:
             ``(euler_d_rad (3, N), thrust_n (N,), motors_on (N,))``.
         """
-        self._transitions(t_us, events)
-        hold = self.armed & ~self.offboard_active()
-        if not hold.any():
+        if t_us >= self._next_tick_us:
+            self._transitions(t_us, events)
+            self._holding = self.armed & ~self.offboard_active()
+            self._any_holding = bool(self._holding.any())
+            if self._any_holding:
+                self._update_hold()
+            self._next_tick_us = t_us + self._tick_us
+        if not self._any_holding:
             return self.setpoint_euler_rad, self.setpoint_thrust_n, self.armed
-        if t_us >= self._next_hold_us:
-            self._update_hold()
-            self._next_hold_us = t_us + self._hold_period_us
-        euler_d = np.where(hold, self._hold_euler, self.setpoint_euler_rad)
-        thrust = np.where(hold, self._hold_thrust, self.setpoint_thrust_n)
+        euler_d = np.where(self._holding, self._hold_euler, self.setpoint_euler_rad)
+        thrust = np.where(self._holding, self._hold_thrust, self.setpoint_thrust_n)
         return euler_d, thrust, self.armed
 
     def _update_hold(self) -> None:
@@ -273,9 +285,7 @@ class Autopilot:
         if rtl.any():
             offset = self._state[POSITION][:2] - self.home_xy_m
             arrived = rtl & (np.hypot(offset[0], offset[1]) <= self.params.autopilot.rtl_arrive_m)
-            if arrived.any():
-                self.rtl_descending |= arrived
-                self._next_hold_us = -1
+            self.rtl_descending |= arrived
         for i in np.flatnonzero(self.landing() & self._on_ground):
             self._disarm(int(i))
             events.append(_event(i, EventKind.LANDED, Severity.INFO, "Landed", t_us))

@@ -106,9 +106,11 @@ class AutopilotParams(_Frozen):
         idle_thrust_fraction: thrust of an armed vehicle idling on the ground, fraction of weight.
         takeoff_reached_m: takeoff is complete within this distance of the target altitude, m.
         rtl_arrive_m: RTL starts descending within this horizontal distance of home, m.
-        hold_rate_hz: how often the position hold recomputes its attitude and thrust setpoint, Hz
-            (the attitude loop runs every physics step regardless; real autopilots run position
-            control at 50–400 Hz, and the hold's own bandwidth is about 1 rad/s).
+        outer_rate_hz: rate of the autopilot's outer loop, Hz: the mode logic (failsafe timers,
+            touchdown, takeoff and RTL progress) and the position hold's attitude and thrust
+            setpoint. A command is acted on at the next physics step whatever the rate; the
+            attitude loop runs every physics step. Real autopilots run position control at
+            50–400 Hz; the hold's own bandwidth is about 1 rad/s.
     """
 
     k1: float = Field(default=15.0, gt=0.0)
@@ -127,7 +129,7 @@ class AutopilotParams(_Frozen):
     idle_thrust_fraction: float = Field(default=0.1, ge=0.0, lt=1.0)
     takeoff_reached_m: float = Field(default=0.2, gt=0.0)
     rtl_arrive_m: float = Field(default=0.5, gt=0.0)
-    hold_rate_hz: float = Field(default=100.0, gt=0.0, le=1000.0)
+    outer_rate_hz: float = Field(default=100.0, gt=0.0, le=1000.0)
 
 
 class FailsafeParams(_Frozen):
@@ -234,7 +236,7 @@ PARAM_TABLE: dict[str, ParamSpec] = {
     "IDLE_THR_FRAC": ParamSpec("autopilot", "idle_thrust_fraction"),
     "TKOFF_REACHED_M": ParamSpec("autopilot", "takeoff_reached_m"),
     "RTL_ARRIVE_M": ParamSpec("autopilot", "rtl_arrive_m"),
-    "POS_RATE_HZ": ParamSpec("autopilot", "hold_rate_hz"),
+    "AP_OUTER_HZ": ParamSpec("autopilot", "outer_rate_hz"),
     "FS_SP_TIMEOUT": ParamSpec("failsafe", "setpoint_timeout_s"),
     "FS_LAND_AFTER": ParamSpec("failsafe", "land_after_s"),
     "NOISE_POS_M": ParamSpec("noise", "pos_m"),
