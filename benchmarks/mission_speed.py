@@ -66,6 +66,9 @@ def grid_mission(count: int) -> dict:
             "cruise_speed_mps": 1.0,
             "acceptance_radius_m": 0.5,
         },
+        # A loaded 2-core machine can take longer than the default second for one lockstep step of
+        # a large swarm; a silent neighbour would still be noticed, by its zenoh presence at once.
+        "safety": {"link_loss_timeout_s": 10.0},
         "timing": {"clock": "lockstep", "time_limit_s": 120},
         "outputs": {"plots": False},
     }

@@ -284,7 +284,7 @@ class Supervisor:
         deadline = time.monotonic() + _PREFLIGHT_TIMEOUT_S
         period = self.mission.timing.control_period_us
         while True:
-            failures = self.runner.failures()
+            failures = self.runner.failures() + [o.reason for o in self.runner.outcomes().values()]
             if failures:
                 raise UserError("preflight failed: " + "; ".join(failures))
             states = self._latest_states(channel)
