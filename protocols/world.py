@@ -229,6 +229,14 @@ class World(_Frozen):
     initial_positions_m: list[Vec3] | None = None
     initial_yaw_deg: list[float] | None = None
 
+    @field_validator("initial_positions_m")
+    @classmethod
+    def _on_or_above_ground(cls, positions: list[Vec3] | None) -> list[Vec3] | None:
+        for index, position in enumerate(positions or []):
+            if position[2] < 0.0:
+                raise ValueError(f"vehicle {index} starts below the ground (z = {position[2]} m); use z >= 0")
+        return positions
+
     @model_validator(mode="after")
     def _same_count(self) -> World:
         if (

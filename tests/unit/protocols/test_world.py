@@ -78,6 +78,7 @@ def test_world_models_are_frozen() -> None:
         ("home: {lat_deg: 91, lon_deg: 0, alt_m: 0}\n", "home.lat_deg"),
         ("initial_positions_m: [[0, 0, 0]]\ninitial_yaw_deg: [0, 1]\n", "initial_yaw_deg has 2 entries"),
         ("color: red\n", "color"),
+        ("initial_positions_m: [[0, 0, 0], [1, 0, -2]]\n", "vehicle 1 starts below the ground"),
     ],
 )
 def test_bad_fields_are_user_errors_naming_the_file_and_field(

@@ -209,3 +209,19 @@ def test_rtl_returns_over_the_start_point_at_its_altitude_then_lands() -> None:
     final = fleet.telemetry()
     np.testing.assert_allclose(final.pos_enu_m[0], [0.0, 0.0, 0.0], atol=0.6)
     assert not final.crashed[0]
+
+
+def test_commands_act_at_the_next_physics_step_whatever_the_outer_loop_rate() -> None:
+    fleet = make_fleet(params=SimParams(autopilot={"outer_rate_hz": 5.0}))
+    fleet.set_mode(0, CopterMode.GUIDED)
+    fleet.arm(0)
+    fleet.step(2_000)
+    weight = fleet.params.vehicle.mass_kg * fleet.params.vehicle.gravity_mps2
+    assert fleet.telemetry().thrust_n[0] < 0.5 * weight  # idling on the ground
+    fleet.takeoff(0, 3.0)
+    fleet.step(2_000)
+    assert fleet.telemetry().thrust_n[0] > weight  # climbing at once, not at the next 200 ms tick
+    fleet.set_attitude_target(0, np.array([0.0, 0.0, 0.0]), 0.0)
+    fleet.step(2_000)
+    assert fleet.telemetry().offboard_active[0]
+    assert fleet.telemetry().thrust_n[0] == 0.0
