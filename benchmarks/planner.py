@@ -4,7 +4,8 @@ Two figures per field size: the leader's path alone (visibility graph + A* + cor
 the part that re-planning in flight repeats) and the whole plan of a 4-vehicle diamond (path,
 topology switching, rollout checks). Fields are seeded, so runs are comparable: circles of
 radius 1-5 m and walls 2-10 m long, uniformly placed in a 500 m x 500 m square, keeping the start
-(0, 250) and the goal (500, 250) clear. Target: under 50 ms for 100 obstacles.
+(0, 250) and the goal (500, 250) clear. Target: under 50 ms for 100 obstacles. Times are
+process CPU times (the machine is shared, so wall times vary with the load).
 
     python benchmarks/planner.py [--repeats 5] [--seed 1] [--sizes 10 100 1000]
 """
@@ -61,20 +62,20 @@ def random_field(count: int, rng: np.random.Generator) -> list:
 
 
 def leader_path_s(obstacles: list) -> float:
-    """Wall time of the leader's path alone, seconds."""
-    began = time.perf_counter()
+    """CPU time of the leader's path alone, seconds."""
+    began = time.process_time()
     field = ObstacleField.from_obstacles(obstacles)
     raw = shortest_path(START, GOAL, field, CONFIG.clearance_m, CONFIG.path_tolerance_m)
     if raw is not None:
         smooth_corners(raw, field, CONFIG.clearance_m, CONFIG.turn_radius_m)
-    return time.perf_counter() - began
+    return time.process_time() - began
 
 
 def whole_plan_s(obstacles: list) -> tuple[float, str]:
-    """Wall time of the whole plan, seconds, and a short description of its outcome."""
-    began = time.perf_counter()
+    """CPU time of the whole plan, seconds, and a short description of its outcome."""
+    began = time.process_time()
     result = plan_mission(CONFIG, obstacles)
-    elapsed = time.perf_counter() - began
+    elapsed = time.process_time() - began
     if not result.feasible:
         return elapsed, result.problem[:60]
     kinds = sorted({p.formation.split(" stage")[0] for p in result.plan.phases})

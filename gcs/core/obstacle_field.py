@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 FloatArray = NDArray[np.float64]
 
 _NO_CLEARANCE = np.inf
-_NEAR_DISKS = 32  # disks tried first in a visibility fan (see _fan_clear_of_disks)
+_NEAR_CHUNK = 32  # obstacles tried first in a visibility fan (see _nearest_first)
 
 
 def point_segment_distance(points: FloatArray, seg_a: FloatArray, seg_b: FloatArray) -> FloatArray:
@@ -296,7 +296,7 @@ class ObstacleField:
 
         The fast test for a visibility search: it assumes the origin and every end are already
         known to be at least ``clearance_m`` clear (graph nodes are), which reduces the disk test
-        to two matrix products.
+        to two matrix products, and it tests obstacles nearest first.
 
         Args:
             origin_m: (2,) common start of the segments.
@@ -311,18 +311,23 @@ class ObstacleField:
         clear = np.ones(len(ends), dtype=bool)
         if len(self.disk_radius_m):
             clear = _fan_clear_of_disks(origin, ends, self.disk_center_m, self.disk_radius_m + clearance_m)
-        if len(self.capsule_radius_m) and np.any(clear):
-            rows = np.flatnonzero(clear)
-            d = (
-                segment_segment_distance(
+        if len(self.capsule_radius_m):
+            reach = np.linalg.norm(ends - origin, axis=1)
+            gap = point_segment_distance(origin, self.capsule_a_m, self.capsule_b_m) - self.capsule_radius_m
+            for chunk in _nearest_first(gap):
+                rows = np.flatnonzero(clear)
+                if len(rows) == 0:
+                    break
+                chunk = chunk[gap[chunk] < reach[rows].max() + clearance_m]
+                if len(chunk) == 0:
+                    break
+                d = segment_segment_distance(
                     origin[None, None, :],
                     ends[rows, None, :],
-                    self.capsule_a_m[None],
-                    self.capsule_b_m[None],
+                    self.capsule_a_m[None, chunk],
+                    self.capsule_b_m[None, chunk],
                 )
-                - self.capsule_radius_m
-            )
-            clear[rows] = np.min(d, axis=1) >= clearance_m
+                clear[rows] = np.min(d - self.capsule_radius_m[chunk], axis=1) >= clearance_m
         return clear
 
     def segment_clearance(self, seg_a_m: ArrayLike, seg_b_m: ArrayLike) -> FloatArray:
@@ -367,26 +372,41 @@ class ObstacleField:
         return best, source
 
 
+def _nearest_first(distance_m: FloatArray) -> list[NDArray[np.intp]]:
+    """Obstacle indices by distance from a fan's origin, in chunks growing fourfold from 32."""
+    order = np.argsort(distance_m)
+    chunks, start, size = [], 0, _NEAR_CHUNK
+    while start < len(order):
+        chunks.append(order[start : start + size])
+        start += size
+        size *= 4
+    return chunks
+
+
 def _fan_clear_of_disks(
     origin: FloatArray, ends: FloatArray, centers: FloatArray, radii: FloatArray
 ) -> NDArray[np.bool_]:
     """Which segments origin→end miss every disk, given that every end point is outside every disk.
 
     With clear end points a disk meets a segment only if its centre projects inside the segment
-    and lies nearer than its radius to the segment's line, so matrix products decide it. The
-    disks nearest the origin are tried first: in a dense field they hide most ends, and only the
-    survivors are tested against the rest.
+    and lies nearer than its radius to the segment's line, so matrix products decide it. Disks
+    are tried nearest first: in a dense field the near ones hide most ends, and only the
+    survivors are tested against the farther ones (and only disks within reach of a survivor).
     """
     rel_ends = ends - origin
     length = np.linalg.norm(rel_ends, axis=1)
     direction = rel_ends / np.where(length > 0.0, length, 1.0)[:, None]
     rel_centers = centers - origin
+    gap = np.linalg.norm(rel_centers, axis=1) - radii
     clear = np.ones(len(ends), dtype=bool)
-    if len(centers) > 2 * _NEAR_DISKS:
-        near = np.argpartition(np.einsum("ij,ij->i", rel_centers, rel_centers), _NEAR_DISKS)[:_NEAR_DISKS]
-        clear = ~_fan_hits(direction, length, rel_centers[near], radii[near])
-    rows = np.flatnonzero(clear)
-    clear[rows] = ~_fan_hits(direction[rows], length[rows], rel_centers, radii)
+    for chunk in _nearest_first(gap):
+        rows = np.flatnonzero(clear)
+        if len(rows) == 0:
+            break
+        chunk = chunk[gap[chunk] < length[rows].max()]
+        if len(chunk) == 0:
+            break
+        clear[rows] = ~_fan_hits(direction[rows], length[rows], rel_centers[chunk], radii[chunk])
     return clear
 
 

@@ -142,6 +142,7 @@ class _Context:
     descriptions: tuple[str, ...]
     phases: list[Phase] = field(default_factory=list)
     hold_until_m: float = 0.0  # earliest return to the nominal formation allowed (back-tracking)
+    team_paths: dict[tuple[float, float, int], Polyline | str] = field(default_factory=dict)
 
 
 def plan_mission(config: PlannerConfig, obstacles: Sequence[Any]) -> PlanResult:
@@ -587,7 +588,15 @@ def _split_candidate(
     frames = tuple("trail" if mode == "file" else "enu" for mode in modes)
     file_pairs = [(sysids[a], sysids[b]) for f in files for a, b in file_edges(f)]
     cause = f"{what}: two teams passing on either side"
-    team_path = _team_path(ctx, violation, trigger, head)
+    key = (violation.s_m, trigger, head)
+    if key not in ctx.team_paths:  # the same for every station-keeping mode
+        try:
+            ctx.team_paths[key] = _team_path(ctx, violation, trigger, head)
+        except _InfeasibleError as reason:
+            ctx.team_paths[key] = str(reason)
+    team_path = ctx.team_paths[key]
+    if isinstance(team_path, str):
+        raise _InfeasibleError(team_path)
     split = _phase(
         ctx,
         "split",
