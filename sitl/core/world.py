@@ -10,7 +10,8 @@ The pair check runs every physics step, so it keeps a Verlet list: all pairs clo
 k-d tree from scipy beyond). A pair outside the list was at least 2r + skin apart, so it cannot
 touch before some vehicle has moved half the skin; until then each step only measures the listed
 pairs (usually none in a formation metres apart), and the list is rebuilt as soon as any vehicle
-has moved that far. Exact, and for N = 1000 a few array operations per step.
+has moved that far. Exact, and for N = 1000 a few array operations per step. The obstacle check
+does the same with each vehicle's free distance (see :meth:`CollisionChecker.obstacle_contacts`).
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ class CollisionChecker:
         self._radius_m = radius_m
         self._built_at: FloatArray | None = None
         self._candidates: PairArray = np.empty((0, 2), dtype=np.intp)
+        self._checked_at: FloatArray | None = None
+        self._free_sq: FloatArray = np.empty(0)
 
     @property
     def has_obstacles(self) -> bool:
@@ -59,10 +62,23 @@ class CollisionChecker:
         return self._obstacles.count > 0
 
     def obstacle_contacts(self, pos_enu_m: FloatArray) -> BoolArray:
-        """(N,) whether each vehicle at ``pos_enu_m`` (3, N) touches an obstacle."""
+        """(N,) whether each vehicle at ``pos_enu_m`` (3, N) touches an obstacle.
+
+        Signed clearance changes by at most the distance moved, so after an exact check no vehicle
+        can touch before one has moved as far as its free distance (clearance − r) was; until then
+        this costs three array operations instead of the clearance to every obstacle.
+        """
+        count = pos_enu_m.shape[1]
         if not self.has_obstacles:
-            return np.zeros(pos_enu_m.shape[1], dtype=bool)
-        return distance_to_obstacles(pos_enu_m.T, self._obstacles) < self._radius_m
+            return np.zeros(count, dtype=bool)
+        if self._checked_at is not None:
+            moved = pos_enu_m - self._checked_at
+            if not (np.einsum("kn,kn->n", moved, moved) >= self._free_sq).any():
+                return np.zeros(count, dtype=bool)
+        clearance = distance_to_obstacles(pos_enu_m.T, self._obstacles)
+        self._checked_at = pos_enu_m.copy()
+        self._free_sq = np.square(np.maximum(clearance - self._radius_m, 0.0))
+        return clearance < self._radius_m
 
     def vehicle_contacts(self, pos_enu_m: FloatArray, airborne: BoolArray) -> PairArray:
         """(P, 2) index pairs ``i < j`` of vehicles closer than twice the radius.

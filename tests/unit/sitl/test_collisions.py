@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from protocols.geometry import distance_to_obstacles
 from protocols.mavlink_profile import CopterMode
 from protocols.world import Circle, Polygon, Segment, World
 from sitl.core import EventKind, MavResult
@@ -119,3 +120,25 @@ def test_the_kept_pair_list_stays_exact_while_vehicles_move(count: int) -> None:
         assert found == expected
         seen += len(expected)
     assert seen > 0
+
+
+def test_the_obstacle_check_stays_exact_while_vehicles_move() -> None:
+    """Random walks around obstacles: skipping the clearance while it cannot matter never misses a touch."""
+    world = World(
+        obstacles=[
+            Circle(center_m=(5.0, 5.0), radius_m=2.0),
+            Segment(start_m=(0.0, 10.0), end_m=(10.0, 10.0), thickness_m=0.3, height_m=3.0),
+            Polygon(vertices_m=[(12.0, 0.0), (15.0, 0.0), (15.0, 4.0)]),
+        ]
+    )
+    rng = np.random.default_rng(8)
+    positions = rng.uniform((0.0, 0.0, 0.0), (16.0, 12.0, 5.0), size=(40, 3)).T
+    checker = CollisionChecker(world, 0.2)
+    touched = 0
+    for _ in range(300):
+        positions = positions + rng.uniform(-0.15, 0.15, size=positions.shape)
+        positions[2] = np.clip(positions[2], 0.0, 5.0)
+        expected = distance_to_obstacles(positions.T, world.obstacles) < 0.2
+        np.testing.assert_array_equal(checker.obstacle_contacts(positions), expected)
+        touched += int(expected.sum())
+    assert touched > 0
