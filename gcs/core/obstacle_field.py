@@ -10,9 +10,9 @@ Everything is in the mission's ENU horizontal plane, metres. Obstacle models are
 ``protocols.world`` (``Circle``, ``Segment``, ``Polygon``); they are read by their ``kind`` and
 fields, so this module does not depend on how they are validated.
 
-Note for the owners of ``protocols.geometry``: point/segment clearance against the whole world is
-the same job as ``distance_to_obstacles`` and ``segment_clear``; this module also needs the
-per-segment minimum over many segments at once, which is why it exists until geometry offers it.
+The distance primitives are those of ``protocols.geometry``; what this module adds is what the
+planner needs on top: the source obstacle of every minimum (for messages), subsets near a path,
+virtual walls, and the nearest-first fan test of a visibility search.
 """
 
 from __future__ import annotations
@@ -25,55 +25,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from protocols.geometry import point_segment_distance, segment_segment_distance
+
 FloatArray = NDArray[np.float64]
 
 _NO_CLEARANCE = np.inf
 _NEAR_CHUNK = 32  # obstacles tried first in a visibility fan (see _nearest_first)
-
-
-def point_segment_distance(points: FloatArray, seg_a: FloatArray, seg_b: FloatArray) -> FloatArray:
-    """Distance from points to segments, broadcast over leading axes.
-
-    Args:
-        points: (..., 2) points, metres.
-        seg_a: (..., 2) first ends of the segments.
-        seg_b: (..., 2) second ends (may equal ``seg_a``: then the distance to that point).
-
-    Returns:
-        (...) distances, metres.
-    """
-    ab = seg_b - seg_a
-    ap = points - seg_a
-    denom = np.einsum("...i,...i->...", ab, ab)
-    t = np.einsum("...i,...i->...", ap, ab) / np.where(denom > 0.0, denom, 1.0)
-    t = np.clip(t, 0.0, 1.0)
-    closest = seg_a + t[..., None] * ab
-    return np.linalg.norm(points - closest, axis=-1)
-
-
-def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
-    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-
-def segment_segment_distance(a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray) -> FloatArray:
-    """Minimum distance between segments [a, b] and [c, d], broadcast over leading axes.
-
-    Zero where they cross; otherwise the least of the four end-to-segment distances, which is
-    exact for non-crossing segments in the plane.
-    """
-    r = b - a
-    s = d - c
-    denom = _cross(r, s)
-    qp = c - a
-    safe = np.where(np.abs(denom) > 1e-12, denom, 1.0)
-    t = _cross(qp, s) / safe
-    u = _cross(qp, r) / safe
-    crossing = (np.abs(denom) > 1e-12) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
-    dist = np.minimum(
-        np.minimum(point_segment_distance(a, c, d), point_segment_distance(b, c, d)),
-        np.minimum(point_segment_distance(c, a, b), point_segment_distance(d, a, b)),
-    )
-    return np.where(crossing, 0.0, dist)
 
 
 def _points_in_polygon(points: FloatArray, vertices: FloatArray) -> NDArray[np.bool_]:
@@ -195,12 +152,10 @@ class ObstacleField:
         a, b = pts[:-1], pts[1:]
         near: list[NDArray[np.int64]] = []
         if len(self.disk_radius_m):
-            d = point_segment_distance(self.disk_center_m[:, None, :], a[None], b[None]).min(axis=1)
+            d = point_segment_distance(self.disk_center_m, a, b).min(axis=1)
             near.append(self.disk_source[d - self.disk_radius_m <= reach_m])
         if len(self.capsule_radius_m):
-            d = segment_segment_distance(
-                self.capsule_a_m[:, None, :], self.capsule_b_m[:, None, :], a[None], b[None]
-            ).min(axis=1)
+            d = segment_segment_distance(self.capsule_a_m, self.capsule_b_m, a, b).min(axis=1)
             near.append(self.capsule_source[d - self.capsule_radius_m <= reach_m])
         return self.subset(np.concatenate(near) if near else np.zeros(0, dtype=np.int64))
 
@@ -248,10 +203,7 @@ class ObstacleField:
             d = np.linalg.norm(pts[:, None, :] - self.disk_center_m[None, :, :], axis=-1) - self.disk_radius_m
             source, best = _take_min(d, self.disk_source, best, source)
         if len(self.capsule_radius_m):
-            d = (
-                point_segment_distance(pts[:, None, :], self.capsule_a_m[None], self.capsule_b_m[None])
-                - self.capsule_radius_m
-            )
+            d = point_segment_distance(pts, self.capsule_a_m, self.capsule_b_m) - self.capsule_radius_m
             source, best = _take_min(d, self.capsule_source, best, source)
         for vertices, poly in zip(self.polygons_m, self.polygon_source, strict=True):
             inside = _points_in_polygon(pts, vertices)
@@ -313,19 +265,22 @@ class ObstacleField:
             clear = _fan_clear_of_disks(origin, ends, self.disk_center_m, self.disk_radius_m + clearance_m)
         if len(self.capsule_radius_m):
             reach = np.linalg.norm(ends - origin, axis=1)
-            gap = point_segment_distance(origin, self.capsule_a_m, self.capsule_b_m) - self.capsule_radius_m
-            for chunk in _nearest_first(gap):
+            gap = (
+                point_segment_distance(origin[None], self.capsule_a_m, self.capsule_b_m)[0]
+                - self.capsule_radius_m
+            )
+            for nearest in _nearest_first(gap):
                 rows = np.flatnonzero(clear)
                 if len(rows) == 0:
                     break
-                chunk = chunk[gap[chunk] < reach[rows].max() + clearance_m]
+                chunk = nearest[gap[nearest] < reach[rows].max() + clearance_m]
                 if len(chunk) == 0:
                     break
                 d = segment_segment_distance(
-                    origin[None, None, :],
-                    ends[rows, None, :],
-                    self.capsule_a_m[None, chunk],
-                    self.capsule_b_m[None, chunk],
+                    np.broadcast_to(origin, (len(rows), 2)),
+                    ends[rows],
+                    self.capsule_a_m[chunk],
+                    self.capsule_b_m[chunk],
                 )
                 clear[rows] = np.min(d - self.capsule_radius_m[chunk], axis=1) >= clearance_m
         return clear
@@ -356,18 +311,10 @@ class ObstacleField:
         best = np.full(len(a), _NO_CLEARANCE)
         source = np.full(len(a), -1, dtype=np.int64)
         if len(self.disk_radius_m):
-            d = (
-                point_segment_distance(self.disk_center_m[None, :, :], a[:, None, :], b[:, None, :])
-                - self.disk_radius_m
-            )
+            d = point_segment_distance(self.disk_center_m, a, b).T - self.disk_radius_m
             source, best = _take_min(d, self.disk_source, best, source)
         if len(self.capsule_radius_m):
-            d = (
-                segment_segment_distance(
-                    a[:, None, :], b[:, None, :], self.capsule_a_m[None], self.capsule_b_m[None]
-                )
-                - self.capsule_radius_m
-            )
+            d = segment_segment_distance(a, b, self.capsule_a_m, self.capsule_b_m) - self.capsule_radius_m
             source, best = _take_min(d, self.capsule_source, best, source)
         return best, source
 
@@ -399,11 +346,11 @@ def _fan_clear_of_disks(
     rel_centers = centers - origin
     gap = np.linalg.norm(rel_centers, axis=1) - radii
     clear = np.ones(len(ends), dtype=bool)
-    for chunk in _nearest_first(gap):
+    for nearest in _nearest_first(gap):
         rows = np.flatnonzero(clear)
         if len(rows) == 0:
             break
-        chunk = chunk[gap[chunk] < length[rows].max()]
+        chunk = nearest[gap[nearest] < length[rows].max()]
         if len(chunk) == 0:
             break
         clear[rows] = ~_fan_hits(direction[rows], length[rows], rel_centers[chunk], radii[chunk])

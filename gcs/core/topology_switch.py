@@ -19,7 +19,8 @@ from itertools import combinations, pairwise
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from gcs.core.obstacle_field import FloatArray, point_segment_distance
+from gcs.core.obstacle_field import FloatArray
+from protocols.geometry import point_segment_distance
 
 
 def rotation(heading_rad: float) -> FloatArray:
@@ -64,7 +65,7 @@ def transition_min_distance(old_m: FloatArray, new_m: FloatArray) -> float:
     if count < 2:
         return np.inf
     i, j = np.triu_indices(count, k=1)
-    return float(np.min(point_segment_distance(np.zeros(2), old_m[i] - old_m[j], new_m[i] - new_m[j])))
+    return float(np.min(point_segment_distance(np.zeros((1, 2)), old_m[i] - old_m[j], new_m[i] - new_m[j])))
 
 
 def stage_transition(
