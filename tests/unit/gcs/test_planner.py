@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -185,3 +187,17 @@ def test_bad_configuration_is_a_user_error_naming_the_field(change: dict, field:
     _, config = _load("paper-s3-case1-split.yaml")
     with pytest.raises(UserError, match=field):
         plan_mission(replace(config, **change), [])
+
+
+def test_planner_core_needs_no_middleware() -> None:
+    # The core must import with zenoh, pymavlink and matplotlib unavailable (pure, testable alone).
+    code = (
+        "import sys\n"
+        "for name in ('zenoh', 'pymavlink', 'matplotlib'):\n"
+        "    sys.modules[name] = None\n"
+        "import gcs.core.planner, gcs.core.planner_mission, gcs.core.plan_check\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert done.returncode == 0, done.stderr
