@@ -54,11 +54,12 @@ _HEARTBEAT_PERIOD_S = 1.0
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
 
 NOMINAL_START_T_US = 5_000_000
-"""Simulated time of the first flight step when every vehicle is ready by then (the usual case).
+"""Simulated time of the first flight step when every vehicle is ready in time (the usual case).
 
 A fixed start makes two runs of a mission identical to the microsecond whatever the wall-clock
 time preflight took (agents as threads or as processes alike); the simulator idles at real time
-before it, so this leaves five seconds of wall time for connecting, preflight and arming.
+before it, so this leaves a few seconds of wall time for connecting and preflight. A swarm that
+takes longer starts later (see ``gcs.supervisor``).
 """
 HOLD_AT_GOAL_S = 2.0
 """How long the leader's reference rests at the goal before the descent (the goal is judged there)."""
@@ -294,6 +295,7 @@ class Agent:
             config = control_config(self.mission, *self._vehicle_model(router))
             self._request_streams(router)
             router.set_mode(CopterMode.GUIDED)
+            epoch = self._wait_for_start(router, channel)
             # A ground setpoint before arming: the vehicle then follows our zero thrust from the
             # step it arms, instead of idling its motors for however long the command takes in
             # wall time (which would make the energy metric differ between runs).
@@ -304,7 +306,7 @@ class Agent:
         except _FlightEnded as ended:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {ended.reason}")
         try:
-            epoch = self._hold_until_start(router, channel)
+            self._stream_until(router, channel, epoch.switch_t_us)
             plan = flight_plan(self.mission, epoch.switch_t_us)
             self._fly(router, channel, config, epoch, plan)
         except _FlightEnded as ended:
@@ -341,12 +343,17 @@ class Agent:
     def _on_attitude(self, message: mavlink.MAVLink_message) -> None:
         self._euler = euler_paper_from_ned((message.roll, message.pitch, message.yaw))
 
-    def _next_step(self, router: Router) -> int:
+    def _next_step(self, router: Router, answered: bool = True) -> int:
         """Pump the link until a new control-rate stamp arrives; its ``time_boot_ms``.
+
+        With ``answered`` the stamp is newer than the last one answered with a setpoint; without,
+        newer than the last one returned (while nothing is being answered).
 
         Raises:
             _FlightEnded: stop requested, or nothing from the vehicle for the link-loss timeout.
         """
+        if not answered:
+            self._answered_ms = self._step_ms if self._step_ms is not None else -1
         while self._step_ms is None or self._step_ms <= self._answered_ms:
             if self.stop.is_set():
                 raise _FlightEnded("aborted", f"{self.name}: stop requested, landing")
@@ -418,34 +425,38 @@ class Agent:
 
     # --- phases -------------------------------------------------------------------------------
 
-    def _hold_until_start(self, router: Router, channel: NeighbourChannel) -> FormationEpoch:
-        """Stream ground setpoints until the start step of epoch 0; return that epoch.
+    def _wait_for_start(self, router: Router, channel: NeighbourChannel) -> FormationEpoch:
+        """Publish "preflight done" states (disarmed, on the ground) until epoch 0 is announced.
 
-        In lockstep the agent stops answering one step before :data:`NOMINAL_START_T_US` until the
-        supervisor has announced the start, so the clock cannot pass the start unannounced (the
-        simulator's grace period aside, which only makes the start later).
+        Nothing is armed and nothing holds the lockstep clock meanwhile, so vehicles that connect
+        late still see time pass (heartbeats, telemetry) while the others wait.
         """
-        flags = StateFlags.ARMED | StateFlags.OFFBOARD
         deadline_s = self.clock_s() + self.settings.preflight_timeout_s
         while True:
-            t_ms = self._next_step(router)
-            t_us = t_ms * 1000
-            epoch = channel.latest_epoch()
+            t_ms = self._next_step(router, answered=False)
+            self._publish(channel, t_ms, None, StateFlags.NONE)
+            epoch = channel.wait_for_epoch(0, 0.0)
             if epoch is not None:
-                if t_us == epoch.switch_t_us:
-                    return epoch
-                if t_us > epoch.switch_t_us:
-                    raise _FlightEnded("failed", f"{self.name} missed the start step {epoch.switch_t_us} us")
-            elif t_us + self.period_us >= NOMINAL_START_T_US or not self.lockstep:
-                if self.clock_s() > deadline_s:
-                    raise _FlightEnded("failed", f"{self.name}: the supervisor never announced the start")
-                self._publish(channel, t_ms, None, flags)
-                channel.wait_for_epoch(0, 0.05)
-                router.pump(0.0)
-                if not self.lockstep:
-                    self._send_ground_setpoint(router, t_ms)
-                continue
+                if t_ms * 1000 >= epoch.switch_t_us:
+                    raise _FlightEnded("failed", f"{self.name} learnt of the start step too late")
+                return epoch
+            if self.clock_s() > deadline_s:
+                raise _FlightEnded("failed", f"{self.name}: the supervisor never announced the start")
+
+    def _stream_until(self, router: Router, channel: NeighbourChannel, start_t_us: int) -> None:
+        """Armed on the ground: answer every step with zero thrust until the start step arrives."""
+        flags = StateFlags.ARMED | StateFlags.OFFBOARD
+        while True:
+            t_ms = self._next_step(router)
+            if t_ms * 1000 >= start_t_us:
+                if t_ms * 1000 > start_t_us:
+                    raise _FlightEnded("failed", f"{self.name} missed the start step {start_t_us} us")
+                return
             self._publish(channel, t_ms, None, flags)
+            if self.lockstep:
+                # Wait for the neighbours here too, so the clock advances no faster than the
+                # slowest agent and nobody arming late finds the start step already past.
+                self._neighbour_states(channel, t_ms * 1000)
             self._send_ground_setpoint(router, t_ms)
 
     def _fly(

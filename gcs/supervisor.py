@@ -5,7 +5,7 @@ The supervisor flies nothing itself. It starts ``swarm-gcs sitl`` as a subproces
 mission's simulated vehicles (parsing its ``vehicle <sysid> tcp:...`` and ``ready`` lines), starts
 the agents (threads of this process, or ``swarm-gcs agent`` processes), and joins the neighbour
 channel as an observer (system id 255) to see the agents' published states. When every agent
-reports its vehicle armed and streaming it announces formation epoch 0 with the start step; it
+has done its preflight it announces formation epoch 0 with the start step; it
 writes the epoch and phase timeline (``epochs.jsonl``) and a copy of the mission beside the tlogs
 the agents write, shows a progress line, lands everyone on Ctrl-C or at the time limit, and at the
 end has :mod:`gcs.results` compute ``metrics.json`` and the figures from the logs. The run fails
@@ -33,14 +33,13 @@ from gcs.agent_runner import AgentRunner, ProcessAgents, ThreadAgents
 from gcs.neighbours import ChannelConfig, NeighbourChannel
 from gcs.results import EPOCHS_FILENAME, process_run
 from gcs.sitl_process import SitlProcess
-from protocols.codec import FormationEpoch, StateFlags
+from protocols.codec import FormationEpoch
 from protocols.errors import UserError
 from protocols.mavlink_profile import GCS_SYSTEM_ID
 from protocols.mission import Mission, load_mission
 from protocols.mission_models import SITL
 
-_READY = StateFlags.ARMED | StateFlags.OFFBOARD
-_START_MARGIN_STEPS = 10
+_START_MARGIN_US = 1_000_000  # simulated time left for arming between the announcement and the start
 _PROGRESS_PERIOD_S = 0.5
 _PREFLIGHT_TIMEOUT_S = 30.0
 
@@ -275,7 +274,10 @@ class Supervisor:
         return states
 
     def _wait_ready(self, channel: NeighbourChannel, sysids: tuple[int, ...]) -> int:
-        """Wait until every agent streams with its vehicle armed; the start step to announce.
+        """Wait until every agent has done its preflight (it then publishes states); the start step.
+
+        The start is :data:`gcs.agent.NOMINAL_START_T_US` when the swarm is ready well before it
+        (so runs replay exactly), else a little after the newest step seen.
 
         Raises:
             UserError: an agent failed preflight (naming the vehicle), or the timeout passed.
@@ -288,15 +290,14 @@ class Supervisor:
             if failures:
                 raise UserError("preflight failed: " + "; ".join(failures))
             states = self._latest_states(channel)
-            ready = [s for s in sysids if s in states and (states[s].flags & _READY) == _READY]
-            if len(ready) == len(sysids):
+            if len(states) == len(sysids):
                 latest = max(s.t_us for s in states.values())
-                earliest = -(-(latest + _START_MARGIN_STEPS * period) // period) * period
+                earliest = -(-(latest + _START_MARGIN_US) // period) * period
                 return max(NOMINAL_START_T_US, earliest)
             if time.monotonic() > deadline:
-                missing = sorted(set(sysids) - set(ready))
+                missing = sorted(set(sysids) - set(states))
                 raise UserError(
-                    f"preflight failed: vehicles {missing} were not armed and streaming within "
+                    f"preflight failed: vehicles {missing} did not finish preflight within "
                     f"{_PREFLIGHT_TIMEOUT_S:g} s."
                 )
             self.runner.join(0.02)
