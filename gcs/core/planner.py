@@ -30,6 +30,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -59,6 +60,7 @@ class PlannerConfig:
         leader: sysid of the swarm leader.
         start_enu_m: where the leader's horizontal path starts (its position after the climb).
         goal_enu_m: the leader's goal.
+        via_enu_m: waypoints the leader's path passes through, in order, before the goal.
         altitude_m: flight altitude (ENU z) given to every waypoint.
         nominal_offsets_m: per vehicle, its offset from the leader in the nominal formation
             (the leader's own is (0, 0)); ENU, or the path frame when ``rotate_with_heading``.
@@ -103,6 +105,7 @@ class PlannerConfig:
     rotate_with_heading: bool = False
     nominal_name: str = "nominal"
     nominal_edges: tuple[tuple[int, int], ...] | None = None
+    via_enu_m: tuple[tuple[float, float], ...] = ()
     cost: str = "path_length"
     split_margin: float = 0.05
     turn_radius_m: float = 5.0
@@ -192,9 +195,9 @@ def _validate(config: PlannerConfig) -> None:
 
 def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
     clearance = config.clearance_m
-    start = np.asarray(config.start_enu_m, dtype=float)
-    goal = np.asarray(config.goal_enu_m, dtype=float)
-    for label, point in (("start", start), ("goal", goal)):
+    stops = [np.asarray(p, dtype=float) for p in (config.start_enu_m, *config.via_enu_m, config.goal_enu_m)]
+    labels = ["start", *(f"waypoint {k + 1}" for k in range(len(config.via_enu_m))), "goal"]
+    for label, point in zip(labels, stops, strict=True):
         value, source = full_field.point_clearance_and_source(point[None])
         if value[0] < clearance:
             raise _InfeasibleError(
@@ -202,12 +205,16 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
                 f"{full_field.descriptions[source[0]]}, less than the clearance {clearance:g} m"
             )
     planning = clearance + _PLANNING_ALLOWANCE_M
-    raw = shortest_path(start, goal, full_field, planning, config.path_tolerance_m)
-    if raw is None:
-        raise _InfeasibleError(
-            f"no collision-free path for the leader from ({start[0]:g}, {start[1]:g}) to "
-            f"({goal[0]:g}, {goal[1]:g}) keeping {clearance:g} m from every obstacle"
-        )
+    legs = []
+    for a, b in pairwise(stops):
+        leg = shortest_path(a, b, full_field, planning, config.path_tolerance_m)
+        if leg is None:
+            raise _InfeasibleError(
+                f"no collision-free path for the leader from ({a[0]:g}, {a[1]:g}) to "
+                f"({b[0]:g}, {b[1]:g}) keeping {clearance:g} m from every obstacle"
+            )
+        legs.append(leg if not legs else leg[1:])
+    raw = np.vstack(legs)
     path = Polyline.through(smooth_corners(raw, full_field, planning, config.turn_radius_m))
     count = len(config.sysids)
     reach = (count + 1) * config.spacing_m + float(np.max(np.linalg.norm(config.nominal_offsets_m, axis=1)))

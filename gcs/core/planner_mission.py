@@ -19,7 +19,8 @@ def planner_config_from_mission(mission: Mission, source: str = "the mission") -
     """Build the planner configuration of ``mission``.
 
     The leader is the first leader of the file; its horizontal path starts above its initial
-    position (the climb is vertical) and ends at ``reference.goal_m`` (or the last waypoint).
+    position (the climb is vertical), passes the reference waypoints and ends at the last of
+    them (``reference.goal_m`` when the mission gives a goal).
     The file spacing is that of a formation named ``line`` when the mission has one, else the
     least distance between two slots of the default formation. The obstacle margin covers the
     vehicle's body (vehicle radius 0).
@@ -34,7 +35,8 @@ def planner_config_from_mission(mission: Mission, source: str = "the mission") -
     sysids = mission.system_ids()
     offsets = mission.formation_offsets()
     nominal = np.array([offsets[s][:2] - offsets[leader][:2] for s in sysids], dtype=float)
-    goal = mission.reference.points_m()[-1]
+    points = mission.reference.points_m()
+    goal = points[-1]
     start = mission.vehicle(leader).initial_position_m
     altitude = mission.reference.climb_altitude_m or goal[2]
     line = mission.formations.get(_LINE_FORMATION)
@@ -48,6 +50,7 @@ def planner_config_from_mission(mission: Mission, source: str = "the mission") -
         leader=leader,
         start_enu_m=(float(start[0]), float(start[1])),
         goal_enu_m=(float(goal[0]), float(goal[1])),
+        via_enu_m=tuple((float(p[0]), float(p[1])) for p in points[:-1]),
         altitude_m=float(altitude),
         nominal_offsets_m=tuple((float(x), float(y)) for x, y in nominal),
         spacing_m=spacing,

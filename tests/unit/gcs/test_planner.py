@@ -201,3 +201,18 @@ def test_planner_core_needs_no_middleware() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
     )
     assert done.returncode == 0, done.stderr
+
+
+def test_the_leader_path_passes_the_waypoints_in_order() -> None:
+    _, config = _load("paper-s3-case1-split.yaml")
+    via = ((80.0, 65.0), (80.0, 15.0))
+    result = plan_mission(replace(config, via_enu_m=via), [Circle(center_m=(80.0, 40.0), radius_m=5.0)])
+    assert result.feasible, result.problem
+    path = np.asarray(result.plan.leader_path_enu_m)[:, :2]
+    # Corners are rounded, so the path passes near (not through) a waypoint where it turns.
+    gaps = [np.min(np.linalg.norm(path - np.asarray(w), axis=1)) for w in via]
+    assert max(gaps) <= config.turn_radius_m
+    order = [int(np.argmin(np.linalg.norm(path - np.asarray(w), axis=1))) for w in via]
+    assert order == sorted(order)
+    np.testing.assert_allclose(path[-1], config.goal_enu_m)
+    _assert_safe(result.plan, config, [Circle(center_m=(80.0, 40.0), radius_m=5.0)])
