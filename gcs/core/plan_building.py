@@ -1,0 +1,215 @@
+"""Building blocks shared by the planner's steps: its working state, phases and plan views.
+
+The planner (:mod:`gcs.core.planner`) and its candidate topologies
+(:mod:`gcs.core.switch_candidates`) build phases, plans and rollouts the same way; this module is
+that common ground, so that neither copies the other.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gcs.core.obstacle_field import FloatArray, ObstacleField
+from gcs.core.plan import OffsetFrame, Phase, Plan, Vec3
+from gcs.core.plan_check import Violation, rollout
+from gcs.core.planner_config import PlannerConfig
+from gcs.core.polyline import Polyline
+from gcs.core.topology_switch import rotation, stage_transition
+from protocols.graph import check_leader_paths
+
+# Paths are planned this much wider than the clearance, so that the safety check, which samples
+# them by arc length and so cuts their corners by a few millimetres, finds them clear.
+PLANNING_ALLOWANCE_M = 0.05
+
+
+class InfeasibleError(Exception):
+    """Raised inside the planner when no plan exists; turned into a PlanResult."""
+
+
+@dataclass
+class PlanningContext:
+    """Per-mission working state shared by the planner's steps."""
+
+    config: PlannerConfig
+    field: ObstacleField
+    path: Polyline
+    s_grid: FloatArray
+    nominal_phase: Phase
+    nominal_clear: np.ndarray  # (T,) nominal formation safe at each sample
+    descriptions: tuple[str, ...]
+    phases: list[Phase] = field(default_factory=list)
+    hold_until_m: float = 0.0  # earliest return to the nominal formation allowed (back-tracking)
+    team_paths: dict[tuple[float, float, int], Polyline | str] = field(default_factory=dict)
+
+
+def grid(s_from: float, s_to: float, step: float) -> FloatArray:
+    return np.linspace(s_from, s_to, max(2, int(np.ceil((s_to - s_from) / step)) + 1))
+
+
+def plan_of(ctx: PlanningContext, phases: Sequence[Phase], cost: float = 0.0) -> Plan:
+    config = ctx.config
+    return Plan(
+        sysids=config.sysids,
+        leader=config.leader,
+        altitude_m=config.altitude_m,
+        cruise_speed_mps=config.cruise_speed_mps,
+        transition_m=config.transition_m,
+        leader_path_enu_m=lift(ctx.path.points_m, config.altitude_m),
+        phases=tuple(phases),
+        cost_m=cost,
+    )
+
+
+def lift(points_xy: FloatArray, altitude_m: float) -> tuple[Vec3, ...]:
+    return tuple((float(x), float(y), float(altitude_m)) for x, y in points_xy)
+
+
+def nominal_frame(config: PlannerConfig) -> OffsetFrame:
+    return "path" if config.rotate_with_heading else "enu"
+
+
+def nominal_edges(config: PlannerConfig, slot_of: np.ndarray) -> tuple[tuple[int, int], ...]:
+    """The nominal edges, carried over to the vehicles now holding each nominal slot."""
+    sysids = config.sysids
+    vehicle_at_slot = {int(slot): sysids[v] for v, slot in enumerate(slot_of)}
+    if config.nominal_edges is None:
+        leader_slot = sysids.index(config.leader)
+        pairs = [(leader_slot, k) for k in range(len(sysids)) if k != leader_slot]
+    else:
+        pairs = [(sysids.index(a), sysids.index(b)) for a, b in config.nominal_edges]
+    return tuple(sorted({undirected_edge(vehicle_at_slot[a], vehicle_at_slot[b]) for a, b in pairs}))
+
+
+def undirected_edge(a: int, b: int) -> tuple[int, int]:
+    return (a, b) if a < b else (b, a)
+
+
+def make_phase(
+    ctx: PlanningContext,
+    formation: str,
+    trigger_s_m: float,
+    *,
+    teams: Sequence[Sequence[int]],
+    offsets: np.ndarray,
+    frame: OffsetFrame | Sequence[OffsetFrame],
+    edges: Sequence[tuple[int, int]],
+    cause: str,
+    team_waypoints: dict[int, FloatArray] | None = None,
+) -> Phase:
+    """Build a phase from vehicle indices (team lists, head first) and check its topology.
+
+    Args:
+        offsets: (N, 2) per vehicle index, relative to its team's head.
+    """
+    config = ctx.config
+    sysids = config.sysids
+    team_of = {sysids[v]: t for t, members in enumerate(teams) for v in members}
+    leader_of_team = {t: sysids[members[0]] for t, members in enumerate(teams)}
+    edge_tuple = tuple(sorted({undirected_edge(a, b) for a, b in edges}))
+    local = {sysids[v]: k for members in teams for k, v in enumerate(members)}
+    for t, members in enumerate(teams):
+        member_ids = {sysids[v] for v in members}
+        inner = [(local[a], local[b]) for a, b in edge_tuple if a in member_ids and b in member_ids]
+        if not check_leader_paths(len(members), inner, [0]).ok:
+            raise InfeasibleError(
+                f"formation {formation!r}: team {t} has a vehicle with no path to its leader"
+            )
+    position = ctx.path.at(min(trigger_s_m, ctx.path.length_m))
+    return Phase(
+        formation=formation,
+        trigger_s_m=float(trigger_s_m),
+        trigger_enu_m=(float(position[0]), float(position[1]), float(config.altitude_m)),
+        team_of=team_of,
+        leader_of_team=leader_of_team,
+        offsets_m={sysids[v]: (float(x), float(y), 0.0) for v, (x, y) in enumerate(offsets)},
+        offsets_frame=dict(enumerate([frame] * len(teams) if isinstance(frame, str) else frame)),
+        edges=edge_tuple,
+        team_waypoints_enu_m={t: lift(w, config.altitude_m) for t, w in (team_waypoints or {}).items()},
+        cause=cause,
+    )
+
+
+def nominal_phase(
+    config: PlannerConfig, path: Polyline, trigger_s_m: float, slot_of: np.ndarray, cause: str
+) -> Phase:
+    """The nominal formation with vehicle ``v`` in nominal slot ``slot_of[v]``."""
+    sysids = config.sysids
+    offsets = np.asarray(config.nominal_offsets_m, dtype=float)[slot_of]
+    position = path.at(min(trigger_s_m, path.length_m))
+    return Phase(
+        formation=config.nominal_name,
+        trigger_s_m=float(trigger_s_m),
+        trigger_enu_m=(float(position[0]), float(position[1]), float(config.altitude_m)),
+        team_of=dict.fromkeys(sysids, 0),
+        leader_of_team={0: config.leader},
+        offsets_m={sysids[v]: (float(x), float(y), 0.0) for v, (x, y) in enumerate(offsets)},
+        offsets_frame={0: nominal_frame(config)},
+        edges=nominal_edges(config, slot_of),
+        team_waypoints_enu_m={},
+        cause=cause,
+    )
+
+
+def offsets_in_path_frame(ctx: PlanningContext, phase: Phase, s_m: float) -> np.ndarray:
+    """A single-team phase's offsets (N, 2) expressed in the leader's path frame at ``s_m``."""
+    offsets = np.array([phase.offsets_m[sysid][:2] for sysid in ctx.config.sysids], dtype=float)
+    if phase.offsets_frame[0] == "path":
+        return offsets
+    return offsets @ rotation(float(ctx.path.heading(s_m)))
+
+
+def staged_phases(
+    ctx: PlanningContext,
+    current: np.ndarray,
+    target: np.ndarray,
+    s_from: float,
+    *,
+    name: str,
+    make_phase: Callable[[str, float, np.ndarray, bool], Phase],
+) -> list[Phase]:
+    """Phases of a staged transition from ``current`` to ``target`` (path-frame offsets).
+
+    ``make_phase(formation, trigger_s, offsets, is_last)`` builds each stage's phase.
+    """
+    stages = stage_transition(current, target, ctx.config.min_separation_m)
+    if stages is None:
+        raise InfeasibleError(
+            f"no order of straight moves reaches the {name} slots keeping the minimum separation"
+        )
+    phases = []
+    for k, offsets in enumerate(stages):
+        last = k == len(stages) - 1
+        label = name if last else f"{name} stage {k + 1}/{len(stages)}"
+        phases.append(make_phase(label, s_from + k * ctx.config.transition_m, offsets, last))
+    return phases
+
+
+def describe_violation(ctx: PlanningContext, violation: Violation) -> str:
+    x, y = violation.position_m
+    if violation.what == "separation":
+        a, b = violation.sysids
+        return f"vehicles {a} and {b} would come {violation.value_m:.2f} m apart near ({x:.1f}, {y:.1f})"
+    return (
+        f"vehicle {violation.sysids[0]} would pass {violation.value_m:.2f} m from "
+        f"{ctx.descriptions[violation.obstacle]} near ({x:.1f}, {y:.1f})"
+    )
+
+
+def blocked_end(ctx: PlanningContext, s_m: float) -> float:
+    """End of the stretch from ``s_m`` on where the nominal formation is not clear over the look-ahead."""
+    ahead = int(np.ceil(ctx.config.look_ahead_m / ctx.config.sample_step_m))
+    clear = ctx.nominal_clear
+    for k in range(int(np.searchsorted(ctx.s_grid, s_m)), len(clear)):
+        if np.all(clear[k : k + ahead + 1]):
+            return float(ctx.s_grid[k])
+    return float(ctx.s_grid[-1])
+
+
+def relative_path_frame(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> np.ndarray:
+    """Where ``phases`` put every vehicle at ``s_m``, relative to the leader, in its path frame (N, 2)."""
+    at = rollout(plan_of(ctx, phases), np.array([s_m]))[0]
+    leader = ctx.config.sysids.index(ctx.config.leader)
+    return (at - at[leader]) @ rotation(float(ctx.path.heading(min(s_m, ctx.path.length_m))))

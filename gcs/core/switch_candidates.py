@@ -1,0 +1,264 @@
+"""The candidate topologies for a blocked stretch: a single file, or a split into two teams.
+
+Each candidate switches at a given point, is completed by the earliest safe return to the
+nominal formation (:func:`with_return`), and is rolled out whole before it is offered; the
+planner (:mod:`gcs.core.planner`) then chooses between the feasible ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.core.plan import Phase
+from gcs.core.plan_building import (
+    PLANNING_ALLOWANCE_M,
+    InfeasibleError,
+    PlanningContext,
+    blocked_end,
+    describe_violation,
+    grid,
+    make_phase,
+    nominal_edges,
+    nominal_phase,
+    offsets_in_path_frame,
+    plan_of,
+    relative_path_frame,
+    staged_phases,
+)
+from gcs.core.plan_check import Violation, check_plan, rollout
+from gcs.core.polyline import Polyline
+from gcs.core.topology_switch import assign_slots, file_edges, line_slots, rotation, stage_transition
+from gcs.core.visibility import shortest_path, smooth_corners
+
+
+@dataclass(frozen=True)
+class Candidate:
+    name: str
+    phases: tuple[Phase, ...]
+    window_end_m: float
+
+
+def line_candidate(
+    ctx: PlanningContext, violation: Violation, trigger: float, current: np.ndarray, what: str
+) -> Candidate:
+    config = ctx.config
+    count = len(config.sysids)
+    leader = config.sysids.index(config.leader)
+    slots = line_slots(count, config.spacing_m)
+    slot_of = assign_slots(current, slots, leader)
+    target = slots[slot_of]
+    order = [int(v) for v in np.argsort(slot_of)]
+    edges = [(config.sysids[a], config.sysids[b]) for a, b in file_edges(order)]
+    cause = f"{what}: single file behind the leader"
+
+    def make(label: str, s: float, offsets: np.ndarray, last: bool) -> Phase:
+        frame = "trail" if last else "path"
+        return make_phase(
+            ctx, label, s, teams=[order], offsets=offsets, frame=frame, edges=edges, cause=cause
+        )
+
+    switch = staged_phases(ctx, current, target, trigger, name="line", make_phase=make)
+    hold_from = trigger + len(switch) * config.transition_m
+    return with_return(ctx, "line", switch, hold_from, trigger)
+
+
+# How each team of a split keeps station: "file" (single file trailing its leader along its path)
+# or "hold" (the offsets it had at the split, fixed in ENU). Main team first.
+SPLIT_MODES = (("file", "file"), ("hold", "file"), ("file", "hold"), ("hold", "hold"))
+
+
+def split_candidate(
+    ctx: PlanningContext,
+    violation: Violation,
+    trigger: float,
+    current: np.ndarray,
+    what: str,
+    *,
+    modes: tuple[str, str],
+) -> Candidate:
+    """Two teams: the leader's, in file on its path, and one on the obstacle's other side.
+
+    The split happens in place: the vehicles on the obstacle's side form the second team, led by
+    its front-most member, which flies its own path from where it is; each team closes up into a
+    file behind its leader (slots by ``linear_sum_assignment``). When the second team's leader has
+    flown its path the teams re-merge, holding their relative positions, and the nominal
+    formation returns once the look-ahead is clear.
+    """
+    config = ctx.config
+    sysids = config.sysids
+    if len(sysids) < 3:
+        raise InfeasibleError("fewer than three vehicles cannot form two teams")
+    leader = sysids.index(config.leader)
+    side = obstacle_side(ctx, violation)
+    # Sides and fronts are judged along the stretch's overall direction, not the path's first bend.
+    chord = ctx.path.at(blocked_end(ctx, violation.s_m)) - ctx.path.at(trigger)
+    course = float(np.arctan2(chord[1], chord[0]))
+    along = current @ rotation(float(ctx.path.heading(trigger))).T @ rotation(course)
+    others = sorted((v for v in range(len(sysids)) if v != leader), key=lambda v: -side * along[v, 1])
+    side_team = others[: len(sysids) // 2]
+    main_team = [leader] + [v for v in others if v not in side_team]
+    head = max(side_team, key=lambda v: (along[v, 0], side * along[v, 1]))
+    side_team = [head] + [v for v in side_team if v != head]
+    offsets = np.zeros_like(current)
+    files = []
+    to_enu = rotation(float(ctx.path.heading(trigger))).T
+    for members, mode in zip((main_team, side_team), modes, strict=True):
+        rel = current[members] - current[members[0]]
+        slot_of = assign_slots(rel, line_slots(len(members), config.spacing_m), 0)
+        offsets[members] = (
+            line_slots(len(members), config.spacing_m)[slot_of] if mode == "file" else rel @ to_enu
+        )
+        files.append([members[k] for k in np.argsort(slot_of)])
+    frames = tuple("trail" if mode == "file" else "enu" for mode in modes)
+    file_pairs = [(sysids[a], sysids[b]) for f in files for a, b in file_edges(f)]
+    cause = f"{what}: two teams passing on either side"
+    key = (violation.s_m, trigger, head)
+    if key not in ctx.team_paths:  # the same for every station-keeping mode
+        try:
+            ctx.team_paths[key] = second_team_path(ctx, violation, trigger, head)
+        except InfeasibleError as reason:
+            ctx.team_paths[key] = str(reason)
+    team_path = ctx.team_paths[key]
+    if isinstance(team_path, str):
+        raise InfeasibleError(team_path)
+    split = make_phase(
+        ctx,
+        "split",
+        trigger,
+        teams=files,
+        offsets=offsets,
+        frame=frames,
+        edges=file_pairs,
+        cause=cause,
+        team_waypoints={1: team_path.points_m},
+    )
+    s_merge = trigger + team_path.length_m
+    merged = relative_path_frame(ctx, [*ctx.phases, split], s_merge)
+    merge_cause = (
+        f"team 1 (leader {sysids[head]}) has passed {ctx.descriptions[violation.obstacle]}: teams re-merge"
+    )
+    merge = make_phase(
+        ctx,
+        "merged",
+        s_merge,
+        teams=[files[0] + files[1]],
+        offsets=merged,
+        frame="path",
+        edges=[*file_pairs, (config.leader, sysids[head])],
+        cause=merge_cause,
+    )
+    return with_return(ctx, "split", [split, merge], s_merge + config.transition_m, trigger)
+
+
+def obstacle_side(ctx: PlanningContext, violation: Violation) -> float:
+    """+1 when the offending vehicle is left of the leader's path (path frame y > 0), else −1."""
+    point = np.asarray(violation.position_m)
+    samples = ctx.s_grid[ctx.s_grid <= ctx.path.length_m]
+    nearest = samples[int(np.argmin(np.linalg.norm(ctx.path.at(samples) - point, axis=1)))]
+    heading = float(ctx.path.heading(nearest))
+    rel = point - ctx.path.at(nearest)
+    lateral = -np.sin(heading) * rel[0] + np.cos(heading) * rel[1]
+    return 1.0 if lateral >= 0.0 else -1.0
+
+
+def second_team_path(ctx: PlanningContext, violation: Violation, s_split: float, head: int) -> Polyline:
+    """The second team's path: from its leader's position, round the obstacle's far side, to its slot.
+
+    The leader's path over the stretch is added as a virtual wall (inflated to the minimum
+    separation) so that the team keeps to its own side and away from the leader's team.
+    """
+    config = ctx.config
+    clearance = config.clearance_m
+    rejoin = min(blocked_end(ctx, violation.s_m) + config.transition_m, ctx.path.length_m)
+    if rejoin <= s_split:
+        raise InfeasibleError("the obstacle is passed before the teams could split")
+    start = rollout(plan_of(ctx, ctx.phases), np.array([s_split]))[0, head]
+    heading = float(ctx.path.heading(rejoin))
+    end = (
+        ctx.path.at(rejoin) + rotation(heading) @ offsets_in_path_frame(ctx, ctx.nominal_phase, rejoin)[head]
+    )
+    wall = ctx.path.at(grid(s_split, rejoin, 1.0))
+    wall_radius = max(config.min_separation_m - clearance, 0.0)
+    field = ctx.field.with_capsules(wall[:-1], wall[1:], wall_radius, "the leader's team")
+    planning = clearance + PLANNING_ALLOWANCE_M
+    raw = shortest_path(start, end, field, planning, config.path_tolerance_m)
+    if raw is None:
+        raise InfeasibleError("no path for a second team on the obstacle's other side")
+    return Polyline.through(smooth_corners(raw, field, planning, config.turn_radius_m))
+
+
+def with_return(
+    ctx: PlanningContext, name: str, switch: list[Phase], hold_from: float, trigger: float
+) -> Candidate:
+    """Complete a candidate with the earliest safe return to the nominal formation.
+
+    The return starts at the first point from ``hold_from`` on where the nominal formation is
+    clear from there to the look-ahead beyond the end of the return (so that it is not left again
+    at once) and the whole candidate, return included, rolls out safely.
+    """
+    config = ctx.config
+    step = max(4 * config.sample_step_m, 1.0)
+    ahead = int(np.ceil(config.look_ahead_m / config.sample_step_m))
+    last_start = ctx.s_grid[-1] - (len(config.sysids) + 1) * config.transition_m
+    for s_ret in np.arange(max(hold_from, ctx.hold_until_m), last_start, step):
+        k = int(np.searchsorted(ctx.s_grid, s_ret))
+        if not np.all(ctx.nominal_clear[k : k + ahead + 1]):
+            continue
+        back = return_phases(
+            ctx, relative_path_frame(ctx, [*ctx.phases, *switch], float(s_ret)), float(s_ret), name
+        )
+        if back is None:
+            continue
+        end = float(s_ret) + len(back) * config.transition_m
+        if not np.all(ctx.nominal_clear[k : int(np.searchsorted(ctx.s_grid, end + config.look_ahead_m)) + 1]):
+            continue  # the nominal formation would have to be left again right after the return
+        phases = [*ctx.phases, *switch, *back]
+        window = ctx.s_grid[
+            (ctx.s_grid >= trigger - config.sample_step_m) & (ctx.s_grid <= end + config.sample_step_m)
+        ]
+        check = check_plan(plan_of(ctx, phases), ctx.field, window)
+        violation = check.first_violation(config.sysids, config.clearance_m, config.min_separation_m, trigger)
+        if violation is None:
+            return Candidate(name=name, phases=(*switch, *back), window_end_m=end)
+        if violation.s_m < s_ret:
+            raise InfeasibleError(
+                f"the {name} formation is not safe either: {describe_violation(ctx, violation)}"
+            )
+    raise InfeasibleError(
+        f"the swarm cannot return from the {name} formation to {config.nominal_name} before the end"
+    )
+
+
+def return_phases(ctx: PlanningContext, hold: np.ndarray, s_ret: float, name: str) -> list[Phase] | None:
+    """Staged phases from where the vehicles are (``hold``, path frame) to the nominal formation."""
+    config = ctx.config
+    heading = float(ctx.path.heading(min(s_ret, ctx.path.length_m)))
+    nominal = np.asarray(config.nominal_offsets_m, dtype=float)
+    nominal_pf = nominal if config.rotate_with_heading else nominal @ rotation(heading)
+    leader = config.sysids.index(config.leader)
+    slot_of = assign_slots(hold, nominal_pf, leader, leader_slot=leader)
+    stages = stage_transition(hold, nominal_pf[slot_of], config.min_separation_m)
+    if stages is None:
+        return None
+    cause = f"look-ahead of {config.look_ahead_m:g} m clear: back from {name} to {config.nominal_name}"
+    edges = nominal_edges(config, slot_of)
+    everyone = [leader] + [v for v in range(len(config.sysids)) if v != leader]
+    phases = [
+        make_phase(
+            ctx,
+            f"{config.nominal_name} stage {k + 1}/{len(stages)}",
+            s_ret + k * config.transition_m,
+            teams=[everyone],
+            offsets=offsets,
+            frame="path",
+            edges=edges,
+            cause=cause,
+        )
+        for k, offsets in enumerate(stages[:-1])
+    ]
+    phases.append(
+        nominal_phase(config, ctx.path, s_ret + (len(stages) - 1) * config.transition_m, slot_of, cause)
+    )
+    return phases
