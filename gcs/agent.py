@@ -244,6 +244,7 @@ class Agent:
         self.period_us = mission.timing.control_period_us
         self._step_ms: int | None = None  # newest LOCAL_POSITION_NED stamp not yet answered
         self._answered_ms = -1
+        self._published_ms = -1
         self._pos_enu = np.zeros(3)
         self._vel_enu = np.zeros(3)
         self._euler = np.zeros(3)
@@ -296,22 +297,20 @@ class Agent:
             self._request_streams(router)
             router.set_mode(CopterMode.GUIDED)
             epoch = self._wait_for_start(router, channel)
-            # A ground setpoint before arming: the vehicle then follows our zero thrust from the
-            # step it arms, instead of idling its motors for however long the command takes in
-            # wall time (which would make the energy metric differ between runs).
-            self._send_ground_setpoint(router, self._next_step(router))
-            router.arm()
         except (CommandError, LinkTimeoutError, LinkClosedError) as error:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {error}")
         except _FlightEnded as ended:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {ended.reason}")
         try:
-            self._stream_until(router, channel, epoch.switch_t_us)
+            self._arm_and_stream_until(router, channel, epoch.switch_t_us)
             plan = flight_plan(self.mission, epoch.switch_t_us)
             self._fly(router, channel, config, epoch, plan)
         except _FlightEnded as ended:
             landed = self._land(router)
             return AgentOutcome(self.sysid, ended.status, ended.reason, ended.lost, landed)
+        except (CommandError, LinkTimeoutError, LinkClosedError) as error:
+            landed = self._land(router)
+            return AgentOutcome(self.sysid, "failed", f"{self.name}: {error}", (), landed)
         if not self._land(router):
             return AgentOutcome(self.sysid, "failed", f"{self.name} did not disarm after landing")
         return AgentOutcome(self.sysid, "landed", f"{self.name} flew the mission and landed", landed=True)
@@ -383,6 +382,7 @@ class Agent:
             if (leader == self.sysid or (epoch is None and self._is_initial_leader()))
             else Role.FOLLOWER
         )
+        self._published_ms = t_ms
         channel.publish_state(
             NeighbourState(
                 seq=channel.next_seq(),
@@ -443,21 +443,31 @@ class Agent:
             if self.clock_s() > deadline_s:
                 raise _FlightEnded("failed", f"{self.name}: the supervisor never announced the start")
 
-    def _stream_until(self, router: Router, channel: NeighbourChannel, start_t_us: int) -> None:
-        """Armed on the ground: answer every step with zero thrust until the start step arrives."""
+    def _arm_and_stream_until(self, router: Router, channel: NeighbourChannel, start_t_us: int) -> None:
+        """Arm, then answer every step with zero thrust on the ground until the start step.
+
+        The first answer is the step already published while waiting for the start, and it goes
+        out before the arm command: the vehicle then follows our zero thrust from the step it arms
+        instead of idling its motors for however long the command takes in wall time (which would
+        make the energy metric differ between runs). In lockstep every step also waits for the
+        neighbours' states, so the clock advances no faster than the slowest agent and nobody who
+        arms late finds the start step already past.
+        """
         flags = StateFlags.ARMED | StateFlags.OFFBOARD
-        while True:
-            t_ms = self._next_step(router)
-            if t_ms * 1000 >= start_t_us:
-                if t_ms * 1000 > start_t_us:
-                    raise _FlightEnded("failed", f"{self.name} missed the start step {start_t_us} us")
-                return
-            self._publish(channel, t_ms, None, flags)
+        t_ms = self._published_ms  # the newest step, published by _wait_for_start
+        armed = False
+        while t_ms * 1000 < start_t_us:
+            if armed:
+                self._publish(channel, t_ms, None, flags)
             if self.lockstep:
-                # Wait for the neighbours here too, so the clock advances no faster than the
-                # slowest agent and nobody arming late finds the start step already past.
                 self._neighbour_states(channel, t_ms * 1000)
             self._send_ground_setpoint(router, t_ms)
+            if not armed:
+                router.arm()
+                armed = True
+            t_ms = self._next_step(router)
+        if t_ms * 1000 > start_t_us:
+            raise _FlightEnded("failed", f"{self.name} missed the start step {start_t_us} us")
 
     def _fly(
         self,
