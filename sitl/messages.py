@@ -147,7 +147,9 @@ def sys_status(w: WireState, i: int) -> mavlink.MAVLink_message:
     """
     present = _SENSORS | _CONTROL
     enabled = _SENSORS | (_CONTROL if w.armed[i] else 0)
-    health = present & ~_BROKEN_BY_CRASH if w.crashed[i] else present
+    # No geofence is present, so none is breached: its health bit is set, as ArduPilot does
+    # (tools such as MAVProxy read a clear bit as "fence breach").
+    health = (present & ~_BROKEN_BY_CRASH if w.crashed[i] else present) | mavlink.MAV_SYS_STATUS_GEOFENCE
     return mavlink.MAVLink_sys_status_message(
         present, enabled, health, 0, _UINT16_UNKNOWN, -1, -1, 0, 0, 0, 0, 0, 0
     )

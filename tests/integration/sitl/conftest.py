@@ -131,6 +131,18 @@ def wait_for(
     pytest.fail(f"no {message_type} satisfying the condition within {timeout_s} s")
 
 
+def newest(connection: Any, message_type: str, after_ms: int = -1) -> Any:
+    """The newest ``message_type`` with ``time_boot_ms > after_ms``, skipping older buffered ones.
+
+    A GCS answering lockstep steps must answer the step the simulator is at, not a backlog built
+    up while it was busy elsewhere.
+    """
+    message = wait_for(connection, message_type, lambda m: m.time_boot_ms > after_ms)
+    while (later := connection.recv_match(type=message_type, blocking=False)) is not None:
+        message = later
+    return message
+
+
 def command(connection: Any, target: int, command_id: int, *params: float) -> Any:
     """Send a COMMAND_LONG to system ``target`` and return its COMMAND_ACK."""
     values = [*params, *([0.0] * (7 - len(params)))]

@@ -11,8 +11,10 @@ import pytest
 from protocols import frames
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
+from protocols.world import World
 from tests.integration.sitl.conftest import (
     arm_guided,
+    newest,
     read_param,
     take_off,
     tcp_client,
@@ -42,7 +44,9 @@ def _send_setpoint(
 
 def test_two_vehicles_over_tcp_and_udp_take_off_and_pitch_north(sitl_factory: Any) -> None:
     v3_link, v3_port = udp_listener()
-    running = sitl_factory(4, udp_targets={2: v3_port}, grace_s=10.0, speedup=20.0)
+    # Facing north (the paper's ψ = 90°), so that yaw 0 on the wire needs no turn.
+    world = World(initial_yaw_deg=[90.0] * 4)
+    running = sitl_factory(4, udp_targets={2: v3_port}, grace_s=10.0, speedup=20.0, world=world)
     v1_link = tcp_client(running, 0)
     heartbeat_1 = wait_for(v1_link, "HEARTBEAT")
     heartbeat_3 = wait_for(v3_link, "HEARTBEAT")
@@ -64,7 +68,7 @@ def test_two_vehicles_over_tcp_and_udp_take_off_and_pitch_north(sitl_factory: An
     last_ms = dict.fromkeys(links, -1)
     for _ in range(75):  # 1.5 s of simulated time once both are under offboard control
         for sysid, link in links.items():
-            position = wait_for(link, "LOCAL_POSITION_NED", lambda m, s=sysid: m.time_boot_ms > last_ms[s])
+            position = newest(link, "LOCAL_POSITION_NED", last_ms[sysid])
             start.setdefault(sysid, position)
             last[sysid], last_ms[sysid] = position, position.time_boot_ms
             _send_setpoint(link, sysid, position.time_boot_ms, [0.0, pitch_rad, 0.0], thrust[sysid])
@@ -87,16 +91,24 @@ def test_setpoint_loss_holds_position_then_lands(sitl_factory: Any) -> None:
     thrust = _hover_thrust(link, 1, 0.0)
     last_ms = -1
     for _ in range(10):
-        position = wait_for(link, "LOCAL_POSITION_NED", lambda m, t=last_ms: m.time_boot_ms > t)
+        position = newest(link, "LOCAL_POSITION_NED", last_ms)
         last_ms = position.time_boot_ms
         _send_setpoint(link, 1, last_ms, [0.0, 0.0, 0.0], thrust)
     wait_for(link, "STATUSTEXT", lambda m: "failsafe" in m.text.lower())
-    held = wait_for(link, "LOCAL_POSITION_NED", lambda m: m.time_boot_ms > last_ms)
-    # Holding: until the LAND switch, the vehicle stays near where it lost its setpoints.
-    heartbeat = wait_for(link, "HEARTBEAT", lambda m: m.custom_mode == CopterMode.LAND)
-    position = wait_for(link, "LOCAL_POSITION_NED")
-    assert heartbeat.system_status in (mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_ACTIVE)
-    assert math.dist((held.x, held.y, held.z), (position.x, position.y, position.z)) < 1.0
+    held = newest(link, "LOCAL_POSITION_NED", last_ms)
+    # Holding until the switch to LAND: the vehicle stays where it lost its setpoints.
+    drift_m = [0.0]
+
+    def record_until_land(message: Any) -> bool:
+        if message.get_type() == "LOCAL_POSITION_NED":
+            drift_m.append(math.dist((held.x, held.y, held.z), (message.x, message.y, message.z)))
+            return False
+        return message.custom_mode == CopterMode.LAND
+
+    heartbeat = wait_for(link, ["LOCAL_POSITION_NED", "HEARTBEAT"], record_until_land)
+    assert heartbeat.system_status == mavlink.MAV_STATE_CRITICAL
+    assert len(drift_m) > 100, "the hold before landing was too short to judge"
+    assert max(drift_m) < 0.5, f"drifted {max(drift_m):.2f} m while holding"
     wait_for(
         link,
         "EXTENDED_SYS_STATE",
