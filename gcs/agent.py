@@ -449,9 +449,9 @@ class Agent:
         The first answer is the step already published while waiting for the start, and it goes
         out before the arm command: the vehicle then follows our zero thrust from the step it arms
         instead of idling its motors for however long the command takes in wall time (which would
-        make the energy metric differ between runs). In lockstep every step also waits for the
-        neighbours' states, so the clock advances no faster than the slowest agent and nobody who
-        arms late finds the start step already past.
+        make the energy metric differ between runs). In lockstep every step also waits until the
+        neighbours have reached it, so the clock advances no faster than the slowest agent and
+        nobody who arms late finds the start step already past.
         """
         flags = StateFlags.ARMED | StateFlags.OFFBOARD
         t_ms = self._published_ms  # the newest step, published by _wait_for_start
@@ -460,7 +460,7 @@ class Agent:
             if armed:
                 self._publish(channel, t_ms, None, flags)
             if self.lockstep:
-                self._neighbour_states(channel, t_ms * 1000)
+                self._wait_neighbours_reached(channel, t_ms * 1000)
             self._send_ground_setpoint(router, t_ms)
             if not armed:
                 router.arm()
@@ -551,6 +551,33 @@ class Agent:
                 "neighbour_lost", f"{self.name}: neighbours {silent} silent; landing", tuple(silent)
             )
         return fresh
+
+    def _wait_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None:
+        """Wait until every neighbour has published a state of step ``t_us`` or later.
+
+        On the ground the clock runs free until the vehicles arm, so a neighbour may skip the very
+        step we wait for; "reached" rather than "published exactly" cannot deadlock on that. The
+        channel offers only exact-step waits, so this re-checks the latest states every 10 ms.
+        """
+        timeout_s = self.mission.safety.link_loss_timeout_s
+        deadline_s = self.clock_s() + timeout_s
+        while True:
+            try:
+                channel.wait_for_step(t_us, 0.01)
+                return
+            except StepTimeoutError as error:
+                behind = sorted(
+                    n for n in error.missing if (seen := channel.latest(n)) is None or seen[0].t_us < t_us
+                )
+                if not behind:
+                    return
+                if error.gone or self.clock_s() > deadline_s:
+                    raise _FlightEnded(
+                        "neighbour_lost",
+                        f"{self.name}: neighbours {behind} did not reach t={t_us / 1e6:.2f} s within "
+                        f"{timeout_s:g} s; landing",
+                        tuple(behind),
+                    ) from None
 
     def _land(self, router: Router) -> bool:
         """Switch to LAND and wait (wall clock) for the vehicle to disarm; True once it has."""
