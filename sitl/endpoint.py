@@ -3,8 +3,8 @@
 Incoming bytes are decoded with pymavlink's ``parse_buffer`` on whole chunks, one parser per peer
 (:mod:`sitl.transport` says which peer sent them), and each message goes to the handler of its
 type in :attr:`VehicleEndpoint.handlers`. Handlers talk to the vehicle only through the ``Fleet``
-contract (ARCHITECTURE.md) and queue replies as pymavlink message objects; they are packed into
-bytes only when queued for the network (:meth:`VehicleEndpoint.take_outgoing`).
+contract (ARCHITECTURE.md) and queue replies as pymavlink message objects, which are framed into
+bytes at the network edge (:meth:`VehicleEndpoint.send`, :mod:`sitl.framing`).
 
 Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
 system, malformed setpoints and unknown commands are dropped or refused, and counted in
@@ -28,6 +28,7 @@ from protocols.mavlink_profile import (
 from sitl import messages
 from sitl.commands import CommandHandler, CommandRequest
 from sitl.fleet_adapter import FleetLike, outcome_result
+from sitl.framing import Framer
 from sitl.param_protocol import ParamProtocol
 from sitl.streams import StreamSchedule
 from sitl.wire import WireState
@@ -90,7 +91,7 @@ class VehicleEndpoint:
         self.failsafe_active = False
         """Set by a failsafe event, cleared by a setpoint or disarming; HEARTBEAT says CRITICAL."""
         self._fleet = fleet
-        self._packer = mavlink.MAVLink(None, self.system_id, AUTOPILOT_COMPONENT_ID)
+        self._framer = Framer(self.system_id, AUTOPILOT_COMPONENT_ID)
         self._parsers: dict[Hashable, mavlink.MAVLink] = {}
         self._outgoing: list[bytes] = []
         self._wire: WireState | None = None
@@ -137,9 +138,7 @@ class VehicleEndpoint:
 
     def send(self, message: mavlink.MAVLink_message) -> None:
         """Encode ``message`` as this vehicle and queue it for the network."""
-        packer = self._packer
-        self._outgoing.append(message.pack(packer))
-        packer.seq = (packer.seq + 1) & 0xFF
+        self._outgoing.append(self._framer.frame(message))
         self.counters.sent += 1
 
     def take_outgoing(self) -> list[bytes]:

@@ -1,0 +1,122 @@
+"""Real-time factor of the SITL: physics alone, and with MAVLink telemetry at default rates.
+
+Run by hand (not a test): ``python benchmarks/sitl_throughput.py [--counts 1 10 100 1000] [--cpu]``.
+
+For each fleet size N it prints the real-time factor (simulated seconds per second) of
+
+* ``bare``: :func:`sitl.core.dynamics.bare_physics_steps`, a plain vectorised numpy RK4 of the same
+  model, measured in the same run (the baseline);
+* ``physics``: ``Fleet.step`` with every vehicle hovering in LOITER (autopilot, mixer, wind, ground
+  and collision checks included);
+* ``telemetry``: the whole simulator loop (:meth:`sitl.simulator.Simulator.serve_once`) free
+  running (no pacing): physics, events, one telemetry conversion for the fleet, every message due
+  at the default rates packed by pymavlink and sent by UDP to a sink socket (one datagram batch
+  per vehicle and control period), and the socket poll.
+
+``msg/s`` is the number of MAVLink messages packed per wall-clock second. Everything runs in this
+one thread, on one core. On a busy shared machine pass ``--cpu`` to time with the process's CPU
+clock (what the code costs, without the time other processes take the core away). Each figure is
+the best of ``--repeats`` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import socket
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from protocols import frames
+from protocols.mavlink_profile import CopterMode
+from protocols.world import World
+from sitl.clock import RealTimePacer
+from sitl.core import Fleet, SimParams
+from sitl.core.dynamics import bare_physics_steps
+from sitl.simulator import Simulator, VehiclePorts
+
+CONTROL_PERIOD_US = 20_000
+Clock = Callable[[], float]
+
+
+def _hovering_fleet(count: int) -> Fleet:
+    """N vehicles on a 3 m grid at 10 m, armed and holding position in LOITER."""
+    positions = [(3.0 * (i % 32), 3.0 * (i // 32), 10.0) for i in range(count)]
+    fleet = Fleet(count, SimParams(), World(), np.random.default_rng(0), initial_pos_enu_m=positions)
+    for i in range(count):
+        fleet.set_mode(i, CopterMode.LOITER)
+        fleet.arm(i)
+    return fleet
+
+
+def _periods(count: int) -> int:
+    """Control periods per measurement: enough work to time, little enough to stay quick."""
+    return int(min(250, max(20, 5000 // count)))
+
+
+def bare_rtf(count: int, clock: Clock) -> float:
+    """Real-time factor of the bare numpy RK4 with hover inputs."""
+    params = SimParams()
+    vehicle = params.vehicle
+    state = np.zeros((12, count))
+    state[10] = 10.0
+    rotor = np.full((4, count), vehicle.hover_omega_rad_s)
+    wind = np.zeros((3, count))
+    steps = _periods(count) * CONTROL_PERIOD_US // params.physics_step_us
+    dt_s = params.physics_step_us * 1e-6
+    start = clock()
+    bare_physics_steps(state, rotor, wind, vehicle, dt_s=dt_s, steps=steps)
+    return steps * dt_s / (clock() - start)
+
+
+def physics_rtf(count: int, clock: Clock) -> float:
+    """Real-time factor of ``Fleet.step`` alone, hovering."""
+    fleet = _hovering_fleet(count)
+    periods = _periods(count)
+    start = clock()
+    for _ in range(periods):
+        fleet.step(CONTROL_PERIOD_US)
+    return periods * CONTROL_PERIOD_US * 1e-6 / (clock() - start)
+
+
+def telemetry_rtf(count: int, clock: Clock) -> tuple[float, float]:
+    """Real-time factor and messages per second of the free-running simulator loop."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))
+        sink_address = sink.getsockname()
+        fleet = _hovering_fleet(count)
+        ports = [VehiclePorts(("127.0.0.1", 0), sink_address) for _ in range(count)]
+        home = frames.GeoPoint(World().home.lat_deg, World().home.lon_deg, World().home.alt_m)
+        with Simulator(fleet, ports, RealTimePacer(math.inf), CONTROL_PERIOD_US, home) as simulator:
+            simulator.start()
+            periods = _periods(count)
+            sent_before = sum(endpoint.counters.sent for endpoint in simulator.endpoints)
+            start = clock()
+            for _ in range(periods):
+                simulator.serve_once()
+            elapsed = clock() - start
+            sent = sum(endpoint.counters.sent for endpoint in simulator.endpoints) - sent_before
+    return periods * CONTROL_PERIOD_US * 1e-6 / elapsed, sent / elapsed
+
+
+def main() -> None:
+    """Print one row per fleet size."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--counts", type=int, nargs="+", default=[1, 10, 100, 1000])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--cpu", action="store_true", help="time with the process CPU clock")
+    args = parser.parse_args()
+    clock: Clock = time.process_time if args.cpu else time.perf_counter
+    print(f"{'N':>5} {'bare rtf':>10} {'physics rtf':>12} {'ratio':>6} {'telemetry rtf':>14} {'msg/s':>9}")
+    for count in args.counts:
+        bare = max(bare_rtf(count, clock) for _ in range(args.repeats))
+        physics = max(physics_rtf(count, clock) for _ in range(args.repeats))
+        telemetry, rate = max(telemetry_rtf(count, clock) for _ in range(args.repeats))
+        ratio = bare / physics
+        print(f"{count:>5} {bare:>10.1f} {physics:>12.1f} {ratio:>6.2f} {telemetry:>14.2f} {rate:>9.0f}")
+
+
+if __name__ == "__main__":
+    main()
