@@ -13,6 +13,12 @@ For each fleet size N it prints the real-time factor (simulated seconds per seco
   at the default rates packed by pymavlink and sent by UDP to a sink socket (one datagram batch
   per vehicle and control period), and the socket poll.
 
+One MAVLink network holds at most 254 vehicles (one-byte system ids, 255 is the GCS), so the
+telemetry column is measured up to N = 250 and left blank for N = 1000.
+
+The last line is a lockstep run end to end (``lockstep_rtf``): the ``swarm-gcs sitl`` subprocess
+and a minimal GCS in this process answering every step over TCP (wall clock, two processes).
+
 ``msg/s`` is the number of MAVLink messages packed per wall-clock second. Everything runs in this
 one thread, on one core. On a busy shared machine pass ``--cpu`` to time with the process's CPU
 clock (what the code costs, without the time other processes take the core away). Each figure is
@@ -23,14 +29,18 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 
 import numpy as np
 
 from protocols import frames
-from protocols.mavlink_profile import CopterMode
+from protocols.mavlink_dialect import mavlink, mavutil
+from protocols.mavlink_profile import MAX_VEHICLES, CopterMode
 from protocols.world import World
 from sitl.clock import RealTimePacer
 from sitl.core import Fleet, SimParams
@@ -101,21 +111,71 @@ def telemetry_rtf(count: int, clock: Clock) -> tuple[float, float]:
     return periods * CONTROL_PERIOD_US * 1e-6 / elapsed, sent / elapsed
 
 
+def lockstep_rtf(count: int, periods: int = 500) -> float:
+    """Wall-clock real-time factor of a lockstep run of ``swarm-gcs sitl`` with a minimal GCS.
+
+    The simulator runs as the subprocess a GCS would start; this process is the GCS: one pymavlink
+    TCP link per vehicle, every vehicle armed in GUIDED, and each LOCAL_POSITION_NED answered with
+    a level hover setpoint echoing its ``time_boot_ms``. The figure includes both sides' work and
+    the loopback round trips, so it bounds what a mission can reach.
+    """
+    command = [sys.executable, "-m", "gcs.cli", "sitl", "--count", str(count), "--tcp-base-port", "0"]
+    command += ["--clock", "lockstep", "--speedup", "inf", "--grace-s", "5"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
+    try:
+        assert process.stdout is not None
+        lines = [process.stdout.readline().split() for _ in range(count)]
+        process.stdout.readline()  # "ready"
+        links = [mavutil.mavlink_connection(line[2], source_system=255) for line in lines]
+        for sysid, link in enumerate(links, start=1):
+            link.wait_heartbeat(timeout=10)
+            link.mav.command_long_send(sysid, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
+            link.mav.command_long_send(sysid, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        thrust = SimParams().vehicle.mass_kg * 9.81 / SimParams().vehicle.max_thrust_n
+        level = [1.0, 0.0, 0.0, 0.0]
+        last_ms = [-1] * count
+        start_ms = start_s = None
+        for _ in range(periods):
+            for sysid, link in enumerate(links, start=1):
+                position = link.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=10)
+                while (later := link.recv_match(type="LOCAL_POSITION_NED", blocking=False)) is not None:
+                    position = later
+                last_ms[sysid - 1] = position.time_boot_ms
+                link.mav.set_attitude_target_send(position.time_boot_ms, sysid, 1, 7, level, 0, 0, 0, thrust)
+            if start_s is None:
+                start_ms, start_s = min(last_ms), time.perf_counter()
+        elapsed_s = time.perf_counter() - start_s
+        return (min(last_ms) - start_ms) / 1000.0 / elapsed_s
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=10)
+
+
 def main() -> None:
     """Print one row per fleet size."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--counts", type=int, nargs="+", default=[1, 10, 100, 1000])
+    parser.add_argument("--counts", type=int, nargs="+", default=[1, 10, 100, 250, 1000])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--cpu", action="store_true", help="time with the process CPU clock")
+    parser.add_argument(
+        "--lockstep", type=int, default=4, help="vehicles in the lockstep end-to-end run (0: skip)"
+    )
     args = parser.parse_args()
     clock: Clock = time.process_time if args.cpu else time.perf_counter
     print(f"{'N':>5} {'bare rtf':>10} {'physics rtf':>12} {'ratio':>6} {'telemetry rtf':>14} {'msg/s':>9}")
     for count in args.counts:
         bare = max(bare_rtf(count, clock) for _ in range(args.repeats))
         physics = max(physics_rtf(count, clock) for _ in range(args.repeats))
-        telemetry, rate = max(telemetry_rtf(count, clock) for _ in range(args.repeats))
         ratio = bare / physics
-        print(f"{count:>5} {bare:>10.1f} {physics:>12.1f} {ratio:>6.2f} {telemetry:>14.2f} {rate:>9.0f}")
+        row = f"{count:>5} {bare:>10.1f} {physics:>12.1f} {ratio:>6.2f}"
+        if count > MAX_VEHICLES:  # no system ids left: telemetry cannot be sent for this many
+            print(f"{row} {'n/a':>14} {'n/a':>9}")
+            continue
+        telemetry, rate = max(telemetry_rtf(count, clock) for _ in range(args.repeats))
+        print(f"{row} {telemetry:>14.2f} {rate:>9.0f}")
+    if args.lockstep:
+        factor = lockstep_rtf(args.lockstep)
+        print(f"lockstep, {args.lockstep} vehicles, simulator process + minimal GCS: {factor:.1f}x real time")
 
 
 if __name__ == "__main__":

@@ -25,6 +25,10 @@ UDP_PORT_STRIDE = 1
 DEFAULT_BIND_ADDRESS = "127.0.0.1"
 
 
+MAX_VEHICLES = 254
+"""System ids are one byte and 255 is the GCS, so one MAVLink network holds at most 254 vehicles."""
+
+
 def system_id_for_index(index: int) -> int:
     """Vehicle ``index`` (0-based) has MAVLink system id ``index + 1``."""
     return index + 1

@@ -16,7 +16,7 @@ from types import FrameType
 from typing import Any, NoReturn
 
 from protocols.errors import UserError
-from protocols.mavlink_profile import DEFAULT_BIND_ADDRESS, TCP_BASE_PORT, TCP_PORT_STRIDE
+from protocols.mavlink_profile import DEFAULT_BIND_ADDRESS, MAX_VEHICLES, TCP_BASE_PORT, TCP_PORT_STRIDE
 from sitl.clock import ClockMode
 
 _MAX_PORT = 65535
@@ -81,8 +81,8 @@ def _one_line_error(message: str) -> NoReturn:
 
 
 def _check_arguments(args: argparse.Namespace) -> None:
-    if args.count < 1:
-        raise UserError(f"--count must be at least 1, got {args.count}.")
+    if not 1 <= args.count <= MAX_VEHICLES:
+        raise UserError(f"--count must be from 1 to {MAX_VEHICLES} (one system id each), got {args.count}.")
     if not args.speedup > 0.0:
         raise UserError(f"--speedup must be positive (or inf), got {args.speedup}.")
     if not (args.grace_s > 0.0 and math.isfinite(args.grace_s)):

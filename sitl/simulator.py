@@ -23,7 +23,13 @@ from dataclasses import dataclass
 
 from protocols import frames
 from protocols.errors import UserError
-from protocols.mavlink_profile import DEFAULT_MESSAGE_RATES_HZ, system_id_for_index, tcp_port, udp_port
+from protocols.mavlink_profile import (
+    DEFAULT_MESSAGE_RATES_HZ,
+    MAX_VEHICLES,
+    system_id_for_index,
+    tcp_port,
+    udp_port,
+)
 from sitl.clock import Pacer
 from sitl.core.events import EventKind, FleetEvent
 from sitl.endpoint import VehicleEndpoint
@@ -93,6 +99,11 @@ class Simulator:
     ) -> None:
         if len(ports) != fleet.count:
             raise ValueError(f"{len(ports)} port entries for {fleet.count} vehicles")
+        if fleet.count > MAX_VEHICLES:
+            raise UserError(
+                f"{fleet.count} vehicles cannot share one MAVLink network: system ids run from 1 to "
+                f"{MAX_VEHICLES} (255 is the GCS)."
+            )
         if control_period_us <= 0:
             raise UserError(f"the control period must be positive, got {control_period_us} µs.")
         self.fleet = fleet

@@ -72,6 +72,7 @@ def test_prints_endpoints_serves_and_stops_cleanly(stop_signal: signal.Signals) 
     [
         (["--count", "0"], "--count"),
         (["--count", "two"], "--count"),
+        (["--count", "300"], "--count"),
         (["--speedup", "-1"], "--speedup"),
         (["--control-period-us", "15000", "--physics-step-us", "2000"], "--control-period-us"),
         (["--clock", "sundial"], "--clock"),
