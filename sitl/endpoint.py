@@ -14,7 +14,7 @@ system, malformed setpoints and unknown commands are dropped or refused, and cou
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,7 +80,7 @@ class VehicleEndpoint:
     """
 
     def __init__(
-        self, index: int, fleet: FleetLike, rates_hz: dict[str, float] = DEFAULT_MESSAGE_RATES_HZ
+        self, index: int, fleet: FleetLike, rates_hz: Mapping[str, float] = DEFAULT_MESSAGE_RATES_HZ
     ) -> None:
         self.index = index
         self.system_id = system_id_for_index(index)

@@ -18,7 +18,7 @@ stop it from a signal handler.
 from __future__ import annotations
 
 import selectors
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 from protocols import frames
@@ -95,7 +95,7 @@ class Simulator:
         control_period_us: int,
         home: frames.GeoPoint,
         *,
-        rates_hz: dict[str, float] = DEFAULT_MESSAGE_RATES_HZ,
+        rates_hz: Mapping[str, float] = DEFAULT_MESSAGE_RATES_HZ,
     ) -> None:
         if len(ports) != fleet.count:
             raise ValueError(f"{len(ports)} port entries for {fleet.count} vehicles")

@@ -27,6 +27,7 @@ _RECV_SIZE = 65536
 _MAX_TCP_BACKLOG_BYTES = 1 << 20
 _MAX_DATAGRAM_BYTES = 8192
 _LISTEN_BACKLOG = 4
+_MAX_UDP_PEERS = 8  # the configured target plus clients that talk to us from elsewhere
 
 
 def dispatch(selector: selectors.BaseSelector, timeout_s: float | None) -> None:
@@ -206,7 +207,7 @@ class VehicleTransport:
                 # ICMP port-unreachable from an earlier datagram; nothing to read.
                 return
             # A client talking to us from another port (``udpout:``) gets the stream as well.
-            if address not in self._udp_targets:
+            if address not in self._udp_targets and len(self._udp_targets) < _MAX_UDP_PEERS:
                 self._udp_targets.append(address)
             self._on_receive(("udp", address), data)
 

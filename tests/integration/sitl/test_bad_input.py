@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
@@ -83,7 +83,7 @@ _FRAME_CASES: dict[str, tuple[Callable[[], bytes], str]] = {
 
 
 @pytest.fixture
-def vehicle(sitl_factory: Any) -> tuple[Any, Any]:
+def vehicle(sitl_factory: Any) -> Iterator[tuple[Any, Any]]:
     """A one-vehicle SITL (idle, real-time pacing) and a TCP client connected to it."""
     running = sitl_factory(1, speedup=5.0)
     link = tcp_client(running, 0)
