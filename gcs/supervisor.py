@@ -42,6 +42,7 @@ from protocols.mission_models import SITL
 _START_MARGIN_US = 1_000_000  # simulated time left for arming between the announcement and the start
 _PROGRESS_PERIOD_S = 0.5
 _PREFLIGHT_TIMEOUT_S = 30.0
+_PREFLIGHT_PER_VEHICLE_S = 0.5  # connecting, parameters and zenoh declarations grow with the swarm
 
 
 @dataclass
@@ -149,6 +150,9 @@ class Supervisor:
         self.on_progress = on_progress
         self.stop = threading.Event()
         self.runner: AgentRunner | None = None
+        self.preflight_timeout_s = _PREFLIGHT_TIMEOUT_S + _PREFLIGHT_PER_VEHICLE_S * len(
+            self.mission.vehicles
+        )
 
     # --- the run ------------------------------------------------------------------------------
 
@@ -182,7 +186,7 @@ class Supervisor:
                         {s: c for s, c in sitl.connections.items() if connections.get(s) == SITL}
                     )
                 settings = {
-                    sysid: AgentSettings(connection, agent_channel, self.out_dir, _PREFLIGHT_TIMEOUT_S)
+                    sysid: AgentSettings(connection, agent_channel, self.out_dir, self.preflight_timeout_s)
                     for sysid, connection in connections.items()
                 }
                 runner_type = ThreadAgents if self.agents_mode == "threads" else ProcessAgents
@@ -193,7 +197,7 @@ class Supervisor:
                 self.stop.set()
                 result = RunResult(False, ["interrupted: the swarm was told to land"], self.out_dir)
                 if self.runner is not None:
-                    self.runner.join(_PREFLIGHT_TIMEOUT_S)
+                    self.runner.join(self.preflight_timeout_s)
             finally:
                 if self.runner is not None:
                     self.runner.close()
@@ -283,7 +287,7 @@ class Supervisor:
             UserError: an agent failed preflight (naming the vehicle), or the timeout passed.
         """
         assert self.runner is not None
-        deadline = time.monotonic() + _PREFLIGHT_TIMEOUT_S
+        deadline = time.monotonic() + self.preflight_timeout_s
         period = self.mission.timing.control_period_us
         while True:
             failures = self.runner.failures() + [o.reason for o in self.runner.outcomes().values()]
@@ -298,7 +302,7 @@ class Supervisor:
                 missing = sorted(set(sysids) - set(states))
                 raise UserError(
                     f"preflight failed: vehicles {missing} did not finish preflight within "
-                    f"{_PREFLIGHT_TIMEOUT_S:g} s."
+                    f"{self.preflight_timeout_s:g} s."
                 )
             self.runner.join(0.02)
 
