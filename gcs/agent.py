@@ -28,10 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.core.consensus import leader_hops
-from gcs.core.gains import AccelerationLimits, ControlConfig, FormationGains, PositionGains
-from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
+from gcs.core.gains import ControlConfig
 from gcs.core.vehicle_control import NeighbourInput, control_step
+from gcs.flight_plan import FlightPlan, control_config, flight_plan, leader_hops_of
 from gcs.link import LinkClosedError, VehicleLink
 from gcs.logs import TlogWriter, tlog_path
 from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
@@ -42,7 +41,6 @@ from protocols.frames import euler_paper_from_ned, ned_to_enu, normalised_thrust
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
 from protocols.mission import Mission
-from protocols.thrust_vector import ThrustLimits
 
 # SET_ATTITUDE_TARGET type_mask: attitude and thrust given, body rates ignored (bits 0-2).
 _ATTITUDE_AND_THRUST = 0b0000_0111
@@ -52,90 +50,6 @@ _THRUST_ONLY = _ATTITUDE_AND_THRUST | 0b1000_0000
 _UNUSED_Q = (1.0, 0.0, 0.0, 0.0)
 _HEARTBEAT_PERIOD_S = 1.0
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
-
-NOMINAL_START_T_US = 5_000_000
-"""Simulated time of the first flight step when every vehicle is ready in time (the usual case).
-
-A fixed start makes two runs of a mission identical to the microsecond whatever the wall-clock
-time preflight took (agents as threads or as processes alike); the simulator idles at real time
-before it, so this leaves a few seconds of wall time for connecting and preflight. A swarm that
-takes longer starts later (see ``gcs.supervisor``).
-"""
-HOLD_AT_GOAL_S = 2.0
-"""How long the leader's reference rests at the goal before the descent (the goal is judged there)."""
-SETTLE_ON_GROUND_S = 1.0
-"""Time after the reference touches down before the vehicles are switched to LAND and disarm."""
-
-
-@dataclass(frozen=True)
-class FlightPlan:
-    """The leader reference and the landing schedule, the same in every agent for one mission.
-
-    Attributes:
-        cruise: climb then the path to the goal (held at the goal after it ends).
-        descent: the vertical descent to the ground at the goal.
-        start_t_us: the first flight step (epoch 0's switch time).
-        land_t_us: when the descent starts: the judged flight ends here (the ``land`` phase).
-        touchdown_t_us: when every vehicle switches to LAND.
-    """
-
-    cruise: LeaderReference
-    descent: LeaderReference
-    start_t_us: int
-    land_t_us: int
-    touchdown_t_us: int
-
-    def reference_at(self, t_us: int) -> ReferenceSample:
-        """The leader reference at simulated time ``t_us``."""
-        t_s = t_us / 1e6
-        return self.cruise.sample(t_s) if t_us < self.land_t_us else self.descent.sample(t_s)
-
-
-def flight_plan(mission: Mission, start_t_us: int) -> FlightPlan:
-    """The flight plan of the mission's (first) leader starting at ``start_t_us``.
-
-    Pure: every agent and the supervisor derive it from the mission alone, so they agree on the
-    landing step without exchanging a message.
-    """
-    reference = mission.reference
-    leader = mission.vehicle(mission.leader_ids()[0])
-    profile = ReferenceProfile(
-        cruise_speed_mps=reference.cruise_speed_mps,
-        climb_speed_mps=reference.climb_speed_mps,
-        descent_speed_mps=reference.climb_speed_mps,
-    )
-    cruise = LeaderReference(
-        leader.initial_position_m,
-        reference.points_m(),
-        profile,
-        t0_s=start_t_us / 1e6,
-        climb_altitude_m=reference.climb_altitude_m,
-    )
-    land_t_us = _whole_step(cruise.end_s + HOLD_AT_GOAL_S, mission.timing.control_period_us)
-    descent = LeaderReference(
-        cruise.end_pos_enu_m, np.zeros((0, 3)), profile, t0_s=land_t_us / 1e6, land_altitude_m=0.0
-    )
-    touchdown_t_us = _whole_step(descent.end_s + SETTLE_ON_GROUND_S, mission.timing.control_period_us)
-    return FlightPlan(cruise, descent, start_t_us, land_t_us, touchdown_t_us)
-
-
-def leader_hops_of(epoch: FormationEpoch) -> dict[int, int]:
-    """Hops from every vehicle of an epoch to its nearest leader over the epoch's neighbour graph.
-
-    A follower feeds forward only the accelerations of neighbours with fewer hops (upstream), which
-    keeps the feed-forward acyclic (see ``gcs.core.consensus.leader_hops``).
-    """
-    ids = sorted(epoch.team_of)
-    index = {sysid: i for i, sysid in enumerate(ids)}
-    edges = [(index[a], index[b]) for a, b in epoch.edges if a in index and b in index]
-    leaders = [index[sysid] for sysid in epoch.leader_of_team.values() if sysid in index]
-    hops = leader_hops(len(ids), edges, leaders)
-    return {sysid: int(hops[index[sysid]]) for sysid in ids}
-
-
-def _whole_step(t_s: float, period_us: int) -> int:
-    """The first control step at or after ``t_s`` seconds, in microseconds."""
-    return -(-round(t_s * 1e6) // period_us) * period_us
 
 
 @dataclass(frozen=True)
@@ -182,36 +96,6 @@ class _FlightEnded(Exception):  # noqa: N818 (control flow, not an error)
     def __init__(self, status: str, reason: str, lost: tuple[int, ...] = ()) -> None:
         super().__init__(reason)
         self.status, self.reason, self.lost = status, reason, lost
-
-
-def control_config(mission: Mission, mass_kg: float, max_thrust_n: float) -> ControlConfig:
-    """The control step's configuration from the mission's gains and safety limits.
-
-    The acceleration bounds keep the control core's defaults; tilt and thrust come from the mission.
-    """
-    position = mission.gains.position
-    formation = mission.gains.formation
-    safety = mission.safety
-    return ControlConfig(
-        thrust=ThrustLimits(
-            mass_kg=mass_kg,
-            max_thrust_n=max_thrust_n * safety.max_thrust_fraction,
-            max_tilt_rad=float(np.deg2rad(safety.max_tilt_deg)),
-        ),
-        position=PositionGains(
-            k7=position.k7,
-            k8=position.k8,
-            k9=position.k9,
-            k10=position.k10,
-            k11=position.k11,
-            k12=position.k12,
-        ),
-        formation=FormationGains(
-            lam=formation.lambda_per_s, eta=formation.eta_mps2, k=formation.k_per_s, phi=formation.phi_mps
-        ),
-        acceleration=AccelerationLimits(),
-        rotate_offsets_with_heading=mission.rotate_with_heading,
-    )
 
 
 class Agent:

@@ -28,8 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.agent import NOMINAL_START_T_US, AgentOutcome, AgentSettings, flight_plan
+from gcs.agent import AgentOutcome, AgentSettings
 from gcs.agent_runner import AgentRunner, ProcessAgents, ThreadAgents
+from gcs.flight_plan import NOMINAL_START_T_US, flight_plan
 from gcs.neighbours import ChannelConfig, NeighbourChannel
 from gcs.results import EPOCHS_FILENAME, process_run
 from gcs.sitl_process import SitlProcess

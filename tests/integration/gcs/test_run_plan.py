@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.agent import NOMINAL_START_T_US, flight_plan
+from gcs.flight_plan import NOMINAL_START_T_US, flight_plan
 from gcs.results import read_timeline
 from gcs.supervisor import epoch_record, start_epoch
 from protocols.codec import decode_epoch, encode_epoch
