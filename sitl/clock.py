@@ -133,6 +133,6 @@ class LockstepPacer:
 
 def make_pacer(mode: ClockMode, speedup: float, grace_s: float, wall_s: WallClock = monotonic_s) -> Pacer:
     """The pacer for a clock mode (the CLI's ``--clock``, ``--speedup`` and ``--grace-s``)."""
-    if mode is ClockMode.LOCKSTEP:
+    if ClockMode(mode) is ClockMode.LOCKSTEP:
         return LockstepPacer(grace_s, speedup, wall_s)
     return RealTimePacer(speedup, wall_s)
