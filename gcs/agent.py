@@ -49,6 +49,7 @@ _ATTITUDE_AND_THRUST = 0b0000_0111
 _THRUST_ONLY = _ATTITUDE_AND_THRUST | 0b1000_0000
 _UNUSED_Q = (1.0, 0.0, 0.0, 0.0)
 _HEARTBEAT_PERIOD_S = 1.0
+_PRESENCE_PERIOD_MS = 1000  # simulated time between "preflight done" states before the start
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
 
 
@@ -209,9 +210,18 @@ class Agent:
         return mass, thrust
 
     def _request_streams(self, router: Router) -> None:
-        """Ask for position and attitude at the control rate (autopilots that refuse keep theirs)."""
-        rate_hz = 1e6 / self.period_us
-        for message_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+        """Ask for the mission's telemetry rates, position and attitude at the control rate.
+
+        Autopilots that refuse an interval keep their own rate; the control loop needs only
+        LOCAL_POSITION_NED (and ATTITUDE for the published state) once per control period.
+        """
+        rates_hz = dict(self.mission.timing.telemetry_rates_hz)
+        control_hz = 1e6 / self.period_us
+        rates_hz["LOCAL_POSITION_NED"] = rates_hz["ATTITUDE"] = control_hz
+        for name, rate_hz in sorted(rates_hz.items()):
+            message_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}", None)
+            if message_id is None:
+                raise UserError(f"timing.telemetry_rates_hz names {name}, which is not a MAVLink message.")
             router.command_long(
                 mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(message_id), 1e6 / rate_hz), check=False
             )
@@ -226,35 +236,38 @@ class Agent:
     def _on_attitude(self, message: mavlink.MAVLink_message) -> None:
         self._euler = euler_paper_from_ned((message.roll, message.pitch, message.yaw))
 
-    def _next_step(self, router: Router, answered: bool = True) -> int:
-        """Pump the link until a new control-rate stamp arrives; its ``time_boot_ms``.
-
-        With ``answered`` the stamp is newer than the last one answered with a setpoint; without,
-        newer than the last one returned (while nothing is being answered).
+    def _next_step(self, router: Router) -> int:
+        """Pump the link until a stamp newer than the last answered one arrives; its ``time_boot_ms``.
 
         Raises:
             _FlightEnded: stop requested, or nothing from the vehicle for the link-loss timeout.
         """
-        if not answered:
-            self._answered_ms = self._step_ms if self._step_ms is not None else -1
         while self._step_ms is None or self._step_ms <= self._answered_ms:
-            if self.stop.is_set():
-                raise _FlightEnded("aborted", f"{self.name}: stop requested, landing")
-            try:
-                router.pump(0.05)
-            except LinkClosedError as error:
-                raise _FlightEnded("link_lost", str(error), (self.sysid,)) from None
-            if router.link_lost():
-                raise _FlightEnded(
-                    "link_lost",
-                    f"{self.name} sent nothing for {router.link_loss_timeout_s:g} s (link lost)",
-                    (self.sysid,),
-                )
+            self._pump(router)
+        return self._step_ms
+
+    def _pump(self, router: Router) -> None:
+        """Read and dispatch what the vehicle sent (waiting up to 50 ms); keep our heartbeat going.
+
+        Raises:
+            _FlightEnded: stop requested, or nothing from the vehicle for the link-loss timeout.
+        """
+        if self.stop.is_set():
+            raise _FlightEnded("aborted", f"{self.name}: stop requested, landing")
+        try:
+            router.pump(0.05)
+        except LinkClosedError as error:
+            raise _FlightEnded("link_lost", str(error), (self.sysid,)) from None
+        if router.link_lost():
+            raise _FlightEnded(
+                "link_lost",
+                f"{self.name} sent nothing for {router.link_loss_timeout_s:g} s (link lost)",
+                (self.sysid,),
+            )
         now_s = self.clock_s()
         if now_s - self._last_heartbeat_sent_s >= _HEARTBEAT_PERIOD_S:
             router.send_heartbeat()
             self._last_heartbeat_sent_s = now_s
-        return self._step_ms
 
     def _publish(
         self, channel: NeighbourChannel, t_ms: int, epoch: FormationEpoch | None, flags: StateFlags
@@ -310,39 +323,45 @@ class Agent:
     # --- phases -------------------------------------------------------------------------------
 
     def _wait_for_start(self, router: Router, channel: NeighbourChannel) -> FormationEpoch:
-        """Publish "preflight done" states (disarmed, on the ground) until epoch 0 is announced.
+        """Publish "preflight done" (disarmed, on the ground) once a second until epoch 0 arrives.
 
         Nothing is armed and nothing holds the lockstep clock meanwhile, so vehicles that connect
-        late still see time pass (heartbeats, telemetry) while the others wait.
+        late still see time pass (heartbeats, telemetry) while the others wait; one state a second
+        is enough for the supervisor to see us, and spares the channel a swarm's worth of states
+        every step.
         """
         deadline_s = self.clock_s() + self.settings.preflight_timeout_s
         while True:
-            t_ms = self._next_step(router, answered=False)
-            self._publish(channel, t_ms, None, StateFlags.NONE)
             epoch = channel.wait_for_epoch(0, 0.0)
             if epoch is not None:
-                if t_ms * 1000 >= epoch.switch_t_us:
+                if self._step_ms is None or self._step_ms * 1000 >= epoch.switch_t_us:
                     raise _FlightEnded("failed", f"{self.name} learnt of the start step too late")
                 return epoch
+            self._pump(router)
+            t_ms = self._step_ms
+            if t_ms is not None and (
+                self._published_ms < 0 or t_ms - self._published_ms >= _PRESENCE_PERIOD_MS
+            ):
+                self._publish(channel, t_ms, None, StateFlags.NONE)
             if self.clock_s() > deadline_s:
                 raise _FlightEnded("failed", f"{self.name}: the supervisor never announced the start")
 
     def _arm_and_stream_until(self, router: Router, channel: NeighbourChannel, start_t_us: int) -> None:
         """Arm, then answer every step with zero thrust on the ground until the start step.
 
-        The first answer is the step already published while waiting for the start, and it goes
-        out before the arm command: the vehicle then follows our zero thrust from the step it arms
-        instead of idling its motors for however long the command takes in wall time (which would
-        make the energy metric differ between runs). In lockstep every step also waits until the
-        neighbours have reached it, so the clock advances no faster than the slowest agent and
-        nobody who arms late finds the start step already past.
+        The first answer goes out before the arm command: the vehicle then follows our zero thrust
+        from the step it arms instead of idling its motors for however long the command takes in
+        wall time (which would make the energy metric differ between runs). In lockstep every step
+        also waits until the neighbours have reached it, so the clock advances no faster than the
+        slowest agent and nobody who arms late finds the start step already past.
         """
-        flags = StateFlags.ARMED | StateFlags.OFFBOARD
-        t_ms = self._published_ms  # the newest step, published by _wait_for_start
+        assert self._step_ms is not None
+        t_ms = self._step_ms
         armed = False
         while t_ms * 1000 < start_t_us:
-            if armed:
-                self._publish(channel, t_ms, None, flags)
+            self._publish(
+                channel, t_ms, None, StateFlags.ARMED | StateFlags.OFFBOARD if armed else StateFlags.NONE
+            )
             if self.lockstep:
                 self._wait_neighbours_reached(channel, t_ms * 1000)
             self._send_ground_setpoint(router, t_ms)
