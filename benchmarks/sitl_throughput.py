@@ -29,12 +29,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import socket
 import subprocess
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -111,13 +113,24 @@ def telemetry_rtf(count: int, clock: Clock) -> tuple[float, float]:
     return periods * CONTROL_PERIOD_US * 1e-6 / elapsed, sent / elapsed
 
 
-def lockstep_rtf(count: int, periods: int = 500) -> float:
+def _process_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) used so far by process ``pid`` (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def lockstep_rtf(count: int, periods: int = 500) -> tuple[float, float]:
     """Wall-clock real-time factor of a lockstep run of ``swarm-gcs sitl`` with a minimal GCS.
 
     The simulator runs as the subprocess a GCS would start; this process is the GCS: one pymavlink
     TCP link per vehicle, every vehicle armed in GUIDED, and each LOCAL_POSITION_NED answered with
     a level hover setpoint echoing its ``time_boot_ms``. The figure includes both sides' work and
     the loopback round trips, so it bounds what a mission can reach.
+
+    Returns:
+        The wall-clock real-time factor, and the CPU real-time factor: simulated time over the CPU
+        time both processes used in the measured window (what an unloaded machine would reach if
+        the round trips cost nothing; on a loaded machine the two processes wait for each other).
     """
     command = [sys.executable, "-m", "gcs.cli", "sitl", "--count", str(count), "--tcp-base-port", "0"]
     command += ["--clock", "lockstep", "--speedup", "inf", "--grace-s", "5"]
@@ -135,6 +148,7 @@ def lockstep_rtf(count: int, periods: int = 500) -> float:
         level = [1.0, 0.0, 0.0, 0.0]
         last_ms = [-1] * count
         start_ms = start_s = None
+        start_cpu_s = 0.0
         for _ in range(periods):
             for sysid, link in enumerate(links, start=1):
                 position = link.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=10)
@@ -144,8 +158,11 @@ def lockstep_rtf(count: int, periods: int = 500) -> float:
                 link.mav.set_attitude_target_send(position.time_boot_ms, sysid, 1, 7, level, 0, 0, 0, thrust)
             if start_s is None:
                 start_ms, start_s = min(last_ms), time.perf_counter()
+                start_cpu_s = time.process_time() + _process_cpu_s(process.pid)
         elapsed_s = time.perf_counter() - start_s
-        return (min(last_ms) - start_ms) / 1000.0 / elapsed_s
+        cpu_s = time.process_time() + _process_cpu_s(process.pid) - start_cpu_s
+        simulated_s = (min(last_ms) - start_ms) / 1000.0
+        return simulated_s / elapsed_s, simulated_s / cpu_s
     finally:
         process.send_signal(signal.SIGINT)
         process.communicate(timeout=10)
@@ -174,8 +191,11 @@ def main() -> None:
         telemetry, rate = max(telemetry_rtf(count, clock) for _ in range(args.repeats))
         print(f"{row} {telemetry:>14.2f} {rate:>9.0f}")
     if args.lockstep:
-        factor = lockstep_rtf(args.lockstep)
-        print(f"lockstep, {args.lockstep} vehicles, simulator process + minimal GCS: {factor:.1f}x real time")
+        wall, cpu = lockstep_rtf(args.lockstep)
+        print(
+            f"lockstep, {args.lockstep} vehicles, simulator process + minimal GCS: "
+            f"{wall:.1f}x real time (wall clock), {cpu:.1f}x per CPU second of both processes"
+        )
 
 
 if __name__ == "__main__":

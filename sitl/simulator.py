@@ -18,7 +18,7 @@ stop it from a signal handler.
 from __future__ import annotations
 
 import selectors
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 
 from protocols import frames
@@ -117,7 +117,11 @@ class Simulator:
             for endpoint, where in zip(self.endpoints, ports, strict=True):
                 self.transports.append(
                     VehicleTransport(
-                        self._selector, where.tcp, where.udp_target, endpoint.receive, endpoint.forget_peer
+                        self._selector,
+                        where.tcp,
+                        where.udp_target,
+                        self._receiver(endpoint),
+                        endpoint.forget_peer,
                     )
                 )
         except OSError as error:
@@ -129,8 +133,20 @@ class Simulator:
                 "choose another --tcp-base-port or --bind address."
             ) from error
         self._offboard: list[bool] = [False] * fleet.count
+        # Offboard vehicles that have not answered the current step yet (lockstep), and vehicles
+        # with replies queued since the last flush: both kept incrementally, so a step of a large
+        # swarm whose answers arrive one by one costs O(N), not O(N²).
+        self._unanswered: list[VehicleEndpoint] = []
+        self._replied: set[int] = set()
         self.wire: WireState | None = None
         """The telemetry of the current step in wire units (None until :meth:`start`)."""
+
+    def _receiver(self, endpoint: VehicleEndpoint) -> Callable[[Hashable, bytes], None]:
+        def receive(peer: Hashable, data: bytes) -> None:
+            endpoint.receive(peer, data)
+            self._replied.add(endpoint.index)
+
+        return receive
 
     # ---- lifecycle ----------------------------------------------------------------------------
 
@@ -167,7 +183,7 @@ class Simulator:
         delay = self._pacer.delay_s(t_us, any(self._offboard), self.all_answered())
         if delay > 0.0:
             dispatch(self._selector, min(delay, _MAX_POLL_S))
-            self._flush()
+            self._flush_replies()
             return False
         dispatch(self._selector, 0.0)
         self.step()
@@ -196,11 +212,8 @@ class Simulator:
     def all_answered(self) -> bool:
         """True when every offboard vehicle's last setpoint echoes the current ``time_boot_ms``."""
         t_ms = self.fleet.time_us // 1000
-        return all(
-            endpoint.last_setpoint_time_boot_ms == t_ms
-            for endpoint, offboard in zip(self.endpoints, self._offboard, strict=True)
-            if offboard
-        )
+        self._unanswered = [e for e in self._unanswered if e.last_setpoint_time_boot_ms != t_ms]
+        return not self._unanswered
 
     def step(self) -> None:
         """Simulate one control period, announce its events, and publish telemetry."""
@@ -221,12 +234,23 @@ class Simulator:
     def _publish(self) -> None:
         telemetry = self.fleet.telemetry()
         self._offboard = [bool(flag) for flag in telemetry.offboard_active]
+        self._unanswered = [e for e, offboard in zip(self.endpoints, self._offboard, strict=True) if offboard]
         self.wire = wire_state(telemetry, self._home, self.fleet.get_param(PARAM_OMEGA_MAX))
         for endpoint in self.endpoints:
             endpoint.publish(self.wire)
 
     def _flush(self) -> None:
+        """Send every vehicle's queued packets (after a step, when all have telemetry)."""
         for endpoint, transport in zip(self.endpoints, self.transports, strict=True):
             packets = endpoint.take_outgoing()
             if packets:
                 transport.send(packets)
+        self._replied.clear()
+
+    def _flush_replies(self) -> None:
+        """Send the replies of the vehicles that received something since the last flush."""
+        for i in self._replied:
+            packets = self.endpoints[i].take_outgoing()
+            if packets:
+                self.transports[i].send(packets)
+        self._replied.clear()
