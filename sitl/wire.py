@@ -107,6 +107,8 @@ def wire_state(telemetry: Any, home: frames.GeoPoint, omega_max_rad_s: ArrayLike
     )
     pwm = _PWM_MIN + np.rint(_PWM_SPAN * np.clip(rotor_fraction, 0.0, 1.0)).astype(np.int64)
     wind_ned = frames.enu_to_ned(telemetry.wind_enu_mps)
+    wind_speed = np.hypot(wind_ned[:, 0], wind_ned[:, 1])
+    wind_from_deg = np.rad2deg(np.arctan2(-wind_ned[:, 1], -wind_ned[:, 0])) % 360.0  # calm: 0
     t_us = int(telemetry.t_us)
     return WireState(
         t_us=t_us,
@@ -125,8 +127,8 @@ def wire_state(telemetry: Any, home: frames.GeoPoint, omega_max_rad_s: ArrayLike
         heading_cdeg=_centidegrees(euler_ned[:, 2]).tolist(),
         course_cdeg=_centidegrees(np.arctan2(vel_ned[:, 1], vel_ned[:, 0])).tolist(),
         servo_pwm=pwm.tolist(),
-        wind_direction_deg=(np.rad2deg(np.arctan2(-wind_ned[:, 1], -wind_ned[:, 0])) % 360.0).tolist(),
-        wind_speed_mps=np.hypot(wind_ned[:, 0], wind_ned[:, 1]).tolist(),
+        wind_direction_deg=np.where(wind_speed > 0.0, wind_from_deg, 0.0).tolist(),
+        wind_speed_mps=wind_speed.tolist(),
         wind_speed_z_mps=wind_ned[:, 2].tolist(),
         armed=np.asarray(telemetry.armed, dtype=bool).tolist(),
         custom_mode=np.asarray(telemetry.mode, dtype=np.int64).tolist(),

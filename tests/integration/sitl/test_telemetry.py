@@ -9,6 +9,7 @@ import pytest
 
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import FORCE_ARM_MAGIC, CopterMode
+from protocols.world import Wind, World
 from tests.integration.sitl.conftest import arm_guided, command, take_off, tcp_client, wait_for
 
 pytestmark = pytest.mark.integration
@@ -74,4 +75,16 @@ def test_command_int_takeoff_and_mode(sitl_factory: Any) -> None:
     ack = wait_for(link, "COMMAND_ACK", lambda m: m.command == mavlink.MAV_CMD_NAV_LAND)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED
     wait_for(link, "HEARTBEAT", lambda m: m.custom_mode == CopterMode.LAND)
+    link.close()
+
+
+def test_wind_reports_where_the_wind_comes_from(sitl_factory: Any) -> None:
+    # 2 m/s blowing towards the east (ENU +x) comes from the west: 270°.
+    world = World(wind=Wind(constant_mps=(2.0, 0.0, 0.0)))
+    running = sitl_factory(1, speedup=20.0, world=world)
+    link = tcp_client(running, 0)
+    wind = wait_for(link, "WIND")
+    assert wind.direction == pytest.approx(270.0, abs=0.01)
+    assert wind.speed == pytest.approx(2.0, rel=1e-6)
+    assert wind.speed_z == pytest.approx(0.0, abs=1e-6)
     link.close()
