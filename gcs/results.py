@@ -418,8 +418,12 @@ def compute_metrics(run: Run) -> dict[str, object]:
     ]
     deviation = _leader_deviation(run, track)
     disturbances = _disturbances(run, errors, deviation, flight_end)
-    closest = metrics.min_vehicle_distance(track)
-    clearance = metrics.min_obstacle_clearance(track, run.spec.obstacles) if run.spec.obstacles else None
+    # Judged from the first epoch on: before it the vehicles sit still where they started, so their
+    # distances tie and the argmin would be the first logged instant, which depends on when each
+    # agent happened to connect rather than on the flight.
+    flown = track.between(run.epochs[0].t_s, np.inf) if run.epochs else track
+    closest = metrics.min_vehicle_distance(flown)
+    clearance = metrics.min_obstacle_clearance(flown, run.spec.obstacles) if run.spec.obstacles else None
     collisions = [
         {"t_s": e.t_s, "sysid": sysid, "severity": e.severity, "text": e.text}
         for sysid, v in sorted(run.vehicles.items())

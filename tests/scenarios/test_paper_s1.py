@@ -6,8 +6,6 @@ and agents as separate processes give the same metrics as agents in one process.
 
 from __future__ import annotations
 
-import json
-
 import pytest
 
 from gcs.supervisor import RunResult
@@ -43,25 +41,12 @@ def test_s1_no_collision_and_goal_reached(s1: RunResult) -> None:
     assert s1.metrics["goal"]["error_m"] <= 0.2
 
 
-def flight_metrics(run: RunResult) -> dict:
-    """``metrics.json`` minus the one wall-clock trace it holds today: when the vehicles sit still on
-    the ground before the start, their distances tie, and ``separation.t_s`` is the first logged
-    instant, which depends on when the agent connected. (Requested from the results engineer:
-    judge the separation over the flight only; then this reduces to comparing the bytes.)
-    """
-    metrics = json.loads((run.out_dir / "metrics.json").read_text())
-    start_s = metrics["epochs"][0]["start_s"]
-    if metrics["separation"]["t_s"] < start_s:
-        metrics["separation"]["t_s"] = "before the start"
-    return metrics
-
-
 def test_same_mission_twice_gives_identical_metrics(s1: RunResult, fly: Flight) -> None:
     again = fly("paper-s1-diamond")
-    assert flight_metrics(again) == flight_metrics(s1)
+    assert (again.out_dir / "metrics.json").read_bytes() == (s1.out_dir / "metrics.json").read_bytes()
 
 
 def test_agents_as_processes_give_the_same_metrics(s1: RunResult, fly: Flight) -> None:
     separate = fly("paper-s1-diamond", agents="processes")
     assert separate.ok, separate.reasons
-    assert flight_metrics(separate) == flight_metrics(s1)
+    assert (separate.out_dir / "metrics.json").read_bytes() == (s1.out_dir / "metrics.json").read_bytes()
