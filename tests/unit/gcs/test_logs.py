@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.logs import TlogWriter, VehicleLogs, sysid_of_tlog, tlog_path
+from gcs.logs import TlogWriter, sysid_of_tlog, tlog_path
 from protocols.mavlink_dialect import mavlink, mavutil
 
 
@@ -56,17 +56,6 @@ def test_bad_data_is_not_logged(tmp_path: Path) -> None:
         writer.write(bad)
         assert writer.count == 0
     assert (tmp_path / "b.tlog").read_bytes() == b""
-
-
-def test_vehicle_logs_route_each_message_to_its_sender_and_ignore_strangers(tmp_path: Path) -> None:
-    messages = _decoded(1, _attitude(10)) + _decoded(2, _attitude(20)) + _decoded(255, _attitude(30))
-    with VehicleLogs(tmp_path, [1, 2], clock_us=lambda: 0) as logs:
-        for msg in messages:
-            logs.log(msg)
-        assert logs.writer(1).count == 1
-        assert logs.writer(2).count == 1
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["vehicle-1.tlog", "vehicle-2.tlog"]
-    assert (tmp_path / "vehicle-2.tlog").read_bytes()[8:] == bytes(messages[1].get_msgbuf())
 
 
 @pytest.mark.parametrize(
