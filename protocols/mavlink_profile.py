@@ -58,8 +58,6 @@ class CopterMode(IntEnum):
     LAND = 9  # descends and disarms on the ground
 
 
-OFFBOARD_MODE = CopterMode.GUIDED
-
 # Parameters the GCS reads from a vehicle to scale its commands. Real autopilots have no such
 # parameters; for them the mission file gives the values.
 PARAM_MASS_KG = "VEH_MASS_KG"
@@ -80,16 +78,6 @@ DEFAULT_MESSAGE_RATES_HZ: dict[str, float] = {
     "SERVO_OUTPUT_RAW": 50.0,  # motor outputs, PWM 1000 + 1000·ω/ω_max; the GCS's energy metric
     "WIND": 10.0,  # the wind the vehicle flies in (ardupilotmega message)
 }
-
-# The messages sent once per control period in lockstep, stamped with the new time: a GCS answers
-# each LOCAL_POSITION_NED with one SET_ATTITUDE_TARGET echoing its time_boot_ms.
-CONTROL_RATE_MESSAGES: tuple[str, ...] = (
-    "ATTITUDE",
-    "ATTITUDE_QUATERNION",
-    "LOCAL_POSITION_NED",
-    "GLOBAL_POSITION_INT",
-    "SERVO_OUTPUT_RAW",
-)
 
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM ids) and the messages each one sets, after
 # ArduPilot's grouping; MAV_DATA_STREAM_ALL (0) sets every message of every group.
