@@ -29,12 +29,14 @@ from pathlib import Path
 import numpy as np
 
 from gcs.core.gains import ControlConfig
+from gcs.core.reference import LeaderReference, ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
 from gcs.flight_plan import FlightPlan, control_config, flight_plan, leader_hops_of
 from gcs.link import LinkClosedError, VehicleLink
 from gcs.logs import TlogWriter, tlog_path
 from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
 from gcs.router import CommandError, LinkTimeoutError, Router
+from gcs.switching import PhaseSchedule, check_epoch_topology, mission_plan, team_reference
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
 from protocols.errors import UserError
 from protocols.frames import euler_paper_from_ned, ned_to_enu, normalised_thrust, quaternion_ned_from_paper
@@ -137,6 +139,8 @@ class Agent:
         self._thrust_n = 0.0
         self._last_heartbeat_sent_s = -np.inf
         self._log: TlogWriter | None = None
+        # The obstacle plan, recomputed from the mission exactly as the supervisor computes it.
+        self._plan = mission_plan(mission)
 
     # --- the whole life -----------------------------------------------------------------------
 
@@ -188,12 +192,17 @@ class Agent:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {ended.reason}")
         try:
             self._arm_and_stream_until(router, channel, epoch.switch_t_us)
-            plan = flight_plan(self.mission, epoch.switch_t_us)
-            self._fly(router, channel, config, epoch, plan)
+            schedule = (
+                PhaseSchedule.build(self.mission, self._plan, epoch.switch_t_us)
+                if self._plan is not None
+                else None
+            )
+            plan = schedule.flight if schedule is not None else flight_plan(self.mission, epoch.switch_t_us)
+            self._fly(router, channel, config, epoch, plan, schedule=schedule)
         except _FlightEnded as ended:
             landed = self._land(router)
             return AgentOutcome(self.sysid, ended.status, ended.reason, ended.lost, landed)
-        except (CommandError, LinkTimeoutError, LinkClosedError) as error:
+        except (CommandError, LinkTimeoutError, LinkClosedError, UserError) as error:
             landed = self._land(router)
             return AgentOutcome(self.sysid, "failed", f"{self.name}: {error}", (), landed)
         if not self._land(router):
@@ -379,19 +388,27 @@ class Agent:
         config: ControlConfig,
         epoch: FormationEpoch,
         plan: FlightPlan,
+        *,
+        schedule: PhaseSchedule | None,
     ) -> None:
-        """The formation flight from the start step to the touchdown step."""
+        """The formation flight from the start step to the touchdown step.
+
+        With an obstacle plan (``schedule``) the epochs come at the steps the plan fixes, offsets
+        follow the phase, and a vehicle leading a team of its own tracks that team's reference.
+        """
         yaw_rad = float(self._euler[2])
         flags = StateFlags.ARMED | StateFlags.OFFBOARD
         max_thrust_n = config.thrust.max_thrust_n / self.mission.safety.max_thrust_fraction
         t_ms = epoch.switch_t_us // 1000
         hops = leader_hops_of(epoch)
+        team_ref: LeaderReference | None = None
         while True:
             t_us = t_ms * 1000
-            newer = channel.epoch_at(t_us)
-            if newer is not None and newer.epoch != epoch.epoch:
+            newer = self._epoch_due(channel, schedule, epoch, t_us)
+            if newer is not None:
                 epoch = newer
                 hops = leader_hops_of(epoch)
+                team_ref = self._team_reference(epoch, t_us)
             neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
             if neighbours_of != channel.neighbours:
                 channel.set_neighbours(neighbours_of)
@@ -403,7 +420,13 @@ class Agent:
             states = self._neighbour_states(channel, t_us)
             team = epoch.team_of[self.sysid]
             is_leader = epoch.leader_of_team.get(team) == self.sysid
-            offsets = epoch.offsets_enu_m
+            if schedule is None:
+                offsets, rates = epoch.offsets_enu_m, None
+            else:
+                offsets, rates = schedule.offsets_at(epoch.epoch, t_us)
+            reference: ReferenceSample | None = None
+            if is_leader:
+                reference = plan.reference_at(t_us) if team_ref is None else team_ref.sample(t_us / 1e6)
             output = control_step(
                 self._pos_enu,
                 self._vel_enu,
@@ -411,14 +434,14 @@ class Agent:
                 [
                     NeighbourInput(
                         s.pos_enu_m,
-                        s.vel_enu_mps,
+                        s.vel_enu_mps if rates is None else _moving_offset_velocity(s, rates, self.sysid),
                         s.acc_enu_mps2,
                         offsets[s.sysid],
                         hops[s.sysid] < hops[self.sysid],
                     )
                     for _, s in sorted(states.items())
                 ],
-                plan.reference_at(t_us) if is_leader else None,
+                reference,
                 config=config,
                 yaw_setpoint_rad=yaw_rad,
             )
@@ -427,6 +450,66 @@ class Agent:
             q = tuple(float(c) for c in quaternion_ned_from_paper(output.euler_rad))
             self._send_setpoint(router, t_ms, q, float(normalised_thrust(output.thrust_n, max_thrust_n)))
             t_ms = self._next_step(router)
+
+    def _epoch_due(
+        self, channel: NeighbourChannel, schedule: PhaseSchedule | None, epoch: FormationEpoch, t_us: int
+    ) -> FormationEpoch | None:
+        """The epoch to adopt at step ``t_us`` (its topology checked), or None to keep ``epoch``.
+
+        Without a plan, whatever newer epoch the channel holds for this step. With a plan, the next
+        epoch is due at the step this agent computed for it: wait for its announcement (the
+        supervisor sends it ahead, so this rarely waits) and check that it is the expected one.
+
+        Raises:
+            _FlightEnded: the announcement did not come in time, does not match the plan, or its
+                neighbour graph leaves a vehicle without a leader.
+        """
+        if schedule is None:
+            newer = channel.epoch_at(t_us)
+            if newer is None or newer.epoch == epoch.epoch:
+                return None
+        else:
+            index = epoch.epoch + 1
+            if index >= len(schedule.switch_t_us) or t_us < schedule.switch_t_us[index]:
+                return None
+            timeout_s = self.mission.safety.link_loss_timeout_s
+            if channel.wait_for_epoch(index, timeout_s) is None:
+                raise _FlightEnded(
+                    "failed", f"{self.name}: formation epoch {index} was not announced within {timeout_s:g} s"
+                )
+            newer = channel.epoch_at(t_us)
+            expected = schedule.epoch(index)
+            if newer is None or (newer.epoch, newer.switch_t_us, newer.formation) != (
+                expected.epoch,
+                expected.switch_t_us,
+                expected.formation,
+            ):
+                raise _FlightEnded(
+                    "failed",
+                    f"{self.name}: the announced epoch {newer.epoch if newer else None} does not match "
+                    f"epoch {index} ({expected.formation} at t={expected.switch_t_us / 1e6:.2f} s) of "
+                    "the plan computed from the mission",
+                )
+        try:
+            check_epoch_topology(newer)
+        except UserError as error:
+            raise _FlightEnded("failed", f"{self.name}: {error}") from None
+        return newer
+
+    def _team_reference(self, epoch: FormationEpoch, t_us: int) -> LeaderReference | None:
+        """This vehicle's reference when it leads a team other than the swarm leader's, else None."""
+        team = epoch.team_of[self.sysid]
+        if team == 0 or epoch.leader_of_team.get(team) != self.sysid:
+            return None
+        return team_reference(
+            self.mission,
+            epoch,
+            team,
+            t_us,
+            pos_enu_m=self._pos_enu,
+            vel_enu_mps=self._vel_enu,
+            acc_enu_mps2=self._acc_cmd,
+        )
 
     def _neighbour_states(self, channel: NeighbourChannel, t_us: int) -> dict[int, NeighbourState]:
         """The neighbours' states for this step: of step k in lockstep, the fresh latest in real time."""
@@ -492,3 +575,15 @@ class Agent:
         except (CommandError, LinkTimeoutError, LinkClosedError):
             return False
         return not router.status.armed
+
+
+def _moving_offset_velocity(
+    state: NeighbourState, rates: dict[int, tuple[float, float, float]], own: int
+) -> np.ndarray:
+    """A neighbour's velocity as the consensus needs it when the offsets move.
+
+    The consensus reference is ``x̄ᵢ = avg(xⱼ + dᵢⱼ)``; with time-varying offsets its velocity is
+    ``avg(vⱼ + ḋᵢⱼ)``, ``ḋᵢⱼ = ḋᵢ − ḋⱼ``. Adding the relative offset rate to the neighbour's velocity
+    gives the control step exactly that, so a vehicle tracks a moving slot without lagging it.
+    """
+    return np.asarray(state.vel_enu_mps, dtype=float) + np.subtract(rates[own], rates[state.sysid])

@@ -10,19 +10,29 @@ from protocols.errors import UserError
 
 
 def _check(args: argparse.Namespace) -> int:
-    """Validate each mission; print ``ok`` and its summary, or every problem. 1 if any failed."""
+    """Validate each mission and plan its obstacles; print ``ok``, its summary and the plan's phases,
+    or every problem (a mission the planner cannot solve says "no feasible path: ..."). 1 if any failed.
+    """
+    from gcs.switching import mission_plan
     from protocols.mission import load_mission
 
     failed = False
     for path in args.missions:
         try:
             mission = load_mission(path)
+            plan = mission_plan(mission, str(path))
         except UserError as error:
             print(error, file=sys.stderr)
             failed = True
             continue
         print(f"ok {path}")
         print(f"   {mission.summary()}")
+        if plan is not None:
+            phases = " -> ".join(phase.formation for phase in plan.phases)
+            print(
+                f"   plan: {phases}; path {plan.cost_m:.1f} m flown in all, min clearance "
+                f"{plan.min_clearance_m:.2f} m, min separation {plan.min_separation_m:.2f} m"
+            )
     return 1 if failed else 0
 
 
@@ -42,8 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check = subparsers.add_parser(
         "check",
         help="validate mission files",
-        description="Validate mission files: print 'ok' and a summary for each, or every problem "
-        "(file:line: field: what is wrong) and exit 1.",
+        description="Validate mission files and plan their obstacles: print 'ok', a summary and "
+        "the planned formation phases for each, or every problem (file:line: field: what is wrong; "
+        "'no feasible path: ...' when the obstacles cannot be passed) and exit 1.",
     )
     check.add_argument("missions", nargs="+", metavar="MISSION", help="mission file (YAML or JSON)")
     check.set_defaults(func=_check)

@@ -11,6 +11,7 @@ import numpy as np
 
 from gcs.core.consensus import leader_hops
 from gcs.core.gains import AccelerationLimits, ControlConfig, FormationGains, PositionGains
+from gcs.core.plan import Plan
 from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
 from protocols.codec import FormationEpoch
 from protocols.mission import Mission
@@ -54,31 +55,50 @@ class FlightPlan:
         return self.cruise.sample(t_s) if t_us < self.land_t_us else self.descent.sample(t_s)
 
 
-def flight_plan(mission: Mission, start_t_us: int) -> FlightPlan:
-    """The flight plan of the mission's (first) leader starting at ``start_t_us``.
-
-    Pure: every agent and the supervisor derive it from the mission alone, so they agree on the
-    landing step without exchanging a message.
-    """
+def reference_profile(mission: Mission) -> ReferenceProfile:
+    """Speeds of every leader reference of the mission (the swarm leader's and team leaders')."""
     reference = mission.reference
-    leader = mission.vehicle(mission.leader_ids()[0])
-    profile = ReferenceProfile(
+    return ReferenceProfile(
         cruise_speed_mps=reference.cruise_speed_mps,
         climb_speed_mps=reference.climb_speed_mps,
         descent_speed_mps=reference.climb_speed_mps,
     )
+
+
+def flight_plan(
+    mission: Mission, start_t_us: int, plan: Plan | None = None, *, hold_until_t_us: int = 0
+) -> FlightPlan:
+    """The flight plan of the mission's (first) leader starting at ``start_t_us``.
+
+    Pure: every agent and the supervisor derive it from the mission alone, so they agree on the
+    landing step without exchanging a message.
+
+    Args:
+        mission: the validated mission.
+        start_t_us: the first flight step.
+        plan: the obstacle plan, when the mission has obstacles: the leader then flies the plan's
+            collision-free path (after the climb) instead of the mission's waypoints.
+        hold_until_t_us: the descent starts no earlier than this (a formation switch still to
+            settle after the leader reached the goal).
+    """
+    reference = mission.reference
+    leader = mission.vehicle(mission.leader_ids()[0])
+    profile = reference_profile(mission)
+    waypoints = reference.points_m() if plan is None else np.asarray(plan.leader_path_enu_m[1:])
     cruise = LeaderReference(
         leader.initial_position_m,
-        reference.points_m(),
+        waypoints,
         profile,
         t0_s=start_t_us / 1e6,
         climb_altitude_m=reference.climb_altitude_m,
     )
-    land_t_us = _whole_step(cruise.end_s + HOLD_AT_GOAL_S, mission.timing.control_period_us)
+    land_t_us = max(
+        whole_step(cruise.end_s + HOLD_AT_GOAL_S, mission.timing.control_period_us), hold_until_t_us
+    )
     descent = LeaderReference(
         cruise.end_pos_enu_m, np.zeros((0, 3)), profile, t0_s=land_t_us / 1e6, land_altitude_m=0.0
     )
-    touchdown_t_us = _whole_step(descent.end_s + SETTLE_ON_GROUND_S, mission.timing.control_period_us)
+    touchdown_t_us = whole_step(descent.end_s + SETTLE_ON_GROUND_S, mission.timing.control_period_us)
     return FlightPlan(cruise, descent, start_t_us, land_t_us, touchdown_t_us)
 
 
@@ -96,7 +116,7 @@ def leader_hops_of(epoch: FormationEpoch) -> dict[int, int]:
     return {sysid: int(hops[index[sysid]]) for sysid in ids}
 
 
-def _whole_step(t_s: float, period_us: int) -> int:
+def whole_step(t_s: float, period_us: int) -> int:
     """The first control step at or after ``t_s`` seconds, in microseconds."""
     return -(-round(t_s * 1e6) // period_us) * period_us
 

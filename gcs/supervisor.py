@@ -34,6 +34,7 @@ from gcs.flight_plan import NOMINAL_START_T_US, flight_plan
 from gcs.neighbours import ChannelConfig, NeighbourChannel
 from gcs.results import EPOCHS_FILENAME, process_run
 from gcs.sitl_process import SitlProcess
+from gcs.switching import PhaseSchedule, mission_plan
 from protocols.codec import FormationEpoch
 from protocols.errors import UserError
 from protocols.mavlink_profile import GCS_SYSTEM_ID
@@ -44,6 +45,7 @@ _START_MARGIN_US = 1_000_000  # simulated time left for arming between the annou
 _PROGRESS_PERIOD_S = 0.5
 _PREFLIGHT_TIMEOUT_S = 30.0
 _PREFLIGHT_PER_VEHICLE_S = 0.5  # connecting, parameters and zenoh declarations grow with the swarm
+_ANNOUNCE_AHEAD_US = 2_000_000  # simulated time by which an epoch is announced before its switch step
 
 
 @dataclass
@@ -154,6 +156,8 @@ class Supervisor:
         self.preflight_timeout_s = _PREFLIGHT_TIMEOUT_S + _PREFLIGHT_PER_VEHICLE_S * len(
             self.mission.vehicles
         )
+        # Planned before anything starts: no feasible path fails the run before anyone arms.
+        self.plan = mission_plan(self.mission, str(self.mission_path))
 
     # --- the run ------------------------------------------------------------------------------
 
@@ -216,14 +220,20 @@ class Supervisor:
         sysids = mission.system_ids()
         self.runner.start()
         start_t_us = self._wait_ready(channel, sysids)
-        epoch = start_epoch(mission, start_t_us)
-        plan = flight_plan(mission, start_t_us)
-        timeline = [
-            epoch_record(epoch),
-            {"time_us": start_t_us, "phase": "takeoff"},
-            {"time_us": plan.land_t_us, "phase": "land"},
-        ]
-        (self.out_dir / EPOCHS_FILENAME).write_text("".join(json.dumps(r) + "\n" for r in timeline))
+        schedule = PhaseSchedule.build(mission, self.plan, start_t_us) if self.plan is not None else None
+        if schedule is None:
+            epoch = start_epoch(mission, start_t_us)
+            plan = flight_plan(mission, start_t_us)
+            pending: list[FormationEpoch] = []
+        else:
+            epoch, *pending = (schedule.epoch(k) for k in range(len(schedule.switch_t_us)))
+            plan = schedule.flight
+        timeline = [epoch_record(epoch), {"time_us": start_t_us, "phase": "takeoff"}]
+        if schedule is not None:
+            timeline.append({"time_us": schedule.path_start_t_us, "phase": "cruise"})
+        timeline.append({"time_us": plan.land_t_us, "phase": "land"})
+        epochs_path = self.out_dir / EPOCHS_FILENAME
+        epochs_path.write_text("".join(json.dumps(r) + "\n" for r in timeline))
         channel.publish_epoch(epoch)
         wall_start = time.monotonic()
         limit_t_us = start_t_us + round(mission.timing.time_limit_s * 1e6)
@@ -235,6 +245,9 @@ class Supervisor:
         while not self.runner.done():
             self.runner.join(0.05)
             sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
+            while pending and sim_t_us >= max(start_t_us, pending[0].switch_t_us - _ANNOUNCE_AHEAD_US):
+                epoch = pending.pop(0)
+                self._announce(channel, epoch, epochs_path)
             if sim_t_us >= last_flight_step_us and not lockstep_wall_s:
                 lockstep_wall_s = time.monotonic() - wall_start
             if sim_t_us > limit_t_us and not self.stop.is_set():
@@ -269,6 +282,17 @@ class Supervisor:
             lockstep_wall_s,
             (last_flight_step_us - start_t_us) / 1e6 if lockstep_wall_s else 0.0,
         )
+
+    @staticmethod
+    def _announce(channel: NeighbourChannel, epoch: FormationEpoch, epochs_path: Path) -> None:
+        """Publish a planned epoch ahead of its switch step and add it to ``epochs.jsonl``.
+
+        The agents computed the same switch step from the mission and wait for this announcement
+        there, so the whole swarm switches together at that step.
+        """
+        channel.publish_epoch(epoch)
+        with epochs_path.open("a") as timeline:
+            timeline.write(json.dumps(epoch_record(epoch)) + "\n")
 
     def _latest_states(self, channel: NeighbourChannel) -> dict:
         states = {}

@@ -1,0 +1,229 @@
+"""The I/O-free execution of an obstacle plan's phases, shared by the supervisor and every agent.
+
+A mission with obstacles is planned before take-off (:func:`mission_plan`, pure and deterministic,
+so every agent recomputes the same plan from the mission file). :class:`PhaseSchedule` then fixes,
+from the plan and the start step alone:
+
+- the swarm leader's reference: the climb, then the plan's collision-free path
+  (:func:`gcs.flight_plan.flight_plan` with the plan);
+- the leader's progress ``s(t)`` along that path, metres: the arc its reference has covered at
+  time ``t`` (the reference stops at every corner, so ``s`` lags ``cruise_speed × t``; measuring
+  progress on the reference itself keeps every phase where the planner put it along the path);
+  after the reference has come to rest at the goal ``s`` grows at cruise speed, as the plan's
+  execution model says (:mod:`gcs.core.plan`);
+- the switch step of phase ``k`` (epoch ``k``): the first control step at which ``s`` reaches the
+  phase's trigger, and no earlier than the end of the climb (a phase triggered at 0 switches as
+  the path begins); phase 0 at the start step;
+- the offsets every vehicle holds at step ``t`` (ENU metres, from its team leader) and their rates:
+  where the plan's kinematic rollout (:func:`gcs.core.plan_check.rollout`, the very motion the
+  planner checked for clearance and separation) puts each vehicle relative to its team leader at
+  progress ``s(t)``. So the offsets follow the leader's path for "path" and "trail" teams, and a
+  switch moves every vehicle along the straight, common-progress transition the planner checked
+  instead of a jump that would cut across an obstacle;
+- the reference of a team leader that is not the swarm leader: a smooth path from its state at
+  the switch through its team's waypoints at cruise speed (:func:`team_reference`).
+
+The supervisor announces epoch ``k`` ahead of its switch step; an agent adopts it at exactly that
+step (it computed the same step), after checking that the announced epoch is the one it expects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gcs.core.plan import Plan, Vec3
+from gcs.core.plan_check import rollout
+from gcs.core.plan_epochs import formation_epoch
+from gcs.core.planner import plan_mission
+from gcs.core.planner_mission import planner_config_from_mission
+from gcs.core.reference import LeaderReference
+from gcs.flight_plan import HOLD_AT_GOAL_S, FlightPlan, flight_plan, reference_profile, whole_step
+from protocols.codec import FormationEpoch
+from protocols.errors import UserError
+from protocols.graph import check_leader_paths
+from protocols.mission import Mission
+
+_ARRIVED_M = 1e-9  # reference moves shorter than this count as standing still
+
+
+def mission_plan(mission: Mission, source: str = "the mission") -> Plan | None:
+    """The obstacle plan of ``mission``, or None when it has no obstacles (nothing to plan).
+
+    Raises:
+        UserError: the planner found no feasible path (its sentence, "no feasible path: ..."),
+            or the planner cannot use the mission.
+    """
+    if not mission.obstacles:
+        return None
+    result = plan_mission(planner_config_from_mission(mission, source), list(mission.obstacles))
+    if result.plan is None:
+        raise UserError(f"{source}: {result.problem}")
+    return result.plan
+
+
+def check_epoch_topology(epoch: FormationEpoch) -> None:
+    """Refuse an epoch whose neighbour graph leaves a vehicle without a path to its team leader.
+
+    Raises:
+        UserError: naming the epoch and the vehicles that cannot reach a leader.
+    """
+    ids = sorted(epoch.team_of)
+    index = {sysid: i for i, sysid in enumerate(ids)}
+    edges = [(index[a], index[b]) for a, b in epoch.edges if a in index and b in index]
+    leaders = [index[s] for s in epoch.leader_of_team.values() if s in index]
+    report = check_leader_paths(len(ids), edges, leaders)
+    if report.unreachable:
+        stranded = [ids[i] for i in report.unreachable]
+        raise UserError(
+            f"formation epoch {epoch.epoch} ({epoch.formation}): vehicles {stranded} have no path "
+            "to a team leader in its neighbour graph."
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class PhaseSchedule:
+    """When each phase of a plan takes effect and what it asks of every vehicle (module docstring).
+
+    Build with :meth:`build`; immutable.
+
+    Attributes:
+        plan: the obstacle plan.
+        flight: the swarm leader's reference and landing schedule (the plan's path).
+        period_us: the control period.
+        path_start_t_us: the step at which the climb is over and the path begins.
+        switch_t_us: the switch step of every phase (epoch), increasing.
+        arc_m: the leader's progress ``s`` at every control step from the start, metres, (K,).
+        planned_m: where the plan's rollout puts every vehicle at those steps, ENU metres, (K, N, 2),
+            columns in the order of ``plan.sysids``.
+    """
+
+    plan: Plan
+    flight: FlightPlan
+    period_us: int
+    path_start_t_us: int
+    switch_t_us: tuple[int, ...]
+    arc_m: np.ndarray
+    planned_m: np.ndarray
+
+    @classmethod
+    def build(cls, mission: Mission, plan: Plan, start_t_us: int) -> PhaseSchedule:
+        """The schedule of ``plan`` for a flight starting at ``start_t_us`` (pure).
+
+        Raises:
+            UserError: a phase's neighbour graph leaves a vehicle without a path to a leader.
+        """
+        period = mission.timing.control_period_us
+        flight = flight_plan(mission, start_t_us, plan)
+        path_start, arc = _progress(flight, plan, period)
+        switches = _switch_steps(plan, start_t_us, path_start, arc, period)
+        transition_us = round(1e6 * plan.transition_m / plan.cruise_speed_mps)
+        hold_until = whole_step((switches[-1] + transition_us) / 1e6 + HOLD_AT_GOAL_S, period)
+        if hold_until > flight.land_t_us:
+            flight = flight_plan(mission, start_t_us, plan, hold_until_t_us=hold_until)
+            path_start, arc = _progress(flight, plan, period)
+        schedule = cls(plan, flight, period, path_start, switches, arc, rollout(plan, arc))
+        for index in range(len(plan.phases)):
+            check_epoch_topology(schedule.epoch(index))
+        return schedule
+
+    def epoch(self, index: int) -> FormationEpoch:
+        """Epoch ``index``: phase ``index`` of the plan, taking effect at its switch step."""
+        return formation_epoch(self.plan, index, self.switch_t_us[index])
+
+    def arc_at(self, t_us: int) -> float:
+        """The swarm leader's progress along its path at step ``t_us``, metres (0 before the start)."""
+        return float(self.arc_m[self._step(t_us)])
+
+    def offsets_at(self, index: int, t_us: int) -> tuple[dict[int, Vec3], dict[int, Vec3]]:
+        """Every vehicle's ENU offset from its team leader in epoch ``index`` at step ``t_us``, and its rate.
+
+        Returns:
+            The offsets (metres) and their rates of change to the next step (m/s), by sysid.
+        """
+        phase = self.plan.phases[index]
+        k = self._step(t_us)
+        here, ahead = self.planned_m[k], self.planned_m[min(k + 1, len(self.planned_m) - 1)]
+        column = {sysid: c for c, sysid in enumerate(self.plan.sysids)}
+        offsets: dict[int, Vec3] = {}
+        rates: dict[int, Vec3] = {}
+        for sysid, team in phase.team_of.items():
+            i, lead = column[sysid], column[phase.leader_of_team[team]]
+            rel, rel_ahead = here[i] - here[lead], ahead[i] - ahead[lead]
+            rate = (rel_ahead - rel) * 1e6 / self.period_us
+            offsets[sysid] = (float(rel[0]), float(rel[1]), 0.0)
+            rates[sysid] = (float(rate[0]), float(rate[1]), 0.0)
+        return offsets, rates
+
+    def _step(self, t_us: int) -> int:
+        """Index of step ``t_us`` in the tables (the first before the start, the last after them)."""
+        k = (t_us - self.flight.start_t_us) // self.period_us
+        return int(min(max(k, 0), len(self.arc_m) - 1))
+
+
+def team_reference(
+    mission: Mission,
+    epoch: FormationEpoch,
+    team: int,
+    t_us: int,
+    *,
+    pos_enu_m: ArrayLike,
+    vel_enu_mps: ArrayLike,
+    acc_enu_mps2: ArrayLike,
+) -> LeaderReference:
+    """The reference of a vehicle that leads ``team`` from step ``t_us`` on (not the swarm leader's team).
+
+    A smooth path from its current state (position, velocity and acceleration blended away)
+    through its team's waypoints at cruise speed, as the plan's execution model says.
+    """
+    return LeaderReference(
+        pos_enu_m,
+        np.asarray(epoch.team_waypoints_enu_m[team], dtype=float).reshape(-1, 3),
+        reference_profile(mission),
+        t0_s=t_us / 1e6,
+        start_vel_enu_mps=vel_enu_mps,
+        start_acc_enu_mps2=acc_enu_mps2,
+    )
+
+
+def _progress(flight: FlightPlan, plan: Plan, period_us: int) -> tuple[int, np.ndarray]:
+    """The end of the climb and the leader's arc along its path at every step up to the landing.
+
+    The reference is flown rest to rest along straight segments, so the horizontal distance moved
+    between two steps is the arc covered (to far below a millimetre at a corner, where it stops).
+    Once the reference rests at the goal the arc grows at cruise speed (the plan's convention).
+    """
+    steps = np.arange(flight.start_t_us, flight.land_t_us + period_us, period_us)
+    positions = np.array([flight.cruise.sample(t / 1e6).pos_enu_m for t in steps])
+    moved = np.linalg.norm(np.diff(positions[:, :2], axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(moved)])
+    resting = steps >= round(flight.cruise.end_s * 1e6)
+    if np.any(resting):
+        first = int(np.argmax(resting))
+        arc[first:] = arc[first] + plan.cruise_speed_mps * (steps[first:] - steps[first]) / 1e6
+    at_altitude = np.flatnonzero(np.abs(positions[:, 2] - plan.altitude_m) < 1e-6)
+    first_move = np.flatnonzero(arc > _ARRIVED_M)
+    candidates = [len(steps) - 1]
+    if len(at_altitude):
+        candidates.append(int(at_altitude[0]))
+    if len(first_move):
+        candidates.append(int(first_move[0]) - 1)
+    return int(steps[min(candidates)]), arc
+
+
+def _switch_steps(
+    plan: Plan, start_t_us: int, path_start_t_us: int, arc: np.ndarray, period_us: int
+) -> tuple[int, ...]:
+    """Phase 0 at the start; phase k at the first step where the arc reaches its trigger."""
+    switches = [start_t_us]
+    for phase in plan.phases[1:]:
+        reached = np.flatnonzero(arc >= phase.trigger_s_m - 1e-9)
+        if len(reached):
+            t_us = start_t_us + int(reached[0]) * period_us
+        else:
+            beyond_s = (phase.trigger_s_m - arc[-1]) / plan.cruise_speed_mps
+            t_us = start_t_us + (len(arc) - 1) * period_us + whole_step(beyond_s, period_us)
+        switches.append(max(t_us, path_start_t_us, switches[-1] + period_us))
+    return tuple(switches)
