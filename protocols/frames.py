@@ -20,12 +20,15 @@ All functions accept arrays with the vector on the last axis, so a whole swarm c
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 FloatArray = NDArray[np.float64]
 
@@ -100,27 +103,97 @@ def body_rates_from_euler_rates(euler_rad: ArrayLike, euler_rates: ArrayLike) ->
     )
 
 
+def _zyx_quaternion(cos_half: Sequence[Any], sin_half: Sequence[Any]) -> tuple[Any, ...]:
+    """``q_z(yaw)·q_y(pitch)·q_x(roll)`` from the cosines and sines of the half angles.
+
+    The three entries of each sequence (roll, pitch, yaw) are floats or equally shaped arrays.
+    """
+    cr, cp, cy = cos_half
+    sr, sp, sy = sin_half
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
 def quaternion_from_euler(euler_rad: ArrayLike) -> FloatArray:
-    """Quaternion ``[w, x, y, z]`` from Z-Y-X Euler angles ``[roll, pitch, yaw]`` (any frame pair)."""
+    """Quaternion ``[w, x, y, z]`` from Z-Y-X Euler angles ``[roll, pitch, yaw]`` (any frame pair).
+
+    The result is canonical (scipy's rule): ``w >= 0``, and when ``w == 0`` the first non-zero
+    component is positive. One vector (the per-setpoint case) is converted with :mod:`math`, many
+    at once with numpy; both evaluate the same closed form.
+    """
     euler = np.asarray(euler_rad, dtype=float)
-    rotation = Rotation.from_euler("ZYX", euler[..., ::-1])
-    return rotation.as_quat(scalar_first=True, canonical=True)
+    if euler.shape == (3,):
+        halves = [0.5 * float(angle) for angle in euler]
+        q = _zyx_quaternion([math.cos(h) for h in halves], [math.sin(h) for h in halves])
+        lead = next((c for c in q if c != 0.0), 1.0)
+        return np.array(q) if lead > 0.0 else -np.array(q)
+    half = 0.5 * euler
+    c, s = np.cos(half), np.sin(half)
+    q = np.stack(_zyx_quaternion(np.moveaxis(c, -1, 0), np.moveaxis(s, -1, 0)), axis=-1)
+    lead = np.take_along_axis(q, np.argmax(q != 0.0, axis=-1)[..., None], axis=-1)
+    return np.where(lead < 0.0, -q, q)
+
+
+# Beyond this |sin(pitch)| the roll and yaw formulas lose their arguments to rounding (both
+# atan2 arguments scale with cos(pitch)); there only roll ± yaw is defined, and roll is set to 0.
+_GIMBAL_LOCK_SIN = 1.0 - 1e-12
 
 
 def euler_from_quaternion(q_wxyz: ArrayLike) -> FloatArray:
     """Z-Y-X Euler angles ``[roll, pitch, yaw]`` from a quaternion ``[w, x, y, z]``.
 
     The quaternion is normalised first; callers that must reject non-unit input check
-    :func:`is_unit_quaternion` before calling. At pitch ±90° roll and yaw are not separable; scipy
-    then sets roll to zero and warns. A vehicle can be there, so that is a result, not a warning.
+    :func:`is_unit_quaternion` before calling. At pitch ±90° roll and yaw are not separable: roll
+    is then set to zero and yaw carries the whole rotation about the vertical (as scipy does). A
+    vehicle can be there, so that is a result, not a warning. Yaw lies in [−π, π].
+
+    Raises:
+        ValueError: a quaternion of zero norm.
     """
-    rotation = Rotation.from_quat(np.asarray(q_wxyz, dtype=float), scalar_first=True)
-    return rotation.as_euler("ZYX", suppress_warnings=True)[..., ::-1]
+    q = np.asarray(q_wxyz, dtype=float)
+    if q.shape == (4,):
+        w, x, y, z = (float(c) for c in q)
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        if norm == 0.0:
+            raise ValueError("a zero-norm quaternion is not a rotation")
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        sin_pitch = 2.0 * (w * y - x * z)
+        if abs(sin_pitch) >= _GIMBAL_LOCK_SIN:
+            yaw = float(wrap_angle(2.0 * math.atan2(z, w)))
+            return np.array([0.0, math.copysign(math.pi / 2.0, sin_pitch), yaw])
+        return np.array(
+            [
+                math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+                math.asin(sin_pitch),
+                math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+            ]
+        )
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(norm == 0.0):
+        raise ValueError("a zero-norm quaternion is not a rotation")
+    w, x, y, z = np.moveaxis(q / norm, -1, 0)
+    sin_pitch = np.clip(2.0 * (w * y - x * z), -1.0, 1.0)
+    locked = np.abs(sin_pitch) >= _GIMBAL_LOCK_SIN
+    roll = np.where(locked, 0.0, np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)))
+    yaw = np.where(
+        locked,
+        wrap_angle(2.0 * np.arctan2(z, w)),
+        np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+    )
+    pitch = np.where(locked, np.copysign(np.pi / 2.0, sin_pitch), np.arcsin(sin_pitch))
+    return np.stack([roll, pitch, yaw], axis=-1)
 
 
 def is_unit_quaternion(q_wxyz: ArrayLike, tolerance: float = 1e-3) -> bool:
     """True when every component is finite and the norm is within ``tolerance`` of one."""
     q = np.asarray(q_wxyz, dtype=float)
+    if q.shape == (4,):
+        components = [float(c) for c in q]
+        return all(math.isfinite(c) for c in components) and abs(math.hypot(*components) - 1.0) <= tolerance
     return bool(np.all(np.isfinite(q)) and abs(float(np.linalg.norm(q)) - 1.0) <= tolerance)
 
 
@@ -143,13 +216,67 @@ class GeoPoint:
     alt_m: float
 
 
-def geodetic_from_local_ned(pos_ned_m: ArrayLike, home: GeoPoint) -> FloatArray:
-    """WGS84 ``[lat_deg, lon_deg, alt_m]`` of local NED positions around ``home`` (exact ellipsoid)."""
-    pos = np.asarray(pos_ned_m, dtype=float)
-    lat, lon, alt = pymap3d.ned2geodetic(
-        pos[..., 0], pos[..., 1], pos[..., 2], home.lat_deg, home.lon_deg, home.alt_m
+# WGS84 (the ellipsoid pymap3d and MAVLink use).
+_WGS84_A_M = 6378137.0
+_WGS84_F = 1.0 / 298.257223563
+_WGS84_B_M = _WGS84_A_M * (1.0 - _WGS84_F)
+_WGS84_E2 = _WGS84_F * (2.0 - _WGS84_F)
+_WGS84_EP2 = (_WGS84_A_M**2 - _WGS84_B_M**2) / _WGS84_B_M**2
+
+
+@lru_cache(maxsize=16)
+def _home_frame(home: GeoPoint) -> tuple[FloatArray, FloatArray]:
+    """ECEF position of ``home`` (m) and the matrix taking local NED vectors to ECEF."""
+    lat, lon = math.radians(home.lat_deg), math.radians(home.lon_deg)
+    slat, clat, slon, clon = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    radius = _WGS84_A_M / math.sqrt(1.0 - _WGS84_E2 * slat * slat)
+    origin = np.array(
+        [
+            (radius + home.alt_m) * clat * clon,
+            (radius + home.alt_m) * clat * slon,
+            (radius * (1.0 - _WGS84_E2) + home.alt_m) * slat,
+        ]
     )
-    return np.stack([np.asarray(lat), np.asarray(lon), np.asarray(alt)], axis=-1)
+    # Columns: the ECEF directions of north, east and down at home.
+    ned_to_ecef = np.array(
+        [
+            [-slat * clon, -slon, -clat * clon],
+            [-slat * slon, clon, -clat * slon],
+            [clat, 0.0, -slat],
+        ]
+    )
+    return origin, ned_to_ecef
+
+
+def geodetic_from_local_ned(pos_ned_m: ArrayLike, home: GeoPoint) -> FloatArray:
+    """WGS84 ``[lat_deg, lon_deg, alt_m]`` of local NED positions around ``home`` (exact ellipsoid).
+
+    Local NED → ECEF by the home frame's rotation, then ECEF → geodetic by Heikkinen's closed
+    form (exact, no iteration; agrees with pymap3d to well under a millimetre), vectorised so
+    that a whole swarm costs a few numpy calls once per control period.
+    """
+    origin, ned_to_ecef = _home_frame(home)
+    ecef = np.asarray(pos_ned_m, dtype=float) @ ned_to_ecef.T + origin
+    x, y, z = ecef[..., 0], ecef[..., 1], ecef[..., 2]
+    a2, b2, e2 = _WGS84_A_M**2, _WGS84_B_M**2, _WGS84_E2
+    p = np.hypot(x, y)
+    big_f = 54.0 * b2 * z * z
+    big_g = p * p + (1.0 - e2) * z * z - e2 * (a2 - b2)
+    c = e2 * e2 * big_f * p * p / big_g**3
+    s = np.cbrt(1.0 + c + np.sqrt(c * c + 2.0 * c))
+    k = s + 1.0 + 1.0 / s
+    big_p = big_f / (3.0 * k * k * big_g * big_g)
+    q = np.sqrt(1.0 + 2.0 * e2 * e2 * big_p)
+    r0 = -big_p * e2 * p / (1.0 + q) + np.sqrt(
+        0.5 * a2 * (1.0 + 1.0 / q) - big_p * (1.0 - e2) * z * z / (q * (1.0 + q)) - 0.5 * big_p * p * p
+    )
+    u = np.hypot(p - e2 * r0, z)
+    v = np.sqrt((p - e2 * r0) ** 2 + (1.0 - e2) * z * z)
+    z0 = b2 * z / (_WGS84_A_M * v)
+    alt = u * (1.0 - b2 / (_WGS84_A_M * v))
+    lat = np.degrees(np.arctan2(z + _WGS84_EP2 * z0, p))
+    lon = np.degrees(np.arctan2(y, x))
+    return np.stack([lat, lon, alt], axis=-1)
 
 
 def local_ned_from_geodetic(geodetic: ArrayLike, home: GeoPoint) -> FloatArray:
