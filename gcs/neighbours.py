@@ -6,9 +6,14 @@ This is the only module that imports zenoh (its Python API changes between relea
 * publishes the agent's :class:`~protocols.codec.NeighbourState` every control step, with BLOCK
   congestion control (zenoh's default DROP loses samples under load, which would stall lockstep)
   and express (no batching delay);
-* subscribes to every state of the swarm, keeps the latest per vehicle (with its age by the
-  injected clock) and, for lockstep, the recent states by step, so a neighbour that is added at a
-  formation epoch is already known at the step the epoch takes effect;
+* subscribes to the states of its neighbours only (one subscriber per neighbour, so a swarm of N
+  agents with k neighbours each decodes N·k states a step, not N²), keeps the latest per vehicle
+  (with its age by the injected clock) and, for lockstep, the recent states by step. It also
+  subscribes, as soon as a formation epoch is received, to every vehicle that epoch links to this
+  one, so a neighbour that is added at an epoch is already known at the step the epoch takes
+  effect (zenoh declarations travel asynchronously: a subscription declared at the switch step
+  could miss that very step). An observer (the supervisor: the GCS's own system id, or
+  ``observe_swarm=True``) subscribes to the whole swarm instead;
 * publishes and receives formation epochs;
 * declares a liveliness token for its vehicle and turns the others' tokens into join and leave
   events. zenoh drops the token of a process whose TCP link closes at once (a killed process's
@@ -57,6 +62,7 @@ from protocols.codec import (
     encode_state,
 )
 from protocols.errors import UserError
+from protocols.mavlink_profile import GCS_SYSTEM_ID
 
 # An ephemeral loopback listener, so that peers told of this one by gossip can connect to it
 # directly without exposing it beyond this machine.
@@ -212,6 +218,8 @@ class NeighbourChannel:
         clock_s: seconds by which ages and presence events are measured (monotonic; inject a
             simulated clock in tests). It is called on zenoh's threads too, so it must be
             thread-safe.
+        observe_swarm: receive every vehicle's state rather than only the neighbours' (a
+            supervisor's view); None means "when ``own_sysid`` is the GCS's system id".
 
     Raises:
         UserError: bad ids, or zenoh could not open a session with the given endpoints.
@@ -224,6 +232,8 @@ class NeighbourChannel:
         neighbours: Iterable[int],
         config: ChannelConfig | None = None,
         clock_s: Callable[[], float] = time.monotonic,
+        *,
+        observe_swarm: bool | None = None,
     ) -> None:
         self._swarm = keys.validate_swarm_id(swarm)
         self._own = keys.validate_sysid(own_sysid)
@@ -238,6 +248,11 @@ class NeighbourChannel:
         self._closed = False
         self._seq = 0
         self._sysid_of_key: dict[str, int] = {}
+        self._observe_swarm = own_sysid == GCS_SYSTEM_ID if observe_swarm is None else observe_swarm
+        # Per-vehicle state subscribers (declared from the caller's thread only, under _declare).
+        self._declare = threading.Lock()
+        self._state_subs: dict[int, zenoh.Subscriber] = {}
+        self._epochs_watched = 0  # epochs whose linked vehicles have been subscribed to
         try:
             self._session = zenoh.open(_zenoh_config(self._config))
         except zenoh.ZError as error:
@@ -248,7 +263,10 @@ class NeighbourChannel:
         try:
             # Subscribers before the liveliness token: a peer that sees our token can rely on our
             # subscriptions being declared to it already (declarations travel in order).
-            self._state_sub = self._session.declare_subscriber(keys.state_selector(swarm), self._on_state)
+            if self._observe_swarm:
+                self._swarm_sub = self._session.declare_subscriber(keys.state_selector(swarm), self._on_state)
+            else:
+                self.watch(self._neighbours)
             self._epoch_sub = self._session.declare_subscriber(keys.formation_key(swarm), self._on_epoch)
             self._presence_sub = self._session.liveliness().declare_subscriber(
                 keys.liveliness_selector(swarm), self._on_presence, history=True
@@ -292,12 +310,46 @@ class NeighbourChannel:
         return result
 
     def set_neighbours(self, ids: Iterable[int]) -> None:
-        """Listen to ``ids`` from now on (at a formation epoch). States already received are kept."""
+        """Listen to ``ids`` from now on (at a formation epoch). States already received are kept.
+
+        Vehicles not subscribed to yet are subscribed to now; subscriptions to former neighbours
+        stay (a later epoch may bring them back, and a state a step costs little).
+        """
         checked = self._checked_neighbours(ids)
+        self.watch(checked)
         with self._lock:
             self._neighbours = checked
             waiters = self._take_waiters()
         _release(waiters)
+
+    def watch(self, ids: Iterable[int]) -> None:
+        """Subscribe to the states of ``ids`` ahead of making them neighbours (e.g. a coming epoch's).
+
+        Declarations reach the publishers asynchronously, so subscribe at least a step before the
+        states are needed; :meth:`set_neighbours` and received epochs do this by themselves.
+        """
+        if self._observe_swarm:
+            return
+        with self._declare:
+            for sysid in sorted(frozenset(keys.validate_sysid(i) for i in ids) - {self._own}):
+                if sysid not in self._state_subs and not self._closed:
+                    self._state_subs[sysid] = self._session.declare_subscriber(
+                        keys.state_key(self._swarm, sysid), self._on_state
+                    )
+
+    def _watch_epoch_links(self) -> None:
+        """Subscribe to every vehicle that a newly received epoch links to this one (either way)."""
+        with self._lock:
+            if len(self._store.epochs) == self._epochs_watched:
+                return
+            self._epochs_watched = len(self._store.epochs)
+            linked = {
+                j if i == self._own else i
+                for epoch in self._store.epochs.values()
+                for i, j in epoch.edges
+                if self._own in (i, j)
+            }
+        self.watch(linked)
 
     @property
     def zid(self) -> str:
@@ -365,6 +417,38 @@ class NeighbourChannel:
             raise StepTimeoutError(t_us, lacking, frozenset(gone), received)
         return received
 
+    def wait_for_step_reached(self, t_us: int, timeout_s: float) -> dict[int, NeighbourState]:
+        """Block until every current neighbour has published a state of step ``t_us`` or later.
+
+        Unlike :meth:`wait_for_step` a neighbour that skipped the very step (on the ground the
+        clock runs free until the vehicles arm) still counts, so this cannot deadlock on that.
+        Wakes on every arrival (no polling); ends early if a neighbour still behind has left.
+
+        Returns:
+            The newest state of each neighbour, by system id (empty without neighbours).
+
+        Raises:
+            StepTimeoutError: after ``timeout_s`` seconds, or when a neighbour still behind left; it
+                names the vehicles behind and carries the newest states of the others.
+        """
+        latest, gone_ids = self._store.latest, self._store.gone
+
+        def behind() -> frozenset[int]:
+            return frozenset(n for n in self._neighbours if n not in latest or latest[n][0].t_us < t_us)
+
+        def ready() -> bool:
+            lacking = behind()
+            return not lacking or not lacking.isdisjoint(gone_ids)
+
+        self._wait_until(ready, timeout_s)
+        with self._lock:
+            lacking = behind()
+            gone = lacking & gone_ids
+            received = {n: latest[n][0] for n in self._neighbours - lacking}
+        if lacking:
+            raise StepTimeoutError(t_us, lacking, frozenset(gone), received)
+        return received
+
     def _on_state(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         sysid = self._sysid_of_key.get(key)
@@ -407,12 +491,14 @@ class NeighbourChannel:
 
     def latest_epoch(self) -> FormationEpoch | None:
         """The highest-numbered epoch received, whether or not its switch time has come."""
+        self._watch_epoch_links()
         with self._lock:
             epochs = self._store.epochs
             return epochs[max(epochs)] if epochs else None
 
     def epoch_at(self, t_us: int) -> FormationEpoch | None:
         """The epoch in force at simulated time ``t_us``: the highest-numbered one already switched to."""
+        self._watch_epoch_links()
         with self._lock:
             due = [e for e in self._store.epochs.values() if e.switch_t_us <= t_us]
         return max(due, key=lambda e: e.epoch) if due else None
@@ -421,6 +507,7 @@ class NeighbourChannel:
         """Block until an epoch numbered ``epoch`` or higher is known; return it, or None at the timeout."""
         epochs = self._store.epochs
         self._wait_until(lambda: bool(epochs) and max(epochs) >= epoch, timeout_s)
+        self._watch_epoch_links()
         with self._lock:
             newest = max(epochs, default=-1)
             return epochs[newest] if newest >= epoch else None
@@ -526,12 +613,21 @@ class NeighbourChannel:
             )
 
     def close(self) -> None:
-        """Withdraw the liveliness token and close the session; safe to call more than once."""
-        with self._lock:
+        """Withdraw the liveliness token and close the session; safe to call more than once.
+
+        Never raises: zenoh's close can time out when many sessions shut down at once on a loaded
+        machine ("close operation timed out", seen with 64 sessions in one process); the session
+        is gone for this process either way, and its peers notice by the link or the lease.
+        """
+        with self._declare, self._lock:
             if self._closed:
                 return
             self._closed = True
-        self._session.close()
+        try:
+            self._session.close()
+        except zenoh.ZError as error:
+            with self._lock:
+                self._store.last_error = f"zenoh session close: {error}"
 
     def __enter__(self) -> NeighbourChannel:
         return self
