@@ -40,6 +40,7 @@ briefly to store and notify; every reader takes the same lock. Malformed payload
 
 from __future__ import annotations
 
+import contextlib
 import json
 import threading
 import time
@@ -47,7 +48,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Literal
+from typing import Any, Literal
 
 import zenoh
 
@@ -191,6 +192,50 @@ class _Store:
     last_error: str = ""
 
 
+class _SessionPool:
+    """The zenoh sessions of this process, one per channel configuration, shared and ref-counted.
+
+    Agents that run as threads of one process (the supervisor's default) would otherwise open a
+    session each, and zenoh's peer mesh links every session to every other: 64 agents made 2,080
+    TCP links, over 600 threads and 1.5 GB, and did not get through preflight in a minute. Channels
+    with equal configurations share one session instead (their subscriptions, publishers and
+    liveliness tokens stay their own; zenoh delivers between them in-process), so the mesh has one
+    node per process. A configuration with a fixed listen endpoint could not be opened twice
+    anyway.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._sessions: dict[ChannelConfig, tuple[zenoh.Session, int]] = {}
+
+    def acquire(self, config: ChannelConfig) -> zenoh.Session:
+        """The session for ``config``, opened on first use.
+
+        Raises:
+            zenoh.ZError: zenoh could not open the session.
+        """
+        with self._lock:
+            session, users = self._sessions.get(config, (None, 0))
+            if session is None:
+                session = zenoh.open(_zenoh_config(config))
+            self._sessions[config] = (session, users + 1)
+            return session
+
+    def release(self, config: ChannelConfig) -> None:
+        """Give back a session; the last user closes it (never raises, see ``NeighbourChannel.close``)."""
+        with self._lock:
+            session, users = self._sessions[config]
+            if users > 1:
+                self._sessions[config] = (session, users - 1)
+                return
+            del self._sessions[config]
+        with contextlib.suppress(zenoh.ZError):
+            session.close()
+
+
+_POOL = _SessionPool()
+
+
 def _zenoh_config(config: ChannelConfig) -> zenoh.Config:
     """Translate a :class:`ChannelConfig` to zenoh's JSON5 configuration."""
     zconfig = zenoh.Config()
@@ -252,9 +297,11 @@ class NeighbourChannel:
         # Per-vehicle state subscribers (declared from the caller's thread only, under _declare).
         self._declare = threading.Lock()
         self._state_subs: dict[int, zenoh.Subscriber] = {}
+        # Everything else declared on the (possibly shared) session, undeclared in reverse at close.
+        self._declared: list[Any] = []
         self._epochs_watched = 0  # epochs whose linked vehicles have been subscribed to
         try:
-            self._session = zenoh.open(_zenoh_config(self._config))
+            self._session = _POOL.acquire(self._config)
         except zenoh.ZError as error:
             raise UserError(
                 f"The neighbour channel of vehicle {own_sysid} could not open a zenoh session "
@@ -264,25 +311,33 @@ class NeighbourChannel:
             # Subscribers before the liveliness token: a peer that sees our token can rely on our
             # subscriptions being declared to it already (declarations travel in order).
             if self._observe_swarm:
-                self._swarm_sub = self._session.declare_subscriber(keys.state_selector(swarm), self._on_state)
+                self._declared.append(
+                    self._session.declare_subscriber(keys.state_selector(swarm), self._on_state)
+                )
             else:
                 self.watch(self._neighbours)
-            self._epoch_sub = self._session.declare_subscriber(keys.formation_key(swarm), self._on_epoch)
-            self._presence_sub = self._session.liveliness().declare_subscriber(
-                keys.liveliness_selector(swarm), self._on_presence, history=True
+            self._declared.append(self._session.declare_subscriber(keys.formation_key(swarm), self._on_epoch))
+            self._declared.append(
+                self._session.liveliness().declare_subscriber(
+                    keys.liveliness_selector(swarm), self._on_presence, history=True
+                )
             )
             self._state_pub = self._session.declare_publisher(
                 keys.state_key(swarm, own_sysid),
                 congestion_control=zenoh.CongestionControl.BLOCK,
                 express=True,
-                allowed_destination=zenoh.Locality.REMOTE,
             )
+            self._declared.append(self._state_pub)
             self._epoch_pub = self._session.declare_publisher(
                 keys.formation_key(swarm), congestion_control=zenoh.CongestionControl.BLOCK, express=True
             )
-            self._token = self._session.liveliness().declare_token(keys.liveliness_key(swarm, own_sysid))
+            self._declared.append(self._epoch_pub)
+            self._declared.append(
+                self._session.liveliness().declare_token(keys.liveliness_key(swarm, own_sysid))
+            )
         except BaseException:
-            self._session.close()
+            self._undeclare()
+            _POOL.release(self._config)
             raise
 
     # -- identity and topology ---------------------------------------------------------------
@@ -613,21 +668,27 @@ class NeighbourChannel:
             )
 
     def close(self) -> None:
-        """Withdraw the liveliness token and close the session; safe to call more than once.
+        """Withdraw the liveliness token and the subscriptions, and give the session back.
 
-        Never raises: zenoh's close can time out when many sessions shut down at once on a loaded
-        machine ("close operation timed out", seen with 64 sessions in one process); the session
-        is gone for this process either way, and its peers notice by the link or the lease.
+        Safe to call more than once, and never raises: zenoh's close can time out when many
+        sessions shut down at once on a loaded machine ("close operation timed out", seen with 64
+        sessions in one process); the session is gone for this process either way, and its peers
+        notice by the link or the lease.
         """
         with self._declare, self._lock:
             if self._closed:
                 return
             self._closed = True
-        try:
-            self._session.close()
-        except zenoh.ZError as error:
-            with self._lock:
-                self._store.last_error = f"zenoh session close: {error}"
+        self._undeclare()
+        _POOL.release(self._config)
+
+    def _undeclare(self) -> None:
+        """Undeclare what this channel declared, token first (its peers see it leave at once)."""
+        entities = list(reversed(self._declared)) + list(self._state_subs.values())
+        self._declared, self._state_subs = [], {}
+        for entity in entities:
+            with contextlib.suppress(zenoh.ZError):
+                entity.undeclare()
 
     def __enter__(self) -> NeighbourChannel:
         return self

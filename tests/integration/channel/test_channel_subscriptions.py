@@ -105,3 +105,20 @@ def test_close_is_idempotent_and_a_closed_channel_subscribes_to_nothing(open_cha
     agent.close()
     agent.close()
     agent.watch([3])  # no session any more: nothing to declare, and no error
+
+
+def test_channels_of_one_configuration_share_a_session_and_still_see_each_other_leave(
+    open_channel: Open,
+) -> None:
+    observer = open_channel(GCS_SYSTEM_ID, [])
+    first, second = open_channel(1, [2]), open_channel(2, [1])
+    assert first.zid == second.zid != observer.zid  # one zenoh session per configuration
+    assert first.wait_for_presence([2], WAIT_S) == frozenset()
+    step = _publish_until_seen(second, first, 1)
+    assert first.wait_for_step(step * STEP_US, WAIT_S) == {2: state_for(2, step * STEP_US, step - 1)}
+
+    second.close()
+    assert first.wait_until_gone([2], WAIT_S) == frozenset()
+    assert observer.wait_until_gone([2], WAIT_S) == frozenset()
+    observer.set_neighbours([1])
+    _publish_until_seen(first, observer, step + 1)  # the shared session outlives the closed channel
