@@ -74,10 +74,10 @@ def grid_mission(count: int) -> dict:
     }
 
 
-def measure(mission_path: Path, out_dir: Path, vehicles: int) -> tuple[RunResult, float]:
+def measure(mission_path: Path, out_dir: Path, agents: str) -> tuple[RunResult, float]:
     """Fly one mission; the result and this process's CPU seconds during it."""
     cpu0 = time.process_time()
-    result = Supervisor(mission_path, out_dir).run()
+    result = Supervisor(mission_path, out_dir, agents=agents).run()
     return result, time.process_time() - cpu0
 
 
@@ -101,16 +101,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--grids", type=int, nargs="*", default=[16, 64, 128], help="grid sizes to fly")
     parser.add_argument("--skip-s1", action="store_true", help="fly only the grids")
+    parser.add_argument(
+        "--agents",
+        choices=("threads", "processes"),
+        default="threads",
+        help="agents as threads here, or one process each (GCS CPU then counts the supervisor only)",
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="mission-speed-") as tmp:
         root = Path(tmp)
         if not args.skip_s1:
-            result, cpu_s = measure(S1, root / "s1", 4)
+            result, cpu_s = measure(S1, root / "s1", args.agents)
             report("S1", result, cpu_s, 4, 20000)
         for count in args.grids:
             path = root / f"grid-{count}.yaml"
             path.write_text(yaml.safe_dump(grid_mission(count)))
-            result, cpu_s = measure(path, root / f"grid-{count}", count)
+            result, cpu_s = measure(path, root / f"grid-{count}", args.agents)
             report(f"grid {count}", result, cpu_s, count, 20000)
 
 
