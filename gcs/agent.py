@@ -36,7 +36,7 @@ from gcs.link import LinkClosedError, VehicleLink
 from gcs.logs import TlogWriter, tlog_path
 from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
 from gcs.router import CommandError, LinkTimeoutError, Router
-from gcs.switching import PhaseSchedule, check_epoch_topology, mission_plan, team_reference
+from gcs.switching import MovingOffsets, PhaseSchedule, check_epoch_topology, mission_plan, team_reference
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
 from protocols.errors import UserError
 from protocols.frames import euler_paper_from_ned, ned_to_enu, normalised_thrust, quaternion_ned_from_paper
@@ -420,10 +420,8 @@ class Agent:
             states = self._neighbour_states(channel, t_us)
             team = epoch.team_of[self.sysid]
             is_leader = epoch.leader_of_team.get(team) == self.sysid
-            if schedule is None:
-                offsets, rates = epoch.offsets_enu_m, None
-            else:
-                offsets, rates = schedule.offsets_at(epoch.epoch, t_us)
+            moving = None if schedule is None else schedule.offsets_at(epoch.epoch, t_us)
+            offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
             reference: ReferenceSample | None = None
             if is_leader:
                 reference = plan.reference_at(t_us) if team_ref is None else team_ref.sample(t_us / 1e6)
@@ -432,13 +430,7 @@ class Agent:
                 self._vel_enu,
                 offsets[self.sysid],
                 [
-                    NeighbourInput(
-                        s.pos_enu_m,
-                        s.vel_enu_mps if rates is None else _moving_offset_velocity(s, rates, self.sysid),
-                        s.acc_enu_mps2,
-                        offsets[s.sysid],
-                        hops[s.sysid] < hops[self.sysid],
-                    )
+                    _neighbour_input(s, offsets, moving, self.sysid, hops[s.sysid] < hops[self.sysid])
                     for _, s in sorted(states.items())
                 ],
                 reference,
@@ -577,13 +569,24 @@ class Agent:
         return not router.status.armed
 
 
-def _moving_offset_velocity(
-    state: NeighbourState, rates: dict[int, tuple[float, float, float]], own: int
-) -> np.ndarray:
-    """A neighbour's velocity as the consensus needs it when the offsets move.
+def _neighbour_input(
+    state: NeighbourState,
+    offsets: dict[int, tuple[float, float, float]],
+    moving: MovingOffsets | None,
+    own: int,
+    upstream: bool,
+) -> NeighbourInput:
+    """What the control step takes of a neighbour's state, with the offsets of this step.
 
-    The consensus reference is ``x̄ᵢ = avg(xⱼ + dᵢⱼ)``; with time-varying offsets its velocity is
-    ``avg(vⱼ + ḋᵢⱼ)``, ``ḋᵢⱼ = ḋᵢ − ḋⱼ``. Adding the relative offset rate to the neighbour's velocity
-    gives the control step exactly that, so a vehicle tracks a moving slot without lagging it.
+    The consensus reference is ``x̄ᵢ = avg(xⱼ + dᵢⱼ)``, ``dᵢⱼ = dᵢ − dⱼ``; when the offsets move (a
+    transition, a path or trail team) its velocity is ``avg(vⱼ + ḋᵢⱼ)`` and its acceleration
+    ``avg(aⱼ + d̈ᵢⱼ)``. Adding the relative offset rates to the neighbour's velocity and
+    acceleration gives the control step exactly that, so a vehicle tracks a moving slot without
+    lagging it.
     """
-    return np.asarray(state.vel_enu_mps, dtype=float) + np.subtract(rates[own], rates[state.sysid])
+    vel = np.asarray(state.vel_enu_mps, dtype=float)
+    acc = np.asarray(state.acc_enu_mps2, dtype=float)
+    if moving is not None:
+        vel = vel + np.subtract(moving.rates_mps[own], moving.rates_mps[state.sysid])
+        acc = acc + np.subtract(moving.curvatures_mps2[own], moving.curvatures_mps2[state.sysid])
+    return NeighbourInput(state.pos_enu_m, vel, acc, offsets[state.sysid], upstream)

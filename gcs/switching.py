@@ -14,12 +14,17 @@ from the plan and the start step alone:
 - the switch step of phase ``k`` (epoch ``k``): the first control step at which ``s`` reaches the
   phase's trigger, and no earlier than the end of the climb (a phase triggered at 0 switches as
   the path begins); phase 0 at the start step;
-- the offsets every vehicle holds at step ``t`` (ENU metres, from its team leader) and their rates:
-  where the plan's kinematic rollout (:func:`gcs.core.plan_check.rollout`, the very motion the
-  planner checked for clearance and separation) puts each vehicle relative to its team leader at
-  progress ``s(t)``. So the offsets follow the leader's path for "path" and "trail" teams, and a
-  switch moves every vehicle along the straight, common-progress transition the planner checked
-  instead of a jump that would cut across an obstacle;
+- the offsets every vehicle holds at step ``t`` (ENU metres, from its team leader) and their first
+  and second rates: where the plan's execution model (:mod:`gcs.core.plan`, the motion the planner
+  checked for clearance and separation) puts each vehicle relative to its team leader at progress
+  ``s(t)``. So the offsets follow the leader's path for "path" and "trail" teams, and a switch moves
+  every vehicle from where the previous phase put it to where the new one puts it, all with the
+  same progress, instead of a jump that would cut across an obstacle. The model's progress is
+  linear in leader travel over ``transition_m``; here it is clocked by time over the same
+  ``transition_m / cruise_speed`` (the planner's transition time, the paper's 5 s) and eased with a
+  quintic (zero rate and curvature at both ends), so that a vehicle can track it without lag. At
+  cruise speed that is the same travel; from a standing start (a switch as the path begins) the
+  change completes in the planned time while the leader has covered a little less;
 - the reference of a team leader that is not the swarm leader: a smooth path from its state at
   the switch through its team's waypoints at cruise speed (:func:`team_reference`).
 
@@ -35,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gcs.core.plan import Plan, Vec3
-from gcs.core.plan_check import rollout
+from gcs.core.plan_check import phase_positions
 from gcs.core.plan_epochs import formation_epoch
 from gcs.core.planner import plan_mission
 from gcs.core.planner_mission import planner_config_from_mission
@@ -83,6 +88,21 @@ def check_epoch_topology(epoch: FormationEpoch) -> None:
         )
 
 
+@dataclass(frozen=True)
+class MovingOffsets:
+    """The offsets of an epoch at one step, with their rates (ENU, by sysid).
+
+    Attributes:
+        offsets_m: offset from the team leader, metres.
+        rates_mps: its rate of change, m/s.
+        curvatures_mps2: its second derivative, m/s².
+    """
+
+    offsets_m: dict[int, Vec3]
+    rates_mps: dict[int, Vec3]
+    curvatures_mps2: dict[int, Vec3]
+
+
 @dataclass(frozen=True, eq=False)
 class PhaseSchedule:
     """When each phase of a plan takes effect and what it asks of every vehicle (module docstring).
@@ -96,8 +116,8 @@ class PhaseSchedule:
         path_start_t_us: the step at which the climb is over and the path begins.
         switch_t_us: the switch step of every phase (epoch), increasing.
         arc_m: the leader's progress ``s`` at every control step from the start, metres, (K,).
-        planned_m: where the plan's rollout puts every vehicle at those steps, ENU metres, (K, N, 2),
-            columns in the order of ``plan.sysids``.
+        planned_m: where the plan puts every vehicle at those steps, ENU metres, (K, N, 2), columns
+            in the order of ``plan.sysids``.
     """
 
     plan: Plan
@@ -124,7 +144,8 @@ class PhaseSchedule:
         if hold_until > flight.land_t_us:
             flight = flight_plan(mission, start_t_us, plan, hold_until_t_us=hold_until)
             path_start, arc = _progress(flight, plan, period)
-        schedule = cls(plan, flight, period, path_start, switches, arc, rollout(plan, arc))
+        planned = _planned_positions(plan, flight.start_t_us, switches, arc, period)
+        schedule = cls(plan, flight, period, path_start, switches, arc, planned)
         for index in range(len(plan.phases)):
             check_epoch_topology(schedule.epoch(index))
         return schedule
@@ -137,25 +158,30 @@ class PhaseSchedule:
         """The swarm leader's progress along its path at step ``t_us``, metres (0 before the start)."""
         return float(self.arc_m[self._step(t_us)])
 
-    def offsets_at(self, index: int, t_us: int) -> tuple[dict[int, Vec3], dict[int, Vec3]]:
-        """Every vehicle's ENU offset from its team leader in epoch ``index`` at step ``t_us``, and its rate.
+    def offsets_at(self, index: int, t_us: int) -> MovingOffsets:
+        """Every vehicle's ENU offset from its team leader in epoch ``index`` at step ``t_us``.
 
-        Returns:
-            The offsets (metres) and their rates of change to the next step (m/s), by sysid.
+        Fixed within a team flying "enu" offsets once its transition is over; moving along the
+        leader's path for "path" and "trail" teams, and during every transition.
         """
         phase = self.plan.phases[index]
+        last = len(self.planned_m) - 1
         k = self._step(t_us)
-        here, ahead = self.planned_m[k], self.planned_m[min(k + 1, len(self.planned_m) - 1)]
+        before, here, ahead = (self.planned_m[min(max(j, 0), last)] for j in (k - 1, k, k + 1))
         column = {sysid: c for c, sysid in enumerate(self.plan.sysids)}
+        period_s = self.period_us / 1e6
         offsets: dict[int, Vec3] = {}
         rates: dict[int, Vec3] = {}
+        curvatures: dict[int, Vec3] = {}
         for sysid, team in phase.team_of.items():
             i, lead = column[sysid], column[phase.leader_of_team[team]]
-            rel, rel_ahead = here[i] - here[lead], ahead[i] - ahead[lead]
-            rate = (rel_ahead - rel) * 1e6 / self.period_us
-            offsets[sysid] = (float(rel[0]), float(rel[1]), 0.0)
+            rel = [p[i] - p[lead] for p in (before, here, ahead)]
+            rate = (rel[2] - rel[1]) / period_s
+            curvature = (rel[2] - 2.0 * rel[1] + rel[0]) / period_s**2
+            offsets[sysid] = (float(rel[1][0]), float(rel[1][1]), 0.0)
             rates[sysid] = (float(rate[0]), float(rate[1]), 0.0)
-        return offsets, rates
+            curvatures[sysid] = (float(curvature[0]), float(curvature[1]), 0.0)
+        return MovingOffsets(offsets, rates, curvatures)
 
     def _step(self, t_us: int) -> int:
         """Index of step ``t_us`` in the tables (the first before the start, the last after them)."""
@@ -227,3 +253,27 @@ def _switch_steps(
             t_us = start_t_us + (len(arc) - 1) * period_us + whole_step(beyond_s, period_us)
         switches.append(max(t_us, path_start_t_us, switches[-1] + period_us))
     return tuple(switches)
+
+
+def _ease(progress: np.ndarray) -> np.ndarray:
+    """Quintic easing of a progress in [0, 1]: value 0 and 1 at the ends, zero rate and curvature there."""
+    x = np.clip(progress, 0.0, 1.0)
+    return x**3 * (10.0 + x * (-15.0 + 6.0 * x))
+
+
+def _planned_positions(
+    plan: Plan, start_t_us: int, switch_t_us: tuple[int, ...], arc: np.ndarray, period_us: int
+) -> np.ndarray:
+    """Where the plan puts every vehicle at each step, (K, N, 2) (module docstring).
+
+    As :func:`gcs.core.plan_check.rollout`, each phase blends in over the previous positions with a
+    common progress, here eased and clocked from the phase's switch step over the transition time.
+    """
+    t_us = start_t_us + period_us * np.arange(len(arc))
+    transition_us = 1e6 * plan.transition_m / plan.cruise_speed_mps
+    positions = phase_positions(plan, plan.phases[0], arc)
+    for phase, switch in zip(plan.phases[1:], switch_t_us[1:], strict=True):
+        progress = _ease((t_us - switch) / transition_us)[:, None, None]
+        if np.any(progress > 0.0):
+            positions = positions + progress * (phase_positions(plan, phase, arc) - positions)
+    return positions
