@@ -29,14 +29,14 @@ from pathlib import Path
 import numpy as np
 
 from gcs.core.gains import ControlConfig
-from gcs.core.reference import LeaderReference, ReferenceSample
+from gcs.core.reference import ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
 from gcs.flight_plan import FlightPlan, control_config, flight_plan, leader_hops_of
 from gcs.link import LinkClosedError, VehicleLink
 from gcs.logs import TlogWriter, tlog_path
 from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
 from gcs.router import CommandError, LinkTimeoutError, Router
-from gcs.switching import MovingOffsets, PhaseSchedule, check_epoch_topology, mission_plan, team_reference
+from gcs.switching import MovingOffsets, PhaseSchedule, check_epoch_topology, mission_plan
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
 from protocols.errors import UserError
 from protocols.frames import euler_paper_from_ned, ned_to_enu, normalised_thrust, quaternion_ned_from_paper
@@ -394,21 +394,20 @@ class Agent:
         """The formation flight from the start step to the touchdown step.
 
         With an obstacle plan (``schedule``) the epochs come at the steps the plan fixes, offsets
-        follow the phase, and a vehicle leading a team of its own tracks that team's reference.
+        follow the phase, and a vehicle leading a team other than the swarm leader's tracks that
+        team's planned path (``PhaseSchedule.team_reference_at``); it stops when it is a follower again.
         """
         yaw_rad = float(self._euler[2])
         flags = StateFlags.ARMED | StateFlags.OFFBOARD
         max_thrust_n = config.thrust.max_thrust_n / self.mission.safety.max_thrust_fraction
         t_ms = epoch.switch_t_us // 1000
         hops = leader_hops_of(epoch)
-        team_ref: LeaderReference | None = None
         while True:
             t_us = t_ms * 1000
             newer = self._epoch_due(channel, schedule, epoch, t_us)
             if newer is not None:
                 epoch = newer
                 hops = leader_hops_of(epoch)
-                team_ref = self._team_reference(epoch, t_us)
             neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
             if neighbours_of != channel.neighbours:
                 channel.set_neighbours(neighbours_of)
@@ -423,8 +422,10 @@ class Agent:
             moving = None if schedule is None else schedule.offsets_at(epoch.epoch, t_us)
             offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
             reference: ReferenceSample | None = None
-            if is_leader:
-                reference = plan.reference_at(t_us) if team_ref is None else team_ref.sample(t_us / 1e6)
+            if is_leader and schedule is not None and self.sysid != schedule.plan.leader:
+                reference = schedule.team_reference_at(self.sysid, t_us)
+            elif is_leader:
+                reference = plan.reference_at(t_us)
             output = control_step(
                 self._pos_enu,
                 self._vel_enu,
@@ -487,21 +488,6 @@ class Agent:
         except UserError as error:
             raise _FlightEnded("failed", f"{self.name}: {error}") from None
         return newer
-
-    def _team_reference(self, epoch: FormationEpoch, t_us: int) -> LeaderReference | None:
-        """This vehicle's reference when it leads a team other than the swarm leader's, else None."""
-        team = epoch.team_of[self.sysid]
-        if team == 0 or epoch.leader_of_team.get(team) != self.sysid:
-            return None
-        return team_reference(
-            self.mission,
-            epoch,
-            team,
-            t_us,
-            pos_enu_m=self._pos_enu,
-            vel_enu_mps=self._vel_enu,
-            acc_enu_mps2=self._acc_cmd,
-        )
 
     def _neighbour_states(self, channel: NeighbourChannel, t_us: int) -> dict[int, NeighbourState]:
         """The neighbours' states for this step: of step k in lockstep, the fresh latest in real time."""

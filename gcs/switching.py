@@ -25,8 +25,13 @@ from the plan and the start step alone:
   quintic (zero rate and curvature at both ends), so that a vehicle can track it without lag. At
   cruise speed that is the same travel; from a standing start (a switch as the path begins) the
   change completes in the planned time while the leader has covered a little less;
-- the reference of a team leader that is not the swarm leader: a smooth path from its state at
-  the switch through its team's waypoints at cruise speed (:func:`team_reference`).
+- the reference of a team leader that is not the swarm leader (:meth:`PhaseSchedule.team_reference_at`):
+  where the plan puts it at the same progress, i.e. along its team's waypoints from where the
+  previous phase left it. Clocking it by the swarm leader's progress rather than by its own time
+  keeps the teams where the planner checked them relative to each other: the swarm leader's
+  reference stops at every corner of its path, and a team reference flown on its own clock runs
+  seconds ahead (in case 1 its trailing vehicle then cut the corner of its team's path to 0.24 m
+  from the obstacle).
 
 The supervisor announces epoch ``k`` ahead of its switch step; an agent adopts it at exactly that
 step (it computed the same step), after checking that the announced epoch is the one it expects.
@@ -37,15 +42,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from gcs.core.plan import Plan, Vec3
 from gcs.core.plan_check import phase_positions
 from gcs.core.plan_epochs import formation_epoch
 from gcs.core.planner import plan_mission
 from gcs.core.planner_mission import planner_config_from_mission
-from gcs.core.reference import LeaderReference
-from gcs.flight_plan import HOLD_AT_GOAL_S, FlightPlan, flight_plan, reference_profile, whole_step
+from gcs.core.reference import ReferenceSample
+from gcs.flight_plan import HOLD_AT_GOAL_S, FlightPlan, flight_plan, whole_step
 from protocols.codec import FormationEpoch
 from protocols.errors import UserError
 from protocols.graph import check_leader_paths
@@ -183,35 +187,24 @@ class PhaseSchedule:
             curvatures[sysid] = (float(curvature[0]), float(curvature[1]), 0.0)
         return MovingOffsets(offsets, rates, curvatures)
 
+    def team_reference_at(self, sysid: int, t_us: int) -> ReferenceSample:
+        """The reference of team leader ``sysid`` at step ``t_us``: its planned position at the mission
+        altitude, with velocity and acceleration from the neighbouring steps (ENU, SI)."""
+        last = len(self.planned_m) - 1
+        k = self._step(t_us)
+        column = self.plan.sysids.index(sysid)
+        before, here, ahead = (self.planned_m[min(max(j, 0), last), column] for j in (k - 1, k, k + 1))
+        period_s = self.period_us / 1e6
+        return ReferenceSample(
+            np.array([here[0], here[1], self.plan.altitude_m]),
+            np.append((ahead - before) / (2.0 * period_s), 0.0),
+            np.append((ahead - 2.0 * here + before) / period_s**2, 0.0),
+        )
+
     def _step(self, t_us: int) -> int:
         """Index of step ``t_us`` in the tables (the first before the start, the last after them)."""
         k = (t_us - self.flight.start_t_us) // self.period_us
         return int(min(max(k, 0), len(self.arc_m) - 1))
-
-
-def team_reference(
-    mission: Mission,
-    epoch: FormationEpoch,
-    team: int,
-    t_us: int,
-    *,
-    pos_enu_m: ArrayLike,
-    vel_enu_mps: ArrayLike,
-    acc_enu_mps2: ArrayLike,
-) -> LeaderReference:
-    """The reference of a vehicle that leads ``team`` from step ``t_us`` on (not the swarm leader's team).
-
-    A smooth path from its current state (position, velocity and acceleration blended away)
-    through its team's waypoints at cruise speed, as the plan's execution model says.
-    """
-    return LeaderReference(
-        pos_enu_m,
-        np.asarray(epoch.team_waypoints_enu_m[team], dtype=float).reshape(-1, 3),
-        reference_profile(mission),
-        t0_s=t_us / 1e6,
-        start_vel_enu_mps=vel_enu_mps,
-        start_acc_enu_mps2=acc_enu_mps2,
-    )
 
 
 def _progress(flight: FlightPlan, plan: Plan, period_us: int) -> tuple[int, np.ndarray]:

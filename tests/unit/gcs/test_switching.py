@@ -13,7 +13,7 @@ from gcs.cli import main
 from gcs.core.plan_epochs import formation_epoch
 from gcs.core.polyline import Polyline
 from gcs.flight_plan import flight_plan
-from gcs.switching import PhaseSchedule, check_epoch_topology, mission_plan, team_reference
+from gcs.switching import PhaseSchedule, check_epoch_topology, mission_plan
 from protocols.errors import UserError
 from protocols.mission import Mission, load_mission
 
@@ -147,22 +147,30 @@ def test_case_1_splits_into_two_teams_of_two_each_with_a_leader(split: PhaseSche
     assert len(split.epoch(len(split.switch_t_us) - 1).leader_of_team) == 1
 
 
-def test_a_new_team_leader_tracks_its_teams_waypoints_from_its_state(split: PhaseSchedule) -> None:
-    mission = _mission("paper-s3-case1-split")
+def test_a_new_team_leader_tracks_its_teams_waypoints_in_step_with_the_swarm(
+    split: PhaseSchedule,
+) -> None:
     epoch = split.epoch(1)
     team, head = next((t, s) for t, s in epoch.leader_of_team.items() if t != 0)
-    t_us = split.switch_t_us[1]
-    here = np.array([61.0, 76.0, 5.0])
-    reference = team_reference(
-        mission, epoch, team, t_us, pos_enu_m=here, vel_enu_mps=np.zeros(3), acc_enu_mps2=np.zeros(3)
-    )
-    assert reference.sample(t_us / 1e6).pos_enu_m == pytest.approx(here)
-    assert reference.end_pos_enu_m == pytest.approx(epoch.team_waypoints_enu_m[team][-1])
-    speeds = [
-        np.linalg.norm(reference.sample(t).vel_enu_mps) for t in np.arange(t_us / 1e6, reference.end_s, 0.1)
-    ]
-    assert max(speeds) <= mission.reference.cruise_speed_mps + 1e-6
     assert head != split.plan.leader
+    t_switch, t_merge = split.switch_t_us[1], split.switch_t_us[2]
+    # It starts from its slot of the previous phase and flies its team's path...
+    start = split.team_reference_at(head, t_switch)
+    assert start.pos_enu_m[:2] == pytest.approx(np.add(split.epoch(0).offsets_enu_m[head][:2], (50, 65)))
+    team_path = Polyline.through(np.asarray(epoch.team_waypoints_enu_m[team])[:, :2])
+    on_path = team_path.at(np.linspace(0.0, team_path.length_m, 20_000))
+    settled = t_switch + round(1e6 * split.plan.transition_m / split.plan.cruise_speed_mps)
+    for t_us in range(settled, t_merge, 500_000):
+        sample = split.team_reference_at(head, t_us)
+        assert np.min(np.linalg.norm(on_path - sample.pos_enu_m[:2], axis=1)) < 1e-3
+        assert sample.pos_enu_m[2] == split.plan.altitude_m
+        # ...as far along it as the swarm leader is along its own (the plan's common progress).
+        along = np.linalg.norm(on_path - sample.pos_enu_m[:2], axis=1).argmin() / 20_000 * team_path.length_m
+        assert along == pytest.approx(split.arc_at(t_us) - split.plan.phases[1].trigger_s_m, abs=0.01)
+    # Its velocity is the rate of its position.
+    t_us = settled + 3_000_000
+    a, b = split.team_reference_at(head, t_us), split.team_reference_at(head, t_us + split.period_us)
+    assert a.vel_enu_mps[:2] == pytest.approx((b.pos_enu_m[:2] - a.pos_enu_m[:2]) / 0.02, abs=0.05)
 
 
 def test_a_topology_without_a_path_to_a_leader_is_refused(gap: PhaseSchedule) -> None:
