@@ -162,7 +162,7 @@ def test_a_new_team_leader_tracks_its_teams_waypoints_in_step_with_the_swarm(
     settled = t_switch + round(1e6 * split.plan.transition_m / split.plan.cruise_speed_mps)
     for t_us in range(settled, t_merge, 500_000):
         sample = split.team_reference_at(head, t_us)
-        assert np.min(np.linalg.norm(on_path - sample.pos_enu_m[:2], axis=1)) < 1e-3
+        assert np.min(np.linalg.norm(on_path - sample.pos_enu_m[:2], axis=1)) < 5e-3  # the grid is 2.5 mm
         assert sample.pos_enu_m[2] == split.plan.altitude_m
         # ...as far along it as the swarm leader is along its own (the plan's common progress).
         along = np.linalg.norm(on_path - sample.pos_enu_m[:2], axis=1).argmin() / 20_000 * team_path.length_m
