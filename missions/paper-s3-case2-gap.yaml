@@ -38,6 +38,14 @@ obstacles:
   - {kind: circle, center_m: [37, 60], radius_m: 10}
   - {kind: circle, center_m: [63, 60], radius_m: 10}
 
+# Stiffer formation gains than the defaults (lambda 2.5 /s, k 3 /s): a switch moves every slot
+# 10-14 m along the eased 5 s transition the planner scheduled, and with these gains every
+# vehicle tracks its moving slot closely enough to be within 0.1 m of the new formation within
+# the paper's 5 s (4.7 s measured for diamond -> line in case 2; 5.4 s with lambda 4, k 5 and
+# 6.0 s with the defaults).
+gains:
+  formation: {lambda_per_s: 5.0, k_per_s: 6.0}
+
 reference:
   goal_m: [50, 30, 5]
   climb_altitude_m: 5
