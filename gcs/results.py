@@ -9,7 +9,10 @@ A run directory holds what the supervisor wrote during the mission:
   - a formation epoch: ``{"time_us": int, "epoch": int, "formation": str, "offsets_enu_m":
     {"<sysid>": [x, y, z]}, "team_of": {"<sysid>": team}, "leader_of_team": {"<team>": sysid},
     "cause": str}`` (``time_us`` is the simulated time it takes effect, the codec's
-    ``switch_t_us``; any further keys are ignored);
+    ``switch_t_us``; optional ``"offsets_track": {"t_s": [...], "offsets_enu_m": {"<sysid>":
+    [[x, y, z], ...]}}`` gives slots that move once the epoch has formed (a team riding its
+    leader's path or following it in single file), interpolated in time; any further keys are
+    ignored);
   - a phase: ``{"time_us": int, "phase": str}``: ``takeoff``, ``cruise`` (the climb is over and
     the formation flies its path) and ``land`` are used, other names are ignored. The first
     ``land`` phase ends the judged flight: formation metrics and the goal error stop there.
@@ -167,6 +170,16 @@ def _offsets(mapping: Mapping[str, Sequence[float]]) -> dict[int, Vec3]:
     return {int(k): (float(v[0]), float(v[1]), float(v[2])) for k, v in mapping.items()}
 
 
+def _offsets_track(record: Mapping | None) -> tuple[np.ndarray, dict[int, np.ndarray]] | None:
+    if record is None:
+        return None
+    times = np.asarray(record["t_s"], dtype=float)
+    offsets = {
+        int(k): np.asarray(v, dtype=float).reshape(len(times), 3) for k, v in record["offsets_enu_m"].items()
+    }
+    return times, offsets
+
+
 def read_timeline(path: Path) -> tuple[tuple[metrics.Epoch, ...], tuple[tuple[float, str], ...]]:
     """Parse ``epochs.jsonl`` into epochs and phases, each sorted by time (see the module docstring).
 
@@ -193,6 +206,7 @@ def read_timeline(path: Path) -> tuple[tuple[metrics.Epoch, ...], tuple[tuple[fl
                         team_of=_ints(record["team_of"]),
                         leader_of_team=_ints(record["leader_of_team"]),
                         cause=str(record.get("cause", "")),
+                        offsets_track=_offsets_track(record.get("offsets_track")),
                     )
                 )
             elif "phase" in record:

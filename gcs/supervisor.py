@@ -101,8 +101,13 @@ def start_epoch(mission: Mission, switch_t_us: int) -> FormationEpoch:
     )
 
 
-def epoch_record(epoch: FormationEpoch) -> dict:
-    """The ``epochs.jsonl`` record of an epoch (the schema of :mod:`gcs.results`)."""
+def epoch_record(epoch: FormationEpoch, offsets_track: dict | None = None) -> dict:
+    """The ``epochs.jsonl`` record of an epoch (the schema of :mod:`gcs.results`).
+
+    ``offsets_track`` gives the slots of an epoch whose offsets move once formed (see
+    ``PhaseSchedule.offsets_track``), so that formation errors are judged against them.
+    """
+    extra = {} if offsets_track is None else {"offsets_track": offsets_track}
     return {
         "time_us": epoch.switch_t_us,
         "epoch": epoch.epoch,
@@ -111,6 +116,7 @@ def epoch_record(epoch: FormationEpoch) -> dict:
         "team_of": {str(k): v for k, v in sorted(epoch.team_of.items())},
         "leader_of_team": {str(k): v for k, v in sorted(epoch.leader_of_team.items())},
         "cause": epoch.cause,
+        **extra,
     }
 
 
@@ -228,7 +234,8 @@ class Supervisor:
         else:
             epoch, *pending = (schedule.epoch(k) for k in range(len(schedule.switch_t_us)))
             plan = schedule.flight
-        timeline = [epoch_record(epoch), {"time_us": start_t_us, "phase": "takeoff"}]
+        first_track = schedule.offsets_track(0) if schedule is not None else None
+        timeline = [epoch_record(epoch, first_track), {"time_us": start_t_us, "phase": "takeoff"}]
         if schedule is not None:
             timeline.append({"time_us": schedule.path_start_t_us, "phase": "cruise"})
         timeline.append({"time_us": plan.land_t_us, "phase": "land"})
@@ -247,7 +254,8 @@ class Supervisor:
             sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
             while pending and sim_t_us >= max(start_t_us, pending[0].switch_t_us - _ANNOUNCE_AHEAD_US):
                 epoch = pending.pop(0)
-                self._announce(channel, epoch, epochs_path)
+                assert schedule is not None
+                self._announce(channel, epoch, epochs_path, schedule.offsets_track(epoch.epoch))
             if sim_t_us >= last_flight_step_us and not lockstep_wall_s:
                 lockstep_wall_s = time.monotonic() - wall_start
             if sim_t_us > limit_t_us and not self.stop.is_set():
@@ -284,7 +292,9 @@ class Supervisor:
         )
 
     @staticmethod
-    def _announce(channel: NeighbourChannel, epoch: FormationEpoch, epochs_path: Path) -> None:
+    def _announce(
+        channel: NeighbourChannel, epoch: FormationEpoch, epochs_path: Path, offsets_track: dict | None
+    ) -> None:
         """Publish a planned epoch ahead of its switch step and add it to ``epochs.jsonl``.
 
         The agents computed the same switch step from the mission and wait for this announcement
@@ -292,7 +302,7 @@ class Supervisor:
         """
         channel.publish_epoch(epoch)
         with epochs_path.open("a") as timeline:
-            timeline.write(json.dumps(epoch_record(epoch)) + "\n")
+            timeline.write(json.dumps(epoch_record(epoch, offsets_track)) + "\n")
 
     def _latest_states(self, channel: NeighbourChannel) -> dict:
         states = {}

@@ -187,6 +187,25 @@ class PhaseSchedule:
             curvatures[sysid] = (float(curvature[0]), float(curvature[1]), 0.0)
         return MovingOffsets(offsets, rates, curvatures)
 
+    def offsets_track(self, index: int, sample_us: int = 200_000) -> dict | None:
+        """The moving slots of epoch ``index`` once formed, for ``epochs.jsonl`` (``gcs.results``).
+
+        From the end of its transition to the next switch (or the landing), every ``sample_us``;
+        None when every team of the phase flies fixed ("enu") offsets.
+        """
+        phase = self.plan.phases[index]
+        if all(frame == "enu" for frame in phase.offsets_frame.values()):
+            return None
+        transition_us = round(1e6 * self.plan.transition_m / self.plan.cruise_speed_mps)
+        first = self.switch_t_us[index] + transition_us
+        end = self.switch_t_us[index + 1] if index + 1 < len(self.switch_t_us) else self.flight.land_t_us
+        times = range(first, max(end, first + 1), sample_us)
+        samples = [self.offsets_at(index, t_us).offsets_m for t_us in times]
+        return {
+            "t_s": [t_us / 1e6 for t_us in times],
+            "offsets_enu_m": {str(k): [list(s[k]) for s in samples] for k in sorted(phase.team_of)},
+        }
+
     def team_reference_at(self, sysid: int, t_us: int) -> ReferenceSample:
         """The reference of team leader ``sysid`` at step ``t_us``: its planned position at the mission
         altitude, with velocity and acceleration from the neighbouring steps (ENU, SI)."""

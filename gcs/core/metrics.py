@@ -50,6 +50,10 @@ class Epoch:
         team_of: team number of each vehicle.
         leader_of_team: leader system id of each team.
         cause: why the supervisor switched (free text, e.g. "start", "gap", "clear").
+        offsets_track: for slots that move after the epoch has formed (a team riding its
+            leader's path, or following it in single file): sample times (T,) in seconds and each
+            vehicle's offset at them (T, 3), linearly interpolated between samples and held at
+            ``offsets_enu_m`` before the first; None when the slots are fixed.
     """
 
     t_s: float
@@ -59,6 +63,15 @@ class Epoch:
     team_of: Mapping[int, int]
     leader_of_team: Mapping[int, int]
     cause: str = ""
+    offsets_track: tuple[FloatArray, Mapping[int, FloatArray]] | None = None
+
+    def offsets_at(self, sysid: int, t_s: FloatArray) -> FloatArray:
+        """The slot offset of ``sysid`` at times ``t_s``, (len(t_s), 3), formation frame, metres."""
+        fixed = np.asarray(self.offsets_enu_m[sysid], dtype=float)
+        if self.offsets_track is None or sysid not in self.offsets_track[1]:
+            return np.repeat(fixed[None, :], len(t_s), axis=0)
+        times, values = self.offsets_track[0], np.asarray(self.offsets_track[1][sysid], dtype=float)
+        return np.stack([np.interp(t_s, times, values[:, axis]) for axis in range(3)], axis=-1)
 
     def leader_of(self, sysid: int) -> int | None:
         """The leader ``sysid`` follows in this epoch, or None if it leads or is not in the epoch."""
@@ -245,8 +258,12 @@ def formation_errors(
             if leader is None or leader not in track.sysids or sysid not in epoch.offsets_enu_m:
                 continue
             row, lead = track.row(sysid), track.row(leader)
-            offset = np.asarray(epoch.offsets_enu_m[sysid], dtype=float)
-            slot = rotation_z(track.yaw_rad[lead, samples]) @ offset if rotate_with_heading else offset
+            offset = epoch.offsets_at(sysid, track.t_s[samples])
+            slot = (
+                np.einsum("kij,kj->ki", rotation_z(track.yaw_rad[lead, samples]), offset)
+                if rotate_with_heading
+                else offset
+            )
             error[row, samples] = track.pos_enu_m[row, samples] - track.pos_enu_m[lead, samples] - slot
     return FormationErrors(track.t_s, track.sysids, error, index)
 

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from gcs.cli import main
+from gcs.core.metrics import Epoch
 from gcs.core.plan_epochs import formation_epoch
 from gcs.core.polyline import Polyline
 from gcs.flight_plan import flight_plan
@@ -191,3 +192,34 @@ def test_a_mission_without_obstacles_keeps_its_reference() -> None:
     mission = _mission("paper-s1-diamond")
     flight = flight_plan(mission, START_US)
     assert np.allclose(flight.cruise.end_pos_enu_m, mission.reference.points_m()[-1])
+
+
+def test_moving_slots_are_logged_for_the_metrics(split: PhaseSchedule, gap: PhaseSchedule) -> None:
+    assert gap.offsets_track(0) is None  # fixed ENU slots
+    index = 1  # the split: team 1 follows its leader in single file
+    track = split.offsets_track(index)
+    assert track is not None
+    epoch = split.epoch(index)
+    first_s = (split.switch_t_us[index] + 5_000_000) / 1e6
+    assert track["t_s"][0] == pytest.approx(first_s)
+    assert track["t_s"][-1] < split.switch_t_us[index + 1] / 1e6
+    assert track["offsets_enu_m"]["3"][0] == pytest.approx(list(epoch.offsets_enu_m[3]), abs=1e-6)
+    # Past the kink of its team's path the trailing slot has turned with the path.
+    assert np.linalg.norm(np.subtract(track["offsets_enu_m"]["3"][-1], epoch.offsets_enu_m[3])) > 0.5
+    metrics_epoch = Epoch(
+        t_s=epoch.switch_t_us / 1e6,
+        epoch=index,
+        formation=epoch.formation,
+        offsets_enu_m=epoch.offsets_enu_m,
+        team_of=epoch.team_of,
+        leader_of_team=epoch.leader_of_team,
+        offsets_track=(
+            np.asarray(track["t_s"]),
+            {int(k): np.asarray(v) for k, v in track["offsets_enu_m"].items()},
+        ),
+    )
+    times = np.array([epoch.switch_t_us / 1e6, track["t_s"][-1], track["t_s"][-1] + 100.0])
+    slots = metrics_epoch.offsets_at(3, times)
+    assert slots[0] == pytest.approx(epoch.offsets_enu_m[3])  # held before the track
+    assert slots[1] == pytest.approx(track["offsets_enu_m"]["3"][-1])
+    assert slots[2] == pytest.approx(track["offsets_enu_m"]["3"][-1])  # and after it
