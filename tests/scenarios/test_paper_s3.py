@@ -58,6 +58,7 @@ def test_the_swarm_passes_safely_and_reaches_the_goal(request: pytest.FixtureReq
 def test_case_1_splits_into_two_teams_of_two_and_reforms(case1: RunResult) -> None:
     metrics = case1.metrics
     split = next(e for e in metrics["epochs"] if len(e["teams"]) == 2)
+    assert next(s for s in metrics["switches"] if s["teams"] == 2)["duration_s"] is not None
     assert sorted(len(members) for members in split["teams"].values()) == [2, 2]
     for team, members in split["teams"].items():
         assert split["leaders"][team] in members
