@@ -520,28 +520,18 @@ class Agent:
         """Wait until every neighbour has published a state of step ``t_us`` or later.
 
         On the ground the clock runs free until the vehicles arm, so a neighbour may skip the very
-        step we wait for; "reached" rather than "published exactly" cannot deadlock on that. The
-        channel offers only exact-step waits, so this re-checks the latest states every 10 ms.
+        step we wait for; "reached" rather than "published exactly" cannot deadlock on that.
         """
         timeout_s = self.mission.safety.link_loss_timeout_s
-        deadline_s = self.clock_s() + timeout_s
-        while True:
-            try:
-                channel.wait_for_step(t_us, 0.01)
-                return
-            except StepTimeoutError as error:
-                behind = sorted(
-                    n for n in error.missing if (seen := channel.latest(n)) is None or seen[0].t_us < t_us
-                )
-                if not behind:
-                    return
-                if error.gone or self.clock_s() > deadline_s:
-                    raise _FlightEnded(
-                        "neighbour_lost",
-                        f"{self.name}: neighbours {behind} did not reach t={t_us / 1e6:.2f} s within "
-                        f"{timeout_s:g} s; landing",
-                        tuple(behind),
-                    ) from None
+        try:
+            channel.wait_for_step_reached(t_us, timeout_s)
+        except StepTimeoutError as error:
+            raise _FlightEnded(
+                "neighbour_lost",
+                f"{self.name}: neighbours {sorted(error.missing)} did not reach t={t_us / 1e6:.2f} s "
+                f"within {timeout_s:g} s; landing",
+                tuple(sorted(error.missing)),
+            ) from None
 
     def _land(self, router: Router) -> bool:
         """Switch to LAND and wait (wall clock) for the vehicle to disarm; True once it has."""

@@ -66,6 +66,9 @@ class SitlProcess:
             "--physics-step-us", str(timing.physics_step_us),
             "--control-period-us", str(timing.control_period_us),
             "--seed", str(timing.seed),
+            # A lockstep step waits for a slow GCS as long as the GCS waits for a silent vehicle,
+            # so a busy machine slows the run down instead of making it skip setpoints.
+            "--grace-s", repr(mission.safety.link_loss_timeout_s),
         ]  # fmt: skip
         log_path = out_dir / "sitl.log"
         with log_path.open("wb") as log:

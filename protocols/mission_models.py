@@ -239,7 +239,7 @@ class Safety(Section):
     max_tilt_deg: Annotated[float, Field(gt=0.0, lt=90.0)] = 30.0
     max_thrust_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.9
     geofence: Geofence | None = None
-    link_loss_timeout_s: PositiveFloat = 1.0
+    link_loss_timeout_s: PositiveFloat = 2.0
     neighbour_max_age_s: PositiveFloat = 0.5
 
 
