@@ -137,6 +137,11 @@ class Simulator:
         # with replies queued since the last flush: both kept incrementally, so a step of a large
         # swarm whose answers arrive one by one costs O(N), not O(N²).
         self._unanswered: list[VehicleEndpoint] = []
+        # Offboard vehicles whose GCS let a grace period expire, with the echo they had last sent:
+        # they stop gating the clock until they answer again, so one silent GCS slows the world by
+        # one grace period, not by one per step until the vehicle's own failsafe fires.
+        self._lagging: dict[int, int] = {}
+        self._gating = False  # some offboard vehicle that is not lagging gates the current step
         self._replied: set[int] = set()
         self.wire: WireState | None = None
         """The telemetry of the current step in wire units (None until :meth:`start`)."""
@@ -180,12 +185,14 @@ class Simulator:
             True when simulated time advanced.
         """
         t_us = self.fleet.time_us
-        delay = self._pacer.delay_s(t_us, any(self._offboard), self.all_answered())
+        delay = self._pacer.delay_s(t_us, self._gating, self.all_answered())
         if delay > 0.0:
             dispatch(self._selector, min(delay, _MAX_POLL_S))
             self._flush_replies()
             return False
         dispatch(self._selector, 0.0)
+        for endpoint in self._unanswered:  # the grace period expired before they answered
+            self._lagging[endpoint.index] = endpoint.last_setpoint_time_boot_ms
         self.step()
         return True
 
@@ -208,6 +215,11 @@ class Simulator:
     def offboard(self) -> list[bool]:
         """Which vehicles were under offboard control at the current step (they gate lockstep)."""
         return list(self._offboard)
+
+    @property
+    def lagging(self) -> list[int]:
+        """Offboard vehicles (indices) that let a grace period expire and do not gate the clock."""
+        return sorted(self._lagging)
 
     def all_answered(self) -> bool:
         """True when every offboard vehicle's last setpoint echoes the current ``time_boot_ms``."""
@@ -234,7 +246,17 @@ class Simulator:
     def _publish(self) -> None:
         telemetry = self.fleet.telemetry()
         self._offboard = [bool(flag) for flag in telemetry.offboard_active]
-        self._unanswered = [e for e, offboard in zip(self.endpoints, self._offboard, strict=True) if offboard]
+        self._lagging = {
+            index: echo
+            for index, echo in self._lagging.items()
+            if self._offboard[index] and self.endpoints[index].last_setpoint_time_boot_ms == echo
+        }
+        self._unanswered = [
+            e
+            for e, offboard in zip(self.endpoints, self._offboard, strict=True)
+            if offboard and e.index not in self._lagging
+        ]
+        self._gating = bool(self._unanswered)
         self.wire = wire_state(telemetry, self._home, self.fleet.get_param(PARAM_OMEGA_MAX))
         for endpoint in self.endpoints:
             endpoint.publish(self.wire)
