@@ -32,12 +32,29 @@ class _Console:
         self._process = process
         self._lines: queue.Queue[str] = queue.Queue()
         self.transcript: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
 
     def _read(self) -> None:
         assert self._process.stdout is not None
         for line in self._process.stdout:
             self._lines.put(line)
+
+    def close(self) -> None:
+        """Stop MAVProxy, let the reader drain its output to the end, then close the pipes.
+
+        Closing stdout while the reader still iterates over it would raise in the reader's thread.
+        """
+        assert self._process.stdin is not None and self._process.stdout is not None
+        self._process.stdin.close()  # end of input: MAVProxy's console exits on it
+        self._process.terminate()
+        try:
+            self._process.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:  # it sometimes ignores SIGTERM while connecting
+            self._process.kill()
+            self._process.wait(timeout=TIMEOUT_S)
+        self._reader.join(timeout=TIMEOUT_S)
+        self._process.stdout.close()
 
     def send(self, command: str) -> None:
         assert self._process.stdin is not None
@@ -69,8 +86,8 @@ def test_mavproxy_connects_sets_guided_by_name_and_arms(sitl_factory: Any, tmp_p
         text=True,
         cwd=tmp_path,
     )
+    console = _Console(process)
     try:
-        console = _Console(process)
         console.expect("online system 1")
         console.expect("Mode LOITER")
         console.expect("parameters")  # MAVFTP refused, then the parameter protocol
@@ -85,5 +102,4 @@ def test_mavproxy_connects_sets_guided_by_name_and_arms(sitl_factory: Any, tmp_p
         assert wire.armed[0]
         assert wire.custom_mode[0] == CopterMode.GUIDED
     finally:
-        process.terminate()
-        process.communicate(timeout=TIMEOUT_S)
+        console.close()
