@@ -66,9 +66,10 @@ class SitlProcess:
             "--physics-step-us", str(timing.physics_step_us),
             "--control-period-us", str(timing.control_period_us),
             "--seed", str(timing.seed),
-            # A lockstep step waits for a slow GCS as long as the GCS waits for a silent vehicle,
-            # so a busy machine slows the run down instead of making it skip setpoints.
-            "--grace-s", repr(mission.safety.link_loss_timeout_s),
+            # A lockstep step waits for a slow GCS for half the time the GCS waits for a silent
+            # vehicle: long enough that a busy machine slows the run instead of skipping setpoints,
+            # short enough that a wait (no telemetry meanwhile) never reads as a lost link.
+            "--grace-s", repr(mission.safety.link_loss_timeout_s / 2.0),
         ]  # fmt: skip
         log_path = out_dir / "sitl.log"
         with log_path.open("wb") as log:
