@@ -28,13 +28,22 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs.core.braking import BrakingReference
 from gcs.core.gains import ControlConfig
 from gcs.core.reference import ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
-from gcs.flight_plan import FlightPlan, control_config, flight_plan, leader_hops_of
+from gcs.flight_plan import (
+    FlightPlan,
+    control_config,
+    flight_plan,
+    leader_hops_of,
+    reference_profile,
+    whole_step,
+)
 from gcs.link import LinkClosedError, VehicleLink
 from gcs.logs import TlogWriter, tlog_path
 from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
+from gcs.obstacle_watch import ObstacleWatch
 from gcs.router import CommandError, LinkTimeoutError, Router
 from gcs.switching import MovingOffsets, PhaseSchedule, check_epoch_topology, mission_plan
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
@@ -62,11 +71,14 @@ class AgentOutcome:
     Attributes:
         sysid: the vehicle.
         status: ``landed`` (mission flown), ``aborted`` (stop requested, landed), ``neighbour_lost``
-            (landed because a neighbour went silent), ``link_lost`` (own vehicle silent) or
+            (landed because a neighbour went silent), ``link_lost`` (own vehicle silent), ``held``
+            (an unmapped obstacle blocked the flight: held, then landed where it was) or
             ``failed`` (preflight or a command refused).
         reason: one sentence for the report.
         lost: system ids of vehicles this agent found silent.
         landed: the vehicle was seen disarmed at the end (on the ground).
+        hold_t_us: the step this vehicle began to hold at (``held`` only).
+        detected: this vehicle's own detection caused the hold (its reason says what it saw).
     """
 
     sysid: int
@@ -74,6 +86,8 @@ class AgentOutcome:
     reason: str
     lost: tuple[int, ...] = ()
     landed: bool = False
+    hold_t_us: int | None = None
+    detected: bool = False
 
 
 @dataclass(frozen=True)
@@ -96,9 +110,32 @@ class AgentSettings:
 class _FlightEnded(Exception):  # noqa: N818 (control flow, not an error)
     """Leaves the flight loop; carries the outcome to report after landing."""
 
-    def __init__(self, status: str, reason: str, lost: tuple[int, ...] = ()) -> None:
+    def __init__(
+        self, status: str, reason: str, lost: tuple[int, ...] = (), hold: _Hold | None = None
+    ) -> None:
         super().__init__(reason)
-        self.status, self.reason, self.lost = status, reason, lost
+        self.status, self.reason, self.lost, self.hold = status, reason, lost, hold
+
+
+@dataclass(frozen=True)
+class _Hold:
+    """A hold in force: the swarm stops where it is, keeps its formation, then lands.
+
+    Attributes:
+        t_us: the step the hold began at (this vehicle's).
+        land_t_us: the step this vehicle switches to LAND.
+        offsets_m: the offsets in force when it began, now fixed.
+        braking: the reference braking to rest (team leaders only).
+        reason: the sentence for the report.
+        detected: this vehicle saw the obstacle itself (rather than a holding neighbour).
+    """
+
+    t_us: int
+    land_t_us: int
+    offsets_m: dict[int, tuple[float, float, float]]
+    braking: BrakingReference | None
+    reason: str
+    detected: bool
 
 
 class Agent:
@@ -201,7 +238,16 @@ class Agent:
             self._fly(router, channel, config, epoch, plan, schedule=schedule)
         except _FlightEnded as ended:
             landed = self._land(router)
-            return AgentOutcome(self.sysid, ended.status, ended.reason, ended.lost, landed)
+            hold = ended.hold
+            return AgentOutcome(
+                self.sysid,
+                ended.status,
+                ended.reason,
+                ended.lost,
+                landed,
+                hold.t_us if hold is not None else None,
+                hold is not None and hold.detected,
+            )
         except (CommandError, LinkTimeoutError, LinkClosedError, UserError) as error:
             landed = self._land(router)
             return AgentOutcome(self.sysid, "failed", f"{self.name}: {error}", (), landed)
@@ -402,30 +448,45 @@ class Agent:
         max_thrust_n = config.thrust.max_thrust_n / self.mission.safety.max_thrust_fraction
         t_ms = epoch.switch_t_us // 1000
         hops = leader_hops_of(epoch)
+        watch = ObstacleWatch(self.mission, plan, schedule)
+        hold: _Hold | None = None
         while True:
             t_us = t_ms * 1000
-            newer = self._epoch_due(channel, schedule, epoch, t_us)
-            if newer is not None:
-                epoch = newer
-                hops = leader_hops_of(epoch)
+            if hold is None:
+                newer = self._epoch_due(channel, schedule, epoch, t_us)
+                if newer is not None:
+                    epoch = newer
+                    hops = leader_hops_of(epoch)
+                if t_us >= plan.touchdown_t_us:
+                    return
+            elif t_us >= hold.land_t_us:
+                raise _FlightEnded("held", hold.reason, hold=hold)
             neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
             if neighbours_of != channel.neighbours:
                 channel.set_neighbours(neighbours_of)
-            if t_us >= plan.touchdown_t_us:
-                return
-            self._publish(
-                channel, t_ms, epoch, flags | (StateFlags.AIRBORNE if self._pos_enu[2] > 0.2 else 0)
-            )
-            states = self._neighbour_states(channel, t_us)
             team = epoch.team_of[self.sysid]
             is_leader = epoch.leader_of_team.get(team) == self.sysid
-            moving = None if schedule is None else schedule.offsets_at(epoch.epoch, t_us)
-            offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
-            reference: ReferenceSample | None = None
-            if is_leader and schedule is not None and self.sysid != schedule.plan.leader:
-                reference = schedule.team_reference_at(self.sysid, t_us)
-            elif is_leader:
-                reference = plan.reference_at(t_us)
+            if hold is None:
+                moving = None if schedule is None else schedule.offsets_at(epoch.epoch, t_us)
+                offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
+                reference = self._reference(plan, schedule, is_leader, t_us)
+                sighting = watch.look(self._pos_enu, t_us, offsets)
+                if sighting is not None and sighting.blocks:
+                    cause = f"{self.name}: {sighting.describe(watch.margin_m)}"
+                    hold = self._begin_hold(t_us, offsets, reference, cause, detected=True)
+            if hold is not None:
+                moving, offsets = None, hold.offsets_m
+                reference = hold.braking.sample(t_us / 1e6) if hold.braking is not None else None
+            airborne = StateFlags.AIRBORNE if self._pos_enu[2] > 0.2 else StateFlags.NONE
+            holding = StateFlags.HOLDING if hold is not None else StateFlags.NONE
+            self._publish(channel, t_ms, epoch, flags | airborne | holding)
+            states = self._neighbour_states(channel, t_us)
+            if hold is None:
+                holder = next((j for j, s in sorted(states.items()) if s.flags & StateFlags.HOLDING), None)
+                if holder is not None:
+                    cause = f"{self.name} held with the swarm: vehicle {holder} was holding"
+                    hold = self._begin_hold(t_us, offsets, reference, cause, detected=False)
+                    moving, offsets = None, hold.offsets_m
             output = control_step(
                 self._pos_enu,
                 self._vel_enu,
@@ -443,6 +504,45 @@ class Agent:
             q = tuple(float(c) for c in quaternion_ned_from_paper(output.euler_rad))
             self._send_setpoint(router, t_ms, q, float(normalised_thrust(output.thrust_n, max_thrust_n)))
             t_ms = self._next_step(router)
+
+    def _reference(
+        self, plan: FlightPlan, schedule: PhaseSchedule | None, is_leader: bool, t_us: int
+    ) -> ReferenceSample | None:
+        """This vehicle's reference at step ``t_us`` when it leads a team (None for a follower).
+
+        The swarm leader flies the flight plan; the leader of another team tracks that team's
+        planned path (``PhaseSchedule.team_reference_at``).
+        """
+        if not is_leader:
+            return None
+        if schedule is not None and self.sysid != schedule.plan.leader:
+            return schedule.team_reference_at(self.sysid, t_us)
+        return plan.reference_at(t_us)
+
+    def _begin_hold(
+        self,
+        t_us: int,
+        offsets: dict[int, tuple[float, float, float]],
+        reference: ReferenceSample | None,
+        cause: str,
+        *,
+        detected: bool,
+    ) -> _Hold:
+        """Hold from step ``t_us``: fix the offsets, brake the reference, land after ``safety.hold_s``.
+
+        A follower needs no reference of its own: it keeps its slot around a leader that brakes.
+        """
+        braking = (
+            None
+            if reference is None
+            else BrakingReference.from_sample(
+                reference, t_us / 1e6, reference_profile(self.mission).max_acc_mps2
+            )
+        )
+        hold_s = self.mission.safety.hold_s
+        land_t_us = whole_step(t_us / 1e6 + hold_s, self.period_us)
+        reason = f"{cause}; held at t={t_us / 1e6:.2f} s for {hold_s:g} s, then landed where it was"
+        return _Hold(t_us, land_t_us, dict(offsets), braking, reason, detected)
 
     def _epoch_due(
         self, channel: NeighbourChannel, schedule: PhaseSchedule | None, epoch: FormationEpoch, t_us: int

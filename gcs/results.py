@@ -14,8 +14,9 @@ A run directory holds what the supervisor wrote during the mission:
     leader's path or following it in single file), interpolated in time; any further keys are
     ignored);
   - a phase: ``{"time_us": int, "phase": str}``: ``takeoff``, ``cruise`` (the climb is over and
-    the formation flies its path) and ``land`` are used, other names are ignored. The first
-    ``land`` phase ends the judged flight: formation metrics and the goal error stop there.
+    the formation flies its path), ``hold`` (an unmapped obstacle blocked the flight: the swarm
+    stopped where it was) and ``land`` are used, other names are ignored. The first ``land``
+    phase ends the judged flight: formation metrics and the goal error stop there.
 
 ``metrics.json`` (schema 1; keys sorted, floats rounded to 6 decimals, ``null`` for what is
 undefined, no wall-clock values, so the same logs always give the same bytes). Times in seconds
@@ -23,7 +24,8 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
 
 * ``schema``: 1; ``vehicles``: system ids; ``duration_s``: last logged time;
   ``liftoff_s``: first time a vehicle is 0.2 m above its first logged height;
-  ``flight_end_s``: start of the ``land`` phase, or the last logged time.
+  ``flight_end_s``: start of the ``land`` phase, or the last logged time; ``hold_s``: start of
+  the ``hold`` phase (null when the swarm never held).
 * ``formation``: ``threshold_m`` (0.1); ``converged`` (every epoch settled);
   ``convergence_after_liftoff_s`` (the first epoch's settling time minus ``liftoff_s``);
   ``steady_state_rms_m``, ``steady_state_rms_axis_m`` [x, y, z] and ``steady_state_peak_m`` pooled
@@ -47,7 +49,8 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
 * ``separation``: ``min_m``, ``t_s``, ``pair`` [sysid, sysid], ``required_m`` (mission minimum).
 * ``obstacles``: null without obstacles, else ``min_clearance_m`` (signed, vehicle centre to the
   obstacle's surface, in 3-D: an obstacle with a height is a prism), ``t_s``, ``sysid``,
-  ``obstacle`` (index in the mission), ``margin_m``.
+  ``obstacle`` (index in the mission's ``obstacles`` followed by its ``unmapped_obstacles``),
+  ``margin_m``.
 * ``collisions``: ``count`` and ``events`` [{``t_s``, ``sysid``, ``severity``, ``text``}]: the
   vehicles' STATUSTEXT reports of a crash or collision (the word "crash", "collision" or
   "collided"; "crashed: ..." refusals of commands are not new collisions).
@@ -85,6 +88,7 @@ EPOCHS_FILENAME = "epochs.jsonl"
 MISSION_FILENAME = "mission.yaml"
 SCHEMA_VERSION = 1
 LAND_PHASE = "land"
+HOLD_PHASE = "hold"
 CRUISE_PHASE = "cruise"
 LIFTOFF_HEIGHT_M = 0.2
 _DECIMALS = 6
@@ -256,7 +260,7 @@ def spec_from_mission(mission: Mission) -> RunSpec:
     return RunSpec(
         leader_path_enu_m=_leader_path(mission),
         goal_enu_m=tuple(mission.reference.points_m()[-1]),
-        obstacles=tuple(mission.obstacles),
+        obstacles=(*mission.obstacles, *mission.unmapped_obstacles),
         obstacle_margin_m=mission.safety.obstacle_margin_m,
         min_separation_m=mission.safety.min_separation_m,
         disturbances_s=metrics.merged_windows([(g.start_s, g.end_s) for g in mission.wind.gusts]),
@@ -450,6 +454,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
         "duration_s": float(track.t_s[-1]) if track.t_s.size else None,
         "liftoff_s": liftoff,
         "flight_end_s": flight_end,
+        "hold_s": run.phase_start_s(HOLD_PHASE),
         "formation": formation,
         "epochs": epochs,
         "switches": switches,

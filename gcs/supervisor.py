@@ -35,7 +35,7 @@ from gcs.neighbours import ChannelConfig, NeighbourChannel
 from gcs.results import EPOCHS_FILENAME, process_run
 from gcs.sitl_process import SitlProcess
 from gcs.switching import PhaseSchedule, mission_plan
-from protocols.codec import FormationEpoch
+from protocols.codec import FormationEpoch, StateFlags
 from protocols.errors import UserError
 from protocols.mavlink_profile import GCS_SYSTEM_ID
 from protocols.mission import Mission, load_mission
@@ -251,7 +251,10 @@ class Supervisor:
         next_progress = 0.0
         while not self.runner.done():
             self.runner.join(0.05)
-            sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
+            states = self._latest_states(channel)
+            sim_t_us = max([sim_t_us] + [s.t_us for s in states.values()])
+            if any(s.flags & StateFlags.HOLDING for s in states.values()):
+                pending.clear()  # a holding swarm switches no more
             while pending and sim_t_us >= max(start_t_us, pending[0].switch_t_us - _ANNOUNCE_AHEAD_US):
                 epoch = pending.pop(0)
                 assert schedule is not None
@@ -273,11 +276,12 @@ class Supervisor:
             self.progress("\n")
         wall_s = time.monotonic() - wall_start
         outcomes = self.runner.outcomes()
+        reasons.extend(self._record_hold(outcomes, epochs_path))
         for sysid in sysids:
             outcome = outcomes.get(sysid)
             if outcome is None:
                 reasons.append(f"vehicle {sysid}: its agent ended without an outcome (lost)")
-            elif outcome.status != "landed":
+            elif outcome.status != "landed" and not (outcome.status == "held" and not outcome.detected):
                 reasons.append(outcome.reason)
         return RunResult(
             not reasons,
@@ -290,6 +294,36 @@ class Supervisor:
             lockstep_wall_s,
             (last_flight_step_us - start_t_us) / 1e6 if lockstep_wall_s else 0.0,
         )
+
+    def _record_hold(self, outcomes: dict[int, AgentOutcome], epochs_path: Path) -> list[str]:
+        """Put a hold into the timeline; the sentence saying the mission was not completed.
+
+        The timeline gets a ``hold`` phase at the first vehicle's hold step and a ``land`` phase
+        when the first vehicle landed from it (the judged flight ends there), and loses any epoch
+        announced for a switch the holding swarm never made. All of it comes from the agents'
+        outcomes, which lockstep makes the same run to run.
+        """
+        held = sorted(
+            o.hold_t_us for o in outcomes.values() if o.status == "held" and o.hold_t_us is not None
+        )
+        if not held:
+            return []
+        hold_t_us = held[0]
+        land_t_us = hold_t_us + round(self.mission.safety.hold_s * 1e6)
+        kept = [
+            line
+            for line in epochs_path.read_text().splitlines()
+            if "epoch" not in json.loads(line) or json.loads(line)["time_us"] <= hold_t_us
+        ]
+        kept += [
+            json.dumps({"time_us": hold_t_us, "phase": "hold"}),
+            json.dumps({"time_us": land_t_us, "phase": "land"}),
+        ]
+        epochs_path.write_text("".join(line + "\n" for line in kept))
+        return [
+            f"the swarm held at t={hold_t_us / 1e6:.2f} s and landed where it was: the mission was not "
+            "flown to its goal (no in-flight re-planning around an unmapped obstacle)"
+        ]
 
     @staticmethod
     def _announce(

@@ -72,7 +72,13 @@ class Mission(Section):
             heading); otherwise the formation frame is the ENU mission frame.
         topology: the neighbour graph of the consensus (default: complete).
         reference: the leaders' reference path.
-        obstacles, wind, home: the world (protocols/world.py models).
+        obstacles, wind, home: the world (protocols/world.py models). ``obstacles`` is the map:
+            what the planner knows before take-off.
+        unmapped_obstacles: obstacles that are in the world (the built-in SITL has them, vehicles
+            crash into them) but not on the map: the planner does not know them, and a vehicle
+            detects one in flight once it comes within ``planner.detection_range_m``. One that
+            blocks the planned flight makes the swarm hold and land, and the run fails saying so
+            (re-planning around it in flight is not done).
         gains, safety, timing, outputs, planner, zenoh: see their models.
         vehicle_model: mass and thrust of every vehicle, where its own ``model`` leaves a field out.
     """
@@ -85,6 +91,7 @@ class Mission(Section):
     topology: Topology = CompleteTopology(kind="complete")
     reference: Reference
     obstacles: list[Obstacle] = Field(default_factory=list)
+    unmapped_obstacles: list[Obstacle] = Field(default_factory=list)
     wind: Wind = Field(default_factory=Wind)
     home: Home = Field(default_factory=Home)
     gains: Gains = Gains()
@@ -193,7 +200,7 @@ class Mission(Section):
         """
         simulated = sorted((v for v in self.vehicles if v.connection == SITL), key=lambda v: v.system_id)
         return World(
-            obstacles=list(self.obstacles),
+            obstacles=[*self.obstacles, *self.unmapped_obstacles],
             wind=self.wind,
             home=self.home,
             initial_positions_m=[v.initial_position_m for v in simulated],
@@ -205,11 +212,12 @@ class Mission(Section):
         leaders = ", ".join(self.vehicle(i).name for i in self.leader_ids())
         report = self.topology_report()
         goal = tuple(round(c, 3) for c in self.reference.points_m()[-1])
+        unmapped = f" (+{len(self.unmapped_obstacles)} unmapped)" if self.unmapped_obstacles else ""
         return (
             f"swarm {self.swarm}: {len(self.vehicles)} vehicles, leaders {leaders}, "
             f"formation {self.default_formation} ({len(self.formations)} defined), "
             f"topology {self.topology.kind} λ2={report.lambda2:.3f} min eig(L+G^L)={report.min_eig:.3f}, "
-            f"{len(self.obstacles)} obstacle{'s' if len(self.obstacles) != 1 else ''}, goal {goal}"
+            f"{len(self.obstacles)} obstacle{'s' if len(self.obstacles) != 1 else ''}{unmapped}, goal {goal}"
         )
 
 

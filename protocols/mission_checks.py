@@ -167,13 +167,17 @@ def check_topology(mission: Mission) -> list[Problem]:
     return problems
 
 
-def _obstacle_problems(mission: Mission, points: list[tuple[Path, str, tuple[float, ...]]]) -> list[Problem]:
+def _obstacle_problems(
+    mission: Mission, points: list[tuple[Path, str, tuple[float, ...]]], *, unmapped: bool = False
+) -> list[Problem]:
     margin = mission.safety.obstacle_margin_m
     problems: list[Problem] = []
     if not points:
         return problems
     xyz = np.array([point for _, _, point in points])
-    for k, obstacle in enumerate(mission.obstacles):
+    obstacles = mission.unmapped_obstacles if unmapped else mission.obstacles
+    name = "unmapped obstacle" if unmapped else "obstacle"
+    for k, obstacle in enumerate(obstacles):
         clearance = obstacle_clearance(xyz, [obstacle])[:, 0]
         for (path, what, point), value in zip(points, clearance, strict=True):
             if value < margin:
@@ -181,14 +185,14 @@ def _obstacle_problems(mission: Mission, points: list[tuple[Path, str, tuple[flo
                     (
                         path,
                         f"{what} {tuple(point)} is {'inside' if value < 0 else f'{value:.2f} m from'} "
-                        f"obstacle {k} ({obstacle.kind}); obstacle_margin_m is {margin} m",
+                        f"{name} {k} ({obstacle.kind}); obstacle_margin_m is {margin} m",
                     )
                 )
     return problems
 
 
 def check_geometry(mission: Mission) -> list[Problem]:
-    """Starts apart, starts and goals clear of inflated obstacles and inside the geofence."""
+    """Starts apart, starts (and goals, of mapped ones) clear of inflated obstacles, inside the geofence."""
     problems: list[Problem] = []
     vehicles = mission.vehicles
     points: list[tuple[Path, str, tuple[float, ...]]] = [
@@ -211,6 +215,8 @@ def check_geometry(mission: Mission) -> list[Problem]:
                 slot = tuple((goal + offsets[i]).tolist())
                 goal_points.append((("reference", field), f"the goal slot of {vehicle.name}", slot))
     problems.extend(_obstacle_problems(mission, goal_points))
+    # An unmapped obstacle may block the goal (the flight then holds); a start inside one is no world.
+    problems.extend(_obstacle_problems(mission, points[: len(vehicles)], unmapped=True))
     separation = mission.safety.min_separation_m
     starts = np.array([v.initial_position_m for v in vehicles])
     for i in range(len(vehicles)):

@@ -232,6 +232,8 @@ class Safety(Section):
         geofence: optional box the swarm must stay in.
         link_loss_timeout_s: silence after which a vehicle's MAVLink link counts as lost.
         neighbour_max_age_s: oldest neighbour state a real-time agent still uses.
+        hold_s: how long the swarm holds in the air, once an unmapped obstacle blocks its flight,
+            before it lands where it is (time for an operator to see the report).
     """
 
     min_separation_m: PositiveFloat = 1.0
@@ -241,6 +243,7 @@ class Safety(Section):
     geofence: Geofence | None = None
     link_loss_timeout_s: PositiveFloat = 2.0
     neighbour_max_age_s: PositiveFloat = 0.5
+    hold_s: PositiveFloat = 5.0
 
 
 class Timing(Section):

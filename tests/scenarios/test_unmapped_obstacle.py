@@ -1,0 +1,54 @@
+"""An obstacle that is not on the map appears in the swarm's way in flight: it holds and lands, and says so.
+
+Scenario 1's diamond flies north to (0, 10, 10). Two obstacles are in the world but not on the map:
+one beside the path (detected by the right-hand follower, clear of the planned flight: the swarm
+flies on) and one just short of the goal (detected by the leader 4 m ahead, across the path).
+Judged from the run's outcomes and its metrics.json, which come from the logged telemetry.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.scenarios.conftest import Flight, edited_mission
+
+pytestmark = [pytest.mark.scenario, pytest.mark.integration]
+
+DETECTION_RANGE_M = 4.0
+
+
+def _unmapped_obstacles(document: dict) -> None:
+    document["unmapped_obstacles"] = [
+        {"kind": "circle", "center_m": [5.0, 3.0], "radius_m": 0.5},  # beside F3's path, 2.5 m off it
+        {"kind": "circle", "center_m": [0.0, 9.0], "radius_m": 0.5},  # across the leader's path
+    ]
+    document["planner"] = {"detection_range_m": DETECTION_RANGE_M}
+    document["safety"]["hold_s"] = 3.0
+    document["outputs"]["plots"] = False
+
+
+def test_blocking_unmapped_obstacle_makes_the_swarm_hold_and_land_reporting_it(
+    fly: Flight, tmp_path: Path
+) -> None:
+    result = fly(edited_mission("paper-s1-diamond", tmp_path / "unmapped.yaml", _unmapped_obstacles))
+    assert not result.ok
+    detected = [o for o in result.outcomes.values() if o.detected]
+    assert [o.sysid for o in detected] == [1], result.outcomes  # the leader saw the blocking one
+    assert "unmapped obstacle 1 (circle at (0, 9) m" in detected[0].reason
+    assert any("held" in r and "not" in r and "goal" in r for r in result.reasons), result.reasons
+    assert not any("unmapped obstacle 0" in r for r in result.reasons), result.reasons
+    for outcome in result.outcomes.values():
+        assert outcome.status == "held", outcome
+        assert outcome.landed, outcome  # disarmed on the ground
+        assert outcome.hold_t_us is not None and outcome.hold_t_us - detected[0].hold_t_us <= 40_000
+
+    metrics = result.metrics
+    assert metrics["hold_s"] == pytest.approx(detected[0].hold_t_us / 1e6)
+    assert metrics["collisions"]["count"] == 0
+    assert metrics["obstacles"]["min_clearance_m"] >= 1.0  # the margin, unmapped obstacles included
+    assert metrics["separation"]["min_m"] >= 1.0
+    # Held short of the obstacle: the leader ended where it stopped, about 4 m short of the goal.
+    assert metrics["goal"]["error_m"] > 3.0
+    assert metrics["formation"]["steady_state_peak_m"] < 0.1  # the formation held together
