@@ -16,12 +16,14 @@ attitude loop's transient, and it makes tilt and thrust limiting a property of o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+Vector3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,9 @@ def acceleration_from_attitude(
 ) -> FloatArray:
     """ENU acceleration produced by collective thrust ``thrust_n`` at paper attitude ``[φ, θ, ψ]``."""
     euler = np.asarray(euler_rad, dtype=float)
+    if euler.shape == (3,) and np.ndim(thrust_n) == 0:
+        roll, pitch, yaw = euler.tolist()
+        return np.array(acceleration_of_attitude((roll, pitch, yaw), float(thrust_n), mass_kg, gravity_mps2))
     roll, pitch, yaw = euler[..., 0], euler[..., 1], euler[..., 2]
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
@@ -57,6 +62,22 @@ def acceleration_from_attitude(
     acc = axis * (np.asarray(thrust_n, dtype=float) / mass_kg)[..., None]
     acc[..., 2] -= gravity_mps2
     return acc
+
+
+def acceleration_of_attitude(
+    euler_rad: Vector3, thrust_n: float, mass_kg: float, gravity_mps2: float = 9.81
+) -> Vector3:
+    """:func:`acceleration_from_attitude` for one vehicle, on floats (paper frame in, ENU m/s² out)."""
+    roll, pitch, yaw = euler_rad
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    per_kg = thrust_n / mass_kg
+    return (
+        (cr * sp * cy + sr * sy) * per_kg,
+        (cr * sp * sy - sr * cy) * per_kg,
+        cr * cp * per_kg - gravity_mps2,
+    )
 
 
 def attitude_from_acceleration(
@@ -74,6 +95,9 @@ def attitude_from_acceleration(
     """
     acc = np.asarray(acc_enu_mps2, dtype=float)
     yaw = np.asarray(yaw_rad, dtype=float)
+    if acc.shape == (3,) and yaw.shape == ():
+        euler_one, thrust_one = attitude_of_acceleration(*acc.tolist(), float(yaw), limits)
+        return np.array(euler_one), np.float64(thrust_one)
     force = limits.mass_kg * acc
     force[..., 2] += limits.mass_kg * limits.gravity_mps2
     min_vertical = limits.min_thrust_fraction * limits.mass_kg * limits.gravity_mps2
@@ -89,3 +113,23 @@ def attitude_from_acceleration(
     pitch = np.arctan2(axis[..., 0] * cy + axis[..., 1] * sy, axis[..., 2])
     euler = np.stack([roll, pitch, np.broadcast_to(yaw, roll.shape)], axis=-1)
     return euler, np.minimum(thrust, limits.max_thrust_n)
+
+
+def attitude_of_acceleration(
+    ax_mps2: float, ay_mps2: float, az_mps2: float, yaw_rad: float, limits: ThrustLimits
+) -> tuple[Vector3, float]:
+    """:func:`attitude_from_acceleration` for one vehicle, on floats: ``((φ, θ, ψ), thrust_n)``."""
+    mass, gravity = limits.mass_kg, limits.gravity_mps2
+    fx, fy = mass * ax_mps2, mass * ay_mps2
+    fz = max(mass * az_mps2 + mass * gravity, limits.min_thrust_fraction * mass * gravity)
+    horizontal = math.hypot(fx, fy)
+    max_horizontal = fz * math.tan(limits.max_tilt_rad)
+    if horizontal > max_horizontal:
+        scale = max_horizontal / max(horizontal, 1e-12)
+        fx, fy = fx * scale, fy * scale
+    thrust = math.sqrt(fx * fx + fy * fy + fz * fz)
+    ux, uy, uz = fx / thrust, fy / thrust, fz / thrust
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    roll = math.asin(min(max(ux * sy - uy * cy, -1.0), 1.0))
+    pitch = math.atan2(ux * cy + uy * sy, uz)
+    return (roll, pitch, yaw_rad), min(thrust, limits.max_thrust_n)

@@ -26,7 +26,7 @@ Whether a topology lets every vehicle reach a leader is checked by ``protocols.g
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -57,6 +57,67 @@ def leader_hops(count: int, edges: Iterable[tuple[int, int]], leaders: Iterable[
                 hops[j] = hops[i] + 1
                 frontier.append(j)
     return hops
+
+
+Vector3 = tuple[float, float, float]
+NeighbourRow = tuple[Vector3, Vector3, Vector3, Vector3, bool]
+"""One neighbour for :func:`consensus_target`: position, velocity, commanded acceleration, offset
+dⱼ₀ (ENU), and whether it is upstream."""
+
+
+def consensus_target(
+    own_offset_m: Vector3,
+    neighbours: Sequence[NeighbourRow],
+    leader_reference: tuple[Vector3, Vector3, Vector3] | None = None,
+    leader_neighbour_weight: float = 1.0,
+) -> tuple[Vector3, Vector3, Vector3]:
+    """The consensus reference ``(x̄ᵢᵈ, v̄ᵢᵈ, āᵢᵈ)`` of Eq. 8 on plain floats (ENU, SI).
+
+    The control step's form of :func:`consensus_reference` (same arguments, rows of 3-tuples): a
+    vehicle has a handful of neighbours, for which a loop over floats costs a fraction of numpy's
+    per-call overhead.
+
+    Raises:
+        ValueError: a follower without neighbours, or without an upstream one.
+    """
+    ox, oy, oz = own_offset_m
+    px = py = pz = vx = vy = vz = ax = ay = az = 0.0
+    upstream_count = 0
+    for pos, vel, acc, offset, upstream in neighbours:
+        px += pos[0] + (ox - offset[0])  # xⱼ + dᵢⱼ, dᵢⱼ = dᵢ₀ − dⱼ₀
+        py += pos[1] + (oy - offset[1])
+        pz += pos[2] + (oz - offset[2])
+        vx += vel[0]
+        vy += vel[1]
+        vz += vel[2]
+        if upstream:
+            ax += acc[0]
+            ay += acc[1]
+            az += acc[2]
+            upstream_count += 1
+    count = len(neighbours)
+    if leader_reference is None:
+        if count == 0:
+            raise ValueError("a follower needs at least one neighbour to form a consensus reference")
+        if upstream_count == 0:
+            raise ValueError("a follower needs one upstream flag per neighbour, at least one of them set")
+        return (
+            (px / count, py / count, pz / count),
+            (vx / count, vy / count, vz / count),
+            (ax / upstream_count, ay / upstream_count, az / upstream_count),
+        )
+    ref_pos, ref_vel, ref_acc = leader_reference
+    w = float(leader_neighbour_weight)
+    norm = w * count + 1.0
+    return (
+        (
+            (w * px + ref_pos[0] + ox) / norm,
+            (w * py + ref_pos[1] + oy) / norm,
+            (w * pz + ref_pos[2] + oz) / norm,
+        ),
+        ((w * vx + ref_vel[0]) / norm, (w * vy + ref_vel[1]) / norm, (w * vz + ref_vel[2]) / norm),
+        (ref_acc[0], ref_acc[1], ref_acc[2]),
+    )
 
 
 def consensus_reference(
@@ -95,22 +156,24 @@ def consensus_reference(
     count = pos.shape[0]
     if not vel.shape[0] == acc.shape[0] == offsets.shape[0] == count:
         raise ValueError("neighbour positions, velocities, accelerations and offsets must have one row each")
-    relative = own - offsets  # dᵢⱼ = dᵢ₀ − dⱼ₀
-    sums = ((pos + relative).sum(axis=0), vel.sum(axis=0))
-    if leader_reference is None:
-        if count == 0:
-            raise ValueError("a follower needs at least one neighbour to form a consensus reference")
-        upstream = (
-            np.ones(count, dtype=bool) if neighbour_upstream is None else np.asarray(neighbour_upstream)
+    upstream = np.ones(count, dtype=bool) if neighbour_upstream is None else np.asarray(neighbour_upstream)
+    if leader_reference is None and upstream.shape != (count,):
+        raise ValueError("a follower needs one upstream flag per neighbour, at least one of them set")
+    rows = list(
+        zip(
+            map(tuple, pos.tolist()),
+            map(tuple, vel.tolist()),
+            map(tuple, acc.tolist()),
+            map(tuple, offsets.tolist()),
+            upstream.reshape(-1).tolist() if upstream.shape == (count,) else [True] * count,
+            strict=True,
         )
-        if upstream.shape != (count,) or not upstream.any():
-            raise ValueError("a follower needs one upstream flag per neighbour, at least one of them set")
-        acc_ff = acc[upstream].mean(axis=0)
-        return ReferenceSample(sums[0] / count, sums[1] / count, acc_ff)
-    w = float(leader_neighbour_weight)
-    norm = w * count + 1.0
-    return ReferenceSample(
-        (w * sums[0] + leader_reference.pos_enu_m + own) / norm,
-        (w * sums[1] + leader_reference.vel_enu_mps) / norm,
-        leader_reference.acc_enu_mps2.copy(),
     )
+    leader = None
+    if leader_reference is not None:
+        leader = tuple(
+            tuple(np.asarray(v, dtype=float).reshape(3).tolist())
+            for v in (leader_reference.pos_enu_m, leader_reference.vel_enu_mps, leader_reference.acc_enu_mps2)
+        )
+    target = consensus_target(tuple(own.tolist()), rows, leader, leader_neighbour_weight)  # type: ignore[arg-type]
+    return ReferenceSample(*(np.array(v) for v in target))

@@ -6,6 +6,9 @@ On the consensus error ``e = x̄ᵈ − x`` (per ENU axis) the surface of Eq. 26
 (the reaching condition of Eq. 27) and the error decays at ``λ`` once on the surface. Printed
 Eq. 29 feeds back only a velocity difference and cannot remove a position error; this form can.
 The boundary layer replaces ``sign`` by a saturation to avoid chattering at the control rate.
+
+The law is evaluated on plain floats (:func:`sliding_mode_command`), as the control step needs it
+once per vehicle per period on 3-vectors; :func:`sliding_mode_acceleration` is the same on arrays.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from gcs.core.gains import FormationGains
 from gcs.core.reference import ReferenceSample
 
 FloatArray = NDArray[np.float64]
+Vector3 = tuple[float, float, float]
 
 
 def formation_errors(
@@ -34,11 +38,35 @@ def sliding_surface(e_m: ArrayLike, e_dot_mps: ArrayLike, gains: FormationGains)
     return np.asarray(e_dot_mps, dtype=float) + gains.lam * np.asarray(e_m, dtype=float)
 
 
+def sliding_mode_command(
+    e_m: Vector3, e_dot_mps: Vector3, ref_acc_enu_mps2: Vector3, gains: FormationGains
+) -> Vector3:
+    """The commanded ENU acceleration (m/s²) from the consensus error and its rate, on plain floats.
+
+    Args:
+        e_m: consensus error ``e`` per axis (m).
+        e_dot_mps: its rate ``ė`` per axis (m/s).
+        ref_acc_enu_mps2: the consensus reference's acceleration ``ẍ̄ᵈ`` (m/s²).
+        gains: λ, η, k, Φ.
+    """
+    return (
+        _axis_command(e_m[0], e_dot_mps[0], ref_acc_enu_mps2[0], gains),
+        _axis_command(e_m[1], e_dot_mps[1], ref_acc_enu_mps2[1], gains),
+        _axis_command(e_m[2], e_dot_mps[2], ref_acc_enu_mps2[2], gains),
+    )
+
+
+def _axis_command(e: float, e_dot: float, ref_acc: float, gains: FormationGains) -> float:
+    s = e_dot + gains.lam * e  # the surface of sliding_surface
+    return ref_acc + gains.lam * e_dot + gains.eta * min(max(s / gains.phi, -1.0), 1.0) + gains.k * s
+
+
 def sliding_mode_acceleration(
     pos_enu_m: ArrayLike, vel_enu_mps: ArrayLike, reference: ReferenceSample, gains: FormationGains
 ) -> FloatArray:
     """Commanded ENU acceleration (m/s², (3,)) driving the vehicle onto its consensus reference."""
     e, e_dot = formation_errors(pos_enu_m, vel_enu_mps, reference)
-    s = sliding_surface(e, e_dot, gains)
-    switching = gains.eta * np.clip(s / gains.phi, -1.0, 1.0)
-    return reference.acc_enu_mps2 + gains.lam * e_dot + switching + gains.k * s
+    acc_ref = np.asarray(reference.acc_enu_mps2, dtype=float)
+    return np.array(
+        sliding_mode_command(tuple(e.tolist()), tuple(e_dot.tolist()), tuple(acc_ref.tolist()), gains)
+    )

@@ -61,6 +61,10 @@ class PositionGains:
         """``[k8, k10, k12]``: the gains on the velocity errors e8, e10, e12 (1/s), per ENU axis."""
         return np.array([self.k8, self.k10, self.k12])
 
+    def axis_gains(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+        """``((k7, k8), (k9, k10), (k11, k12))``: (position, velocity) gains per ENU axis, as floats."""
+        return ((self.k7, self.k8), (self.k9, self.k10), (self.k11, self.k12))
+
 
 @dataclass(frozen=True)
 class FormationGains:

@@ -12,6 +12,7 @@ agent publishes for step k carries the acceleration it commanded at step k − 1
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -19,15 +20,16 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gcs.core.consensus import consensus_reference
-from gcs.core.formation import sliding_mode_acceleration
+from gcs.core.consensus import consensus_target
+from gcs.core.formation import sliding_mode_command
 from gcs.core.gains import AccelerationLimits, ControlConfig
-from gcs.core.position import backstepping_acceleration
+from gcs.core.position import backstepping_command
 from gcs.core.reference import ReferenceSample
 from protocols.formations import rotate_about_z
-from protocols.thrust_vector import acceleration_from_attitude, attitude_from_acceleration
+from protocols.thrust_vector import acceleration_of_attitude, attitude_of_acceleration
 
 FloatArray = NDArray[np.float64]
+Vector3 = tuple[float, float, float]
 
 
 class ControlLaw(Enum):
@@ -79,12 +81,24 @@ class ControlOutput:
 
 def limit_acceleration(acc_enu_mps2: ArrayLike, limits: AccelerationLimits) -> FloatArray:
     """Clip an ENU acceleration: horizontal magnitude (direction kept), then up and down bounds."""
-    acc = np.array(acc_enu_mps2, dtype=float).reshape(3)
-    horizontal = float(np.hypot(acc[0], acc[1]))
+    ax, ay, az = np.asarray(acc_enu_mps2, dtype=float).reshape(3).tolist()
+    return np.array(_limited(ax, ay, az, limits))
+
+
+def _limited(ax: float, ay: float, az: float, limits: AccelerationLimits) -> Vector3:
+    horizontal = math.hypot(ax, ay)
     if horizontal > limits.horizontal_mps2:
-        acc[:2] *= limits.horizontal_mps2 / horizontal
-    acc[2] = min(max(acc[2], -limits.down_mps2), limits.up_mps2)
-    return acc
+        scale = limits.horizontal_mps2 / horizontal
+        ax, ay = ax * scale, ay * scale
+    return ax, ay, min(max(az, -limits.down_mps2), limits.up_mps2)
+
+
+def _vector3(value: ArrayLike) -> Vector3:
+    """A 3-vector as a tuple of floats (tuples of floats, what the agent passes, go through as they are)."""
+    if type(value) is tuple and len(value) == 3:
+        return value  # type: ignore[return-value]
+    x, y, z = np.asarray(value, dtype=float).reshape(3).tolist()
+    return (x, y, z)
 
 
 def control_step(
@@ -99,6 +113,10 @@ def control_step(
     formation_heading_rad: float = 0.0,
 ) -> ControlOutput:
     """Compute one vehicle's setpoint for this control period.
+
+    The laws run on plain floats (``consensus_target``, ``sliding_mode_command``,
+    ``backstepping_command``, ``attitude_of_acceleration``): on 3-vectors numpy's call overhead
+    costs several times the arithmetic, and this runs once per vehicle per control period.
 
     Args:
         pos_enu_m: own measured position (3,), m.
@@ -117,28 +135,36 @@ def control_step(
     Raises:
         ValueError: a follower (``reference`` None) without neighbours, or without an upstream one.
     """
-    own_offset = np.asarray(offset_m, dtype=float).reshape(3)
-    nb_offsets = np.array([n.offset_m for n in neighbours], dtype=float).reshape(-1, 3)
+    pos, vel = _vector3(pos_enu_m), _vector3(vel_enu_mps)
+    own_offset = _vector3(offset_m)
+    nb_offsets = [_vector3(n.offset_m) for n in neighbours]
     if config.rotate_offsets_with_heading:
-        own_offset = rotate_about_z(own_offset, formation_heading_rad)
-        nb_offsets = rotate_about_z(nb_offsets, formation_heading_rad)
-    target = consensus_reference(
-        own_offset,
-        [n.pos_enu_m for n in neighbours],
-        [n.vel_enu_mps for n in neighbours],
-        [n.acc_enu_mps2 for n in neighbours],
-        nb_offsets,
-        neighbour_upstream=np.array([n.upstream for n in neighbours], dtype=bool),
-        leader_reference=reference,
-        leader_neighbour_weight=config.leader_neighbour_weight,
-    )
+        own_offset = _vector3(rotate_about_z(np.array(own_offset), formation_heading_rad))
+        nb_offsets = [
+            _vector3(o) for o in rotate_about_z(np.array(nb_offsets).reshape(-1, 3), formation_heading_rad)
+        ]
+    rows = [
+        (_vector3(n.pos_enu_m), _vector3(n.vel_enu_mps), _vector3(n.acc_enu_mps2), offset, bool(n.upstream))
+        for n, offset in zip(neighbours, nb_offsets, strict=True)
+    ]
+    leader = None
+    if reference is not None:
+        leader = (
+            _vector3(reference.pos_enu_m),
+            _vector3(reference.vel_enu_mps),
+            _vector3(reference.acc_enu_mps2),
+        )
+    t_pos, t_vel, t_acc = consensus_target(own_offset, rows, leader, config.leader_neighbour_weight)
+    e_pos = (t_pos[0] - pos[0], t_pos[1] - pos[1], t_pos[2] - pos[2])
+    e_rate = (t_vel[0] - vel[0], t_vel[1] - vel[1], t_vel[2] - vel[2])
     if reference is None:
         law = ControlLaw.SLIDING_MODE
-        acc = sliding_mode_acceleration(pos_enu_m, vel_enu_mps, target, config.formation)
+        acc = sliding_mode_command(e_pos, e_rate, t_acc, config.formation)
     else:
         law = ControlLaw.BACKSTEPPING
-        acc = backstepping_acceleration(pos_enu_m, vel_enu_mps, target, config.position)
-    acc = limit_acceleration(acc, config.acceleration)
-    euler, thrust = attitude_from_acceleration(acc, yaw_setpoint_rad, config.thrust)
-    achieved = acceleration_from_attitude(euler, thrust, config.thrust.mass_kg, config.thrust.gravity_mps2)
-    return ControlOutput(euler, float(thrust), achieved, target, law)
+        acc = backstepping_command(e_pos, e_rate, t_acc, config.position)
+    acc = _limited(*acc, config.acceleration)
+    euler, thrust = attitude_of_acceleration(*acc, float(yaw_setpoint_rad), config.thrust)
+    achieved = acceleration_of_attitude(euler, thrust, config.thrust.mass_kg, config.thrust.gravity_mps2)
+    target = ReferenceSample(np.array(t_pos), np.array(t_vel), np.array(t_acc))
+    return ControlOutput(np.array(euler), thrust, np.array(achieved), target, law)

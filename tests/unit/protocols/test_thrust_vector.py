@@ -60,3 +60,24 @@ def test_vectorised_over_vehicles() -> None:
     euler, thrust = attitude_from_acceleration(acc, np.zeros(3), LIMITS)
     assert euler.shape == (3, 3) and thrust.shape == (3,)
     np.testing.assert_allclose(acceleration_from_attitude(euler, thrust, LIMITS.mass_kg), acc, atol=1e-9)
+
+
+@given(
+    ax=st.floats(-30.0, 30.0),
+    ay=st.floats(-30.0, 30.0),
+    az=st.floats(-30.0, 30.0),
+    yaw=st.floats(-np.pi, np.pi),
+)
+def test_one_vector_with_math_agrees_with_the_vectorised_form(
+    ax: float, ay: float, az: float, yaw: float
+) -> None:
+    """One vehicle takes the float path, a swarm the numpy one: the same closed form, limits included."""
+    euler_one, thrust_one = attitude_from_acceleration(np.array([ax, ay, az]), yaw, LIMITS)
+    euler_many, thrust_many = attitude_from_acceleration(
+        np.array([[ax, ay, az]] * 2), np.full(2, yaw), LIMITS
+    )
+    np.testing.assert_allclose(euler_one, euler_many[0], rtol=0.0, atol=1e-12)
+    assert thrust_one == pytest.approx(thrust_many[0], rel=1e-12)
+    acc_one = acceleration_from_attitude(euler_one, thrust_one, LIMITS.mass_kg)
+    acc_many = acceleration_from_attitude(euler_many, thrust_many, LIMITS.mass_kg)
+    np.testing.assert_allclose(acc_one, acc_many[0], rtol=0.0, atol=1e-12)
