@@ -28,7 +28,6 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.core.braking import BrakingReference
 from gcs.core.gains import ControlConfig
 from gcs.core.reference import ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
@@ -37,9 +36,8 @@ from gcs.flight_plan import (
     control_config,
     flight_plan,
     leader_hops_of,
-    reference_profile,
-    whole_step,
 )
+from gcs.hold import Hold
 from gcs.link import LinkClosedError, VehicleLink
 from gcs.logs import TlogWriter, tlog_path
 from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
@@ -111,31 +109,10 @@ class _FlightEnded(Exception):  # noqa: N818 (control flow, not an error)
     """Leaves the flight loop; carries the outcome to report after landing."""
 
     def __init__(
-        self, status: str, reason: str, lost: tuple[int, ...] = (), hold: _Hold | None = None
+        self, status: str, reason: str, lost: tuple[int, ...] = (), hold: Hold | None = None
     ) -> None:
         super().__init__(reason)
         self.status, self.reason, self.lost, self.hold = status, reason, lost, hold
-
-
-@dataclass(frozen=True)
-class _Hold:
-    """A hold in force: the swarm stops where it is, keeps its formation, then lands.
-
-    Attributes:
-        t_us: the step the hold began at (this vehicle's).
-        land_t_us: the step this vehicle switches to LAND.
-        offsets_m: the offsets in force when it began, now fixed.
-        braking: the reference braking to rest (team leaders only).
-        reason: the sentence for the report.
-        detected: this vehicle saw the obstacle itself (rather than a holding neighbour).
-    """
-
-    t_us: int
-    land_t_us: int
-    offsets_m: dict[int, tuple[float, float, float]]
-    braking: BrakingReference | None
-    reason: str
-    detected: bool
 
 
 class Agent:
@@ -449,7 +426,7 @@ class Agent:
         t_ms = epoch.switch_t_us // 1000
         hops = leader_hops_of(epoch)
         watch = ObstacleWatch(self.mission, plan, schedule)
-        hold: _Hold | None = None
+        hold: Hold | None = None
         while True:
             t_us = t_ms * 1000
             if hold is None:
@@ -473,10 +450,18 @@ class Agent:
                 sighting = watch.look(self._pos_enu, t_us, offsets)
                 if sighting is not None and sighting.blocks:
                     cause = f"{self.name}: {sighting.describe(watch.margin_m)}"
-                    hold = self._begin_hold(t_us, offsets, reference, cause, detected=True)
+                    hold = Hold.begin(
+                        self.mission,
+                        t_us,
+                        pos_enu_m=self._pos_enu,
+                        offsets_m=offsets,
+                        reference=reference,
+                        cause=cause,
+                        detected=True,
+                    )
             if hold is not None:
                 moving, offsets = None, hold.offsets_m
-                reference = hold.braking.sample(t_us / 1e6) if hold.braking is not None else None
+                reference = hold.reference_at(t_us)
             airborne = StateFlags.AIRBORNE if self._pos_enu[2] > 0.2 else StateFlags.NONE
             holding = StateFlags.HOLDING if hold is not None else StateFlags.NONE
             self._publish(channel, t_ms, epoch, flags | airborne | holding)
@@ -485,8 +470,16 @@ class Agent:
                 holder = next((j for j, s in sorted(states.items()) if s.flags & StateFlags.HOLDING), None)
                 if holder is not None:
                     cause = f"{self.name} held with the swarm: vehicle {holder} was holding"
-                    hold = self._begin_hold(t_us, offsets, reference, cause, detected=False)
-                    moving, offsets = None, hold.offsets_m
+                    hold = Hold.begin(
+                        self.mission,
+                        t_us,
+                        pos_enu_m=self._pos_enu,
+                        offsets_m=offsets,
+                        reference=reference,
+                        cause=cause,
+                        detected=False,
+                    )
+                    moving, offsets, reference = None, hold.offsets_m, hold.reference_at(t_us)
             output = control_step(
                 self._pos_enu,
                 self._vel_enu,
@@ -518,31 +511,6 @@ class Agent:
         if schedule is not None and self.sysid != schedule.plan.leader:
             return schedule.team_reference_at(self.sysid, t_us)
         return plan.reference_at(t_us)
-
-    def _begin_hold(
-        self,
-        t_us: int,
-        offsets: dict[int, tuple[float, float, float]],
-        reference: ReferenceSample | None,
-        cause: str,
-        *,
-        detected: bool,
-    ) -> _Hold:
-        """Hold from step ``t_us``: fix the offsets, brake the reference, land after ``safety.hold_s``.
-
-        A follower needs no reference of its own: it keeps its slot around a leader that brakes.
-        """
-        braking = (
-            None
-            if reference is None
-            else BrakingReference.from_sample(
-                reference, t_us / 1e6, reference_profile(self.mission).max_acc_mps2
-            )
-        )
-        hold_s = self.mission.safety.hold_s
-        land_t_us = whole_step(t_us / 1e6 + hold_s, self.period_us)
-        reason = f"{cause}; held at t={t_us / 1e6:.2f} s for {hold_s:g} s, then landed where it was"
-        return _Hold(t_us, land_t_us, dict(offsets), braking, reason, detected)
 
     def _epoch_due(
         self, channel: NeighbourChannel, schedule: PhaseSchedule | None, epoch: FormationEpoch, t_us: int

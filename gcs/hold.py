@@ -1,0 +1,91 @@
+"""A vehicle's hold: what it flies once an unmapped obstacle has blocked the swarm's flight.
+
+Every agent holds from the step it learns of the blockage (its own sighting, or a neighbour's
+HOLDING state): it switches no more formations and keeps the offsets in force then; a team leader
+brakes its reference to rest (:class:`gcs.core.braking.BrakingReference`). After
+``safety.hold_s`` in the air, the swarm descends in formation, the team leaders along a vertical
+reference at the mission's descent speed and the followers in their slots around them, still
+under lockstep (so the landing is as fast as the rest of the run and replays exactly); once the
+descent is over the agent switches to LAND, which finds the vehicle on the ground.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.core.braking import BrakingReference
+from gcs.core.reference import LeaderReference, ReferenceSample
+from gcs.flight_plan import SETTLE_ON_GROUND_S, reference_profile, whole_step
+from protocols.mission import Mission
+
+Offsets = dict[int, tuple[float, float, float]]
+
+
+@dataclass(frozen=True)
+class Hold:
+    """A hold in force (module docstring); build with :meth:`begin`.
+
+    Attributes:
+        t_us: the step the hold began at (this vehicle's).
+        land_t_us: the step this vehicle switches to LAND (the descent is over).
+        offsets_m: the offsets in force when it began, now fixed.
+        braking: the reference braking to rest (team leaders only).
+        descent: the vertical descent from where braking ended (team leaders only).
+        reason: the sentence for the report.
+        detected: this vehicle saw the obstacle itself (rather than a holding neighbour).
+    """
+
+    t_us: int
+    land_t_us: int
+    offsets_m: Offsets
+    braking: BrakingReference | None
+    descent: LeaderReference | None
+    reason: str
+    detected: bool
+
+    @classmethod
+    def begin(
+        cls,
+        mission: Mission,
+        t_us: int,
+        *,
+        pos_enu_m: np.ndarray,
+        offsets_m: Offsets,
+        reference: ReferenceSample | None,
+        cause: str,
+        detected: bool,
+    ) -> Hold:
+        """Hold from step ``t_us`` (module docstring).
+
+        Args:
+            mission: the validated mission (hold time, speeds, control period).
+            t_us: the step the hold begins at.
+            pos_enu_m: the vehicle's measured position: a follower times its own descent from it.
+            offsets_m: the offsets in force at ``t_us``.
+            reference: this vehicle's reference at ``t_us`` if it leads a team, else None.
+            cause: what made it hold, for the report.
+            detected: this vehicle's own sighting caused the hold.
+        """
+        profile = reference_profile(mission)
+        period_us = mission.timing.control_period_us
+        hold_s = mission.safety.hold_s
+        descent_t_s = whole_step(t_us / 1e6 + hold_s, period_us) / 1e6
+        braking = (
+            None
+            if reference is None
+            else BrakingReference.from_sample(reference, t_us / 1e6, profile.max_acc_mps2)
+        )
+        top = braking.rest_pos_enu_m if braking is not None else np.asarray(pos_enu_m, dtype=float)
+        descent = LeaderReference(top, np.zeros((0, 3)), profile, t0_s=descent_t_s, land_altitude_m=0.0)
+        land_t_us = whole_step(descent.end_s + SETTLE_ON_GROUND_S, period_us)
+        reason = f"{cause}; held at t={t_us / 1e6:.2f} s for {hold_s:g} s, then landed where it was"
+        return cls(t_us, land_t_us, dict(offsets_m), braking, descent if braking else None, reason, detected)
+
+    def reference_at(self, t_us: int) -> ReferenceSample | None:
+        """The team leader's reference at step ``t_us`` (None for a follower): braking, then descent."""
+        if self.braking is None or self.descent is None:
+            return None
+        t_s = t_us / 1e6
+        return self.braking.sample(t_s) if t_s < self.descent.t0_s else self.descent.sample(t_s)
