@@ -55,20 +55,34 @@ def ned_to_enu(vec_ned: ArrayLike) -> FloatArray:
     return enu_to_ned(vec_ned)
 
 
+def _wrap_one(angle_rad: float) -> float:
+    """:func:`wrap_angle` of one float (the per-message case), with :mod:`math`'s float modulo."""
+    wrapped = (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+    return wrapped - 2.0 * math.pi if wrapped >= math.pi else wrapped
+
+
+def _flip_pitch_yaw(euler_rad: ArrayLike) -> FloatArray:
+    """``[a, −b, wrap(π/2 − c)]``: the map between paper and NED Euler angles, its own inverse.
+
+    One vector (a message, a setpoint) is mapped with floats, many with numpy.
+    """
+    euler = np.asarray(euler_rad, dtype=float)
+    if euler.shape == (3,):
+        roll, pitch, yaw = euler.tolist()
+        return np.array([roll, -pitch, _wrap_one(math.pi / 2.0 - yaw)])
+    mapped = euler * _PITCH_YAW_SIGN
+    mapped[..., 2] = wrap_angle(np.pi / 2.0 - euler[..., 2])
+    return mapped
+
+
 def euler_ned_from_paper(euler_paper_rad: ArrayLike) -> FloatArray:
     """Map the paper's ENU/FLU Euler angles ``[φ, θ, ψ]`` to MAVLink NED/FRD ``[roll, pitch, yaw]``."""
-    euler = np.asarray(euler_paper_rad, dtype=float)
-    ned = euler * _PITCH_YAW_SIGN
-    ned[..., 2] = wrap_angle(np.pi / 2.0 - euler[..., 2])
-    return ned
+    return _flip_pitch_yaw(euler_paper_rad)
 
 
 def euler_paper_from_ned(euler_ned_rad: ArrayLike) -> FloatArray:
     """Map MAVLink NED/FRD ``[roll, pitch, yaw]`` to the paper's ENU/FLU Euler angles ``[φ, θ, ψ]``."""
-    euler = np.asarray(euler_ned_rad, dtype=float)
-    paper = euler * _PITCH_YAW_SIGN
-    paper[..., 2] = wrap_angle(np.pi / 2.0 - euler[..., 2])
-    return paper
+    return _flip_pitch_yaw(euler_ned_rad)
 
 
 def euler_rates_ned_from_paper(euler_rates_paper: ArrayLike) -> FloatArray:
@@ -127,7 +141,7 @@ def quaternion_from_euler(euler_rad: ArrayLike) -> FloatArray:
     """
     euler = np.asarray(euler_rad, dtype=float)
     if euler.shape == (3,):
-        halves = [0.5 * float(angle) for angle in euler]
+        halves = [0.5 * angle for angle in euler.tolist()]
         q = _zyx_quaternion([math.cos(h) for h in halves], [math.sin(h) for h in halves])
         lead = next((c for c in q if c != 0.0), 1.0)
         return np.array(q) if lead > 0.0 else -np.array(q)
@@ -296,6 +310,8 @@ def normalised_thrust(thrust_n: ArrayLike, max_thrust_n: float) -> FloatArray:
     """
     if not max_thrust_n > 0.0:
         raise ValueError(f"maximum thrust must be positive, got {max_thrust_n} N")
+    if isinstance(thrust_n, float | int):  # one setpoint: floats, not numpy's per-call overhead
+        return np.float64(min(max(thrust_n / max_thrust_n, 0.0), 1.0))
     return np.clip(np.asarray(thrust_n, dtype=float) / max_thrust_n, 0.0, 1.0)
 
 

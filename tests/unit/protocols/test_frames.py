@@ -208,3 +208,19 @@ def test_euler_from_quaternion_at_gimbal_lock_does_not_warn_and_keeps_the_rotati
     euler = frames.euler_from_quaternion(q)  # a warning would be an error here (pyproject)
     assert euler[1] == pytest.approx(math.pi / 2)
     np.testing.assert_allclose(zyx_matrix(euler), zyx_matrix(np.array([0.1, math.pi / 2, 0.3])), atol=1e-7)
+
+
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
+@given(EULER)
+def test_one_attitude_with_floats_maps_like_a_swarm_with_numpy(euler: np.ndarray) -> None:
+    """A message or setpoint takes the float path, a swarm's arrays the numpy one: the same map."""
+    many = np.stack([euler, euler])
+    np.testing.assert_array_equal(frames.euler_ned_from_paper(euler), frames.euler_ned_from_paper(many)[0])
+    np.testing.assert_array_equal(frames.euler_paper_from_ned(euler), frames.euler_paper_from_ned(many)[0])
+
+
+@pytest.mark.parametrize("yaw", [-math.pi, -math.pi + 1e-17, math.pi, 3 * math.pi / 2, -7.0, 0.0, 1e-300])
+def test_one_yaw_wraps_like_the_array_form(yaw: float) -> None:
+    one = frames.euler_paper_from_ned([0.0, 0.0, yaw])[2]
+    assert one == frames.wrap_angle(np.array([np.pi / 2.0 - yaw]))[0]
+    assert -math.pi <= one < math.pi
