@@ -28,6 +28,7 @@ from protocols.mavlink_profile import CopterMode
 from protocols.world import World
 from sitl.core import Fleet, SimParams
 from sitl.core.dynamics import bare_physics_steps
+from sitl.core.kernel import compile_now
 
 CONTROL_PERIOD_US = 20_000
 Clock = Callable[[], float]
@@ -78,6 +79,7 @@ def main() -> None:
     args = parser.parse_args()
     clock = time.process_time if args.cpu else time.perf_counter
     step_s = SimParams().physics_step_us * 1e-6
+    compile_now()  # the kernel's first call compiles it (or loads it from numba's cache): not timed
     header = ("N", "bare us", "offboard us", "ratio", "rtf", "hold us", "ratio", "rtf")
     print(" ".join(f"{name:>{width}}" for name, width in zip(header, (5, 9, 12, 6, 6, 9, 6, 6), strict=True)))
     for count in args.counts:

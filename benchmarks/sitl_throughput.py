@@ -47,6 +47,7 @@ from protocols.world import World
 from sitl.clock import RealTimePacer
 from sitl.core import Fleet, SimParams
 from sitl.core.dynamics import bare_physics_steps
+from sitl.core.kernel import compile_now
 from sitl.simulator import Simulator, VehiclePorts
 
 CONTROL_PERIOD_US = 20_000
@@ -179,6 +180,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     clock: Clock = time.process_time if args.cpu else time.perf_counter
+    compile_now()  # the kernel's first call compiles it (or loads it from numba's cache): not timed
     print(f"{'N':>5} {'bare rtf':>10} {'physics rtf':>12} {'ratio':>6} {'telemetry rtf':>14} {'msg/s':>9}")
     for count in args.counts:
         bare = max(bare_rtf(count, clock) for _ in range(args.repeats))

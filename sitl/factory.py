@@ -18,6 +18,7 @@ from protocols.mavlink_profile import DEFAULT_BIND_ADDRESS, TCP_BASE_PORT
 from protocols.world import World, load_world
 from sitl.clock import ClockMode, WallClock, make_pacer, monotonic_s
 from sitl.core.fleet import Fleet
+from sitl.core.kernel import compile_now
 from sitl.core.params import SimParams
 from sitl.simulator import Simulator, VehiclePorts, conventional_ports
 
@@ -77,6 +78,7 @@ def build_simulator(
     if world is None:
         world = load_world(world_path) if world_path is not None else World()
     fleet = build_fleet(count, world, physics_step_us, seed)
+    compile_now()
     if ports is None:
         ports = conventional_ports(count, bind_address, tcp_base_port, udp_base_port)
     home = frames.GeoPoint(world.home.lat_deg, world.home.lon_deg, world.home.alt_m)

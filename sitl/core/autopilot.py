@@ -212,6 +212,13 @@ class Autopilot:
         mode = self.mode
         return self.armed & ((mode == _LAND) | ((mode == _RTL) & self.rtl_descending))
 
+    def steps_until_tick(self, t_us: int, step_us: int) -> int:
+        """Physics steps from ``t_us`` (just updated) before the outer loop must run again, >= 1.
+
+        Until then :meth:`update` returns the same setpoints, so they may be integrated together.
+        """
+        return max(1, -(-(self._next_tick_us - t_us) // step_us))
+
     def update(self, t_us: int, events: list[FleetEvent]) -> tuple[FloatArray, FloatArray, BoolArray]:
         """Advance the state machine to ``t_us`` and return this step's setpoints (read only).
 

@@ -12,6 +12,13 @@ One physics step (default 2000 µs), in a fixed order, for all vehicles at once:
 4. the wind at the vehicles; one RK4 step of the rigid-body model;
 5. ground contact, then crash checks (hard landing, obstacle, vehicle–vehicle).
 
+Steps 2–5 run compiled (:mod:`sitl.core.kernel`), several physics steps per call between two
+ticks of the autopilot's outer loop while the wind is constant; the crash checks then run on the
+state after the call, and the kernel stops early at any step after which they could find
+something. ``numpy_reference=True`` runs the same model one step at a time with the numpy
+implementation (:mod:`sitl.core.attitude_control`, :mod:`sitl.core.mixer`,
+:mod:`sitl.core.dynamics`) and checks after every step: the tests compare the two.
+
 Indices are 0-based (MAVLink system id − 1). Commands never raise for bad values: they return a
 :class:`CommandOutcome` whose reason says why they were refused, and bad values never reach the
 state.
@@ -39,13 +46,13 @@ from sitl.core.dynamics import (
     YAW,
     ModelConstants,
     Rk4Integrator,
-    StepInputs,
     ground_contact,
     rotor_forces,
     step_inputs,
     wind_acceleration,
 )
 from sitl.core.events import CommandOutcome, EventKind, FleetEvent, Severity, denied
+from sitl.core.kernel import advance, kernel_coefficients
 from sitl.core.mixer import Mixer
 from sitl.core.params import SimParams, get_param, param_names, with_param
 from sitl.core.telemetry import FleetTelemetry, LandedState, SensorModel
@@ -112,6 +119,7 @@ class Fleet:
         *,
         initial_pos_enu_m: ArrayLike | None = None,
         initial_yaw_rad: ArrayLike | None = None,
+        numpy_reference: bool = False,
     ) -> None:
         """Place the vehicles, disarmed in LOITER, at their start poses.
 
@@ -122,6 +130,8 @@ class Fleet:
             rng: the seed of all randomness; vehicle i's streams depend on it and on i only.
             initial_pos_enu_m: (N, 3) start positions, m; default the world's, else a 2 m grid.
             initial_yaw_rad: (N,) start headings ψ, rad; default the world's, else 0.
+            numpy_reference: step with the numpy reference implementation instead of the
+                compiled kernel (slower; the same results to rounding).
 
         Raises:
             UserError: a count below 1 or start poses of the wrong shape or value.
@@ -140,7 +150,8 @@ class Fleet:
         self._wind_field = WindField(world.wind, [s[0] for s in streams], shared_rng)
         self._sensors = SensorModel(params.noise, [s[1] for s in streams])
         self._rotor_speed = np.zeros((4, count))
-        self._on_ground, _ = ground_contact(self._state)
+        self._numpy_reference = numpy_reference
+        self._on_ground, self._impact = ground_contact(self._state)
         self._autopilot = Autopilot(params, self._state, self._on_ground, pos[:, :2].T)
         self._wind = self._wind_field.velocity(0, self._state[POSITION])
         self._apply_params(params)
@@ -155,8 +166,11 @@ class Fleet:
         self._collisions = CollisionChecker(self.world, params.vehicle.radius_m)
         self._sensors.set_noise(params.noise)
         self._autopilot.set_params(params)
-        self._inputs: StepInputs | None = None
+        self._gyro = np.zeros((3, self.count))  # [a2 Ω, a4 Ω, 0] of the last step's rotor speeds
         self._wind_acc = wind_acceleration(self._wind, self._constants)
+        self._coefficients = kernel_coefficients(
+            params.autopilot, params.vehicle, self._constants, self._mixer.lag, self._dt_s
+        )
 
     # ----- time -----------------------------------------------------------------------------
 
@@ -173,28 +187,59 @@ class Fleet:
         if duration_us < 0 or duration_us % step_us:
             raise ValueError(f"duration {duration_us} us is not a whole number of {step_us} us physics steps")
         events: list[FleetEvent] = []
-        for _ in range(duration_us // step_us):
-            self._physics_step(events)
+        remaining = duration_us // step_us
+        while remaining > 0:
+            remaining -= self._advance(remaining, events)
         return events
 
-    def _physics_step(self, events: list[FleetEvent]) -> None:
+    def _advance(self, max_steps: int, events: list[FleetEvent]) -> int:
+        """Run 1..``max_steps`` physics steps with this step's setpoints; returns how many ran."""
         state = self._state
         t_us = self.time_us
+        step_us = self.params.physics_step_us
         euler_d, thrust_n, motors_on = self._autopilot.update(t_us, events)
-        gyro = self._inputs.gyro_omega if self._inputs is not None else np.zeros((3, self.count))
-        forces = self._attitude.forces(state, euler_d, thrust_n, gyro)
-        if not motors_on.all():
-            forces[:, ~motors_on] = 0.0
-        self._mixer.update(self._rotor_speed, forces)
+        steps = 1
         if not self._wind_field.is_constant:
             self._wind = self._wind_field.velocity(t_us, state[POSITION])
             self._wind_acc = wind_acceleration(self._wind, self._constants)
-        self._inputs = step_inputs(self._rotor_speed, self._wind, self._constants, self._wind_acc)
-        self._integrator.step(state, self._inputs, self._dt_s)
-        self.time_us = t_us + self.params.physics_step_us
+        elif not self._numpy_reference:
+            steps = min(max_steps, self._autopilot.steps_until_tick(t_us, step_us))
+        if self._numpy_reference:
+            self._numpy_step(euler_d, thrust_n, motors_on)
+        else:
+            steps = advance(
+                state=state,
+                rotor_speed_rad_s=self._rotor_speed,
+                gyro_omega=self._gyro,
+                euler_d_rad=np.ascontiguousarray(euler_d),
+                thrust_n=np.ascontiguousarray(thrust_n),
+                motors_on=motors_on,
+                wind_acc=self._wind_acc,
+                coefficients=self._coefficients,
+                inverse_mix=self._mixer.inverse,
+                input_matrix=self._constants.input_matrix,
+                steps=steps,
+                on_ground=self._on_ground,
+                impact_mps=self._impact,
+                guard=self._collisions.guard(state[POSITION], self._autopilot.crashed),
+            )
+        self.time_us = t_us + steps * step_us
+        self._check_crashes(self._on_ground, self._impact, events)
+        return steps
+
+    def _numpy_step(self, euler_d: FloatArray, thrust_n: FloatArray, motors_on: NDArray[np.bool_]) -> None:
+        """One physics step with the numpy reference implementation (see the module docstring)."""
+        state = self._state
+        forces = self._attitude.forces(state, euler_d, thrust_n, self._gyro)
+        if not motors_on.all():
+            forces[:, ~motors_on] = 0.0
+        self._mixer.update(self._rotor_speed, forces)
+        inputs = step_inputs(self._rotor_speed, self._wind, self._constants, self._wind_acc)
+        self._gyro = inputs.gyro_omega
+        self._integrator.step(state, inputs, self._dt_s)
         on_ground, impact = ground_contact(state)
         self._on_ground[...] = on_ground
-        self._check_crashes(on_ground, impact, events)
+        self._impact[...] = impact
 
     def _check_crashes(
         self, on_ground: NDArray[np.bool_], impact_mps: FloatArray, events: list[FleetEvent]

@@ -33,6 +33,16 @@ class Mixer:
         tau = vehicle.motor_tau_s
         self._lag = 1.0 if tau == 0.0 else -math.expm1(-dt_s / tau)
 
+    @property
+    def inverse(self) -> FloatArray:
+        """M⁻¹ (4, 4), from ``[u1, u2, u3, u4]`` to squared rotor speeds."""
+        return self._inverse
+
+    @property
+    def lag(self) -> float:
+        """The fraction of the way to the command the rotors move per physics step (1: no lag)."""
+        return self._lag
+
     def rotor_speed_sq(self, forces: FloatArray) -> FloatArray:
         """Squared rotor speeds (4, N) in (rad/s)² for ``[u1 N, u2 N, u3 N, u4 N·m]`` (4, N), clipped."""
         return np.clip(self._inverse @ forces, 0.0, self._max_sq)

@@ -16,6 +16,8 @@ does the same with each vehicle's free distance (see :meth:`CollisionChecker.obs
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -29,6 +31,35 @@ PairArray = NDArray[np.intp]
 
 PAIR_MATRIX_MAX = 64
 VERLET_SKIN_M = 1.0
+
+
+@dataclass(frozen=True)
+class CrashGuard:
+    """What the checker's caches promise: until one of these trips, a check finds nothing new.
+
+    The compiled physics (:mod:`sitl.core.kernel`) runs several steps between two checks and
+    stops after the first step at which a check could report a crash or would refresh a cache:
+    a hard landing of a vehicle not yet crashed, a vehicle that moved as far as its free distance
+    to the obstacles, one that moved half the Verlet skin, or a listed pair closer than 2r with
+    one of the two airborne. Empty arrays switch a part off.
+
+    Attributes:
+        crashed: (N,) vehicles already crashed (their hard landings are not news).
+        obstacle_at: (3, N) positions of the last exact obstacle check.
+        obstacle_free_sq: (N,) squared free distances then: moving this far needs a new check.
+        pairs_at: (3, N) positions the vehicle pair list was built at.
+        half_skin_sq: squared half Verlet skin: moving this far needs a new list.
+        candidates: (P, 2) listed pairs.
+        contact_sq: squared contact distance (2r)².
+    """
+
+    crashed: BoolArray
+    obstacle_at: FloatArray
+    obstacle_free_sq: FloatArray
+    pairs_at: FloatArray
+    half_skin_sq: float
+    candidates: NDArray[np.intp]
+    contact_sq: float
 
 
 def close_pairs(pos_enu_m: FloatArray, limit_m: float) -> PairArray:
@@ -55,6 +86,7 @@ class CollisionChecker:
         self._candidates: PairArray = np.empty((0, 2), dtype=np.intp)
         self._checked_at: FloatArray | None = None
         self._free_sq: FloatArray = np.empty(0)
+        self._guard: CrashGuard | None = None
 
     @property
     def has_obstacles(self) -> bool:
@@ -75,10 +107,7 @@ class CollisionChecker:
             moved = pos_enu_m - self._checked_at
             if not (np.einsum("kn,kn->n", moved, moved) >= self._free_sq).any():
                 return np.zeros(count, dtype=bool)
-        clearance = distance_to_obstacles(pos_enu_m.T, self._obstacles)
-        self._checked_at = pos_enu_m.copy()
-        self._free_sq = np.square(np.maximum(clearance - self._radius_m, 0.0))
-        return clearance < self._radius_m
+        return self._recheck_obstacles(pos_enu_m) < self._radius_m
 
     def vehicle_contacts(self, pos_enu_m: FloatArray, airborne: BoolArray) -> PairArray:
         """(P, 2) index pairs ``i < j`` of vehicles closer than twice the radius.
@@ -90,14 +119,49 @@ class CollisionChecker:
         if pos_enu_m.shape[1] < 2:
             return np.empty((0, 2), dtype=np.intp)
         if self._built_at is None or self._moved_half_the_skin(pos_enu_m):
-            self._candidates = close_pairs(pos_enu_m, self._limit_m + VERLET_SKIN_M)
-            self._built_at = pos_enu_m.copy()
+            self._rebuild_pairs(pos_enu_m)
         candidates = self._candidates
         if candidates.shape[0] == 0:
             return candidates
         offset = pos_enu_m[:, candidates[:, 0]] - pos_enu_m[:, candidates[:, 1]]
         pairs = candidates[np.einsum("kp,kp->p", offset, offset) < self._limit_m * self._limit_m]
         return pairs[airborne[pairs[:, 0]] | airborne[pairs[:, 1]]]
+
+    def guard(self, pos_enu_m: FloatArray, crashed: BoolArray) -> CrashGuard:
+        """The :class:`CrashGuard` of the caches, filling any cache not built yet at ``pos_enu_m``.
+
+        A cache built now is as exact as one built at the last check (each check is exact
+        whatever positions its caches were built at), so this never changes what a check finds.
+        """
+        count = pos_enu_m.shape[1]
+        if self.has_obstacles and self._checked_at is None:
+            self._recheck_obstacles(pos_enu_m)
+        if count >= 2 and self._built_at is None:
+            self._rebuild_pairs(pos_enu_m)
+        if self._guard is None:
+            empty = np.empty((3, 0))
+            self._guard = CrashGuard(
+                crashed=crashed,
+                obstacle_at=empty if self._checked_at is None else self._checked_at,
+                obstacle_free_sq=self._free_sq,
+                pairs_at=empty if self._built_at is None else self._built_at,
+                half_skin_sq=(0.5 * VERLET_SKIN_M) ** 2,
+                candidates=np.ascontiguousarray(self._candidates, dtype=np.intp),
+                contact_sq=self._limit_m * self._limit_m,
+            )
+        return self._guard
+
+    def _recheck_obstacles(self, pos_enu_m: FloatArray) -> FloatArray:
+        clearance = distance_to_obstacles(pos_enu_m.T, self._obstacles)
+        self._checked_at = pos_enu_m.copy()
+        self._free_sq = np.square(np.maximum(clearance - self._radius_m, 0.0))
+        self._guard = None
+        return clearance
+
+    def _rebuild_pairs(self, pos_enu_m: FloatArray) -> None:
+        self._candidates = close_pairs(pos_enu_m, self._limit_m + VERLET_SKIN_M)
+        self._built_at = pos_enu_m.copy()
+        self._guard = None
 
     def _moved_half_the_skin(self, pos_enu_m: FloatArray) -> bool:
         moved = pos_enu_m - self._built_at

@@ -21,6 +21,7 @@ ALLOWED_ROOTS = {
     "enum",
     "math",
     "typing",
+    "numba",
     "numpy",
     "scipy",
     "pydantic",
