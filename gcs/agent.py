@@ -46,7 +46,12 @@ from gcs.router import CommandError, LinkTimeoutError, Router
 from gcs.switching import MovingOffsets, PhaseSchedule, check_epoch_topology, mission_plan
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
 from protocols.errors import UserError
-from protocols.frames import euler_paper_from_ned, ned_to_enu, normalised_thrust, quaternion_ned_from_paper
+from protocols.frames import (
+    enu_from_ned_floats,
+    euler_paper_from_ned_floats,
+    normalised_thrust,
+    quaternion_ned_from_paper,
+)
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
 from protocols.mission import Mission
@@ -261,12 +266,13 @@ class Agent:
     # --- telemetry ----------------------------------------------------------------------------
 
     def _on_local_position(self, message: mavlink.MAVLink_message) -> None:
-        self._pos_enu = ned_to_enu((message.x, message.y, message.z))
-        self._vel_enu = ned_to_enu((message.vx, message.vy, message.vz))
+        # Tuples of floats: what the control step and the state codec take without conversion.
+        self._pos_enu = enu_from_ned_floats(message.x, message.y, message.z)
+        self._vel_enu = enu_from_ned_floats(message.vx, message.vy, message.vz)
         self._step_ms = message.time_boot_ms
 
     def _on_attitude(self, message: mavlink.MAVLink_message) -> None:
-        self._euler = euler_paper_from_ned((message.roll, message.pitch, message.yaw))
+        self._euler = euler_paper_from_ned_floats(message.roll, message.pitch, message.yaw)
 
     def _next_step(self, router: Router) -> int:
         """Pump the link until a stamp newer than the last answered one arrives; its ``time_boot_ms``.
@@ -319,7 +325,7 @@ class Agent:
                 sysid=self.sysid,
                 pos_enu_m=self._pos_enu,
                 vel_enu_mps=self._vel_enu,
-                acc_enu_mps2=self._acc_cmd,
+                acc_enu_mps2=tuple(np.asarray(self._acc_cmd, dtype=float).tolist()),
                 euler_rad=self._euler,
                 thrust_n=self._thrust_n,
                 role=role,
@@ -628,9 +634,8 @@ def _neighbour_input(
     acceleration gives the control step exactly that, so a vehicle tracks a moving slot without
     lagging it.
     """
-    vel = np.asarray(state.vel_enu_mps, dtype=float)
-    acc = np.asarray(state.acc_enu_mps2, dtype=float)
+    vel, acc = state.vel_enu_mps, state.acc_enu_mps2
     if moving is not None:
-        vel = vel + np.subtract(moving.rates_mps[own], moving.rates_mps[state.sysid])
-        acc = acc + np.subtract(moving.curvatures_mps2[own], moving.curvatures_mps2[state.sysid])
+        vel = np.add(vel, np.subtract(moving.rates_mps[own], moving.rates_mps[state.sysid]))
+        acc = np.add(acc, np.subtract(moving.curvatures_mps2[own], moving.curvatures_mps2[state.sysid]))
     return NeighbourInput(state.pos_enu_m, vel, acc, offsets[state.sysid], upstream)

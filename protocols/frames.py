@@ -31,6 +31,7 @@ import pymap3d
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+Vector3 = tuple[float, float, float]
 
 _ENU_NED_SWAP = np.array([1, 0, 2])
 _ENU_NED_SIGN = np.array([1.0, 1.0, -1.0])
@@ -68,11 +69,23 @@ def _flip_pitch_yaw(euler_rad: ArrayLike) -> FloatArray:
     """
     euler = np.asarray(euler_rad, dtype=float)
     if euler.shape == (3,):
-        roll, pitch, yaw = euler.tolist()
-        return np.array([roll, -pitch, _wrap_one(math.pi / 2.0 - yaw)])
+        return np.array(euler_paper_from_ned_floats(*euler.tolist()))
     mapped = euler * _PITCH_YAW_SIGN
     mapped[..., 2] = wrap_angle(np.pi / 2.0 - euler[..., 2])
     return mapped
+
+
+def euler_paper_from_ned_floats(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Vector3:
+    """:func:`euler_paper_from_ned` of one attitude given as floats (a received ATTITUDE message).
+
+    The map is its own inverse, so it also takes paper angles to NED ones.
+    """
+    return (roll_rad, -pitch_rad, _wrap_one(math.pi / 2.0 - yaw_rad))
+
+
+def enu_from_ned_floats(north: float, east: float, down: float) -> Vector3:
+    """:func:`ned_to_enu` of one vector given as floats (a received LOCAL_POSITION_NED message)."""
+    return (east, north, -down)
 
 
 def euler_ned_from_paper(euler_paper_rad: ArrayLike) -> FloatArray:

@@ -224,3 +224,12 @@ def test_one_yaw_wraps_like_the_array_form(yaw: float) -> None:
     one = frames.euler_paper_from_ned([0.0, 0.0, yaw])[2]
     assert one == frames.wrap_angle(np.array([np.pi / 2.0 - yaw]))[0]
     assert -math.pi <= one < math.pi
+
+
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
+@given(VECTORS, EULER)
+def test_float_forms_for_received_messages_match_the_array_forms(vec: np.ndarray, euler: np.ndarray) -> None:
+    assert frames.enu_from_ned_floats(*vec.tolist()) == tuple(frames.ned_to_enu(vec).tolist())
+    assert frames.euler_paper_from_ned_floats(*euler.tolist()) == tuple(
+        frames.euler_paper_from_ned(euler).tolist()
+    )
