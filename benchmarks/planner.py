@@ -14,15 +14,18 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from gcs.core.obstacle_field import ObstacleField
 from gcs.core.planner import PlannerConfig, plan_mission
 from gcs.core.visibility import shortest_path, smooth_corners
-from protocols.geometry import distance_to_obstacles
-from protocols.world import Circle, Segment
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root, for tests.support
+from tests.support.obstacle_fields import KeepClear, random_obstacles
 
 START = (0.0, 250.0)
 GOAL = (500.0, 250.0)
@@ -46,19 +49,17 @@ CONFIG = PlannerConfig(
 
 def random_field(count: int, rng: np.random.Generator) -> list:
     """``count`` circles (70 %) and walls (30 %), none within 15 m of the start or the goal."""
-    ends = np.array([START, GOAL])
-    obstacles: list = []
-    while len(obstacles) < count:
-        x, y = rng.uniform(0.0, 500.0, 2)
-        if rng.random() < 0.7:
-            candidate = Circle(center_m=(x, y), radius_m=float(rng.uniform(1.0, 5.0)))
-        else:
-            angle, half = rng.uniform(0.0, np.pi), rng.uniform(1.0, 5.0)
-            d = half * np.array([np.cos(angle), np.sin(angle)])
-            candidate = Segment(start_m=(x - d[0], y - d[1]), end_m=(x + d[0], y + d[1]), thickness_m=0.2)
-        if distance_to_obstacles(ends, [candidate]).min() >= 15.0:
-            obstacles.append(candidate)
-    return obstacles
+    return random_obstacles(
+        rng,
+        count,
+        x_m=(0.0, 500.0),
+        y_m=(0.0, 500.0),
+        circle_share=0.7,
+        radius_m=(1.0, 5.0),
+        half_length_m=(1.0, 5.0),
+        thickness_m=0.2,
+        keep_clear=[KeepClear([START, GOAL], 15.0)],
+    )
 
 
 def leader_path_s(obstacles: list) -> float:

@@ -18,9 +18,9 @@ import numpy as np
 import yaml
 
 from protocols.formations import FormationKind, generate
-from protocols.geometry import distance_to_obstacles
 from protocols.mission import load_mission
 from protocols.world import Circle, Obstacle, Segment
+from tests.support.obstacle_fields import KeepClear, random_obstacles
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "missions" / "paper-s3-case2-gap.yaml"
 START_M = (50.0, 75.0)
@@ -49,25 +49,17 @@ def random_field(
     slots = np.vstack(
         [slot_positions(kind, count, spacing_m, START_M), slot_positions(kind, count, spacing_m, GOAL_M)]
     )
-    field: list[Obstacle] = []
-    while len(field) < obstacles:
-        x = START_M[0] + rng.uniform(-12.0, 12.0)
-        y = rng.uniform(GOAL_M[1] + 5.0, START_M[1] - 5.0)
-        candidate: Obstacle
-        if rng.random() < 0.6:
-            candidate = Circle(center_m=(x, y), radius_m=float(rng.uniform(1.5, 4.0)))
-        else:
-            angle, half = rng.uniform(0.0, np.pi), rng.uniform(1.5, 4.0)
-            d = half * np.array([np.cos(angle), np.sin(angle)])
-            candidate = Segment(
-                start_m=(x - d[0], y - d[1]), end_m=(x + d[0], y + d[1]), thickness_m=WALL_THICKNESS_M
-            )
-        if (
-            distance_to_obstacles(corridor, [candidate]).min() >= CORRIDOR_CLEARANCE_M
-            and distance_to_obstacles(slots, [candidate]).min() >= SLOT_CLEARANCE_M
-        ):
-            field.append(candidate)
-    return field
+    return random_obstacles(
+        rng,
+        obstacles,
+        x_m=(START_M[0] - 12.0, START_M[0] + 12.0),
+        y_m=(GOAL_M[1] + 5.0, START_M[1] - 5.0),
+        circle_share=0.6,
+        radius_m=(1.5, 4.0),
+        half_length_m=(1.5, 4.0),
+        thickness_m=WALL_THICKNESS_M,
+        keep_clear=[KeepClear(corridor, CORRIDOR_CLEARANCE_M), KeepClear(slots, SLOT_CLEARANCE_M)],
+    )
 
 
 def _obstacle_entry(obstacle: Obstacle) -> dict:

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from gcs.core.planner import PlannerConfig, plan_mission
-from protocols.geometry import distance_to_obstacles
-from protocols.world import Circle, Segment
+from protocols.world import Circle
+from tests.support.obstacle_fields import KeepClear, random_obstacles
 from tests.unit.gcs.test_planner import (
     _assert_reaches_goal_in_nominal,
     _assert_safe,
@@ -48,21 +48,19 @@ def _config(count: int) -> PlannerConfig:
 
 
 def _random_field(rng: np.random.Generator) -> list:
-    """Circles and walls in the middle of the route, all at least 2 m from the straight corridor."""
+    """5 to 10 circles and walls in the middle of the route, all at least 2 m from the straight corridor."""
     corridor = np.array([[0.0, y] for y in np.linspace(GOAL[1], START[1], 301)])
-    obstacles: list = []
-    wanted = int(rng.integers(5, 11))
-    while len(obstacles) < wanted:
-        x, y = rng.uniform(-25.0, 25.0), rng.uniform(-110.0, -35.0)
-        if rng.random() < 0.7:
-            candidate = Circle(center_m=(x, y), radius_m=float(rng.uniform(2.0, 6.0)))
-        else:
-            angle, half = rng.uniform(0.0, np.pi), rng.uniform(2.0, 6.0)
-            d = half * np.array([np.cos(angle), np.sin(angle)])
-            candidate = Segment(start_m=(x - d[0], y - d[1]), end_m=(x + d[0], y + d[1]), thickness_m=0.2)
-        if distance_to_obstacles(corridor, [candidate]).min() >= 2.0:
-            obstacles.append(candidate)
-    return obstacles
+    return random_obstacles(
+        rng,
+        int(rng.integers(5, 11)),
+        x_m=(-25.0, 25.0),
+        y_m=(-110.0, -35.0),
+        circle_share=0.7,
+        radius_m=(2.0, 6.0),
+        half_length_m=(2.0, 6.0),
+        thickness_m=0.2,
+        keep_clear=[KeepClear(corridor, 2.0)],
+    )
 
 
 @pytest.mark.parametrize("count", [4, 6])

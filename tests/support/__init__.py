@@ -1,0 +1,1 @@
+"""Test-support code shared by the tests and the benchmarks (no tests here)."""
