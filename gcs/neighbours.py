@@ -285,9 +285,11 @@ class NeighbourChannel:
         self._config = config or ChannelConfig()
         self._clock_s = clock_s
         self._lock = threading.Lock()
-        # Threads blocked in _wait_until, each on a lock of its own that a notifier releases (once:
-        # a lock is registered once); cheaper than a Condition on the per-step path.
-        self._waiters: list[threading.Lock] = []
+        # Threads blocked in _wait_until: each its condition and a lock of its own, which a notifier
+        # releases (once) when the condition has become true. A waiter thus wakes once per wait, when
+        # the last state it needs arrives, not on every arrival (64 threaded agents woken k times a
+        # step each spent their time in context switches).
+        self._waiters: list[tuple[Callable[[], bool], threading.Lock]] = []
         self._store = _Store()
         self._neighbours = self._checked_neighbours(neighbours)
         self._closed = False
@@ -444,8 +446,8 @@ class NeighbourChannel:
     def wait_for_step(self, t_us: int, timeout_s: float) -> dict[int, NeighbourState]:
         """Block until every current neighbour has published its state of step ``t_us``.
 
-        Wakes on every arrival (no polling). Ends early if a neighbour that is
-        still missing has left the swarm.
+        Wakes once, when the last missing state arrives (no polling). Ends early if a neighbour
+        that is still missing has left the swarm.
 
         Returns:
             The neighbours' states of step ``t_us``, by system id (empty without neighbours).
@@ -477,7 +479,8 @@ class NeighbourChannel:
 
         Unlike :meth:`wait_for_step` a neighbour that skipped the very step (on the ground the
         clock runs free until the vehicles arm) still counts, so this cannot deadlock on that.
-        Wakes on every arrival (no polling); ends early if a neighbour still behind has left.
+        Wakes once, when the last neighbour behind catches up (no polling); ends early if a
+        neighbour still behind has left.
 
         Returns:
             The newest state of each neighbour, by system id (empty without neighbours).
@@ -634,27 +637,36 @@ class NeighbourChannel:
     def _wait_until(self, ready: Callable[[], bool], timeout_s: float) -> None:
         """Block until ``ready()`` (called with the lock held) is true or ``timeout_s`` has passed.
 
-        Every change to the store wakes the waiters (no polling); callers read the outcome under
-        the lock afterwards, so a timeout and a last-moment arrival give the same answer.
+        Every change to the store evaluates the waiting conditions (on the notifying thread, under
+        the lock) and wakes the waiters whose condition now holds (no polling); callers read the
+        outcome under the lock afterwards, so a timeout and a last-moment arrival give the same
+        answer.
         """
         deadline = time.monotonic() + timeout_s
-        while True:
+        with self._lock:
+            if ready() or timeout_s <= 0.0:
+                return
+            waiter = (ready, threading.Lock())
+            waiter[1].acquire()
+            self._waiters.append(waiter)
+        if not waiter[1].acquire(timeout=max(deadline - time.monotonic(), 0.0)):
             with self._lock:
-                remaining = deadline - time.monotonic()
-                if ready() or remaining <= 0.0:
-                    return
-                wake = threading.Lock()
-                wake.acquire()
-                self._waiters.append(wake)
-            if not wake.acquire(timeout=remaining):
-                with self._lock:
-                    if wake in self._waiters:
-                        self._waiters.remove(wake)
+                if waiter in self._waiters:
+                    self._waiters.remove(waiter)
 
     def _take_waiters(self) -> list[threading.Lock]:
-        """Unregister every waiter (lock held); release them with :func:`_release` after unlocking."""
-        waiters, self._waiters = self._waiters, []
-        return waiters
+        """Unregister the waiters whose condition now holds (lock held); release them after unlocking."""
+        if not self._waiters:
+            return []
+        woken: list[threading.Lock] = []
+        waiting: list[tuple[Callable[[], bool], threading.Lock]] = []
+        for ready, wake in self._waiters:
+            if ready():
+                woken.append(wake)
+            else:
+                waiting.append((ready, wake))
+        self._waiters = waiting
+        return woken
 
     # -- statistics and shutdown -------------------------------------------------------------
 
