@@ -456,15 +456,7 @@ class Agent:
                 sighting = watch.look(self._pos_enu, t_us, offsets)
                 if sighting is not None and sighting.blocks:
                     cause = f"{self.name}: {sighting.describe(watch.margin_m)}"
-                    hold = Hold.begin(
-                        self.mission,
-                        t_us,
-                        pos_enu_m=self._pos_enu,
-                        offsets_m=offsets,
-                        reference=reference,
-                        cause=cause,
-                        detected=True,
-                    )
+                    hold = self._begin_hold(t_us, offsets, reference, cause, detected=True)
             if hold is not None:
                 moving, offsets = None, hold.offsets_m
                 reference = hold.reference_at(t_us)
@@ -476,15 +468,7 @@ class Agent:
                 holder = next((j for j, s in sorted(states.items()) if s.flags & StateFlags.HOLDING), None)
                 if holder is not None:
                     cause = f"{self.name} held with the swarm: vehicle {holder} was holding"
-                    hold = Hold.begin(
-                        self.mission,
-                        t_us,
-                        pos_enu_m=self._pos_enu,
-                        offsets_m=offsets,
-                        reference=reference,
-                        cause=cause,
-                        detected=False,
-                    )
+                    hold = self._begin_hold(t_us, offsets, reference, cause, detected=False)
                     moving, offsets, reference = None, hold.offsets_m, hold.reference_at(t_us)
             output = control_step(
                 self._pos_enu,
@@ -517,6 +501,26 @@ class Agent:
         if schedule is not None and self.sysid != schedule.plan.leader:
             return schedule.team_reference_at(self.sysid, t_us)
         return plan.reference_at(t_us)
+
+    def _begin_hold(
+        self,
+        t_us: int,
+        offsets: dict[int, tuple[float, float, float]],
+        reference: ReferenceSample | None,
+        cause: str,
+        *,
+        detected: bool,
+    ) -> Hold:
+        """Hold from step ``t_us`` where the vehicle is now (``gcs.hold``)."""
+        return Hold.begin(
+            self.mission,
+            t_us,
+            pos_enu_m=self._pos_enu,
+            offsets_m=offsets,
+            reference=reference,
+            cause=cause,
+            detected=detected,
+        )
 
     def _epoch_due(
         self, channel: NeighbourChannel, schedule: PhaseSchedule | None, epoch: FormationEpoch, t_us: int
