@@ -9,7 +9,9 @@ For each run it prints the wall time of the lockstep flight (start step to touch
 simulated duration and real-time factor, the wall time of the whole run (with the landing, paced at
 real time), and the GCS cost per vehicle per control step: the CPU time of this process (agents as
 threads, their zenoh sessions, the supervisor; the simulator is a separate process and not
-counted) divided by vehicles × control steps. Targets (issue 4): S1 ≥ 20x real
+counted) divided by vehicles × control steps, over the lockstep flight (from the progress ticks)
+and over the whole run (which adds preflight, landing, and the metrics and figures computed from
+the logs afterwards). Targets (issue 4): S1 ≥ 20x real
 time; 64 vehicles at 50 Hz faster than real time on the project's 2-core machine.
 """
 
@@ -19,6 +21,7 @@ import argparse
 import math
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -74,24 +77,65 @@ def grid_mission(count: int) -> dict:
     }
 
 
-def measure(mission_path: Path, out_dir: Path, agents: str) -> tuple[RunResult, float]:
-    """Fly one mission; the result and this process's CPU seconds during it."""
+@dataclass
+class Measured:
+    """One flown mission: its result, this process's CPU over the whole run, and progress ticks.
+
+    Attributes:
+        result: what the supervisor returned.
+        cpu_s: CPU seconds of this process over the whole run (preflight, flight, landing, metrics
+            and figures from the logs).
+        ticks: ``(simulated s, CPU s)`` at each progress tick of the run (every 0.5 s of wall time).
+    """
+
+    result: RunResult
+    cpu_s: float
+    ticks: list[tuple[float, float]] = field(default_factory=list)
+
+    def flight_cpu_per_step_us(self, vehicles: int, period_us: int) -> float:
+        """CPU per vehicle per control step over the lockstep flight (1 s trimmed at both ends).
+
+        The flight starts at the last tick's simulated time minus the run's simulated duration (the
+        landing after it is paced in real time, so the last tick is within half a second of the end).
+        """
+        if not self.ticks or not self.result.lockstep_sim_s:
+            return math.nan
+        start_s = max(sim for sim, _ in self.ticks) - self.result.sim_s
+        end_s = start_s + self.result.lockstep_sim_s
+        inside = [(sim, cpu) for sim, cpu in self.ticks if start_s + 1.0 <= sim <= end_s - 1.0]
+        if len(inside) < 2 or inside[-1][0] <= inside[0][0]:
+            return math.nan
+        steps = (inside[-1][0] - inside[0][0]) * 1e6 / period_us
+        return (inside[-1][1] - inside[0][1]) / (steps * vehicles) * 1e6
+
+
+def measure(mission_path: Path, out_dir: Path, agents: str) -> Measured:
+    """Fly one mission; the result, this process's CPU seconds during it and the progress ticks."""
+    ticks: list[tuple[float, float]] = []
     cpu0 = time.process_time()
-    result = Supervisor(mission_path, out_dir, agents=agents).run()
-    return result, time.process_time() - cpu0
+    supervisor = Supervisor(
+        mission_path,
+        out_dir,
+        agents=agents,
+        on_progress=lambda sim_s: ticks.append((sim_s, time.process_time())),
+    )
+    result = supervisor.run()
+    return Measured(result, time.process_time() - cpu0, ticks)
 
 
-def report(label: str, result: RunResult, cpu_s: float, vehicles: int, period_us: int) -> None:
+def report(label: str, measured: Measured, vehicles: int, period_us: int) -> None:
     """Print one line of figures."""
+    result = measured.result
     steps = result.sim_s * 1e6 / period_us
-    per_step_us = cpu_s / max(steps * vehicles, 1) * 1e6
+    per_step_us = measured.cpu_s / max(steps * vehicles, 1) * 1e6
+    flight_us = measured.flight_cpu_per_step_us(vehicles, period_us)
     sim_s, wall_s = result.lockstep_sim_s, result.lockstep_wall_s
     rtf = sim_s / wall_s if wall_s > 0 else float("nan")
     status = "ok" if result.ok else "FAILED: " + "; ".join(result.reasons)
     print(
         f"{label:<8} vehicles {vehicles:4d}  lockstep flight {sim_s:5.1f} s simulated in {wall_s:6.2f} s "
         f"= {rtf:6.2f}x real time  (whole run incl. landing {result.wall_s:5.1f} s)  "
-        f"GCS CPU {per_step_us:6.0f} us/vehicle/step  {status}",
+        f"GCS CPU {flight_us:5.0f} us/vehicle/step in flight ({per_step_us:5.0f} whole run)  {status}",
         flush=True,
     )
 
@@ -111,13 +155,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="mission-speed-") as tmp:
         root = Path(tmp)
         if not args.skip_s1:
-            result, cpu_s = measure(S1, root / "s1", args.agents)
-            report("S1", result, cpu_s, 4, 20000)
+            report("S1", measure(S1, root / "s1", args.agents), 4, 20000)
         for count in args.grids:
             path = root / f"grid-{count}.yaml"
             path.write_text(yaml.safe_dump(grid_mission(count)))
-            result, cpu_s = measure(path, root / f"grid-{count}", args.agents)
-            report(f"grid {count}", result, cpu_s, count, 20000)
+            report(f"grid {count}", measure(path, root / f"grid-{count}", args.agents), count, 20000)
 
 
 if __name__ == "__main__":
