@@ -14,7 +14,7 @@ import numpy as np
 
 from gcs.core.obstacle_field import FloatArray, ObstacleField
 from gcs.core.plan import OffsetFrame, Phase, Plan, Vec3
-from gcs.core.plan_check import Violation, rollout
+from gcs.core.plan_check import Roller, RolloutCheck, Violation, check_positions
 from gcs.core.planner_config import PlannerConfig
 from gcs.core.polyline import Polyline
 from gcs.core.topology_switch import rotation, stage_transition
@@ -43,6 +43,13 @@ class PlanningContext:
     phases: list[Phase] = field(default_factory=list)
     hold_until_m: float = 0.0  # earliest return to the nominal formation allowed (back-tracking)
     team_paths: dict[tuple[float, float, int], Polyline | str] = field(default_factory=dict)
+    committed: tuple[tuple[Phase, ...], FloatArray] | None = None  # rollout of ``phases`` on s_grid
+    roller: Roller = field(init=False)
+    leader_path_enu_m: tuple[Vec3, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.leader_path_enu_m = lift(self.path.points_m, self.config.altitude_m)
+        self.roller = Roller(self.config.sysids, self.config.leader, self.config.transition_m, self.path)
 
 
 def grid(s_from: float, s_to: float, step: float) -> FloatArray:
@@ -57,7 +64,7 @@ def plan_of(ctx: PlanningContext, phases: Sequence[Phase], cost: float = 0.0) ->
         altitude_m=config.altitude_m,
         cruise_speed_mps=config.cruise_speed_mps,
         transition_m=config.transition_m,
-        leader_path_enu_m=lift(ctx.path.points_m, config.altitude_m),
+        leader_path_enu_m=ctx.leader_path_enu_m,
         phases=tuple(phases),
         cost_m=cost,
     )
@@ -208,8 +215,52 @@ def blocked_end(ctx: PlanningContext, s_m: float) -> float:
     return float(ctx.s_grid[-1])
 
 
+def rollout_at(ctx: PlanningContext, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
+    """Every vehicle's position under ``phases`` at arc lengths ``s_m`` (T, N, 2), as ``rollout`` gives."""
+    return ctx.roller.rollout(phases, s_m)
+
+
+def committed_rollout(ctx: PlanningContext) -> FloatArray:
+    """The rollout of ``ctx.phases`` on the whole ``s_grid``, (T, N, 2), extended as phases are added."""
+    phases = tuple(ctx.phases)
+    cached = ctx.committed
+    if (
+        cached is not None
+        and len(cached[0]) <= len(phases)
+        and all(a is b for a, b in zip(cached[0], phases, strict=False))
+    ):
+        positions = ctx.roller.blend(cached[1], phases[len(cached[0]) :], ctx.s_grid)
+    else:
+        positions = ctx.roller.rollout(phases, ctx.s_grid)
+    ctx.committed = (phases, positions)
+    return positions
+
+
+def rollout_window(ctx: PlanningContext, phases: Sequence[Phase], lo: int, hi: int) -> FloatArray:
+    """The rollout of ``phases`` on ``s_grid[lo:hi]``; ``phases`` extends ``ctx.phases``, (hi - lo, N, 2).
+
+    Blending is elementwise, so the committed rollout's rows are exactly those a full rollout gives.
+    """
+    count = len(ctx.phases)
+    if not all(a is b for a, b in zip(phases[:count], ctx.phases, strict=True)):
+        raise ValueError("rollout_window: phases must extend the committed phases")
+    base = committed_rollout(ctx)[lo:hi]
+    return ctx.roller.blend(base, phases[count:], ctx.s_grid[lo:hi])
+
+
+def grid_slice(ctx: PlanningContext, s_from: float, s_to: float) -> tuple[int, int]:
+    """Index range ``lo:hi`` of the grid samples with ``s_from <= s <= s_to``."""
+    grid_m = ctx.s_grid
+    return int(np.searchsorted(grid_m, s_from, "left")), int(np.searchsorted(grid_m, s_to, "right"))
+
+
+def check_window(ctx: PlanningContext, phases: Sequence[Phase], lo: int, hi: int) -> RolloutCheck:
+    """Clearance and separation of ``phases`` (extending ``ctx.phases``) on ``s_grid[lo:hi]``."""
+    return check_positions(rollout_window(ctx, phases, lo, hi), ctx.s_grid[lo:hi], ctx.field)
+
+
 def relative_path_frame(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> np.ndarray:
     """Where ``phases`` put every vehicle at ``s_m``, relative to the leader, in its path frame (N, 2)."""
-    at = rollout(plan_of(ctx, phases), np.array([s_m]))[0]
+    at = rollout_at(ctx, phases, np.array([s_m]))[0]
     leader = ctx.config.sysids.index(ctx.config.leader)
     return (at - at[leader]) @ rotation(float(ctx.path.heading(min(s_m, ctx.path.length_m))))

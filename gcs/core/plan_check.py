@@ -9,6 +9,7 @@ polyline between grid points, and samples vehicle–vehicle distances at the gri
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,44 +25,95 @@ def _rotate(headings_rad: FloatArray, offset_xy: FloatArray) -> FloatArray:
     return np.column_stack([c * offset_xy[0] - s * offset_xy[1], s * offset_xy[0] + c * offset_xy[1]])
 
 
+class Roller:
+    """Rolls phases out along one leader path; builds each team path's polyline once per phase.
+
+    The planner rolls the same phases out many times (every candidate repeats the plan so far),
+    so it keeps one roller per mission; :func:`phase_positions` and :func:`rollout` make a
+    throw-away one.
+    """
+
+    def __init__(
+        self, sysids: tuple[int, ...], leader: int, transition_m: float, leader_path: Polyline
+    ) -> None:
+        self.sysids = sysids
+        self.leader = leader
+        self.transition_m = transition_m
+        self.leader_path = leader_path
+        self._column = {sysid: k for k, sysid in enumerate(sysids)}
+        self._team_paths: dict[int, tuple[Phase, dict[int, Polyline]]] = {}  # id(phase) -> paths
+
+    @classmethod
+    def of(cls, plan: Plan) -> Roller:
+        """A roller for ``plan``'s leader path and vehicles."""
+        path = Polyline.through(np.asarray(plan.leader_path_enu_m)[:, :2])
+        return cls(plan.sysids, plan.leader, plan.transition_m, path)
+
+    def _paths(self, phase: Phase) -> dict[int, Polyline]:
+        memo = self._team_paths.get(id(phase))
+        if memo is None or memo[0] is not phase:
+            paths = {
+                team: Polyline.through(np.asarray(phase.team_waypoints_enu_m[team])[:, :2])
+                for team, head in phase.leader_of_team.items()
+                if head != self.leader
+            }
+            memo = (phase, paths)  # the phase is kept alive, so its id is not reused
+            self._team_paths[id(phase)] = memo
+        return memo[1]
+
+    def phase_positions(self, phase: Phase, s_m: FloatArray) -> FloatArray:
+        """Where ``phase`` alone would put every vehicle at swarm-leader arc lengths ``s_m``, (T, N, 2).
+
+        Meaningful for ``s_m ≥ phase.trigger_s_m``; a team path is flown from the trigger onwards.
+        """
+        out = np.zeros((len(s_m), len(self.sysids), 2))
+        team_paths = self._paths(phase)
+        for team, head in phase.leader_of_team.items():
+            if head == self.leader:
+                path, along = self.leader_path, s_m
+            else:
+                path = team_paths[team]
+                along = s_m - phase.trigger_s_m
+            head_pos = path.at(along)
+            heading = path.heading(along)
+            for sysid, member_team in phase.team_of.items():
+                if member_team != team:
+                    continue
+                offset = np.asarray(phase.offsets_m[sysid][:2], dtype=float)
+                frame = phase.offsets_frame[team]
+                column = self._column[sysid]
+                if frame == "trail":
+                    out[:, column] = path.at_extended(np.minimum(along, path.length_m) + offset[0])
+                elif frame == "path":
+                    out[:, column] = head_pos + _rotate(heading, offset)
+                else:
+                    out[:, column] = head_pos + offset
+        return out
+
+    def blend(self, positions: FloatArray, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
+        """``positions`` (T, N, 2) at ``s_m`` with each of ``phases`` blended in over its transition."""
+        for phase in phases:
+            progress = np.clip((s_m - phase.trigger_s_m) / self.transition_m, 0.0, 1.0)[:, None, None]
+            if np.any(progress > 0.0):
+                positions = positions + progress * (self.phase_positions(phase, s_m) - positions)
+        return positions
+
+    def rollout(self, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
+        """Every vehicle's position under ``phases`` at arc lengths ``s_m`` (increasing), (T, N, 2)."""
+        return self.blend(self.phase_positions(phases[0], s_m), phases[1:], s_m)
+
+
 def phase_positions(plan: Plan, phase: Phase, s_m: FloatArray) -> FloatArray:
     """Where ``phase`` alone would put every vehicle at swarm-leader arc lengths ``s_m``, (T, N, 2).
 
     Meaningful for ``s_m ≥ phase.trigger_s_m``; a team path is flown from the trigger onwards.
     """
-    leader_path = Polyline.through(np.asarray(plan.leader_path_enu_m)[:, :2])
-    out = np.zeros((len(s_m), len(plan.sysids), 2))
-    column = {sysid: k for k, sysid in enumerate(plan.sysids)}
-    for team, head in phase.leader_of_team.items():
-        if head == plan.leader:
-            path, along = leader_path, s_m
-        else:
-            path = Polyline.through(np.asarray(phase.team_waypoints_enu_m[team])[:, :2])
-            along = s_m - phase.trigger_s_m
-        head_pos = path.at(along)
-        heading = path.heading(along)
-        for sysid, member_team in phase.team_of.items():
-            if member_team != team:
-                continue
-            offset = np.asarray(phase.offsets_m[sysid][:2], dtype=float)
-            frame = phase.offsets_frame[team]
-            if frame == "trail":
-                out[:, column[sysid]] = path.at_extended(np.minimum(along, path.length_m) + offset[0])
-            elif frame == "path":
-                out[:, column[sysid]] = head_pos + _rotate(heading, offset)
-            else:
-                out[:, column[sysid]] = head_pos + offset
-    return out
+    return Roller.of(plan).phase_positions(phase, s_m)
 
 
 def rollout(plan: Plan, s_m: FloatArray) -> FloatArray:
     """Every vehicle's planned position at swarm-leader arc lengths ``s_m`` (increasing), (T, N, 2)."""
-    positions = phase_positions(plan, plan.phases[0], s_m)
-    for phase in plan.phases[1:]:
-        progress = np.clip((s_m - phase.trigger_s_m) / plan.transition_m, 0.0, 1.0)[:, None, None]
-        if np.any(progress > 0.0):
-            positions = positions + progress * (phase_positions(plan, phase, s_m) - positions)
-    return positions
+    return Roller.of(plan).rollout(plan.phases, s_m)
 
 
 @dataclass(frozen=True)
@@ -152,7 +204,11 @@ def _closest_pair(points: FloatArray) -> tuple[int, int]:
 
 def check_plan(plan: Plan, field: ObstacleField, s_m: FloatArray) -> RolloutCheck:
     """Roll ``plan`` out on ``s_m`` and measure clearance and separation along it."""
-    positions = rollout(plan, s_m)
+    return check_positions(rollout(plan, s_m), s_m, field)
+
+
+def check_positions(positions: FloatArray, s_m: FloatArray, field: ObstacleField) -> RolloutCheck:
+    """Measure clearance and separation along a rollout ``positions`` (T, N, 2) at ``s_m`` (T,)."""
     count = positions.shape[1]
     a = positions[:-1].reshape(-1, 2)
     b = positions[1:].reshape(-1, 2)

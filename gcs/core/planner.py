@@ -35,20 +35,23 @@ from typing import Any
 
 import numpy as np
 
-from gcs.core.obstacle_field import FloatArray, ObstacleField
+from gcs.core.obstacle_field import ObstacleField
 from gcs.core.plan import Phase, Plan, PlanResult
 from gcs.core.plan_building import (
     PLANNING_ALLOWANCE_M,
     InfeasibleError,
     PlanningContext,
     blocked_end,
+    check_window,
     describe_violation,
     grid,
+    grid_slice,
     nominal_phase,
     offsets_in_path_frame,
     plan_of,
+    rollout_window,
 )
-from gcs.core.plan_check import RolloutCheck, Violation, check_plan, rollout
+from gcs.core.plan_check import RolloutCheck, Violation
 from gcs.core.planner_config import PlannerConfig, validate_config
 from gcs.core.polyline import Polyline
 from gcs.core.switch_candidates import SPLIT_MODES, Candidate, line_candidate, split_candidate
@@ -116,12 +119,11 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
         descriptions=full_field.descriptions,
         phases=[nominal],
     )
-    base = plan_of(ctx, [nominal])
-    ctx.nominal_clear = _safe_samples(ctx, check_plan(base, field, s_grid))
+    ctx.nominal_clear = _safe_samples(ctx, check_window(ctx, ctx.phases, 0, len(s_grid)))
     cursor = 0.0
     resolved: list[tuple[int, Violation, float]] = []  # (phases before, violation, cursor) per stretch
     while True:
-        check = check_plan(plan_of(ctx, ctx.phases), field, s_grid)
+        check = check_window(ctx, ctx.phases, 0, len(s_grid))
         violation = check.first_violation(config.sysids, clearance, config.min_separation_m, cursor)
         if violation is None:
             return _finish(ctx, check)
@@ -190,8 +192,7 @@ def _resolve(ctx: PlanningContext, violation: Violation, cursor: float) -> tuple
         first_outcomes = first_outcomes or outcomes
         feasible = [c for c in outcomes.values() if isinstance(c, Candidate)]
         if feasible:
-            common_end = max(c.window_end_m for c in feasible)
-            window = ctx.s_grid[(ctx.s_grid >= trigger) & (ctx.s_grid <= common_end)]
+            window = grid_slice(ctx, float(trigger), max(c.window_end_m for c in feasible))
             discount = {True: 1.0, False: 1.0 - ctx.config.split_margin}
             best = min(feasible, key=lambda c: _effort(ctx, c, window) / discount[c.name == "line"])
             return list(best.phases), best.window_end_m
@@ -218,18 +219,18 @@ def _candidates(
     return outcomes
 
 
-def _effort(ctx: PlanningContext, candidate: Candidate, window: FloatArray) -> float:
+def _effort(ctx: PlanningContext, candidate: Candidate, window: tuple[int, int]) -> float:
     """The candidate's cost over the window: total distance flown, or Σ ∫‖v‖² dt (m²/s).
 
     At cruise speed everyone flies the same time, so the energy differences come from the
     relative motion: formation changes (squared slot displacements over the transition time) and
     the catch-up a longer team path causes.
     """
-    positions = rollout(plan_of(ctx, [*ctx.phases, *candidate.phases]), window)
+    positions = rollout_window(ctx, [*ctx.phases, *candidate.phases], *window)
     steps = np.diff(positions, axis=0)
     if ctx.config.cost == "path_length":
         return float(np.sum(np.linalg.norm(steps, axis=-1)))
-    dt = np.diff(window) / ctx.config.cruise_speed_mps
+    dt = np.diff(ctx.s_grid[window[0] : window[1]]) / ctx.config.cruise_speed_mps
     return float(np.sum(np.sum(steps**2, axis=(1, 2)) / dt))
 
 

@@ -17,17 +17,19 @@ from gcs.core.plan_building import (
     InfeasibleError,
     PlanningContext,
     blocked_end,
+    check_window,
     describe_violation,
     grid,
+    grid_slice,
     make_phase,
     nominal_edges,
     nominal_phase,
     offsets_in_path_frame,
-    plan_of,
     relative_path_frame,
+    rollout_at,
     staged_phases,
 )
-from gcs.core.plan_check import Violation, check_plan, rollout
+from gcs.core.plan_check import Violation
 from gcs.core.polyline import Polyline
 from gcs.core.topology_switch import assign_slots, file_edges, line_slots, rotation, stage_transition
 from gcs.core.visibility import shortest_path, smooth_corners
@@ -174,7 +176,7 @@ def second_team_path(ctx: PlanningContext, violation: Violation, s_split: float,
     rejoin = min(blocked_end(ctx, violation.s_m) + config.transition_m, ctx.path.length_m)
     if rejoin <= s_split:
         raise InfeasibleError("the obstacle is passed before the teams could split")
-    start = rollout(plan_of(ctx, ctx.phases), np.array([s_split]))[0, head]
+    start = rollout_at(ctx, ctx.phases, np.array([s_split]))[0, head]
     heading = float(ctx.path.heading(rejoin))
     end = (
         ctx.path.at(rejoin) + rotation(heading) @ offsets_in_path_frame(ctx, ctx.nominal_phase, rejoin)[head]
@@ -215,10 +217,8 @@ def with_return(
         if not np.all(ctx.nominal_clear[k : int(np.searchsorted(ctx.s_grid, end + config.look_ahead_m)) + 1]):
             continue  # the nominal formation would have to be left again right after the return
         phases = [*ctx.phases, *switch, *back]
-        window = ctx.s_grid[
-            (ctx.s_grid >= trigger - config.sample_step_m) & (ctx.s_grid <= end + config.sample_step_m)
-        ]
-        check = check_plan(plan_of(ctx, phases), ctx.field, window)
+        window = grid_slice(ctx, trigger - config.sample_step_m, end + config.sample_step_m)
+        check = check_window(ctx, phases, *window)
         violation = check.first_violation(config.sysids, config.clearance_m, config.min_separation_m, trigger)
         if violation is None:
             return Candidate(name=name, phases=(*switch, *back), window_end_m=end)
