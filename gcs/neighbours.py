@@ -554,6 +554,12 @@ class NeighbourChannel:
             epochs = self._store.epochs
             return epochs[max(epochs)] if epochs else None
 
+    def epoch(self, number: int) -> FormationEpoch | None:
+        """Epoch ``number`` if it has been received (a later epoch does not hide it), else None."""
+        self._watch_epoch_links()
+        with self._lock:
+            return self._store.epochs.get(number)
+
     def epoch_at(self, t_us: int) -> FormationEpoch | None:
         """The epoch in force at simulated time ``t_us``: the highest-numbered one already switched to."""
         self._watch_epoch_links()

@@ -191,6 +191,7 @@ def test_formation_epochs_reach_every_agent_and_neighbours_change(hub: tuple[Nei
         channel.publish_epoch(second)
         assert other.wait_for_epoch(2, WAIT_S) == second
         assert other.epoch_at(4_999_999) == first and other.epoch_at(5_000_000) == second
+        assert other.epoch(1) == first and other.epoch(2) == second and other.epoch(3) is None
         assert channel.wait_for_epoch(2, WAIT_S) == second  # the publisher hears its own epochs
         assert other.wait_for_epoch(3, 0.05) is None
 
