@@ -86,19 +86,47 @@ class ObstacleSet:
         return int(self.height_m.shape[0])
 
 
+def _point_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
+    """Distance from points to segments, all (..., 2) and broadcast together: shape (...)."""
+    direction = end - start
+    length_sq = np.einsum("...k,...k->...", direction, direction)
+    safe_length_sq = np.where(length_sq > 0.0, length_sq, 1.0)  # a point-like segment: t = 0
+    rel = points - start
+    t = np.clip(np.einsum("...k,...k->...", rel, direction) / safe_length_sq, 0.0, 1.0)
+    closest = rel - t[..., None] * direction
+    return np.sqrt(np.einsum("...k,...k->...", closest, closest))
+
+
 def point_segment_distance(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
     """Distance from each of M points (M, 2) to each of S segments (S, 2)-(S, 2): shape (M, S)."""
-    direction = end - start
-    length_sq = np.einsum("sk,sk->s", direction, direction)
-    safe_length_sq = np.where(length_sq > 0.0, length_sq, 1.0)  # a point-like segment: t = 0
-    rel = points[:, None, :] - start[None, :, :]
-    t = np.clip(np.einsum("msk,sk->ms", rel, direction) / safe_length_sq, 0.0, 1.0)
-    closest = rel - t[..., None] * direction[None, :, :]
-    return np.sqrt(np.einsum("msk,msk->ms", closest, closest))
+    return _point_segment(points[:, None, :], start[None, :, :], end[None, :, :])
+
+
+def point_segment_distance_pairs(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
+    """Distance from point k (P, 2) to segment k (P, 2)-(P, 2), for each k: shape (P,).
+
+    The same arithmetic as :func:`point_segment_distance` (bit for bit), on chosen pairs only.
+    """
+    return _point_segment(points, start, end)
 
 
 def _cross(ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray) -> FloatArray:
     return ax * by - ay * bx
+
+
+def _intersect(a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray) -> NDArray[np.bool_]:
+    """Proper crossings of segments a0-a1 and b0-b1, all (..., 2) and broadcast together."""
+    da = a1 - a0
+    db = b1 - b0
+    ab = b0 - a0
+    ab1 = b1 - a0
+    o1 = _cross(da[..., 0], da[..., 1], ab[..., 0], ab[..., 1])
+    o2 = _cross(da[..., 0], da[..., 1], ab1[..., 0], ab1[..., 1])
+    ba = a0 - b0
+    ba1 = a1 - b0
+    o3 = _cross(db[..., 0], db[..., 1], ba[..., 0], ba[..., 1])
+    o4 = _cross(db[..., 0], db[..., 1], ba1[..., 0], ba1[..., 1])
+    return (o1 * o2 < 0.0) & (o3 * o4 < 0.0)
 
 
 def segments_intersect(a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray) -> NDArray[np.bool_]:
@@ -107,26 +135,31 @@ def segments_intersect(a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: Float
     Proper crossings only; touching and collinear overlaps show up as a zero distance in
     :func:`segment_segment_distance` instead.
     """
-    da = (a1 - a0)[:, None, :]
-    db = (b1 - b0)[None, :, :]
-    ab = b0[None, :, :] - a0[:, None, :]
-    ab1 = b1[None, :, :] - a0[:, None, :]
-    o1 = _cross(da[..., 0], da[..., 1], ab[..., 0], ab[..., 1])
-    o2 = _cross(da[..., 0], da[..., 1], ab1[..., 0], ab1[..., 1])
-    ba = a0[:, None, :] - b0[None, :, :]
-    ba1 = a1[:, None, :] - b0[None, :, :]
-    o3 = _cross(db[..., 0], db[..., 1], ba[..., 0], ba[..., 1])
-    o4 = _cross(db[..., 0], db[..., 1], ba1[..., 0], ba1[..., 1])
-    return (o1 * o2 < 0.0) & (o3 * o4 < 0.0)
+    return _intersect(a0[:, None, :], a1[:, None, :], b0[None, :, :], b1[None, :, :])
+
+
+def _segment_segment(a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray) -> FloatArray:
+    """Least distance between segments a0-a1 and b0-b1, all (..., 2) and broadcast together."""
+    distance = np.minimum(
+        np.minimum(_point_segment(a0, b0, b1), _point_segment(a1, b0, b1)),
+        np.minimum(_point_segment(b0, a0, a1), _point_segment(b1, a0, a1)),
+    )
+    return np.where(_intersect(a0, a1, b0, b1), 0.0, distance)
 
 
 def segment_segment_distance(a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray) -> FloatArray:
     """Least distance between each of M segments (M, 2)-(M, 2) and each of S segments: (M, S)."""
-    distance = np.minimum(
-        np.minimum(point_segment_distance(a0, b0, b1), point_segment_distance(a1, b0, b1)),
-        np.minimum(point_segment_distance(b0, a0, a1).T, point_segment_distance(b1, a0, a1).T),
-    )
-    return np.where(segments_intersect(a0, a1, b0, b1), 0.0, distance)
+    return _segment_segment(a0[:, None, :], a1[:, None, :], b0[None, :, :], b1[None, :, :])
+
+
+def segment_segment_distance_pairs(
+    a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray
+) -> FloatArray:
+    """Least distance between segment k of a (P, 2)-(P, 2) and segment k of b, for each k: (P,).
+
+    The same arithmetic as :func:`segment_segment_distance` (bit for bit), on chosen pairs only.
+    """
+    return _segment_segment(a0, a1, b0, b1)
 
 
 def points_in_polygons(points: FloatArray, obstacles: ObstacleSet) -> NDArray[np.bool_]:

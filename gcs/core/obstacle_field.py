@@ -25,12 +25,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from protocols.geometry import point_segment_distance, segment_segment_distance
+from protocols.geometry import (
+    point_segment_distance,
+    point_segment_distance_pairs,
+    segment_segment_distance,
+    segment_segment_distance_pairs,
+)
 
 FloatArray = NDArray[np.float64]
 
 _NO_CLEARANCE = np.inf
 _NEAR_CHUNK = 32  # obstacles tried first in a visibility fan (see _nearest_first)
+_PRUNE_SLACK_M = 1e-6  # covers rounding in the bounds that rule obstacles out of a segment's minimum
 
 
 def _points_in_polygon(points: FloatArray, vertices: FloatArray) -> NDArray[np.bool_]:
@@ -305,16 +311,51 @@ class ObstacleField:
     def segment_clearance_and_source(
         self, seg_a_m: ArrayLike, seg_b_m: ArrayLike
     ) -> tuple[FloatArray, NDArray[np.int64]]:
-        """Least clearance along each segment (as :meth:`segment_clearance`) and the obstacle it is to."""
+        """Least clearance along each segment (as :meth:`segment_clearance`) and the obstacle it is to.
+
+        Exact, but only the obstacles that could be the nearest are measured: a bound from the
+        segment's and the obstacle's midpoints and half-lengths rules the others out (their
+        clearance is provably larger than that to some obstacle), so a long rollout among many
+        obstacles costs about one distance per segment and nearby obstacle. Ties go to the
+        first obstacle, disks before capsules, as in a full comparison.
+        """
         a = np.asarray(seg_a_m, dtype=float).reshape(-1, 2)
         b = np.asarray(seg_b_m, dtype=float).reshape(-1, 2)
         best = np.full(len(a), _NO_CLEARANCE)
         source = np.full(len(a), -1, dtype=np.int64)
+        if self.is_empty:
+            return best, source
+        mid, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+        cap_mid = 0.5 * (self.capsule_a_m + self.capsule_b_m)
+        cap_half = 0.5 * np.linalg.norm(self.capsule_b_m - self.capsule_a_m, axis=1)
+        disk_gap = np.linalg.norm(mid[:, None, :] - self.disk_center_m[None, :, :], axis=-1)
+        cap_gap = np.linalg.norm(mid[:, None, :] - cap_mid[None, :, :], axis=-1)
+        # Clearance to an obstacle is at most the midpoints' distance less its radius...
+        upper = (
+            np.minimum(
+                np.min(disk_gap - self.disk_radius_m, axis=1, initial=np.inf),
+                np.min(cap_gap - self.capsule_radius_m, axis=1, initial=np.inf),
+            )[:, None]
+            + _PRUNE_SLACK_M
+        )
+        # ...and at least that distance less both half-lengths and the radius.
         if len(self.disk_radius_m):
-            d = point_segment_distance(self.disk_center_m, a, b).T - self.disk_radius_m
+            rows, cols = np.nonzero(disk_gap - half[:, None] - self.disk_radius_m <= upper)
+            d = np.full(disk_gap.shape, np.inf)
+            d[rows, cols] = (
+                point_segment_distance_pairs(self.disk_center_m[cols], a[rows], b[rows])
+                - self.disk_radius_m[cols]
+            )
             source, best = _take_min(d, self.disk_source, best, source)
         if len(self.capsule_radius_m):
-            d = segment_segment_distance(a, b, self.capsule_a_m, self.capsule_b_m) - self.capsule_radius_m
+            rows, cols = np.nonzero(cap_gap - half[:, None] - cap_half - self.capsule_radius_m <= upper)
+            d = np.full(cap_gap.shape, np.inf)
+            d[rows, cols] = (
+                segment_segment_distance_pairs(
+                    a[rows], b[rows], self.capsule_a_m[cols], self.capsule_b_m[cols]
+                )
+                - self.capsule_radius_m[cols]
+            )
             source, best = _take_min(d, self.capsule_source, best, source)
         return best, source
 
