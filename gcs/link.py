@@ -1,12 +1,22 @@
 """One MAVLink 2 connection to one vehicle, from any pymavlink connection string, and its reader.
 
 The link only moves bytes: it opens the connection (``tcp:host:port``, ``udpin:``, ``udpout:``,
-a serial device), reads whatever has arrived in one system call, parses it with pymavlink's
-``parse_buffer`` and hands every valid message to the telemetry sink (the tlog writer) before
-returning it. It does no per-message bookkeeping of its own (pymavlink's ``post_message`` state
-tracking is skipped on purpose: the router keeps the state the GCS needs), so the hot path costs
-one ``recv`` and one parse per chunk. Outgoing messages are plain pymavlink message objects,
+a serial device), reads whatever has arrived in one system call, frames it, and hands every valid
+frame to the telemetry sink (the tlog writer) before returning it. It does no per-message
+bookkeeping of its own (pymavlink's ``post_message`` state tracking is skipped on purpose: the
+router keeps the state the GCS needs). Outgoing messages are plain pymavlink message objects,
 packed here, at the network edge.
+
+Framing and decoding: a vehicle streams five messages every control period and the GCS reads two
+of them, so decoding every frame into a pymavlink object (about 8 µs each) cost more than the rest
+of a control step. :meth:`VehicleLink.read` therefore frames the stream itself and checks each
+MAVLink 2 frame's CRC (with the message's CRC_EXTRA, pymavlink's fastcrc-backed ``x25crc``);
+only the message ids the caller asks for are decoded by pymavlink (``MAVLink.decode``), the
+others are returned as :class:`RawFrame` (type, sender and the frame's bytes: all a log and the
+link-loss clock need). Frames that pymavlink must judge are always decoded by it: MAVLink 1,
+signed frames, and every frame once signing is set up on the connection (so an unsigned or
+wrongly signed frame is refused exactly as pymavlink refuses it). Garbage, bad CRCs, unknown
+message ids and frames pymavlink refuses are counted in :attr:`VehicleLink.bad_frames` and dropped.
 """
 
 from __future__ import annotations
@@ -15,16 +25,66 @@ import contextlib
 import errno
 import select
 import socket
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink, mavutil
 from protocols.mavlink_profile import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 
-MessageSink = Callable[[mavlink.MAVLink_message], None]
-"""Receives every valid message read from the vehicle, in arrival order (e.g. a tlog writer)."""
-
 _READ_CHUNK_BYTES = 65536
+_MAGIC_V2 = 0xFD
+_MAGIC_V1 = 0xFE
+_MARKERS = (bytes([_MAGIC_V2]), bytes([_MAGIC_V1]))
+_HEADER_V2 = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
+_CRC_BYTES = 2
+_SIGNATURE_BYTES = 13
+_HEADER_V1 = 6
+_IFLAG_SIGNED = 0x01
+
+
+class RawFrame:
+    """A valid MAVLink frame that was not decoded: what a log and a router need of it.
+
+    Its methods carry pymavlink's names: it answers the calls a tlog writer and a router make of a
+    pymavlink message (``get_type``, ``get_msgId``, ``get_srcSystem``, ``get_srcComponent``,
+    ``get_msgbuf``), so both take either.
+    """
+
+    __slots__ = ("_frame", "_msg_id", "_name", "_src_component", "_src_system")
+
+    def __init__(self, frame: bytes, msg_id: int, name: str, src_system: int, src_component: int) -> None:
+        self._frame = frame
+        self._msg_id = msg_id
+        self._name = name
+        self._src_system = src_system
+        self._src_component = src_component
+
+    def get_type(self) -> str:
+        """The message name, e.g. ``SERVO_OUTPUT_RAW``."""
+        return self._name
+
+    def get_msgId(self) -> int:
+        """The MAVLink message id."""
+        return self._msg_id
+
+    def get_srcSystem(self) -> int:
+        """The sender's system id."""
+        return self._src_system
+
+    def get_srcComponent(self) -> int:
+        """The sender's component id."""
+        return self._src_component
+
+    def get_msgbuf(self) -> bytes:
+        """The frame's bytes as received."""
+        return self._frame
+
+
+Received = mavlink.MAVLink_message | RawFrame
+"""What :meth:`VehicleLink.read` returns: a decoded message, or a valid frame left undecoded."""
+
+MessageSink = Callable[[Received], None]
+"""Receives every valid frame read from the vehicle, in arrival order (e.g. a tlog writer)."""
 
 
 class LinkClosedError(ConnectionError):
@@ -73,6 +133,7 @@ class VehicleLink:
         except (OSError, ValueError) as error:
             raise UserError(f"{name}: cannot open MAVLink connection {connection!r}: {error}.") from None
         self._conn.mav.robust_parsing = True
+        self._pending = bytearray()  # received bytes not yet framed (a frame split across reads)
         self._socket: socket.socket | None = getattr(self._conn, "port", None)
         if not isinstance(self._socket, socket.socket):
             self._socket = None
@@ -107,10 +168,15 @@ class VehicleLink:
             return False
         return bool(readable)
 
-    def read(self) -> list[mavlink.MAVLink_message]:
-        """Read what has arrived (non-blocking) and return the valid messages in it, in order.
+    def read(self, decode: Collection[int] | None = None) -> list[Received]:
+        """Read what has arrived (non-blocking) and return the valid frames in it, in order.
 
-        Corrupt frames (bad CRC, truncated) are counted in :attr:`bad_frames` and dropped.
+        Args:
+            decode: message ids to decode into pymavlink messages; the other valid frames come back
+                as :class:`RawFrame`. None decodes every message.
+
+        Corrupt frames (garbage, bad CRC, unknown id, refused signature) are counted in
+        :attr:`bad_frames` and dropped; a frame split across reads is completed by the next one.
 
         Raises:
             LinkClosedError: when the peer closed a TCP connection.
@@ -118,20 +184,77 @@ class VehicleLink:
         data = self._recv_chunk()
         if not data:
             return []
-        parsed = self._conn.mav.parse_buffer(data)
-        if not parsed:
-            return []
-        messages = []
-        for message in parsed:
-            if message.get_msgId() < 0:  # BAD_DATA / UNKNOWN placeholders from robust parsing
-                self.bad_frames += 1
-                continue
-            messages.append(message)
+        self._pending += data
+        messages = self._frames(decode)
         self.messages_received += len(messages)
         if self._sink is not None:
             for message in messages:
                 self._sink(message)
         return messages
+
+    def _frames(self, decode: Collection[int] | None) -> list[Received]:
+        """Take every complete frame out of the pending bytes (see the module docstring)."""
+        buf = self._pending
+        signing = self._conn.mav.signing.secret_key is not None
+        messages: list[Received] = []
+        i, end = 0, len(buf)
+        while i < end:
+            magic = buf[i]
+            if magic not in (_MAGIC_V2, _MAGIC_V1):  # garbage up to the next start marker
+                starts = [k for k in (buf.find(m, i) for m in _MARKERS) if k >= 0]
+                i = min(starts) if starts else end
+                self.bad_frames += 1
+                continue
+            if magic == _MAGIC_V1:
+                if end - i < 2:
+                    break
+                size = _HEADER_V1 + buf[i + 1] + _CRC_BYTES
+                if end - i < size:
+                    break
+                message = self._decoded(bytes(buf[i : i + size]))
+            else:
+                if end - i < _HEADER_V2:
+                    break
+                incompat = buf[i + 2]
+                signed = incompat & _IFLAG_SIGNED
+                size = _HEADER_V2 + buf[i + 1] + _CRC_BYTES + (_SIGNATURE_BYTES if signed else 0)
+                if end - i < size:
+                    break
+                frame = bytes(buf[i : i + size])
+                msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
+                if incompat & ~_IFLAG_SIGNED:  # a flag this MAVLink version does not define
+                    message = None
+                elif signing or signed or decode is None or msg_id in decode:
+                    message = self._decoded(frame)
+                else:
+                    message = self._checked(frame, msg_id)
+            if message is None:
+                self.bad_frames += 1  # and skip it whole, as pymavlink and the C library do
+            else:
+                messages.append(message)
+            i += size
+        del buf[:i]
+        return messages
+
+    def _decoded(self, frame: bytes) -> mavlink.MAVLink_message | None:
+        """The frame decoded (CRC, signature and all) by pymavlink, or None when it refuses it."""
+        try:
+            message = self._conn.mav.decode(bytearray(frame))
+        except mavlink.MAVError:
+            return None
+        return message if message.get_msgId() >= 0 else None  # UNKNOWN: an id not in the dialect
+
+    @staticmethod
+    def _checked(frame: bytes, msg_id: int) -> RawFrame | None:
+        """An unsigned MAVLink 2 frame whose CRC checks out, left undecoded; None when it does not."""
+        msg_type = mavlink.mavlink_map.get(msg_id)
+        if msg_type is None:
+            return None
+        crc = mavlink.x25crc(frame[1:-_CRC_BYTES])
+        crc.accumulate(bytes((msg_type.crc_extra,)))
+        if crc.crc != frame[-2] | frame[-1] << 8:
+            return None
+        return RawFrame(frame, msg_id, msg_type.msgname, frame[5], frame[6])
 
     def _recv_chunk(self) -> bytes:
         if self.closed:

@@ -2,6 +2,10 @@
 commands with COMMAND_ACK and retries, parameter reads, message intervals, heartbeat tracking and
 link-loss detection.
 
+The link decodes only the messages the router has a use for: those with a handler or an
+expectation (ever registered); every other frame is still logged and still counts as a sign of
+life for link-loss detection.
+
 The router is single-threaded by design: whoever owns the link (an agent) calls :meth:`Router.pump`
 or one of the blocking helpers, which read the link and run the handlers on the caller's thread.
 Waits are "expectations" registered before the request is sent, so a reply that arrives in the
@@ -15,7 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from gcs.link import VehicleLink
+from gcs.link import Received, VehicleLink
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import AUTOPILOT_COMPONENT_ID, CopterMode
 
@@ -107,6 +111,7 @@ class Router:
         self.status = VehicleStatus()
         self._handlers: dict[str, list[Handler]] = {}
         self._expectations: list[Expectation] = []
+        self._decode: set[int] = set()  # ids of the message types handled or ever expected
         self._created_s = clock_s()
         self.on("HEARTBEAT", self._on_heartbeat)
         self.on("EXTENDED_SYS_STATE", self._on_extended_sys_state)
@@ -116,6 +121,7 @@ class Router:
     def on(self, msg_type: str, handler: Handler) -> None:
         """Call ``handler(message)`` for every message of ``msg_type`` from the vehicle."""
         self._handlers.setdefault(msg_type, []).append(handler)
+        self._wants(msg_type)
 
     def expect(self, msg_type: str, predicate: Predicate | None = None) -> Expectation:
         """Register a wait for the next ``msg_type`` message matching ``predicate``.
@@ -124,10 +130,17 @@ class Router:
         """
         expectation = Expectation(msg_type, predicate)
         self._expectations.append(expectation)
+        self._wants(msg_type)
         return expectation
 
-    def dispatch(self, message: Message) -> None:
-        """Run the handlers and pending expectations for one received message."""
+    def _wants(self, msg_type: str) -> None:
+        """Have the link decode ``msg_type`` (a name the dialect does not know never arrives decoded)."""
+        message_id = getattr(mavlink, f"MAVLINK_MSG_ID_{msg_type}", None)
+        if message_id is not None:
+            self._decode.add(message_id)
+
+    def dispatch(self, message: Received) -> None:
+        """Run the handlers and pending expectations for one received message (or undecoded frame)."""
         if message.get_srcSystem() != self.target_system:
             return
         self.status.last_message_s = self.clock_s()
@@ -146,7 +159,7 @@ class Router:
         """Wait up to ``timeout_s`` for data, read it and dispatch it; returns the message count."""
         if not self.link.wait_readable(timeout_s):
             return 0
-        messages = self.link.read()
+        messages = self.link.read(self._decode)
         for message in messages:
             self.dispatch(message)
         return len(messages)
