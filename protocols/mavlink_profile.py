@@ -64,13 +64,17 @@ PARAM_MASS_KG = "VEH_MASS_KG"
 PARAM_MAX_THRUST_N = "VEH_THR_MAX_N"
 
 # Default stream rates in Hz, by message name. The control-rate messages go out once per control
-# period in lockstep (50 Hz with the default 20 ms period).
+# period in lockstep (50 Hz with the default 20 ms period): what the GCS reads every step
+# (LOCAL_POSITION_NED, ATTITUDE) and what its metrics integrate (SERVO_OUTPUT_RAW, the energy).
+# ATTITUDE_QUATERNION and GLOBAL_POSITION_INT are for other ground stations and maps (nothing of
+# ours reads them): at the control rate they cost every vehicle two frames a step to send, frame
+# and log, so they stream at 10 Hz, a rate that also divides every control rate WIND's does.
 DEFAULT_MESSAGE_RATES_HZ: dict[str, float] = {
     "HEARTBEAT": 1.0,
     "ATTITUDE": 50.0,
-    "ATTITUDE_QUATERNION": 50.0,
+    "ATTITUDE_QUATERNION": 10.0,
     "LOCAL_POSITION_NED": 50.0,
-    "GLOBAL_POSITION_INT": 50.0,
+    "GLOBAL_POSITION_INT": 10.0,
     "GPS_RAW_INT": 5.0,
     "SYS_STATUS": 1.0,
     "EXTENDED_SYS_STATE": 1.0,
