@@ -29,21 +29,20 @@ from pathlib import Path
 import numpy as np
 
 from gcs.core.gains import ControlConfig
-from gcs.core.reference import ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
 from gcs.flight_plan import (
-    FlightPlan,
     control_config,
-    flight_plan,
     leader_hops_of,
 )
+from gcs.flight_program import FlightProgram
 from gcs.hold import Hold
 from gcs.link import LinkClosedError, VehicleLink
 from gcs.logs import TlogWriter, tlog_path
 from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
 from gcs.obstacle_watch import ObstacleWatch
+from gcs.replan import hold_epoch, replan
 from gcs.router import CommandError, LinkTimeoutError, Router
-from gcs.switching import MovingOffsets, PhaseSchedule, check_epoch_topology, mission_plan
+from gcs.switching import MovingOffsets, check_epoch_topology, mission_plan
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
 from protocols.errors import UserError
 from protocols.frames import (
@@ -211,13 +210,8 @@ class Agent:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {ended.reason}")
         try:
             self._arm_and_stream_until(router, channel, epoch.switch_t_us)
-            schedule = (
-                PhaseSchedule.build(self.mission, self._plan, epoch.switch_t_us)
-                if self._plan is not None
-                else None
-            )
-            plan = schedule.flight if schedule is not None else flight_plan(self.mission, epoch.switch_t_us)
-            self._fly(router, channel, config, epoch, plan, schedule=schedule)
+            program = FlightProgram.build(self.mission, self._plan, epoch.switch_t_us)
+            self._fly(router, channel, config, program, epoch)
         except _FlightEnded as ended:
             landed = self._land(router)
             hold = ended.hold
@@ -415,61 +409,73 @@ class Agent:
         router: Router,
         channel: NeighbourChannel,
         config: ControlConfig,
+        program: FlightProgram,
         epoch: FormationEpoch,
-        plan: FlightPlan,
-        *,
-        schedule: PhaseSchedule | None,
     ) -> None:
         """The formation flight from the start step to the touchdown step.
 
-        With an obstacle plan (``schedule``) the epochs come at the steps the plan fixes, offsets
-        follow the phase, and a vehicle leading a team other than the swarm leader's tracks that
-        team's planned path (``PhaseSchedule.team_reference_at``); it stops when it is a follower again.
+        With an obstacle plan the epochs come at the steps the program fixes, offsets follow the
+        phase, and a vehicle leading a team other than the swarm leader's tracks that team's
+        planned path; it stops when it is a follower again. An unmapped obstacle across the
+        flight brings a hold epoch (:mod:`gcs.replan`): the swarm holds, then flies on with the
+        re-planned program, or descends and lands (``_FlightEnded`` with status ``held``).
         """
         yaw_rad = float(self._euler[2])
         flags = StateFlags.ARMED | StateFlags.OFFBOARD
         max_thrust_n = config.thrust.max_thrust_n / self.mission.safety.max_thrust_fraction
         t_ms = epoch.switch_t_us // 1000
         hops = leader_hops_of(epoch)
-        watch = ObstacleWatch(self.mission, plan, schedule)
+        watch = ObstacleWatch(program)
+        coming: tuple[FormationEpoch, bool] | None = None  # the hold epoch announced, and by us?
         hold: Hold | None = None
         while True:
             t_us = t_ms * 1000
+            if hold is not None and hold.replanned is not None and t_us >= hold.resume_t_us:
+                program, hold = hold.replanned, None
+                epoch = program.epoch(program.first_epoch)
+                hops, watch = leader_hops_of(epoch), ObstacleWatch(program)
+            if hold is None and coming is not None and t_us >= coming[0].switch_t_us:
+                epoch, hops = coming[0], leader_hops_of(coming[0])
+                hold = self._begin_hold(program, epoch, t_us, detected=coming[1])
+                coming = None
             if hold is None:
-                newer = self._epoch_due(channel, schedule, epoch, t_us)
+                newer = self._epoch_due(channel, program, epoch, t_us)
                 if newer is not None:
                     epoch = newer
                     hops = leader_hops_of(epoch)
-                if t_us >= plan.touchdown_t_us:
+                if t_us >= program.flight.touchdown_t_us:
                     return
             elif t_us >= hold.land_t_us:
                 raise _FlightEnded("held", hold.reason, hold=hold)
             neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
             if neighbours_of != channel.neighbours:
                 channel.set_neighbours(neighbours_of)
-            team = epoch.team_of[self.sysid]
-            is_leader = epoch.leader_of_team.get(team) == self.sysid
+            is_leader = epoch.leader_of_team.get(epoch.team_of[self.sysid]) == self.sysid
             if hold is None:
-                moving = None if schedule is None else schedule.offsets_at(epoch.epoch, t_us)
+                moving = program.offsets_at(epoch.epoch, t_us)
                 offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
-                reference = self._reference(plan, schedule, is_leader, t_us)
-                sighting = watch.look(self._pos_enu, t_us, offsets)
-                if sighting is not None and sighting.blocks:
-                    cause = f"{self.name}: {sighting.describe(watch.margin_m)}"
-                    hold = self._begin_hold(t_us, offsets, reference, cause, detected=True)
-            if hold is not None:
-                moving, offsets = None, hold.offsets_m
-                reference = hold.reference_at(t_us)
+                reference = program.reference_of(self.sysid, is_leader, t_us)
+                if coming is None:
+                    sighting = watch.look(self._pos_enu, t_us, offsets)
+                    if sighting is not None and sighting.blocks:
+                        cause = f"hold: {self.name}: {sighting.describe(watch.margin_m)}"
+                        coming = (hold_epoch(program, t_us, cause), True)
+                        channel.publish_epoch(coming[0])
+            else:
+                moving, offsets, reference = None, hold.offsets_m, hold.reference_at(t_us)
             airborne = StateFlags.AIRBORNE if self._pos_enu[2] > 0.2 else StateFlags.NONE
-            holding = StateFlags.HOLDING if hold is not None else StateFlags.NONE
+            holding = StateFlags.HOLDING if hold is not None or coming is not None else StateFlags.NONE
             self._publish(channel, t_ms, epoch, flags | airborne | holding)
             states = self._neighbour_states(channel, t_us)
-            if hold is None:
-                holder = next((j for j, s in sorted(states.items()) if s.flags & StateFlags.HOLDING), None)
-                if holder is not None:
-                    cause = f"{self.name} held with the swarm: vehicle {holder} was holding"
-                    hold = self._begin_hold(t_us, offsets, reference, cause, detected=False)
-                    moving, offsets, reference = None, hold.offsets_m, hold.reference_at(t_us)
+            if (
+                hold is None
+                and coming is None
+                and any(
+                    s.flags & StateFlags.HOLDING and s.t_us >= program.flight.start_t_us
+                    for s in states.values()
+                )
+            ):
+                coming = (self._hold_epoch_announced(channel, program, t_us), False)
             output = control_step(
                 self._pos_enu,
                 self._vel_enu,
@@ -488,42 +494,44 @@ class Agent:
             self._send_setpoint(router, t_ms, q, float(normalised_thrust(output.thrust_n, max_thrust_n)))
             t_ms = self._next_step(router)
 
-    def _reference(
-        self, plan: FlightPlan, schedule: PhaseSchedule | None, is_leader: bool, t_us: int
-    ) -> ReferenceSample | None:
-        """This vehicle's reference at step ``t_us`` when it leads a team (None for a follower).
-
-        The swarm leader flies the flight plan; the leader of another team tracks that team's
-        planned path (``PhaseSchedule.team_reference_at``).
-        """
-        if not is_leader:
-            return None
-        if schedule is not None and self.sysid != schedule.plan.leader:
-            return schedule.team_reference_at(self.sysid, t_us)
-        return plan.reference_at(t_us)
-
-    def _begin_hold(
-        self,
-        t_us: int,
-        offsets: dict[int, tuple[float, float, float]],
-        reference: ReferenceSample | None,
-        cause: str,
-        *,
-        detected: bool,
-    ) -> Hold:
-        """Hold from step ``t_us`` where the vehicle is now (``gcs.hold``)."""
+    def _begin_hold(self, program: FlightProgram, hold: FormationEpoch, t_us: int, *, detected: bool) -> Hold:
+        """Hold from the hold epoch's step; the re-plan after it is computed now, as everyone does."""
+        is_leader = hold.leader_of_team.get(hold.team_of[self.sysid]) == self.sysid
+        cause = hold.cause if detected else f"{self.name} held with the swarm ({hold.cause})"
         return Hold.begin(
-            self.mission,
+            program.mission,
             t_us,
             pos_enu_m=self._pos_enu,
-            offsets_m=offsets,
-            reference=reference,
+            offsets_m=hold.offsets_enu_m,
+            reference=program.reference_of(self.sysid, is_leader, t_us),
+            replanned=replan(program, hold, Hold.resume_step(program.mission, t_us)),
             cause=cause,
             detected=detected,
         )
 
+    def _hold_epoch_announced(
+        self, channel: NeighbourChannel, program: FlightProgram, t_us: int
+    ) -> FormationEpoch:
+        """The hold epoch a holding neighbour's vehicle announced (waiting for it), checked.
+
+        Raises:
+            _FlightEnded: it did not come within the link-loss timeout, or it takes effect at a
+                step already past, or its graph leaves a vehicle without a leader.
+        """
+        number = program.next_free_epoch
+        timeout_s = self.mission.safety.link_loss_timeout_s
+        if channel.wait_for_epoch(number, timeout_s) is None or (hold := channel.epoch(number)) is None:
+            raise _FlightEnded("failed", f"{self.name}: a neighbour holds but hold epoch {number} never came")
+        if hold.switch_t_us <= t_us:
+            raise _FlightEnded("failed", f"{self.name} learnt of hold epoch {number} after its step")
+        try:
+            check_epoch_topology(hold)
+        except UserError as error:
+            raise _FlightEnded("failed", f"{self.name}: {error}") from None
+        return hold
+
     def _epoch_due(
-        self, channel: NeighbourChannel, schedule: PhaseSchedule | None, epoch: FormationEpoch, t_us: int
+        self, channel: NeighbourChannel, program: FlightProgram, epoch: FormationEpoch, t_us: int
     ) -> FormationEpoch | None:
         """The epoch to adopt at step ``t_us`` (its topology checked), or None to keep ``epoch``.
 
@@ -535,31 +543,32 @@ class Agent:
             _FlightEnded: the announcement did not come in time, does not match the plan, or its
                 neighbour graph leaves a vehicle without a leader.
         """
-        if schedule is None:
+        if program.schedule is None:
             newer = channel.epoch_at(t_us)
-            if newer is None or newer.epoch == epoch.epoch:
+            if newer is None or newer.epoch <= epoch.epoch or newer.epoch >= program.next_free_epoch:
                 return None
         else:
-            index = epoch.epoch + 1
-            if index >= len(schedule.switch_t_us) or t_us < schedule.switch_t_us[index]:
+            number = epoch.epoch + 1
+            switch = program.switch_t_us(number)
+            if switch is None or t_us < switch:
                 return None
             timeout_s = self.mission.safety.link_loss_timeout_s
-            if channel.wait_for_epoch(index, timeout_s) is None:
+            if channel.wait_for_epoch(number, timeout_s) is None:
                 raise _FlightEnded(
-                    "failed", f"{self.name}: formation epoch {index} was not announced within {timeout_s:g} s"
+                    "failed",
+                    f"{self.name}: formation epoch {number} was not announced within {timeout_s:g} s",
                 )
-            newer = channel.epoch_at(t_us)
-            expected = schedule.epoch(index)
-            if newer is None or (newer.epoch, newer.switch_t_us, newer.formation) != (
-                expected.epoch,
+            newer = channel.epoch(number)
+            expected = program.epoch(number)
+            if newer is None or (newer.switch_t_us, newer.formation) != (
                 expected.switch_t_us,
                 expected.formation,
             ):
                 raise _FlightEnded(
                     "failed",
-                    f"{self.name}: the announced epoch {newer.epoch if newer else None} does not match "
-                    f"epoch {index} ({expected.formation} at t={expected.switch_t_us / 1e6:.2f} s) of "
-                    "the plan computed from the mission",
+                    f"{self.name}: the announced epoch {number} does not match epoch {number} "
+                    f"({expected.formation} at t={expected.switch_t_us / 1e6:.2f} s) of the plan computed "
+                    "from the mission",
                 )
         try:
             check_epoch_topology(newer)

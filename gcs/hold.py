@@ -1,12 +1,13 @@
 """A vehicle's hold: what it flies once an unmapped obstacle has blocked the swarm's flight.
 
-Every agent holds from the step it learns of the blockage (its own sighting, or a neighbour's
-HOLDING state): it switches no more formations and keeps the offsets in force then; a team leader
-brakes its reference to rest (:class:`gcs.core.braking.BrakingReference`). After
-``safety.hold_s`` in the air, the swarm descends in formation, the team leaders along a vertical
-reference at the mission's descent speed and the followers in their slots around them, still
-under lockstep (so the landing is as fast as the rest of the run and replays exactly); once the
-descent is over the agent switches to LAND, which finds the vehicle on the ground.
+Every agent holds from the hold epoch's step (:mod:`gcs.replan`): it switches no more formations
+and keeps the epoch's offsets; a team leader brakes its reference to rest
+(:class:`gcs.core.braking.BrakingReference`). After ``safety.hold_s`` in the air the flight goes on
+with the re-planned program when there is one. Otherwise the swarm descends in formation, the
+team leaders along a vertical reference at the mission's descent speed and the followers in their
+slots around them, still under lockstep (so the landing is as fast as the rest of the run and
+replays exactly); once the descent is over the agent switches to LAND, which finds the vehicle on
+the ground.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 from gcs.core.braking import BrakingReference
 from gcs.core.reference import LeaderReference, ReferenceSample
 from gcs.flight_plan import SETTLE_ON_GROUND_S, reference_profile, whole_step
+from gcs.flight_program import FlightProgram
 from protocols.mission import Mission
 
 Offsets = dict[int, tuple[float, float, float]]
@@ -28,20 +30,24 @@ class Hold:
     """A hold in force (module docstring); build with :meth:`begin`.
 
     Attributes:
-        t_us: the step the hold began at (this vehicle's).
-        land_t_us: the step this vehicle switches to LAND (the descent is over).
+        t_us: the step the hold began at.
+        resume_t_us: the step the hold ends at: the re-planned flight or the descent begins.
+        land_t_us: the step this vehicle switches to LAND when there is no re-plan.
         offsets_m: the offsets in force when it began, now fixed.
         braking: the reference braking to rest (team leaders only).
         descent: the vertical descent from where braking ended (team leaders only).
+        replanned: the program flown after the hold, or None (the swarm lands).
         reason: the sentence for the report.
         detected: this vehicle saw the obstacle itself (rather than a holding neighbour).
     """
 
     t_us: int
+    resume_t_us: int
     land_t_us: int
     offsets_m: Offsets
     braking: BrakingReference | None
     descent: LeaderReference | None
+    replanned: FlightProgram | None
     reason: str
     detected: bool
 
@@ -54,6 +60,7 @@ class Hold:
         pos_enu_m: np.ndarray,
         offsets_m: Offsets,
         reference: ReferenceSample | None,
+        replanned: FlightProgram | str,
         cause: str,
         detected: bool,
     ) -> Hold:
@@ -65,23 +72,43 @@ class Hold:
             pos_enu_m: the vehicle's measured position: a follower times its own descent from it.
             offsets_m: the offsets in force at ``t_us``.
             reference: this vehicle's reference at ``t_us`` if it leads a team, else None.
+            replanned: the program after the hold (:func:`gcs.replan.replan`), or why there is none.
             cause: what made it hold, for the report.
             detected: this vehicle's own sighting caused the hold.
         """
         profile = reference_profile(mission)
         period_us = mission.timing.control_period_us
         hold_s = mission.safety.hold_s
-        descent_t_s = whole_step(t_us / 1e6 + hold_s, period_us) / 1e6
+        resume_t_us = cls.resume_step(mission, t_us)
         braking = (
             None
             if reference is None
             else BrakingReference.from_sample(reference, t_us / 1e6, profile.max_acc_mps2)
         )
         top = braking.rest_pos_enu_m if braking is not None else np.asarray(pos_enu_m, dtype=float)
-        descent = LeaderReference(top, np.zeros((0, 3)), profile, t0_s=descent_t_s, land_altitude_m=0.0)
+        descent = LeaderReference(top, np.zeros((0, 3)), profile, t0_s=resume_t_us / 1e6, land_altitude_m=0.0)
         land_t_us = whole_step(descent.end_s + SETTLE_ON_GROUND_S, period_us)
-        reason = f"{cause}; held at t={t_us / 1e6:.2f} s for {hold_s:g} s, then landed where it was"
-        return cls(t_us, land_t_us, dict(offsets_m), braking, descent if braking else None, reason, detected)
+        then = (
+            "then flew on, re-planned"
+            if isinstance(replanned, FlightProgram)
+            else f"then landed where it was (no re-plan: {replanned})"
+        )
+        return cls(
+            t_us,
+            resume_t_us,
+            land_t_us,
+            dict(offsets_m),
+            braking,
+            descent if braking else None,
+            replanned if isinstance(replanned, FlightProgram) else None,
+            f"{cause}; held at t={t_us / 1e6:.2f} s for {hold_s:g} s, {then}",
+            detected,
+        )
+
+    @staticmethod
+    def resume_step(mission: Mission, t_us: int) -> int:
+        """The step a hold begun at ``t_us`` ends at: ``safety.hold_s`` later, on a control step."""
+        return whole_step(t_us / 1e6 + mission.safety.hold_s, mission.timing.control_period_us)
 
     def reference_at(self, t_us: int) -> ReferenceSample | None:
         """The team leader's reference at step ``t_us`` (None for a follower): braking, then descent."""

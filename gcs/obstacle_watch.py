@@ -11,6 +11,9 @@ A detected obstacle blocks the flight when the rest of the planned flight (every
 from this step to the landing, as every agent computes it from the mission) passes within the
 obstacle margin of it. The agent then holds (``gcs.agent``); one that does not block is only
 noted.
+
+The index of a sighting is the obstacle's index in the program's mission: after a re-plan the
+obstacles seen so far are on its map and no longer in its ``unmapped_obstacles``.
 """
 
 from __future__ import annotations
@@ -19,10 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.flight_plan import FlightPlan
-from gcs.switching import PhaseSchedule
+from gcs.flight_program import FlightProgram
 from protocols.geometry import obstacle_clearance
-from protocols.mission import Mission
 from protocols.world import Obstacle
 
 _LEADER_SAMPLE_STEPS = 5  # leader reference sampled every 5 control steps (0.1 s at 50 Hz)
@@ -69,18 +70,17 @@ class ObstacleWatch:
     """One vehicle's watch for unmapped obstacles (module docstring).
 
     Args:
-        mission: the validated mission.
-        flight: the swarm leader's reference and landing schedule.
-        schedule: the obstacle plan's schedule, when the mission has mapped obstacles.
+        program: what the swarm flies (its mission's unmapped obstacles are watched for).
     """
 
-    def __init__(self, mission: Mission, flight: FlightPlan, schedule: PhaseSchedule | None) -> None:
+    def __init__(self, program: FlightProgram) -> None:
+        mission = program.mission
         self.unmapped = tuple(mission.unmapped_obstacles)
         self.range_m = mission.planner.detection_range_m
         self.margin_m = mission.safety.obstacle_margin_m
         self.period_us = mission.timing.control_period_us
-        self.flight = flight
-        self.schedule = schedule
+        self.flight = program.flight
+        self.schedule = program.schedule
         self._seen: set[int] = set()
 
     def look(

@@ -30,15 +30,19 @@ import numpy as np
 
 from gcs.agent import AgentOutcome, AgentSettings
 from gcs.agent_runner import AgentRunner, ProcessAgents, ThreadAgents
-from gcs.flight_plan import NOMINAL_START_T_US, flight_plan
+from gcs.flight_plan import NOMINAL_START_T_US
+from gcs.flight_program import FlightProgram
+from gcs.hold import Hold
 from gcs.neighbours import ChannelConfig, NeighbourChannel
-from gcs.results import EPOCHS_FILENAME, process_run
+from gcs.replan import replan
+from gcs.results import EPOCHS_FILENAME, LAND_PHASE, process_run
 from gcs.sitl_process import SitlProcess
-from gcs.switching import PhaseSchedule, mission_plan
-from protocols.codec import FormationEpoch, StateFlags
+from gcs.switching import mission_plan
+from gcs.timeline import Timeline
+from protocols.codec import FormationEpoch
 from protocols.errors import UserError
 from protocols.mavlink_profile import GCS_SYSTEM_ID
-from protocols.mission import Mission, load_mission
+from protocols.mission import load_mission
 from protocols.mission_models import SITL
 
 _START_MARGIN_US = 1_000_000  # simulated time left for arming between the announcement and the start
@@ -81,43 +85,6 @@ def free_tcp_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
-
-
-def start_epoch(mission: Mission, switch_t_us: int) -> FormationEpoch:
-    """Formation epoch 0: the default formation, one team led by the first leader, the mission's graph."""
-    leader = mission.leader_ids()[0]
-    offsets = mission.formation_offsets()
-    edges = tuple(sorted({pair for a, b in mission.edges() for pair in ((a, b), (b, a))}))
-    return FormationEpoch(
-        epoch=0,
-        formation=mission.default_formation,
-        switch_t_us=switch_t_us,
-        team_of=dict.fromkeys(mission.system_ids(), 0),
-        leader_of_team={0: leader},
-        offsets_enu_m={sysid: tuple(float(c) for c in offset) for sysid, offset in offsets.items()},
-        edges=edges,
-        team_waypoints_enu_m={0: tuple(tuple(float(c) for c in p) for p in mission.reference.points_m())},
-        cause="start",
-    )
-
-
-def epoch_record(epoch: FormationEpoch, offsets_track: dict | None = None) -> dict:
-    """The ``epochs.jsonl`` record of an epoch (the schema of :mod:`gcs.results`).
-
-    ``offsets_track`` gives the slots of an epoch whose offsets move once formed (see
-    ``PhaseSchedule.offsets_track``), so that formation errors are judged against them.
-    """
-    extra = {} if offsets_track is None else {"offsets_track": offsets_track}
-    return {
-        "time_us": epoch.switch_t_us,
-        "epoch": epoch.epoch,
-        "formation": epoch.formation,
-        "offsets_enu_m": {str(k): list(v) for k, v in sorted(epoch.offsets_enu_m.items())},
-        "team_of": {str(k): v for k, v in sorted(epoch.team_of.items())},
-        "leader_of_team": {str(k): v for k, v in sorted(epoch.leader_of_team.items())},
-        "cause": epoch.cause,
-        **extra,
-    }
 
 
 @dataclass(frozen=True)
@@ -226,39 +193,45 @@ class Supervisor:
         sysids = mission.system_ids()
         self.runner.start()
         start_t_us = self._wait_ready(channel, sysids)
-        schedule = PhaseSchedule.build(mission, self.plan, start_t_us) if self.plan is not None else None
-        if schedule is None:
-            epoch = start_epoch(mission, start_t_us)
-            plan = flight_plan(mission, start_t_us)
-            pending: list[FormationEpoch] = []
-        else:
-            epoch, *pending = (schedule.epoch(k) for k in range(len(schedule.switch_t_us)))
-            plan = schedule.flight
-        first_track = schedule.offsets_track(0) if schedule is not None else None
-        timeline = [epoch_record(epoch, first_track), {"time_us": start_t_us, "phase": "takeoff"}]
-        if schedule is not None:
-            timeline.append({"time_us": schedule.path_start_t_us, "phase": "cruise"})
-        timeline.append({"time_us": plan.land_t_us, "phase": "land"})
-        epochs_path = self.out_dir / EPOCHS_FILENAME
-        epochs_path.write_text("".join(json.dumps(r) + "\n" for r in timeline))
+        program = FlightProgram.build(mission, self.plan, start_t_us)
+        epoch, *pending = program.epochs()
+        timeline = Timeline(self.out_dir / EPOCHS_FILENAME)
+        timeline.add_epoch(epoch, program.offsets_track(epoch.epoch))
+        timeline.add_phase("takeoff", start_t_us)
+        if program.schedule is not None:
+            timeline.add_phase("cruise", program.schedule.path_start_t_us)
+        timeline.add_phase(LAND_PHASE, program.flight.land_t_us)
         channel.publish_epoch(epoch)
         wall_start = time.monotonic()
         limit_t_us = start_t_us + round(mission.timing.time_limit_s * 1e6)
         reasons: list[str] = []
         sim_t_us = start_t_us
-        last_flight_step_us = plan.touchdown_t_us - mission.timing.control_period_us
+        period_us = mission.timing.control_period_us
+        last_flight_step_us = program.flight.touchdown_t_us - period_us
         lockstep_wall_s = 0.0
         next_progress = 0.0
+        landing = False  # held with no re-plan: the swarm lands, nothing more is announced
         while not self.runner.done():
             self.runner.join(0.05)
-            states = self._latest_states(channel)
-            sim_t_us = max([sim_t_us] + [s.t_us for s in states.values()])
-            if any(s.flags & StateFlags.HOLDING for s in states.values()):
-                pending.clear()  # a holding swarm switches no more
+            sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
+            hold = None if landing else channel.epoch(program.next_free_epoch)
+            if hold is not None:  # an agent saw an unmapped obstacle across the flight
+                pending.clear()
+                after = replan(program, hold, Hold.resume_step(program.mission, hold.switch_t_us))
+                if isinstance(after, FlightProgram):
+                    timeline.hold(hold, None)
+                    program = after
+                    epoch, *pending = program.epochs()
+                    self._announce(channel, epoch, timeline, program)
+                    timeline.add_phase(LAND_PHASE, program.flight.land_t_us)
+                    last_flight_step_us = program.flight.touchdown_t_us - period_us
+                else:
+                    resume_t_us = Hold.resume_step(program.mission, hold.switch_t_us)
+                    timeline.hold(hold, resume_t_us)
+                    epoch, last_flight_step_us, landing = hold, resume_t_us, True
             while pending and sim_t_us >= max(start_t_us, pending[0].switch_t_us - _ANNOUNCE_AHEAD_US):
                 epoch = pending.pop(0)
-                assert schedule is not None
-                self._announce(channel, epoch, epochs_path, schedule.offsets_track(epoch.epoch))
+                self._announce(channel, epoch, timeline, program)
             if sim_t_us >= last_flight_step_us and not lockstep_wall_s:
                 lockstep_wall_s = time.monotonic() - wall_start
             if sim_t_us > limit_t_us and not self.stop.is_set():
@@ -270,13 +243,17 @@ class Supervisor:
             if now >= next_progress:
                 next_progress = now + _PROGRESS_PERIOD_S
                 self._show_progress(
-                    channel, _RunView(epoch, plan.land_t_us, start_t_us), sim_t_us, now - wall_start
+                    channel,
+                    _RunView(epoch, program.flight.land_t_us, start_t_us),
+                    sim_t_us,
+                    now - wall_start,
                 )
         if self.progress is not None:
             self.progress("\n")
         wall_s = time.monotonic() - wall_start
         outcomes = self.runner.outcomes()
-        reasons.extend(self._record_hold(outcomes, epochs_path))
+        if any(o.status == "held" for o in outcomes.values()):
+            reasons.append("the swarm held and landed where it was: the mission was not flown to its goal")
         for sysid in sysids:
             outcome = outcomes.get(sysid)
             if outcome is None:
@@ -295,39 +272,9 @@ class Supervisor:
             (last_flight_step_us - start_t_us) / 1e6 if lockstep_wall_s else 0.0,
         )
 
-    def _record_hold(self, outcomes: dict[int, AgentOutcome], epochs_path: Path) -> list[str]:
-        """Put a hold into the timeline; the sentence saying the mission was not completed.
-
-        The timeline gets a ``hold`` phase at the first vehicle's hold step and a ``land`` phase
-        when the first vehicle landed from it (the judged flight ends there), and loses any epoch
-        announced for a switch the holding swarm never made. All of it comes from the agents'
-        outcomes, which lockstep makes the same run to run.
-        """
-        held = sorted(
-            o.hold_t_us for o in outcomes.values() if o.status == "held" and o.hold_t_us is not None
-        )
-        if not held:
-            return []
-        hold_t_us = held[0]
-        land_t_us = hold_t_us + round(self.mission.safety.hold_s * 1e6)
-        kept = [
-            line
-            for line in epochs_path.read_text().splitlines()
-            if "epoch" not in json.loads(line) or json.loads(line)["time_us"] <= hold_t_us
-        ]
-        kept += [
-            json.dumps({"time_us": hold_t_us, "phase": "hold"}),
-            json.dumps({"time_us": land_t_us, "phase": "land"}),
-        ]
-        epochs_path.write_text("".join(line + "\n" for line in kept))
-        return [
-            f"the swarm held at t={hold_t_us / 1e6:.2f} s and landed where it was: the mission was not "
-            "flown to its goal (no in-flight re-planning around an unmapped obstacle)"
-        ]
-
     @staticmethod
     def _announce(
-        channel: NeighbourChannel, epoch: FormationEpoch, epochs_path: Path, offsets_track: dict | None
+        channel: NeighbourChannel, epoch: FormationEpoch, timeline: Timeline, program: FlightProgram
     ) -> None:
         """Publish a planned epoch ahead of its switch step and add it to ``epochs.jsonl``.
 
@@ -335,8 +282,7 @@ class Supervisor:
         there, so the whole swarm switches together at that step.
         """
         channel.publish_epoch(epoch)
-        with epochs_path.open("a") as timeline:
-            timeline.write(json.dumps(epoch_record(epoch, offsets_track)) + "\n")
+        timeline.add_epoch(epoch, program.offsets_track(epoch.epoch))
 
     def _latest_states(self, channel: NeighbourChannel) -> dict:
         states = {}

@@ -1,9 +1,8 @@
-"""An obstacle that is not on the map appears in the swarm's way in flight: it holds and lands, and says so.
+"""An obstacle that is not on the map appears in the swarm's way in flight: the swarm holds, then
+re-plans around it, or lands where it is when it cannot, and says so.
 
-Scenario 1's diamond flies north to (0, 10, 10). Two obstacles are in the world but not on the map:
-one beside the path (detected by the right-hand follower, clear of the planned flight: the swarm
-flies on) and one just short of the goal (detected by the leader 4 m ahead, across the path).
-Judged from the run's outcomes and its metrics.json, which come from the logged telemetry.
+Scenario 1's diamond flies north. Judged from the run's outcomes and its metrics.json, which come
+from the logged telemetry.
 """
 
 from __future__ import annotations
@@ -20,6 +19,10 @@ DETECTION_RANGE_M = 4.0
 
 
 def _unmapped_obstacles(document: dict) -> None:
+    """Two obstacles off the map on the way to (0, 10, 10): one beside the path (detected by the
+    right-hand follower, clear of the planned flight: the swarm flies on) and one just short of
+    the goal (detected by the leader 4 m ahead, across the path; no plan can end within the margin
+    of it, so the swarm lands)."""
     document["unmapped_obstacles"] = [
         {"kind": "circle", "center_m": [5.0, 3.0], "radius_m": 0.5},  # beside F3's path, 2.5 m off it
         {"kind": "circle", "center_m": [0.0, 9.0], "radius_m": 0.5},  # across the leader's path
@@ -52,3 +55,37 @@ def test_blocking_unmapped_obstacle_makes_the_swarm_hold_and_land_reporting_it(
     # Held short of the obstacle: the leader ended where it stopped, about 4 m short of the goal.
     assert metrics["goal"]["error_m"] > 3.0
     assert metrics["formation"]["steady_state_peak_m"] < 0.1  # the formation held together
+
+
+def _obstacle_on_a_longer_leg(document: dict) -> None:
+    """One obstacle off the map across a 24 m leg at 1 m/s, seen 6 m ahead: room to go round it."""
+    document["reference"].update(goal_m=[0.0, 24.0, 10.0], cruise_speed_mps=1.0)
+    document["safety"]["geofence"] = {"min_m": [-20, -20, 0], "max_m": [20, 40, 25]}
+    document["safety"]["hold_s"] = 3.0
+    document["timing"]["time_limit_s"] = 120
+    document["gains"] = {"formation": {"lambda_per_s": 5.0, "k_per_s": 6.0}}  # as scenario 3's
+    document["unmapped_obstacles"] = [{"kind": "circle", "center_m": [0.0, 12.0], "radius_m": 1.5}]
+    document["planner"] = {"detection_range_m": 6.0}
+    document["outputs"]["plots"] = False
+
+
+def test_the_swarm_re_plans_around_an_unmapped_obstacle_and_reaches_the_goal(
+    fly: Flight, tmp_path: Path
+) -> None:
+    mission = edited_mission("paper-s1-diamond", tmp_path / "re-plan.yaml", _obstacle_on_a_longer_leg)
+    result = fly(mission)
+    assert result.ok, result.reasons
+    metrics = result.metrics
+    switches = metrics["switches"]
+    assert switches[0]["cause"].startswith("hold: vehicle 1 (L): unmapped obstacle 0")
+    assert switches[0]["t_s"] == metrics["hold_s"]
+    assert switches[1]["cause"] == "re-planned from the hold with 1 more obstacle on the map"
+    assert switches[1]["t_s"] == pytest.approx(metrics["hold_s"] + 3.0)
+    assert [s["to"] for s in switches[2:]] == ["line", "diamond"]  # single file past it, then back
+    assert metrics["collisions"]["count"] == 0
+    assert metrics["obstacles"]["min_clearance_m"] >= metrics["obstacles"]["margin_m"]
+    assert metrics["separation"]["min_m"] >= metrics["separation"]["required_m"]
+    assert metrics["goal"]["error_m"] <= 0.2
+    # The hold, the re-plan and the epochs agents announce replay exactly in lockstep.
+    again = fly(mission)
+    assert (again.out_dir / "metrics.json").read_bytes() == (result.out_dir / "metrics.json").read_bytes()

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from gcs.flight_plan import NOMINAL_START_T_US, flight_plan
+from gcs.flight_program import start_epoch
 from gcs.results import read_timeline
-from gcs.supervisor import epoch_record, start_epoch
+from gcs.timeline import epoch_record
 from protocols.codec import decode_epoch, encode_epoch
 from protocols.mission import load_mission
 

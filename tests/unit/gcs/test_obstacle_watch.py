@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gcs.flight_plan import NOMINAL_START_T_US, flight_plan
+from gcs.flight_plan import NOMINAL_START_T_US
+from gcs.flight_program import FlightProgram
 from gcs.obstacle_watch import ObstacleWatch
 from protocols.mission import Mission
 
@@ -22,7 +23,7 @@ def _mission(unmapped: list[dict], detection_range_m: float = 4.0) -> Mission:
 
 
 def _watch(mission: Mission) -> ObstacleWatch:
-    return ObstacleWatch(mission, flight_plan(mission, NOMINAL_START_T_US), None)
+    return ObstacleWatch(FlightProgram.build(mission, None, NOMINAL_START_T_US))
 
 
 def test_an_obstacle_across_the_path_is_seen_at_the_detection_range_once_and_blocks() -> None:

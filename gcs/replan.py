@@ -1,0 +1,122 @@
+"""The hold epoch an agent announces when an unmapped obstacle blocks the flight, and the re-plan after it.
+
+Both are pure, so that every agent and the supervisor agree without more messages than the hold
+epoch itself:
+
+- :func:`hold_epoch`: the vehicle that saw the obstacle at step ``t`` announces epoch
+  ``program.next_free_epoch``, taking effect ``(N + 1)`` control steps later (N vehicles): the
+  HOLDING flag it publishes spreads one hop a step through the neighbours' lockstep states, so
+  every agent knows a hold is coming before that step and waits for the epoch there, and the whole
+  swarm holds at the same step. The epoch keeps the formation, teams and graph in force then, its
+  offsets fixed where the program puts them, and gives every team leader's waypoint as the point
+  where its braking reference comes to rest.
+- :func:`replan`: once the swarm has held for ``safety.hold_s``, the flight goes on with a new
+  program planned from where the swarm holds, with the unmapped obstacles within detection range
+  of it now on the map; its epochs follow the hold's. When that is not possible (no feasible path,
+  a swarm split into teams or caught mid-transition, a waypoint mission) the reason is returned and
+  the swarm lands where it is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import ValidationError
+
+from gcs.core.braking import BrakingReference
+from gcs.flight_plan import reference_profile
+from gcs.flight_program import FlightProgram
+from gcs.switching import mission_plan
+from protocols.codec import FormationEpoch
+from protocols.errors import UserError
+from protocols.geometry import obstacle_clearance
+from protocols.mission import Mission
+
+_SAME_OFFSET_M = 0.01  # offsets closer than this to the nominal ones count as the nominal formation
+
+
+def hold_epoch(program: FlightProgram, t_us: int, cause: str) -> FormationEpoch:
+    """The hold epoch announced at step ``t_us`` (module docstring)."""
+    mission = program.mission
+    switch = t_us + (len(mission.vehicles) + 1) * mission.timing.control_period_us
+    base = program.epoch(program.number_at(switch))
+    moving = program.offsets_at(base.epoch, switch)
+    offsets = base.offsets_enu_m if moving is None else moving.offsets_m
+    max_decel = reference_profile(mission).max_acc_mps2
+    rest: dict[int, tuple[tuple[float, float, float], ...]] = {}
+    for team, leader in sorted(base.leader_of_team.items()):
+        reference = program.reference_of(leader, True, switch)
+        assert reference is not None
+        point = BrakingReference.from_sample(reference, switch / 1e6, max_decel).rest_pos_enu_m
+        rest[team] = ((float(point[0]), float(point[1]), float(point[2])),)
+    return FormationEpoch(
+        epoch=program.next_free_epoch,
+        formation=base.formation,
+        switch_t_us=switch,
+        team_of=dict(base.team_of),
+        leader_of_team=dict(base.leader_of_team),
+        offsets_enu_m={k: (float(v[0]), float(v[1]), float(v[2])) for k, v in offsets.items()},
+        edges=base.edges,
+        team_waypoints_enu_m=rest,
+        cause=cause,
+    )
+
+
+def replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> FlightProgram | str:
+    """The program flown from ``resume_t_us`` after ``hold``, or why there is none (module docstring)."""
+    mission = program.mission
+    if len(hold.leader_of_team) > 1:
+        return f"the swarm held split into {len(hold.leader_of_team)} teams; re-planning rejoins no teams"
+    nominal = mission.formation_offsets()
+    leader = hold.leader_of_team[0]
+    drift = max(
+        float(np.linalg.norm(np.subtract(hold.offsets_enu_m[s], nominal[s] - nominal[leader])))
+        for s in nominal
+    )
+    if hold.formation != mission.default_formation or drift > _SAME_OFFSET_M:
+        return f"the swarm held in formation {hold.formation!r}, not its nominal one"
+    if mission.reference.waypoints_m is not None:
+        return "re-planning a mission of waypoints is not done (only a goal)"
+    rest = np.asarray(hold.team_waypoints_enu_m[0][0], dtype=float)
+    positions = {s: rest + np.asarray(hold.offsets_enu_m[s], dtype=float) for s in nominal}
+    try:
+        replanned, seen = _mission_from_hold(mission, positions, rest[2])
+    except ValidationError as error:
+        items = error.errors()
+        problems = [text for item in items for _, text in item.get("ctx", {}).get("problems", ())]
+        return "from where the swarm holds, " + "; ".join(problems or [item["msg"] for item in items])
+    try:
+        plan = mission_plan(replanned, "the re-plan")
+        cause = f"re-planned from the hold with {seen} more obstacle{'s' if seen != 1 else ''} on the map"
+        return FlightProgram.build(replanned, plan, resume_t_us, hold.epoch + 1, cause)
+    except UserError as error:
+        return str(error).replace("\n", " ")
+
+
+def _mission_from_hold(
+    mission: Mission, positions: dict[int, np.ndarray], altitude_m: float
+) -> tuple[Mission, int]:
+    """The mission as it stands at the hold, and how many obstacles it has newly on its map: starts
+    where the vehicles hold, the unmapped obstacles seen from there on the map.
+
+    An unmapped obstacle is seen when it is within the detection range of a vehicle's hold
+    position. The climb altitude is the hold's, so the new flight has no climb.
+
+    Raises:
+        ValidationError: the mission is not valid from there (a vehicle within the margin of an
+            obstacle, say); the planner is not even tried.
+    """
+    points = np.array([positions[s] for s in sorted(positions)])
+    seen = [
+        o
+        for o in mission.unmapped_obstacles
+        if float(obstacle_clearance(points, [o]).min()) <= mission.planner.detection_range_m
+    ]
+    document = mission.model_dump(mode="json")
+    for vehicle in document["vehicles"]:
+        vehicle["initial_position_m"] = [float(c) for c in positions[vehicle["system_id"]]]
+    document["obstacles"] = [*document["obstacles"], *(o.model_dump(mode="json") for o in seen)]
+    document["unmapped_obstacles"] = [
+        o.model_dump(mode="json") for o in mission.unmapped_obstacles if all(o is not s for s in seen)
+    ]
+    document["reference"]["climb_altitude_m"] = float(altitude_m)
+    return Mission.model_validate(document), len(seen)
