@@ -62,3 +62,19 @@ class Polyline:
         hi = np.minimum(lo + 2 * _HEADING_BASE_M, self.length_m)
         d = self.at(hi) - self.at(lo)
         return np.arctan2(d[..., 1], d[..., 0])
+
+
+def drop_collinear(points_m: ArrayLike, tolerance_rad: float = 1e-9) -> FloatArray:
+    """The points (P, 2) without those where the polyline goes straight on (turn below ``tolerance_rad``).
+
+    The polyline through the result covers the same set of points (up to the tolerance), with
+    fewer vertices: a chain of capsules along it becomes one capsule per straight run.
+    """
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    if len(pts) < 3:
+        return pts
+    d_in, d_out = pts[1:-1] - pts[:-2], pts[2:] - pts[1:-1]
+    cross = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
+    dot = np.einsum("pk,pk->p", d_in, d_out)
+    straight = (np.abs(np.arctan2(cross, dot)) < tolerance_rad) & (dot > 0.0)
+    return pts[np.concatenate([[True], ~straight, [True]])]

@@ -30,7 +30,7 @@ from gcs.core.plan_building import (
     staged_phases,
 )
 from gcs.core.plan_check import Violation
-from gcs.core.polyline import Polyline
+from gcs.core.polyline import Polyline, drop_collinear
 from gcs.core.topology_switch import assign_slots, file_edges, line_slots, rotation, stage_transition
 from gcs.core.visibility import shortest_path, smooth_corners
 
@@ -181,7 +181,7 @@ def second_team_path(ctx: PlanningContext, violation: Violation, s_split: float,
     end = (
         ctx.path.at(rejoin) + rotation(heading) @ offsets_in_path_frame(ctx, ctx.nominal_phase, rejoin)[head]
     )
-    wall = ctx.path.at(grid(s_split, rejoin, 1.0))
+    wall = drop_collinear(ctx.path.at(grid(s_split, rejoin, 1.0)))
     wall_radius = max(config.min_separation_m - clearance, 0.0)
     field = ctx.field.with_capsules(wall[:-1], wall[1:], wall_radius, "the leader's team")
     planning = clearance + PLANNING_ALLOWANCE_M
