@@ -77,8 +77,8 @@ class Mission(Section):
         unmapped_obstacles: obstacles that are in the world (the built-in SITL has them, vehicles
             crash into them) but not on the map: the planner does not know them, and a vehicle
             detects one in flight once it comes within ``planner.detection_range_m``. One that
-            blocks the planned flight makes the swarm hold and land, and the run fails saying so
-            (re-planning around it in flight is not done).
+            blocks the planned flight makes the swarm hold, re-plan from there and fly on, or
+            land where it is when there is no plan (the run then fails saying why).
         gains, safety, timing, outputs, planner, zenoh: see their models.
         vehicle_model: mass and thrust of every vehicle, where its own ``model`` leaves a field out.
     """
