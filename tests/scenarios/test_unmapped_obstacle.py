@@ -57,22 +57,15 @@ def test_blocking_unmapped_obstacle_makes_the_swarm_hold_and_land_reporting_it(
     assert metrics["formation"]["steady_state_peak_m"] < 0.1  # the formation held together
 
 
-def _obstacle_on_a_longer_leg(document: dict) -> None:
-    """One obstacle off the map across a 24 m leg at 1 m/s, seen 6 m ahead: room to go round it."""
-    document["reference"].update(goal_m=[0.0, 24.0, 10.0], cruise_speed_mps=1.0)
-    document["safety"]["geofence"] = {"min_m": [-20, -20, 0], "max_m": [20, 40, 25]}
-    document["safety"]["hold_s"] = 3.0
-    document["timing"]["time_limit_s"] = 120
-    document["gains"] = {"formation": {"lambda_per_s": 5.0, "k_per_s": 6.0}}  # as scenario 3's
-    document["unmapped_obstacles"] = [{"kind": "circle", "center_m": [0.0, 12.0], "radius_m": 1.5}]
-    document["planner"] = {"detection_range_m": 6.0}
+def _no_plots(document: dict) -> None:
     document["outputs"]["plots"] = False
 
 
 def test_the_swarm_re_plans_around_an_unmapped_obstacle_and_reaches_the_goal(
     fly: Flight, tmp_path: Path
 ) -> None:
-    mission = edited_mission("paper-s1-diamond", tmp_path / "re-plan.yaml", _obstacle_on_a_longer_leg)
+    # missions/unmapped-obstacle.yaml: a pole off the map across a 24 m leg, seen 6 m ahead.
+    mission = edited_mission("unmapped-obstacle", tmp_path / "re-plan.yaml", _no_plots)
     result = fly(mission)
     assert result.ok, result.reasons
     metrics = result.metrics
