@@ -84,6 +84,8 @@ def replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> Fl
         items = error.errors()
         problems = [text for item in items for _, text in item.get("ctx", {}).get("problems", ())]
         return "from where the swarm holds, " + "; ".join(problems or [item["msg"] for item in items])
+    if not seen:
+        return "no unmapped obstacle is within detection range of where the swarm holds"
     try:
         plan = mission_plan(replanned, "the re-plan")
         cause = f"re-planned from the hold with {seen} more obstacle{'s' if seen != 1 else ''} on the map"
