@@ -152,17 +152,23 @@ def _stadium(start: np.ndarray, end: np.ndarray, half_width_m: float, points: in
     return np.concatenate([cap_end, cap_start])
 
 
-def _draw_obstacle(ax: Axes, obstacle: Obstacle) -> None:
+def _draw_obstacle(ax: Axes, obstacle: Obstacle, *, unmapped: bool = False) -> None:
+    """An obstacle in grey; one that was not on the map hatched (the swarm found it in flight)."""
+    style = (
+        {"facecolor": "none", "edgecolor": _OBSTACLE_COLOUR, "hatch": "//"}
+        if unmapped
+        else {"color": _OBSTACLE_COLOUR}
+    )
     if isinstance(obstacle, Circle):
-        ax.add_patch(CirclePatch(obstacle.center_m, obstacle.radius_m, color=_OBSTACLE_COLOUR))
+        ax.add_patch(CirclePatch(obstacle.center_m, obstacle.radius_m, **style))
     elif isinstance(obstacle, Segment) and obstacle.thickness_m > 0.0:
         outline = _stadium(np.asarray(obstacle.start_m), np.asarray(obstacle.end_m), obstacle.thickness_m / 2)
-        ax.add_patch(PolygonPatch(outline, closed=True, color=_OBSTACLE_COLOUR))
+        ax.add_patch(PolygonPatch(outline, closed=True, **style))
     elif isinstance(obstacle, Segment):
         (x0, y0), (x1, y1) = obstacle.start_m, obstacle.end_m
-        ax.plot([x0, x1], [y0, y1], color=_OBSTACLE_COLOUR, linewidth=2)
+        ax.plot([x0, x1], [y0, y1], color=_OBSTACLE_COLOUR, linewidth=2, linestyle=":" if unmapped else "-")
     elif isinstance(obstacle, Polygon):
-        ax.add_patch(PolygonPatch(obstacle.vertices_m, closed=True, color=_OBSTACLE_COLOUR))
+        ax.add_patch(PolygonPatch(obstacle.vertices_m, closed=True, **style))
 
 
 def _draw_margins(ax: Axes, obstacles: Sequence[Obstacle], margin_m: float, bounds: np.ndarray) -> None:
@@ -221,8 +227,9 @@ def plot_top_view(run: Run, track: metrics.SwarmTrack, path: Path) -> Path:
     figure = _figure(8, 8)
     ax = figure.add_subplot()
     bounds = _plot_bounds(run, track)
-    for obstacle in run.spec.obstacles:
-        _draw_obstacle(ax, obstacle)
+    unmapped_from = run.spec.unmapped_from if run.spec.unmapped_from is not None else len(run.spec.obstacles)
+    for k, obstacle in enumerate(run.spec.obstacles):
+        _draw_obstacle(ax, obstacle, unmapped=k >= unmapped_from)
     if run.spec.obstacle_margin_m:
         _draw_margins(ax, run.spec.obstacles, run.spec.obstacle_margin_m, bounds)
     for row, sysid in enumerate(track.sysids):

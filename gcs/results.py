@@ -105,7 +105,8 @@ class RunSpec:
 
     Attributes:
         goal_enu_m: the leader's goal, ENU metres.
-        obstacles: the mission's obstacles (protocols.world models).
+        obstacles: the mission's obstacles (protocols.world models), mapped then unmapped.
+        unmapped_from: the index in ``obstacles`` where the unmapped ones begin (figures mark them).
         obstacle_margin_m: the configured safety margin around obstacles.
         min_separation_m: the configured minimum vehicle–vehicle distance.
         disturbances_s: ``(start_s, end_s)`` of each wind gust.
@@ -118,6 +119,7 @@ class RunSpec:
 
     goal_enu_m: Vec3 | None = None
     obstacles: tuple[Obstacle, ...] = ()
+    unmapped_from: int | None = None
     obstacle_margin_m: float | None = None
     min_separation_m: float | None = None
     disturbances_s: tuple[tuple[float, float], ...] = ()
@@ -261,6 +263,7 @@ def spec_from_mission(mission: Mission) -> RunSpec:
         leader_path_enu_m=_leader_path(mission),
         goal_enu_m=tuple(mission.reference.points_m()[-1]),
         obstacles=(*mission.obstacles, *mission.unmapped_obstacles),
+        unmapped_from=len(mission.obstacles),
         obstacle_margin_m=mission.safety.obstacle_margin_m,
         min_separation_m=mission.safety.min_separation_m,
         disturbances_s=metrics.merged_windows([(g.start_s, g.end_s) for g in mission.wind.gusts]),
