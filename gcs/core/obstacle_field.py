@@ -325,39 +325,46 @@ class ObstacleField:
         source = np.full(len(a), -1, dtype=np.int64)
         if self.is_empty:
             return best, source
-        mid, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+        mid, half = 0.5 * (a + b), 0.5 * np.hypot(*(b - a).T)
         cap_mid = 0.5 * (self.capsule_a_m + self.capsule_b_m)
-        cap_half = 0.5 * np.linalg.norm(self.capsule_b_m - self.capsule_a_m, axis=1)
-        disk_gap = np.linalg.norm(mid[:, None, :] - self.disk_center_m[None, :, :], axis=-1)
-        cap_gap = np.linalg.norm(mid[:, None, :] - cap_mid[None, :, :], axis=-1)
+        cap_half = 0.5 * np.hypot(*(self.capsule_b_m - self.capsule_a_m).T)
+        # (K, M) layouts: reductions over obstacles run along the long axis of segments.
+        disk_gap = _distances(self.disk_center_m, mid)
+        cap_gap = _distances(cap_mid, mid)
         # Clearance to an obstacle is at most the midpoints' distance less its radius...
         upper = (
             np.minimum(
-                np.min(disk_gap - self.disk_radius_m, axis=1, initial=np.inf),
-                np.min(cap_gap - self.capsule_radius_m, axis=1, initial=np.inf),
-            )[:, None]
+                np.min(disk_gap - self.disk_radius_m[:, None], axis=0, initial=np.inf),
+                np.min(cap_gap - self.capsule_radius_m[:, None], axis=0, initial=np.inf),
+            )
             + _PRUNE_SLACK_M
         )
         # ...and at least that distance less both half-lengths and the radius.
         if len(self.disk_radius_m):
-            rows, cols = np.nonzero(disk_gap - half[:, None] - self.disk_radius_m <= upper)
+            cols, rows = np.nonzero(disk_gap - self.disk_radius_m[:, None] - half <= upper)
             d = np.full(disk_gap.shape, np.inf)
-            d[rows, cols] = (
+            d[cols, rows] = (
                 point_segment_distance_pairs(self.disk_center_m[cols], a[rows], b[rows])
                 - self.disk_radius_m[cols]
             )
-            source, best = _take_min(d, self.disk_source, best, source)
+            source, best = _take_min_columns(d, self.disk_source, best, source)
         if len(self.capsule_radius_m):
-            rows, cols = np.nonzero(cap_gap - half[:, None] - cap_half - self.capsule_radius_m <= upper)
+            reach = cap_half + self.capsule_radius_m
+            cols, rows = np.nonzero(cap_gap - reach[:, None] - half <= upper)
             d = np.full(cap_gap.shape, np.inf)
-            d[rows, cols] = (
+            d[cols, rows] = (
                 segment_segment_distance_pairs(
                     a[rows], b[rows], self.capsule_a_m[cols], self.capsule_b_m[cols]
                 )
                 - self.capsule_radius_m[cols]
             )
-            source, best = _take_min(d, self.capsule_source, best, source)
+            source, best = _take_min_columns(d, self.capsule_source, best, source)
         return best, source
+
+
+def _distances(points: FloatArray, others: FloatArray) -> FloatArray:
+    """Distances between each of M points (M, 2) and each of K others (K, 2), shape (M, K)."""
+    return np.hypot(points[:, 0:1] - others[:, 0], points[:, 1:2] - others[:, 1])
 
 
 def _nearest_first(distance_m: FloatArray) -> list[NDArray[np.intp]]:
@@ -415,3 +422,13 @@ def _take_min(
     value = distances[np.arange(len(distances)), column]
     better = value < best
     return np.where(better, sources[column], best_source), np.where(better, value, best)
+
+
+def _take_min_columns(
+    distances: FloatArray, sources: NDArray[np.int64], best: FloatArray, best_source: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], FloatArray]:
+    """:func:`_take_min` for a (K, M) matrix: the minimum of each column (first on ties)."""
+    row = np.argmin(distances, axis=0)
+    value = distances[row, np.arange(distances.shape[1])]
+    better = value < best
+    return np.where(better, sources[row], best_source), np.where(better, value, best)

@@ -44,6 +44,7 @@ class PlanningContext:
     hold_until_m: float = 0.0  # earliest return to the nominal formation allowed (back-tracking)
     team_paths: dict[tuple[float, float, int], Polyline | str] = field(default_factory=dict)
     committed: tuple[tuple[Phase, ...], FloatArray] | None = None  # rollout of ``phases`` on s_grid
+    committed_check: tuple[tuple[Phase, ...], RolloutCheck] | None = None  # its check
     roller: Roller = field(init=False)
     leader_path_enu_m: tuple[Vec3, ...] = field(init=False)
 
@@ -257,6 +258,41 @@ def grid_slice(ctx: PlanningContext, s_from: float, s_to: float) -> tuple[int, i
 def check_window(ctx: PlanningContext, phases: Sequence[Phase], lo: int, hi: int) -> RolloutCheck:
     """Clearance and separation of ``phases`` (extending ``ctx.phases``) on ``s_grid[lo:hi]``."""
     return check_positions(rollout_window(ctx, phases, lo, hi), ctx.s_grid[lo:hi], ctx.field)
+
+
+def check_committed(ctx: PlanningContext) -> RolloutCheck:
+    """The check of ``ctx.phases`` on the whole grid; only samples changed since the last one are measured.
+
+    Phases added or removed change the rollout only from their triggers on (before, their
+    progress is 0), so the earlier moves keep their measured clearance and separation.
+    """
+    phases = tuple(ctx.phases)
+    positions = committed_rollout(ctx)
+    last = ctx.committed_check
+    lo = 0
+    if last is not None:
+        shared = 0
+        while shared < min(len(last[0]), len(phases)) and last[0][shared] is phases[shared]:
+            shared += 1
+        changed = [*last[0][shared:], *phases[shared:]]
+        if not changed:
+            return last[1]
+        first = min(phase.trigger_s_m for phase in changed)
+        lo = int(np.searchsorted(ctx.s_grid, first, "right")) - 1  # the first move that ends later
+    if lo < 1 or last is None:
+        check = check_positions(positions, ctx.s_grid, ctx.field)
+    else:
+        old = last[1]
+        tail = check_positions(positions[lo:], ctx.s_grid[lo:], ctx.field, first_point=False)
+        check = RolloutCheck(
+            s_m=ctx.s_grid,
+            positions_m=positions,
+            clearance_m=np.concatenate([old.clearance_m[:lo], tail.clearance_m]),
+            clearance_source=np.concatenate([old.clearance_source[:lo], tail.clearance_source]),
+            separation_m=np.concatenate([old.separation_m[:lo], tail.separation_m]),
+        )
+    ctx.committed_check = (phases, check)
+    return check
 
 
 def relative_path_frame(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> np.ndarray:

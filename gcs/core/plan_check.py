@@ -207,16 +207,23 @@ def check_plan(plan: Plan, field: ObstacleField, s_m: FloatArray) -> RolloutChec
     return check_positions(rollout(plan, s_m), s_m, field)
 
 
-def check_positions(positions: FloatArray, s_m: FloatArray, field: ObstacleField) -> RolloutCheck:
-    """Measure clearance and separation along a rollout ``positions`` (T, N, 2) at ``s_m`` (T,)."""
+def check_positions(
+    positions: FloatArray, s_m: FloatArray, field: ObstacleField, *, first_point: bool = True
+) -> RolloutCheck:
+    """Measure clearance and separation along a rollout ``positions`` (T, N, 2) at ``s_m`` (T,).
+
+    With ``first_point`` the first sample's own clearance (a polygon's inside test) is folded
+    into the first move's; without it the moves alone are measured, so that a check can be
+    continued from a sample of an earlier one.
+    """
     count = positions.shape[1]
     a = positions[:-1].reshape(-1, 2)
     b = positions[1:].reshape(-1, 2)
     clearance, source = field.segment_clearance_and_source(a, b)
-    start_clear, start_source = field.point_clearance_and_source(positions[0])
     clearance = clearance.reshape(-1, count)
     source = source.reshape(-1, count)
-    if len(clearance):
+    if first_point and len(clearance):
+        start_clear, start_source = field.point_clearance_and_source(positions[0])
         # A polygon wholly containing a move is caught by the end point's inside test.
         clearance[0] = np.minimum(clearance[0], start_clear)
         source[0] = np.where(start_clear < clearance[0] + 1e-12, start_source, source[0])

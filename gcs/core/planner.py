@@ -42,7 +42,7 @@ from gcs.core.plan_building import (
     InfeasibleError,
     PlanningContext,
     blocked_end,
-    check_window,
+    check_committed,
     describe_violation,
     grid,
     grid_slice,
@@ -119,11 +119,11 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
         descriptions=full_field.descriptions,
         phases=[nominal],
     )
-    ctx.nominal_clear = _safe_samples(ctx, check_window(ctx, ctx.phases, 0, len(s_grid)))
+    ctx.nominal_clear = _safe_samples(ctx, check_committed(ctx))
     cursor = 0.0
     resolved: list[tuple[int, Violation, float]] = []  # (phases before, violation, cursor) per stretch
     while True:
-        check = check_window(ctx, ctx.phases, 0, len(s_grid))
+        check = check_committed(ctx)
         violation = check.first_violation(config.sysids, clearance, config.min_separation_m, cursor)
         if violation is None:
             return _finish(ctx, check)

@@ -206,7 +206,9 @@ def with_return(
     last_start = ctx.s_grid[-1] - (len(config.sysids) + 1) * config.transition_m
     for s_ret in np.arange(max(hold_from, ctx.hold_until_m), last_start, step):
         k = int(np.searchsorted(ctx.s_grid, s_ret))
-        if not np.all(ctx.nominal_clear[k : k + ahead + 1]):
+        # A return takes at least one transition, so this much must be clear whatever it is.
+        least = int(np.searchsorted(ctx.s_grid, s_ret + config.transition_m + config.look_ahead_m))
+        if not np.all(ctx.nominal_clear[k : max(k + ahead, least) + 1]):
             continue
         back = return_phases(
             ctx, relative_path_frame(ctx, [*ctx.phases, *switch], float(s_ret)), float(s_ret), name
