@@ -7,7 +7,7 @@ Beyond either end the path holds its end point (a vehicle that has arrived hover
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,6 +23,12 @@ class Polyline:
 
     points_m: FloatArray
     arc_m: FloatArray
+    _x: FloatArray = field(init=False, repr=False)  # contiguous coordinates, for np.interp
+    _y: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_x", np.ascontiguousarray(self.points_m[:, 0]))
+        object.__setattr__(self, "_y", np.ascontiguousarray(self.points_m[:, 1]))
 
     @classmethod
     def through(cls, points_m: ArrayLike) -> Polyline:
@@ -42,10 +48,11 @@ class Polyline:
 
     def at(self, s_m: ArrayLike) -> FloatArray:
         """Points at arc lengths ``s_m`` (clamped to the ends), shape (..., 2)."""
-        s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
-        x = np.interp(s, self.arc_m, self.points_m[:, 0])
-        y = np.interp(s, self.arc_m, self.points_m[:, 1])
-        return np.stack([x, y], axis=-1)
+        s = np.asarray(s_m, dtype=float)  # np.interp holds the end values beyond either end
+        out = np.empty((*s.shape, 2))
+        out[..., 0] = np.interp(s, self.arc_m, self._x)
+        out[..., 1] = np.interp(s, self.arc_m, self._y)
+        return out
 
     def at_extended(self, s_m: ArrayLike) -> FloatArray:
         """Like :meth:`at`, but before the start the path continues straight back along its first leg."""
@@ -60,8 +67,9 @@ class Polyline:
         s = np.asarray(s_m, dtype=float)
         lo = np.clip(s - _HEADING_BASE_M, 0.0, max(self.length_m - 2 * _HEADING_BASE_M, 0.0))
         hi = np.minimum(lo + 2 * _HEADING_BASE_M, self.length_m)
-        d = self.at(hi) - self.at(lo)
-        return np.arctan2(d[..., 1], d[..., 0])
+        dx = np.interp(hi, self.arc_m, self._x) - np.interp(lo, self.arc_m, self._x)
+        dy = np.interp(hi, self.arc_m, self._y) - np.interp(lo, self.arc_m, self._y)
+        return np.arctan2(dy, dx)
 
 
 def drop_collinear(points_m: ArrayLike, tolerance_rad: float = 1e-9) -> FloatArray:
