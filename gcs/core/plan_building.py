@@ -23,6 +23,7 @@ from protocols.graph import check_leader_paths
 # Paths are planned this much wider than the clearance, so that the safety check, which samples
 # them by arc length and so cuts their corners by a few millimetres, finds them clear.
 PLANNING_ALLOWANCE_M = 0.05
+_FIRST_CHUNK = 256  # samples measured ahead first when looking for a plan's next violation
 
 
 class InfeasibleError(Exception):
@@ -260,39 +261,62 @@ def check_window(ctx: PlanningContext, phases: Sequence[Phase], lo: int, hi: int
     return check_positions(rollout_window(ctx, phases, lo, hi), ctx.s_grid[lo:hi], ctx.field)
 
 
-def check_committed(ctx: PlanningContext) -> RolloutCheck:
-    """The check of ``ctx.phases`` on the whole grid; only samples changed since the last one are measured.
+def check_committed(ctx: PlanningContext, upto: int | None = None) -> RolloutCheck:
+    """The check of ``ctx.phases`` on the grid's first ``upto`` samples (or more; all by default).
 
-    Phases added or removed change the rollout only from their triggers on (before, their
-    progress is 0), so the earlier moves keep their measured clearance and separation.
+    Measured samples are kept: phases added or removed change the rollout only from their
+    triggers on (before, their progress is 0), so only later samples are measured again, and
+    only as far as asked.
     """
     phases = tuple(ctx.phases)
-    positions = committed_rollout(ctx)
+    count = len(ctx.s_grid)
+    upto = count if upto is None else min(upto, count)
     last = ctx.committed_check
-    lo = 0
+    valid = 0
     if last is not None:
         shared = 0
         while shared < min(len(last[0]), len(phases)) and last[0][shared] is phases[shared]:
             shared += 1
         changed = [*last[0][shared:], *phases[shared:]]
-        if not changed:
+        valid = len(last[1].s_m)
+        if changed:  # samples after the first changed trigger move
+            valid = min(valid, int(np.searchsorted(ctx.s_grid, min(p.trigger_s_m for p in changed), "right")))
+        if not changed and valid >= upto:
             return last[1]
-        first = min(phase.trigger_s_m for phase in changed)
-        lo = int(np.searchsorted(ctx.s_grid, first, "right")) - 1  # the first move that ends later
-    if lo < 1 or last is None:
-        check = check_positions(positions, ctx.s_grid, ctx.field)
+    positions = committed_rollout(ctx)
+    hi = max(upto, valid)
+    if valid < 2 or last is None:
+        check = check_positions(positions[:hi], ctx.s_grid[:hi], ctx.field)
     else:
-        old = last[1]
-        tail = check_positions(positions[lo:], ctx.s_grid[lo:], ctx.field, first_point=False)
+        old, lo = last[1], valid - 1
+        tail = check_positions(positions[lo:hi], ctx.s_grid[lo:hi], ctx.field, first_point=False)
         check = RolloutCheck(
-            s_m=ctx.s_grid,
-            positions_m=positions,
+            s_m=ctx.s_grid[:hi],
+            positions_m=positions[:hi],
             clearance_m=np.concatenate([old.clearance_m[:lo], tail.clearance_m]),
             clearance_source=np.concatenate([old.clearance_source[:lo], tail.clearance_source]),
             separation_m=np.concatenate([old.separation_m[:lo], tail.separation_m]),
         )
     ctx.committed_check = (phases, check)
     return check
+
+
+def first_committed_violation(ctx: PlanningContext, from_s_m: float) -> Violation | None:
+    """The first violation of ``ctx.phases`` at or after ``from_s_m``, measuring only as far as it.
+
+    The check is extended in chunks that double, so a violation close ahead costs a short check.
+    """
+    config = ctx.config
+    count = len(ctx.s_grid)
+    upto = int(np.searchsorted(ctx.s_grid, from_s_m)) + _FIRST_CHUNK
+    while True:
+        check = check_committed(ctx, upto)
+        violation = check.first_violation(
+            config.sysids, config.clearance_m, config.min_separation_m, from_s_m
+        )
+        if violation is not None or len(check.s_m) >= count:
+            return violation
+        upto = 2 * len(check.s_m)
 
 
 def relative_path_frame(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> np.ndarray:

@@ -44,6 +44,7 @@ from gcs.core.plan_building import (
     blocked_end,
     check_committed,
     describe_violation,
+    first_committed_violation,
     grid,
     grid_slice,
     nominal_phase,
@@ -123,10 +124,9 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
     cursor = 0.0
     resolved: list[tuple[int, Violation, float]] = []  # (phases before, violation, cursor) per stretch
     while True:
-        check = check_committed(ctx)
-        violation = check.first_violation(config.sysids, clearance, config.min_separation_m, cursor)
+        violation = first_committed_violation(ctx, cursor)
         if violation is None:
-            return _finish(ctx, check)
+            return _finish(ctx, check_committed(ctx))
         try:
             start = (len(ctx.phases), violation, cursor)
             phases, cursor = _resolve(ctx, violation, cursor)
