@@ -15,18 +15,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.core.obstacle_field import FloatArray, ObstacleField
-from gcs.core.plan import Phase, Plan
+from gcs.core.plan import OffsetFrame, Phase, Plan
 from gcs.core.polyline import Polyline
 
 
-def _rotate(headings_rad: FloatArray, offset_xy: FloatArray) -> FloatArray:
-    """Offsets (2,) rotated by each heading (T,), shape (T, 2)."""
-    c, s = np.cos(headings_rad), np.sin(headings_rad)
-    return np.column_stack([c * offset_xy[0] - s * offset_xy[1], s * offset_xy[0] + c * offset_xy[1]])
+@dataclass(frozen=True)
+class _Team:
+    """One team of a phase, laid out for rollouts: its path and its members' columns and offsets."""
+
+    path: Polyline
+    own_path: bool  # flown from the phase's trigger (a team not led by the swarm leader)
+    frame: OffsetFrame
+    columns: tuple[int, ...]
+    offsets_m: tuple[tuple[float, float], ...]
 
 
 class Roller:
-    """Rolls phases out along one leader path; builds each team path's polyline once per phase.
+    """Rolls phases out along one leader path; lays each phase out (team paths, columns) only once.
 
     The planner rolls the same phases out many times (every candidate repeats the plan so far),
     so it keeps one roller per mission; :func:`phase_positions` and :func:`rollout` make a
@@ -41,7 +46,7 @@ class Roller:
         self.transition_m = transition_m
         self.leader_path = leader_path
         self._column = {sysid: k for k, sysid in enumerate(sysids)}
-        self._team_paths: dict[int, tuple[Phase, dict[int, Polyline]]] = {}  # id(phase) -> paths
+        self._layouts: dict[int, tuple[Phase, tuple[_Team, ...]]] = {}  # id(phase) -> layout
 
     @classmethod
     def of(cls, plan: Plan) -> Roller:
@@ -49,16 +54,29 @@ class Roller:
         path = Polyline.through(np.asarray(plan.leader_path_enu_m)[:, :2])
         return cls(plan.sysids, plan.leader, plan.transition_m, path)
 
-    def _paths(self, phase: Phase) -> dict[int, Polyline]:
-        memo = self._team_paths.get(id(phase))
+    def _layout(self, phase: Phase) -> tuple[_Team, ...]:
+        memo = self._layouts.get(id(phase))
         if memo is None or memo[0] is not phase:
-            paths = {
-                team: Polyline.through(np.asarray(phase.team_waypoints_enu_m[team])[:, :2])
-                for team, head in phase.leader_of_team.items()
-                if head != self.leader
-            }
-            memo = (phase, paths)  # the phase is kept alive, so its id is not reused
-            self._team_paths[id(phase)] = memo
+            teams = []
+            for team, head in phase.leader_of_team.items():
+                own = head != self.leader
+                members = [sysid for sysid, member_team in phase.team_of.items() if member_team == team]
+                teams.append(
+                    _Team(
+                        path=Polyline.through(np.asarray(phase.team_waypoints_enu_m[team])[:, :2])
+                        if own
+                        else self.leader_path,
+                        own_path=own,
+                        frame=phase.offsets_frame[team],
+                        columns=tuple(self._column[sysid] for sysid in members),
+                        offsets_m=tuple(
+                            (float(phase.offsets_m[sysid][0]), float(phase.offsets_m[sysid][1]))
+                            for sysid in members
+                        ),
+                    )
+                )
+            memo = (phase, tuple(teams))  # the phase is kept alive, so its id is not reused
+            self._layouts[id(phase)] = memo
         return memo[1]
 
     def phase_positions(self, phase: Phase, s_m: FloatArray) -> FloatArray:
@@ -67,27 +85,24 @@ class Roller:
         Meaningful for ``s_m ≥ phase.trigger_s_m``; a team path is flown from the trigger onwards.
         """
         out = np.zeros((len(s_m), len(self.sysids), 2))
-        team_paths = self._paths(phase)
-        for team, head in phase.leader_of_team.items():
-            if head == self.leader:
-                path, along = self.leader_path, s_m
-            else:
-                path = team_paths[team]
-                along = s_m - phase.trigger_s_m
+        for team in self._layout(phase):
+            path = team.path
+            along = s_m - phase.trigger_s_m if team.own_path else s_m
+            if team.frame == "trail":
+                held = np.minimum(along, path.length_m)
+                for column, (x, _) in zip(team.columns, team.offsets_m, strict=True):
+                    out[:, column] = path.at_extended(held + x)
+                continue
             head_pos = path.at(along)
-            heading = path.heading(along)
-            for sysid, member_team in phase.team_of.items():
-                if member_team != team:
-                    continue
-                offset = np.asarray(phase.offsets_m[sysid][:2], dtype=float)
-                frame = phase.offsets_frame[team]
-                column = self._column[sysid]
-                if frame == "trail":
-                    out[:, column] = path.at_extended(np.minimum(along, path.length_m) + offset[0])
-                elif frame == "path":
-                    out[:, column] = head_pos + _rotate(heading, offset)
-                else:
-                    out[:, column] = head_pos + offset
+            if team.frame == "path":
+                heading = path.heading(along)
+                c, s = np.cos(heading), np.sin(heading)
+                for column, (x, y) in zip(team.columns, team.offsets_m, strict=True):
+                    out[:, column, 0] = head_pos[:, 0] + (c * x - s * y)
+                    out[:, column, 1] = head_pos[:, 1] + (s * x + c * y)
+            else:
+                for column, offset in zip(team.columns, team.offsets_m, strict=True):
+                    out[:, column] = head_pos + np.asarray(offset)
         return out
 
     def blend(self, positions: FloatArray, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
