@@ -71,6 +71,15 @@ def register(subparsers: Any) -> None:
         default=0.5,
         help="lockstep: wall-clock seconds to wait for missing setpoints before advancing (default 0.5)",
     )
+    parser.add_argument(
+        "--silence",
+        action="append",
+        type=_silence_spec,
+        default=[],
+        metavar="SYSID@T_S",
+        help="fault injection: vehicle SYSID goes silent at simulated time T_S seconds (sends nothing, "
+        "ignores what it receives; its physics keeps running); repeatable",
+    )
     parser.error = _one_line_error  # type: ignore[method-assign]
     parser.set_defaults(func=run)
 
@@ -78,6 +87,20 @@ def register(subparsers: Any) -> None:
 def _one_line_error(message: str) -> NoReturn:
     print(f"swarm-gcs sitl: error: {message}", file=sys.stderr)
     sys.exit(2)
+
+
+def _silence_spec(text: str) -> tuple[int, int]:
+    """``SYSID@T_S`` as ``(sysid, t_us)``."""
+    sysid_text, at, seconds_text = text.partition("@")
+    try:
+        sysid, seconds = int(sysid_text), float(seconds_text)
+    except ValueError:
+        sysid, seconds = 0, math.nan
+    if not at or sysid < 1 or not (math.isfinite(seconds) and seconds >= 0.0):
+        raise argparse.ArgumentTypeError(
+            f"--silence {text!r}: expected SYSID@SECONDS, e.g. 3@12.5 (a system id >= 1, a time >= 0)"
+        )
+    return sysid, round(seconds * 1e6)
 
 
 def _check_arguments(args: argparse.Namespace) -> None:
@@ -94,6 +117,12 @@ def _check_arguments(args: argparse.Namespace) -> None:
             f"--control-period-us ({args.control_period_us}) must be a whole number of physics steps "
             f"(--physics-step-us {args.physics_step_us})."
         )
+    sysids = [sysid for sysid, _ in args.silence]
+    for sysid in sysids:
+        if sysid > args.count:
+            raise UserError(f"--silence: there is no vehicle {sysid} (--count {args.count}).")
+    if len(set(sysids)) != len(sysids):
+        raise UserError("--silence: each vehicle may be silenced once.")
     last_tcp = args.tcp_base_port + TCP_PORT_STRIDE * (args.count - 1)
     if args.tcp_base_port and not (args.tcp_base_port > 0 and last_tcp <= _MAX_PORT):
         raise UserError(
@@ -122,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
         physics_step_us=args.physics_step_us,
         control_period_us=args.control_period_us,
         seed=args.seed,
+        silence=dict(args.silence),
     )
     stop_requested = False
 

@@ -91,7 +91,9 @@ class CommandHandler:
             )
         else:
             result, reason = handler(request)
-        if result != mavlink.MAV_RESULT_ACCEPTED:
+        if result == mavlink.MAV_RESULT_ACCEPTED:
+            endpoint.counters.accepted_commands += 1
+        else:
             endpoint.counters.rejected_commands += 1
             self._replies.clear()
         endpoint.send(

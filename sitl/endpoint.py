@@ -53,6 +53,8 @@ class EndpointCounters:
         unhandled: known messages this vehicle does not act on (ignored).
         rejected_setpoints: SET_ATTITUDE_TARGETs refused (NaN, non-unit quaternion, thrust
             outside [0, 1], a rate command, or refused by the vehicle).
+        accepted_commands: COMMAND_LONG/COMMAND_INT/SET_MODE answered ACCEPTED (the simulator
+            rechecks who gates the lockstep clock when this changes).
         rejected_commands: COMMAND_LONG/COMMAND_INT/SET_MODE answered DENIED, FAILED,
             TEMPORARILY_REJECTED or UNSUPPORTED.
         rejected_params: PARAM_* requests for unknown names/indices or refused values.
@@ -65,6 +67,7 @@ class EndpointCounters:
     wrong_target: int = 0
     unhandled: int = 0
     rejected_setpoints: int = 0
+    accepted_commands: int = 0
     rejected_commands: int = 0
     rejected_params: int = 0
     sent: int = 0

@@ -6,7 +6,7 @@ The CLI, the integration tests and the benchmark all build simulators the same w
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +53,7 @@ def build_simulator(
     control_period_us: int = 20000,
     seed: int = 0,
     wall_s: WallClock = monotonic_s,
+    silence: Mapping[int, int] | None = None,
 ) -> Simulator:
     """A simulator of ``count`` vehicles, sockets open, not yet started.
 
@@ -71,9 +72,13 @@ def build_simulator(
         control_period_us: simulated time per step, µs.
         seed: seed of the fleet's random streams.
         wall_s: the wall clock the pacer uses.
+        silence: system id → simulated time in µs from which that vehicle sends nothing and
+            ignores what it receives (a dead radio; its physics keeps running, and it does not
+            gate the lockstep clock).
 
     Raises:
-        UserError: a bad world file, a refused option or a port that cannot be opened.
+        UserError: a bad world file, a refused option, a port that cannot be opened, or a
+            silenced vehicle that does not exist.
     """
     if world is None:
         world = load_world(world_path) if world_path is not None else World()
@@ -83,4 +88,4 @@ def build_simulator(
         ports = conventional_ports(count, bind_address, tcp_base_port, udp_base_port)
     home = frames.GeoPoint(world.home.lat_deg, world.home.lon_deg, world.home.alt_m)
     pacer = make_pacer(clock, speedup, grace_s, wall_s)
-    return Simulator(fleet, ports, pacer, control_period_us, home)
+    return Simulator(fleet, ports, pacer, control_period_us, home, silence=silence)

@@ -54,6 +54,10 @@ class FleetLike(Protocol):
         """A FleetTelemetry: arrays over all vehicles."""
         ...
 
+    def offboard_active(self) -> Any:
+        """(N,) flags: armed, GUIDED and following setpoints now."""
+        ...
+
     def param_names(self) -> list[str]:
         """Every MAVLink parameter name, in index order."""
         ...

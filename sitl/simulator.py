@@ -9,6 +9,15 @@ The step loop, in a fixed order each control period (rotorpy's lesson: one step 
    stamped with the new simulated time;
 4. commands: sockets are served until the pacer (:mod:`sitl.clock`) allows the next period.
 
+Lockstep gating: the vehicles under offboard control at the new step gate the clock until they
+echo it. A command accepted in between (a switch to LAND, a disarm) rechecks that vehicle at
+once, so one that left offboard control stops gating without waiting for the grace period.
+
+Fault injection: ``silence={sysid: t_us}`` makes a vehicle go silent from simulated time
+``t_us`` on, like a dead radio: it sends nothing and ignores what it receives, its physics and
+autopilot keep running (its setpoint-loss failsafe holds, then lands it), and it never gates the
+lockstep clock.
+
 Telemetry is read exactly once per control period, so sensor noise draws do not depend on wall
 time and lockstep runs replay exactly. The loop runs in the calling thread; :meth:`Simulator.run`
 stops when its ``should_stop`` callable says so, which lets tests run it in a thread and the CLI
@@ -82,9 +91,11 @@ class Simulator:
         control_period_us: simulated time per step, µs; a whole number of physics steps.
         home: the origin of the local NED frame (the world's home).
         rates_hz: default stream rates by message name.
+        silence: system id → simulated time (µs) from which that vehicle is silent.
 
     Raises:
-        UserError: a port cannot be opened (the message names the vehicle and the address).
+        UserError: a port cannot be opened (the message names the vehicle and the address), or
+            ``silence`` names a vehicle that does not exist or a negative time.
     """
 
     def __init__(
@@ -96,6 +107,7 @@ class Simulator:
         home: frames.GeoPoint,
         *,
         rates_hz: Mapping[str, float] = DEFAULT_MESSAGE_RATES_HZ,
+        silence: Mapping[int, int] | None = None,
     ) -> None:
         if len(ports) != fleet.count:
             raise ValueError(f"{len(ports)} port entries for {fleet.count} vehicles")
@@ -106,6 +118,8 @@ class Simulator:
             )
         if control_period_us <= 0:
             raise UserError(f"the control period must be positive, got {control_period_us} µs.")
+        self._silence_at_us = _silence_by_index(silence or {}, fleet.count)
+        self._silent: set[int] = set()
         self.fleet = fleet
         self.control_period_us = control_period_us
         self._pacer = pacer
@@ -147,11 +161,24 @@ class Simulator:
         """The telemetry of the current step in wire units (None until :meth:`start`)."""
 
     def _receiver(self, endpoint: VehicleEndpoint) -> Callable[[Hashable, bytes], None]:
+        index, counters = endpoint.index, endpoint.counters
+
         def receive(peer: Hashable, data: bytes) -> None:
+            if index in self._silent:  # a dead radio hears nothing
+                return
+            accepted = counters.accepted_commands
             endpoint.receive(peer, data)
-            self._replied.add(endpoint.index)
+            self._replied.add(index)
+            if counters.accepted_commands != accepted and self._gating:
+                self._recheck_gating(index)
 
         return receive
+
+    def _recheck_gating(self, index: int) -> None:
+        """After a command to vehicle ``index``: if it left offboard control, it stops gating now."""
+        if not self.fleet.offboard_active()[index]:
+            self._unanswered = [e for e in self._unanswered if e.index != index]
+            self._gating = bool(self._unanswered)
 
     # ---- lifecycle ----------------------------------------------------------------------------
 
@@ -217,6 +244,11 @@ class Simulator:
         return list(self._offboard)
 
     @property
+    def silent(self) -> list[int]:
+        """Vehicles (indices) silenced by fault injection: they send nothing and hear nothing."""
+        return sorted(self._silent)
+
+    @property
     def lagging(self) -> list[int]:
         """Offboard vehicles (indices) that let a grace period expire and do not gate the clock."""
         return sorted(self._lagging)
@@ -245,6 +277,9 @@ class Simulator:
 
     def _publish(self) -> None:
         telemetry = self.fleet.telemetry()
+        for index, silent_from_us in self._silence_at_us.items():
+            if telemetry.t_us >= silent_from_us:
+                self._silent.add(index)
         self._offboard = [bool(flag) for flag in telemetry.offboard_active]
         self._lagging = {
             index: echo
@@ -254,18 +289,19 @@ class Simulator:
         self._unanswered = [
             e
             for e, offboard in zip(self.endpoints, self._offboard, strict=True)
-            if offboard and e.index not in self._lagging
+            if offboard and e.index not in self._lagging and e.index not in self._silent
         ]
         self._gating = bool(self._unanswered)
         self.wire = wire_state(telemetry, self._home, self.fleet.get_param(PARAM_OMEGA_MAX))
         for endpoint in self.endpoints:
-            endpoint.publish(self.wire)
+            if endpoint.index not in self._silent:
+                endpoint.publish(self.wire)
 
     def _flush(self) -> None:
         """Send every vehicle's queued packets (after a step, when all have telemetry)."""
         for endpoint, transport in zip(self.endpoints, self.transports, strict=True):
-            packets = endpoint.take_outgoing()
-            if packets:
+            packets = endpoint.take_outgoing()  # a silent vehicle's events are dropped here
+            if packets and endpoint.index not in self._silent:
                 transport.send(packets)
         self._replied.clear()
 
@@ -276,3 +312,15 @@ class Simulator:
             if packets:
                 self.transports[i].send(packets)
         self._replied.clear()
+
+
+def _silence_by_index(silence: Mapping[int, int], count: int) -> dict[int, int]:
+    """``{sysid: t_us}`` as ``{index: t_us}``, checked against the fleet (UserError names the vehicle)."""
+    by_index = {}
+    for sysid, t_us in silence.items():
+        if not 1 <= sysid <= count:
+            raise UserError(f"silence: there is no vehicle {sysid} (system ids 1 to {count}).")
+        if t_us < 0:
+            raise UserError(f"silence: vehicle {sysid} cannot go silent at a negative time ({t_us} µs).")
+        by_index[sysid - 1] = int(t_us)
+    return by_index

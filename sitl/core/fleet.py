@@ -344,6 +344,13 @@ class Fleet:
 
     # ----- observation ----------------------------------------------------------------------
 
+    def offboard_active(self) -> NDArray[np.bool_]:
+        """(N,) armed, in GUIDED and following setpoints now (what lockstep waits for).
+
+        Cheaper than :meth:`telemetry`, for the shell to recheck after a command.
+        """
+        return self._autopilot.offboard_active()
+
     def true_state(self) -> FloatArray:
         """A copy of the exact (12, N) state in the paper's order (for tests; no noise)."""
         return self._state.copy()

@@ -77,6 +77,11 @@ def test_prints_endpoints_serves_and_stops_cleanly(stop_signal: signal.Signals) 
         (["--control-period-us", "15000", "--physics-step-us", "2000"], "--control-period-us"),
         (["--clock", "sundial"], "--clock"),
         (["--world", "/nonexistent/world.yaml"], "world.yaml"),
+        (["--silence", "2"], "--silence"),
+        (["--silence", "two@3"], "--silence"),
+        (["--silence", "1@-3"], "--silence"),
+        (["--count", "2", "--silence", "3@1"], "no vehicle 3"),
+        (["--silence", "1@1", "--silence", "1@2"], "--silence"),
     ],
 )
 def test_bad_arguments_give_one_line_errors(options: list[str], named: str) -> None:
