@@ -218,10 +218,13 @@ class ObstacleField:
         return best, source
 
     def points_are_clear(self, points_m: ArrayLike, clearance_m: float) -> NDArray[np.bool_]:
-        """Which points keep ``clearance_m`` from every obstacle; scales to many points and disks.
+        """Which points keep ``clearance_m`` (> 0) from every obstacle; scales to many points and obstacles.
 
         Disks are found through a k-d tree of their centres (only those within the largest radius
-        plus the clearance are compared), so memory stays proportional to the near pairs.
+        plus the clearance are compared), and capsules through a k-d tree of the points (only
+        points within a capsule's half-length plus its radius plus the clearance of its midpoint
+        are compared), so memory and time stay proportional to the near pairs. A point inside a
+        polygon is not clear.
         """
         pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
         clear = np.ones(len(pts), dtype=bool)
@@ -232,21 +235,18 @@ class ObstacleField:
             )
             blocked = pairs["v"] < self.disk_radius_m[pairs["j"]] + clearance_m
             clear[pairs["i"][blocked]] = False
-        if len(self.capsule_radius_m) or self.polygons_m:
+        rows = np.flatnonzero(clear)
+        if len(self.capsule_radius_m) and len(rows):
+            a, b = self.capsule_a_m, self.capsule_b_m
+            reach = 0.5 * np.hypot(*(b - a).T) + self.capsule_radius_m + clearance_m
+            near = cKDTree(pts[rows]).query_ball_point(0.5 * (a + b), reach)
+            point = np.concatenate([np.asarray(n, dtype=np.intp) for n in near])
+            capsule = np.repeat(np.arange(len(near)), [len(n) for n in near])
+            d = point_segment_distance_pairs(pts[rows][point], a[capsule], b[capsule])
+            clear[rows[point[d - self.capsule_radius_m[capsule] < clearance_m]]] = False
+        for vertices in self.polygons_m:
             rows = np.flatnonzero(clear)
-            no_disks = ObstacleField(
-                disk_center_m=np.zeros((0, 2)),
-                disk_radius_m=np.zeros(0),
-                disk_source=np.zeros(0, dtype=np.int64),
-                capsule_a_m=self.capsule_a_m,
-                capsule_b_m=self.capsule_b_m,
-                capsule_radius_m=self.capsule_radius_m,
-                capsule_source=self.capsule_source,
-                polygons_m=self.polygons_m,
-                polygon_source=self.polygon_source,
-                descriptions=self.descriptions,
-            )
-            clear[rows] = no_disks.point_clearance(pts[rows]) >= clearance_m
+            clear[rows[_points_in_polygon(pts[rows], vertices)]] = False
         return clear
 
     def fan_is_clear(self, origin_m: ArrayLike, ends_m: ArrayLike, clearance_m: float) -> NDArray[np.bool_]:

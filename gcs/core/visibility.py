@@ -30,13 +30,24 @@ _OUTSIDE_M = 1e-3  # corners sit this far outside the circumscribed polygon's in
 _CLEAR_TOL_M = 1e-9
 
 
-def sides_for_tolerance(radius_m: float, tolerance_m: float) -> int:
-    """Least even number of sides whose circumscribed polygon stays within ``tolerance_m`` of the circle."""
-    if radius_m <= 0.0:
-        return _MIN_SIDES
-    sides = int(np.ceil(np.pi / np.arccos(radius_m / (radius_m + tolerance_m))))
+def sides_for_tolerance(radius_m: ArrayLike, tolerance_m: float) -> NDArray[np.int64]:
+    """Least even number of sides whose circumscribed polygon stays within ``tolerance_m`` of each circle.
+
+    Args:
+        radius_m: circle radius, or an array of them, metres.
+        tolerance_m: how far the polygon's corners may lie outside the circle, metres.
+
+    Returns:
+        The number of sides per radius (same shape), clipped to [8, 64].
+    """
+    radius = np.asarray(radius_m, dtype=float)
+    positive = radius > 0.0
+    safe = np.where(positive, radius, 1.0)
+    # Below pi / 64 the count is clipped anyway; the floor keeps a huge circle from dividing by 0.
+    half_angle = np.maximum(np.arccos(safe / (safe + tolerance_m)), np.pi / _MAX_SIDES)
+    sides = np.ceil(np.pi / half_angle).astype(np.int64)
     sides += sides % 2
-    return int(np.clip(sides, _MIN_SIDES, _MAX_SIDES))
+    return np.where(positive, np.clip(sides, _MIN_SIDES, _MAX_SIDES), _MIN_SIDES)
 
 
 def _corner_nodes(
@@ -44,29 +55,33 @@ def _corner_nodes(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Corners of the circumscribed polygons of every inflated disk, with each corner's two neighbours.
 
+    Disks are taken in the order circles, capsule starts, capsule ends, each polygon's corners
+    together; polygons with the same number of sides are computed at once.
+
     Returns:
         (points, previous, following), each (K, 2): a corner and the adjacent corners of its polygon.
     """
-    centers = [field.disk_center_m, field.capsule_a_m, field.capsule_b_m]
-    radii = [field.disk_radius_m, field.capsule_radius_m, field.capsule_radius_m]
+    center = np.vstack([field.disk_center_m, field.capsule_a_m, field.capsule_b_m])
+    radius = np.concatenate([field.disk_radius_m, field.capsule_radius_m, field.capsule_radius_m])
     direction = field.capsule_b_m - field.capsule_a_m
     cap_angle = np.arctan2(direction[:, 1], direction[:, 0]) + 0.5 * np.pi
-    phases = [np.zeros(len(field.disk_radius_m)), cap_angle, cap_angle]
-    points, previous, following = [], [], []
-    for center_set, radius_set, phase_set in zip(centers, radii, phases, strict=True):
-        for center, radius, phase in zip(center_set, radius_set, phase_set, strict=True):
-            inflated = radius + clearance_m
-            sides = sides_for_tolerance(inflated, tolerance_m)
-            angles = phase + 2.0 * np.pi * np.arange(sides) / sides
-            corner_radius = (inflated + _OUTSIDE_M) / np.cos(np.pi / sides)
-            ring = center + corner_radius * np.column_stack([np.cos(angles), np.sin(angles)])
-            points.append(ring)
-            previous.append(np.roll(ring, 1, axis=0))
-            following.append(np.roll(ring, -1, axis=0))
-    if not points:
-        empty = np.zeros((0, 2))
-        return empty, empty, empty
-    return np.vstack(points), np.vstack(previous), np.vstack(following)
+    phase = np.concatenate([np.zeros(len(field.disk_radius_m)), cap_angle, cap_angle])
+    inflated = radius + clearance_m
+    sides = sides_for_tolerance(inflated, tolerance_m)
+    first = np.concatenate([[0], np.cumsum(sides)])
+    points, previous, following = (np.zeros((int(first[-1]), 2)) for _ in range(3))
+    for count in np.unique(sides):
+        rows = np.flatnonzero(sides == count)
+        angles = phase[rows, None] + 2.0 * np.pi * np.arange(count) / count
+        corner_radius = (inflated[rows] + _OUTSIDE_M) / np.cos(np.pi / count)
+        ring = center[rows, None, :] + corner_radius[:, None, None] * np.stack(
+            [np.cos(angles), np.sin(angles)], axis=-1
+        )
+        index = first[rows, None] + np.arange(count)
+        points[index] = ring
+        previous[index] = np.roll(ring, 1, axis=1)
+        following[index] = np.roll(ring, -1, axis=1)
+    return points, previous, following
 
 
 def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
