@@ -313,53 +313,76 @@ class ObstacleField:
     ) -> tuple[FloatArray, NDArray[np.int64]]:
         """Least clearance along each segment (as :meth:`segment_clearance`) and the obstacle it is to.
 
-        Exact, but only the obstacles that could be the nearest are measured: a bound from the
-        segment's and the obstacle's midpoints and half-lengths rules the others out (their
-        clearance is provably larger than that to some obstacle), so a long rollout among many
-        obstacles costs about one distance per segment and nearby obstacle. Ties go to the
-        first obstacle, disks before capsules, as in a full comparison.
+        Exact, but only the obstacles that could be the nearest are measured. Bounds from the
+        segments' and the obstacles' midpoints and half-lengths rule the others out (their
+        clearance is provably larger than that to some other obstacle): first for the box around
+        all the segments' midpoints, then per segment. So a rollout among many obstacles costs
+        about one distance per segment and nearby obstacle. Ties go to the first obstacle, disks
+        before capsules, as in a full comparison.
         """
         a = np.asarray(seg_a_m, dtype=float).reshape(-1, 2)
         b = np.asarray(seg_b_m, dtype=float).reshape(-1, 2)
         best = np.full(len(a), _NO_CLEARANCE)
         source = np.full(len(a), -1, dtype=np.int64)
-        if self.is_empty:
+        if self.is_empty or len(a) == 0:
             return best, source
         mid, half = 0.5 * (a + b), 0.5 * np.hypot(*(b - a).T)
+        disk = np.arange(len(self.disk_radius_m))
+        cap = np.arange(len(self.capsule_radius_m))
         cap_mid = 0.5 * (self.capsule_a_m + self.capsule_b_m)
-        cap_half = 0.5 * np.hypot(*(self.capsule_b_m - self.capsule_a_m).T)
-        # (K, M) layouts: reductions over obstacles run along the long axis of segments.
-        disk_gap = _distances(self.disk_center_m, mid)
-        cap_gap = _distances(cap_mid, mid)
+        cap_reach = 0.5 * np.hypot(*(self.capsule_b_m - self.capsule_a_m).T) + self.capsule_radius_m
+        # Box test: no midpoint is farther from an obstacle's midpoint than the box's far corner,
+        # so an obstacle nearer than its far corner bounds every segment's clearance.
+        lo, hi = mid.min(axis=0), mid.max(axis=0)
+        upper_all = min(
+            np.min(_far_corner(self.disk_center_m, lo, hi) - self.disk_radius_m, initial=np.inf),
+            np.min(_far_corner(cap_mid, lo, hi) - self.capsule_radius_m, initial=np.inf),
+        )
+        reach_all = upper_all + float(np.max(half)) + _PRUNE_SLACK_M
+        disk = disk[_box_distance(self.disk_center_m, lo, hi) - self.disk_radius_m <= reach_all]
+        cap = cap[_box_distance(cap_mid, lo, hi) - cap_reach <= reach_all]
+        # Per segment, (K, M) layouts: reductions over obstacles run along the long axis.
+        disk_gap = _distances(self.disk_center_m[disk], mid)
+        cap_gap = _distances(cap_mid[cap], mid)
         # Clearance to an obstacle is at most the midpoints' distance less its radius...
         upper = (
             np.minimum(
-                np.min(disk_gap - self.disk_radius_m[:, None], axis=0, initial=np.inf),
-                np.min(cap_gap - self.capsule_radius_m[:, None], axis=0, initial=np.inf),
+                np.min(disk_gap - self.disk_radius_m[disk, None], axis=0, initial=np.inf),
+                np.min(cap_gap - self.capsule_radius_m[cap, None], axis=0, initial=np.inf),
             )
             + _PRUNE_SLACK_M
         )
         # ...and at least that distance less both half-lengths and the radius.
-        if len(self.disk_radius_m):
-            cols, rows = np.nonzero(disk_gap - self.disk_radius_m[:, None] - half <= upper)
+        if len(disk):
+            cols, rows = np.nonzero(disk_gap - self.disk_radius_m[disk, None] - half <= upper)
             d = np.full(disk_gap.shape, np.inf)
+            j = disk[cols]
             d[cols, rows] = (
-                point_segment_distance_pairs(self.disk_center_m[cols], a[rows], b[rows])
-                - self.disk_radius_m[cols]
+                point_segment_distance_pairs(self.disk_center_m[j], a[rows], b[rows]) - self.disk_radius_m[j]
             )
-            source, best = _take_min_columns(d, self.disk_source, best, source)
-        if len(self.capsule_radius_m):
-            reach = cap_half + self.capsule_radius_m
-            cols, rows = np.nonzero(cap_gap - reach[:, None] - half <= upper)
+            source, best = _take_min_columns(d, self.disk_source[disk], best, source)
+        if len(cap):
+            cols, rows = np.nonzero(cap_gap - cap_reach[cap, None] - half <= upper)
             d = np.full(cap_gap.shape, np.inf)
+            j = cap[cols]
             d[cols, rows] = (
-                segment_segment_distance_pairs(
-                    a[rows], b[rows], self.capsule_a_m[cols], self.capsule_b_m[cols]
-                )
-                - self.capsule_radius_m[cols]
+                segment_segment_distance_pairs(a[rows], b[rows], self.capsule_a_m[j], self.capsule_b_m[j])
+                - self.capsule_radius_m[j]
             )
-            source, best = _take_min_columns(d, self.capsule_source, best, source)
+            source, best = _take_min_columns(d, self.capsule_source[cap], best, source)
         return best, source
+
+
+def _box_distance(points: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """Distance from each point (K, 2) to the axis-aligned box [lo, hi] (0 inside), shape (K,)."""
+    gap = np.maximum(np.maximum(lo - points, points - hi), 0.0)
+    return np.hypot(gap[:, 0], gap[:, 1])
+
+
+def _far_corner(points: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """Distance from each point (K, 2) to the farthest point of the box [lo, hi], shape (K,)."""
+    gap = np.maximum(np.abs(points - lo), np.abs(points - hi))
+    return np.hypot(gap[:, 0], gap[:, 1])
 
 
 def _distances(points: FloatArray, others: FloatArray) -> FloatArray:

@@ -46,6 +46,7 @@ class PlanningContext:
     team_paths: dict[tuple[float, float, int], Polyline | str] = field(default_factory=dict)
     committed: tuple[tuple[Phase, ...], FloatArray] | None = None  # rollout of ``phases`` on s_grid
     committed_check: tuple[tuple[Phase, ...], RolloutCheck] | None = None  # its check
+    committed_points: tuple[tuple[Phase, ...], dict[float, FloatArray]] | None = None  # at single points
     roller: Roller = field(init=False)
     leader_path_enu_m: tuple[Vec3, ...] = field(init=False)
 
@@ -217,9 +218,27 @@ def blocked_end(ctx: PlanningContext, s_m: float) -> float:
     return float(ctx.s_grid[-1])
 
 
-def rollout_at(ctx: PlanningContext, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
-    """Every vehicle's position under ``phases`` at arc lengths ``s_m`` (T, N, 2), as ``rollout`` gives."""
-    return ctx.roller.rollout(phases, s_m)
+def rollout_point(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> FloatArray:
+    """Every vehicle's position (N, 2) under ``phases`` (extending ``ctx.phases``) at arc length ``s_m``.
+
+    The committed phases' part is kept per point: candidates that differ only after the
+    committed phases (a split's station-keeping modes) ask for the same points.
+    """
+    committed = tuple(ctx.phases)
+    if len(phases) < len(committed) or any(a is not b for a, b in zip(phases, committed, strict=False)):
+        raise ValueError("rollout_point: phases must extend the committed phases")
+    memo = ctx.committed_points
+    if (
+        memo is None
+        or len(memo[0]) != len(committed)
+        or any(a is not b for a, b in zip(memo[0], committed, strict=True))
+    ):
+        memo = ctx.committed_points = (committed, {})
+    at = np.array([s_m])
+    base = memo[1].get(s_m)
+    if base is None:
+        base = memo[1][s_m] = ctx.roller.rollout(committed, at)
+    return ctx.roller.blend(base, phases[len(committed) :], at)[0]
 
 
 def committed_rollout(ctx: PlanningContext) -> FloatArray:
@@ -321,6 +340,6 @@ def first_committed_violation(ctx: PlanningContext, from_s_m: float) -> Violatio
 
 def relative_path_frame(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> np.ndarray:
     """Where ``phases`` put every vehicle at ``s_m``, relative to the leader, in its path frame (N, 2)."""
-    at = rollout_at(ctx, phases, np.array([s_m]))[0]
+    at = rollout_point(ctx, phases, s_m)
     leader = ctx.config.sysids.index(ctx.config.leader)
     return (at - at[leader]) @ rotation(float(ctx.path.heading(min(s_m, ctx.path.length_m))))

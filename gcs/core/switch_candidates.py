@@ -26,7 +26,7 @@ from gcs.core.plan_building import (
     nominal_phase,
     offsets_in_path_frame,
     relative_path_frame,
-    rollout_at,
+    rollout_point,
     staged_phases,
 )
 from gcs.core.plan_check import Violation
@@ -176,7 +176,7 @@ def second_team_path(ctx: PlanningContext, violation: Violation, s_split: float,
     rejoin = min(blocked_end(ctx, violation.s_m) + config.transition_m, ctx.path.length_m)
     if rejoin <= s_split:
         raise InfeasibleError("the obstacle is passed before the teams could split")
-    start = rollout_at(ctx, ctx.phases, np.array([s_split]))[0, head]
+    start = rollout_point(ctx, ctx.phases, s_split)[head]
     heading = float(ctx.path.heading(rejoin))
     end = (
         ctx.path.at(rejoin) + rotation(heading) @ offsets_in_path_frame(ctx, ctx.nominal_phase, rejoin)[head]
