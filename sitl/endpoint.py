@@ -1,10 +1,12 @@
 """MAVLink in and out for one simulated vehicle: decode, dispatch by message type, encode.
 
 Incoming bytes are decoded with pymavlink's ``parse_buffer`` on whole chunks, one parser per peer
-(:mod:`sitl.transport` says which peer sent them), and each message goes to the handler of its
-type in :attr:`VehicleEndpoint.handlers`. Handlers talk to the vehicle only through the ``Fleet``
-contract (ARCHITECTURE.md) and queue replies as pymavlink message objects, which are framed into
-bytes at the network edge (:meth:`VehicleEndpoint.send`, :mod:`sitl.framing`).
+(:mod:`sitl.transport` says which peer sent them); a chunk that is only whole setpoint frames
+(the lockstep case) takes :func:`sitl.framing.decode_whole_frames` instead. Each message goes to
+the handler of its type in :attr:`VehicleEndpoint.handlers`. Handlers talk to the vehicle only
+through the ``Fleet`` contract (ARCHITECTURE.md) and queue replies as pymavlink message objects,
+which are framed into bytes at the network edge (:meth:`VehicleEndpoint.send`,
+:mod:`sitl.framing`).
 
 Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
 system, malformed setpoints and unknown commands are dropped or refused, and counted in
@@ -28,7 +30,7 @@ from protocols.mavlink_profile import (
 from sitl import messages
 from sitl.commands import CommandHandler, CommandRequest
 from sitl.fleet_adapter import FleetLike, outcome_result
-from sitl.framing import Framer
+from sitl.framing import Framer, decode_whole_frames
 from sitl.param_protocol import ParamProtocol
 from sitl.streams import StreamSchedule
 from sitl.wire import WireState
@@ -39,6 +41,7 @@ Handler = Callable[[Any], None]
 _IGNORE_BODY_RATES = 0b0000_0111
 _IGNORE_THRUST = 1 << 6
 _IGNORE_ATTITUDE = 1 << 7
+_FAST_DECODED = frozenset({mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET})
 
 
 @dataclass
@@ -128,6 +131,12 @@ class VehicleEndpoint:
     def receive(self, peer: Hashable, data: bytes) -> None:
         """Decode a chunk received from ``peer`` and dispatch every complete message in it."""
         parser = self._parsers.get(peer)
+        if parser is None or parser.buf_len() == 0:
+            decoded = decode_whole_frames(data, _FAST_DECODED)
+            if decoded is not None:
+                for message in decoded:
+                    self._dispatch(message)
+                return
         if parser is None:
             parser = mavlink.MAVLink(None, self.system_id, AUTOPILOT_COMPONENT_ID)
             parser.robust_parsing = True

@@ -1,4 +1,4 @@
-"""Lean MAVLink 2 framing of pymavlink message objects, for the simulator's telemetry stream.
+"""Lean MAVLink 2 framing and deframing of pymavlink message objects, for the simulator's hot path.
 
 A 100-vehicle swarm at the default rates sends about 27,000 messages per simulated second, and
 pymavlink's ``MAVLink_message.pack`` spends most of its time on per-message Python overhead
@@ -6,6 +6,14 @@ pymavlink's ``MAVLink_message.pack`` spends most of its time on per-message Pyth
 produces the same bytes with the message class's own metadata (wire field order, ``struct``
 format, CRC extra) and pymavlink's CRC function, about three times faster. The integration tests
 check that both give identical frames for every message the simulator sends.
+
+Incoming, pymavlink's byte-by-byte parser costs about 25 µs per SET_ATTITUDE_TARGET, the one
+message every offboard vehicle receives every control period. :func:`decode_whole_frames` decodes
+a chunk that is nothing but whole, unsigned MAVLink 2 frames of a few known message types with a
+good CRC into the same message objects; anything else (a partial frame, a bad CRC, a signed or
+MAVLink 1 frame, another message type) makes it return None, and the caller hands the chunk to
+pymavlink as before, so every edge case keeps pymavlink's handling. The tests check that both
+give equal messages.
 
 Unsigned MAVLink 2 only: the SITL does not sign its frames.
 """
@@ -21,10 +29,12 @@ from protocols.mavlink_dialect import mavlink
 
 _MAGIC_V2 = 0xFD
 _HEADER = struct.Struct("<BBBBBBBHB")
+_HEADER_LEN = _HEADER.size
 _CRC = struct.Struct("<H")
 _ZERO = b"\x00"
 
 PayloadPacker = Callable[[Any], bytes]
+MessageBuilder = Callable[[bytes], Any]
 
 
 def _crc16_portable(data: bytes) -> int:
@@ -72,6 +82,69 @@ def _payload_packer(message_class: type) -> PayloadPacker:
         return pack(*flat)
 
     return pack_with_arrays
+
+
+def _message_builder(message_class: type) -> MessageBuilder:
+    """A function making a message object from a payload, as pymavlink's ``MAVLink.decode`` does.
+
+    The payload is zero-extended to the full length (MAVLink 2 truncates trailing zeros), unpacked
+    with the class's ``struct`` format (wire order), arrays regrouped, and the fields passed to the
+    constructor in its order.
+    """
+    unpack = message_class.unpacker.unpack
+    size = message_class.unpacker.size
+    lengths = message_class.lengths  # in wire order; an array of L values takes L struct slots
+    starts = [sum(lengths[:order]) for order in range(len(lengths))]
+    spans = [(starts[order], lengths[order]) for order in message_class.orders]  # constructor order
+
+    def build(payload: bytes) -> Any:
+        values = unpack(payload + bytes(size - len(payload)))
+        fields = [
+            values[start] if length == 1 else list(values[start : start + length]) for start, length in spans
+        ]
+        return message_class(*fields)
+
+    return build
+
+
+_BUILDERS: dict[int, MessageBuilder] = {}
+
+
+def decode_whole_frames(data: bytes, message_ids: frozenset[int]) -> list[Any] | None:
+    """The messages of a chunk of whole unsigned MAVLink 2 frames with ids in ``message_ids``.
+
+    Returns:
+        The decoded messages in order (with their ``_header`` set, as pymavlink's), or None when
+        the chunk holds anything else: the caller then gives it to pymavlink's parser.
+    """
+    messages = []
+    offset, end = 0, len(data)
+    while offset < end:
+        if end - offset < _HEADER_LEN + _CRC.size or data[offset] != _MAGIC_V2:
+            return None
+        _, length, incompat, compat, seq, system_id, component_id, id_low, id_high = _HEADER.unpack_from(
+            data, offset
+        )
+        msg_id = id_low | id_high << 16
+        frame_end = offset + _HEADER_LEN + length + _CRC.size
+        if incompat or msg_id not in message_ids or frame_end > end:
+            return None
+        message_class = mavlink.mavlink_map[msg_id]
+        body = data[offset + 1 : frame_end - _CRC.size]
+        if length > message_class.unpacker.size or _CRC.unpack_from(data, frame_end - _CRC.size)[0] != _crc16(
+            body + bytes((message_class.crc_extra,))
+        ):
+            return None
+        builder = _BUILDERS.get(msg_id)
+        if builder is None:
+            builder = _BUILDERS[msg_id] = _message_builder(message_class)
+        message = builder(body[_HEADER_LEN - 1 :])
+        message._header = mavlink.MAVLink_header(
+            msg_id, incompat, compat, length, seq, system_id, component_id
+        )
+        messages.append(message)
+        offset = frame_end
+    return messages
 
 
 class Framer:

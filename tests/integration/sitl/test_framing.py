@@ -1,4 +1,5 @@
-"""The lean framer gives byte-for-byte pymavlink's frames, for every message the SITL sends."""
+"""The lean framer gives byte-for-byte pymavlink's frames, for every message the SITL sends, and the
+lean deframer pymavlink's messages for the chunks it accepts (and refuses every other chunk)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from protocols.mavlink_dialect import mavlink
 from protocols.world import World
 from sitl import messages
 from sitl.factory import build_fleet
-from sitl.framing import Framer
+from sitl.framing import Framer, decode_whole_frames
 from sitl.wire import wire_state
 
 pytestmark = pytest.mark.integration
@@ -48,3 +49,64 @@ def test_framer_matches_pymavlink_pack() -> None:
             assert framer.frame(message) == expected, message.get_type()
     decoded = mavlink.MAVLink(None).parse_buffer(b"".join(framer.frame(m) for m in outgoing))
     assert [m.get_type() for m in decoded] == [m.get_type() for m in outgoing]
+
+
+_SETPOINT_IDS = frozenset({mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET})
+
+
+def _setpoints(count: int, seed: int) -> tuple[bytes, list[mavlink.MAVLink_message]]:
+    """``count`` SET_ATTITUDE_TARGET frames from one GCS (some with trailing zero bytes cut)."""
+    rng = np.random.default_rng(seed)
+    sender = mavlink.MAVLink(None, 255, 190)
+    frames = []
+    for k in range(count):
+        q = [float(v) for v in rng.normal(size=4)]
+        thrust = 0.0 if k % 2 else float(rng.uniform())  # thrust 0, mask 0, target 0: a short payload
+        mask, target = (0, 0) if k % 2 else (7, 3)
+        frames.append(
+            sender.set_attitude_target_encode(20 * k, target, 1, mask, q, 0.0, 0.0, 0.0, thrust).pack(sender)
+        )
+    return b"".join(frames), mavlink.MAVLink(None).parse_buffer(b"".join(frames))
+
+
+def test_deframer_gives_pymavlink_messages_for_whole_setpoint_frames() -> None:
+    data, expected = _setpoints(6, seed=1)
+    decoded = decode_whole_frames(data, _SETPOINT_IDS)
+    assert decoded is not None
+    assert len(decoded) == len(expected) == 6
+    for mine, theirs in zip(decoded, expected, strict=True):
+        assert mine.to_dict() == theirs.to_dict()
+        assert (mine.get_srcSystem(), mine.get_srcComponent(), mine.get_seq()) == (
+            theirs.get_srcSystem(),
+            theirs.get_srcComponent(),
+            theirs.get_seq(),
+        )
+
+
+def _signed(data: bytes) -> bytes:
+    return data[:2] + bytes((data[2] | mavlink.MAVLINK_IFLAG_SIGNED,)) + data[3:] + bytes(13)
+
+
+@pytest.mark.parametrize(
+    "mangle",
+    [
+        lambda d: d[:-1],  # the last frame is cut short
+        lambda d: d[:5],  # only part of a header
+        lambda d: d[:-3] + bytes((d[-3] ^ 1,)) + d[-2:],  # a payload bit flipped: bad CRC
+        _signed,
+        lambda d: b"\x00" + d,  # a stray byte first
+        lambda d: (
+            d + Framer(255, 190).frame(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+        ),  # another type
+        lambda d: _mavlink1_setpoint() + d,  # a MAVLink 1 frame first
+    ],
+)
+def test_deframer_refuses_every_other_chunk(mangle) -> None:
+    data, _ = _setpoints(3, seed=2)
+    assert decode_whole_frames(mangle(data), _SETPOINT_IDS) is None
+
+
+def _mavlink1_setpoint() -> bytes:
+    sender = mavlink.MAVLink(None, 255, 190)
+    message = sender.set_attitude_target_encode(0, 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5)
+    return message.pack(sender, force_mavlink1=True)
