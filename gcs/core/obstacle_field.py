@@ -309,7 +309,7 @@ class ObstacleField:
         return clearance
 
     def segment_clearance_and_source(
-        self, seg_a_m: ArrayLike, seg_b_m: ArrayLike
+        self, seg_a_m: ArrayLike, seg_b_m: ArrayLike, cap_m: float = np.inf
     ) -> tuple[FloatArray, NDArray[np.int64]]:
         """Least clearance along each segment (as :meth:`segment_clearance`) and the obstacle it is to.
 
@@ -319,6 +319,10 @@ class ObstacleField:
         all the segments' midpoints, then per segment. So a rollout among many obstacles costs
         about one distance per segment and nearby obstacle. Ties go to the first obstacle, disks
         before capsules, as in a full comparison.
+
+        With a finite ``cap_m``, a clearance of ``cap_m`` or more is reported as ``cap_m`` (source
+        −1): a caller that only compares clearances with a threshold below the cap gets the same
+        answers, and obstacles farther than the cap need not be measured at all.
         """
         a = np.asarray(seg_a_m, dtype=float).reshape(-1, 2)
         b = np.asarray(seg_b_m, dtype=float).reshape(-1, 2)
@@ -338,7 +342,7 @@ class ObstacleField:
             np.min(_far_corner(self.disk_center_m, lo, hi) - self.disk_radius_m, initial=np.inf),
             np.min(_far_corner(cap_mid, lo, hi) - self.capsule_radius_m, initial=np.inf),
         )
-        reach_all = upper_all + float(np.max(half)) + _PRUNE_SLACK_M
+        reach_all = min(upper_all, cap_m) + float(np.max(half)) + _PRUNE_SLACK_M
         disk = disk[_box_distance(self.disk_center_m, lo, hi) - self.disk_radius_m <= reach_all]
         cap = cap[_box_distance(cap_mid, lo, hi) - cap_reach <= reach_all]
         # Per segment, (K, M) layouts: reductions over obstacles run along the long axis.
@@ -347,8 +351,11 @@ class ObstacleField:
         # Clearance to an obstacle is at most the midpoints' distance less its radius...
         upper = (
             np.minimum(
-                np.min(disk_gap - self.disk_radius_m[disk, None], axis=0, initial=np.inf),
-                np.min(cap_gap - self.capsule_radius_m[cap, None], axis=0, initial=np.inf),
+                np.minimum(
+                    np.min(disk_gap - self.disk_radius_m[disk, None], axis=0, initial=np.inf),
+                    np.min(cap_gap - self.capsule_radius_m[cap, None], axis=0, initial=np.inf),
+                ),
+                cap_m,
             )
             + _PRUNE_SLACK_M
         )
@@ -370,6 +377,9 @@ class ObstacleField:
                 - self.capsule_radius_m[j]
             )
             source, best = _take_min_columns(d, self.capsule_source[cap], best, source)
+        if np.isfinite(cap_m):
+            far = best >= cap_m
+            best[far], source[far] = cap_m, -1
         return best, source
 
 

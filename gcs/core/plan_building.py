@@ -24,6 +24,8 @@ from protocols.graph import check_leader_paths
 # them by arc length and so cuts their corners by a few millimetres, finds them clear.
 PLANNING_ALLOWANCE_M = 0.05
 _FIRST_CHUNK = 256  # samples measured ahead first when looking for a plan's next violation
+# Plan checks compare clearances with the clearance only; beyond this much more they are not measured.
+CHECK_CAP_ABOVE_M = 1.0
 
 
 class InfeasibleError(Exception):
@@ -49,6 +51,11 @@ class PlanningContext:
     committed_points: tuple[tuple[Phase, ...], dict[float, FloatArray]] | None = None  # at single points
     roller: Roller = field(init=False)
     leader_path_enu_m: tuple[Vec3, ...] = field(init=False)
+
+    @property
+    def cap_m(self) -> float:
+        """Clearance above which plan checks need no exact value (see ``check_positions``), metres."""
+        return self.config.clearance_m + CHECK_CAP_ABOVE_M
 
     def __post_init__(self) -> None:
         self.leader_path_enu_m = lift(self.path.points_m, self.config.altitude_m)
@@ -277,7 +284,7 @@ def grid_slice(ctx: PlanningContext, s_from: float, s_to: float) -> tuple[int, i
 
 def check_window(ctx: PlanningContext, phases: Sequence[Phase], lo: int, hi: int) -> RolloutCheck:
     """Clearance and separation of ``phases`` (extending ``ctx.phases``) on ``s_grid[lo:hi]``."""
-    return check_positions(rollout_window(ctx, phases, lo, hi), ctx.s_grid[lo:hi], ctx.field)
+    return check_positions(rollout_window(ctx, phases, lo, hi), ctx.s_grid[lo:hi], ctx.field, cap_m=ctx.cap_m)
 
 
 def check_committed(ctx: PlanningContext, upto: int | None = None) -> RolloutCheck:
@@ -305,10 +312,12 @@ def check_committed(ctx: PlanningContext, upto: int | None = None) -> RolloutChe
     positions = committed_rollout(ctx)
     hi = max(upto, valid)
     if valid < 2 or last is None:
-        check = check_positions(positions[:hi], ctx.s_grid[:hi], ctx.field)
+        check = check_positions(positions[:hi], ctx.s_grid[:hi], ctx.field, cap_m=ctx.cap_m)
     else:
         old, lo = last[1], valid - 1
-        tail = check_positions(positions[lo:hi], ctx.s_grid[lo:hi], ctx.field, first_point=False)
+        tail = check_positions(
+            positions[lo:hi], ctx.s_grid[lo:hi], ctx.field, first_point=False, cap_m=ctx.cap_m
+        )
         check = RolloutCheck(
             s_m=ctx.s_grid[:hi],
             positions_m=positions[:hi],

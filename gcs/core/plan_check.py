@@ -160,8 +160,9 @@ class RolloutCheck:
     Attributes:
         s_m: (T,) swarm-leader arc lengths.
         positions_m: (T, N, 2) vehicle positions.
-        clearance_m: (T - 1, N) least obstacle clearance on each vehicle's move between samples.
-        clearance_source: (T - 1, N) obstacle index of that clearance (−1: no obstacle).
+        clearance_m: (T - 1, N) least obstacle clearance on each vehicle's move between samples
+            (at most the cap it was measured with, see :func:`check_positions`).
+        clearance_source: (T - 1, N) obstacle index of that clearance (−1: none within the cap).
         separation_m: (T,) least vehicle–vehicle distance at each sample.
     """
 
@@ -223,22 +224,30 @@ def check_plan(plan: Plan, field: ObstacleField, s_m: FloatArray) -> RolloutChec
 
 
 def check_positions(
-    positions: FloatArray, s_m: FloatArray, field: ObstacleField, *, first_point: bool = True
+    positions: FloatArray,
+    s_m: FloatArray,
+    field: ObstacleField,
+    *,
+    first_point: bool = True,
+    cap_m: float = np.inf,
 ) -> RolloutCheck:
     """Measure clearance and separation along a rollout ``positions`` (T, N, 2) at ``s_m`` (T,).
 
     With ``first_point`` the first sample's own clearance (a polygon's inside test) is folded
     into the first move's; without it the moves alone are measured, so that a check can be
-    continued from a sample of an earlier one.
+    continued from a sample of an earlier one. Clearances of ``cap_m`` or more are reported as
+    ``cap_m`` (see :meth:`ObstacleField.segment_clearance_and_source`).
     """
     count = positions.shape[1]
     a = positions[:-1].reshape(-1, 2)
     b = positions[1:].reshape(-1, 2)
-    clearance, source = field.segment_clearance_and_source(a, b)
+    clearance, source = field.segment_clearance_and_source(a, b, cap_m)
     clearance = clearance.reshape(-1, count)
     source = source.reshape(-1, count)
     if first_point and len(clearance):
         start_clear, start_source = field.point_clearance_and_source(positions[0])
+        start_source = np.where(start_clear >= cap_m, -1, start_source)
+        start_clear = np.minimum(start_clear, cap_m)
         # A polygon wholly containing a move is caught by the end point's inside test.
         clearance[0] = np.minimum(clearance[0], start_clear)
         source[0] = np.where(start_clear < clearance[0] + 1e-12, start_source, source[0])

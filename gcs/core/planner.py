@@ -52,7 +52,7 @@ from gcs.core.plan_building import (
     plan_of,
     rollout_window,
 )
-from gcs.core.plan_check import RolloutCheck, Violation
+from gcs.core.plan_check import RolloutCheck, Violation, check_positions
 from gcs.core.planner_config import PlannerConfig, validate_config
 from gcs.core.polyline import Polyline
 from gcs.core.switch_candidates import SPLIT_MODES, Candidate, line_candidate, split_candidate
@@ -169,11 +169,11 @@ def _safe_samples(ctx: PlanningContext, check: RolloutCheck) -> np.ndarray:
 
 def _finish(ctx: PlanningContext, check: RolloutCheck) -> Plan:
     plan = plan_of(ctx, ctx.phases, cost=check.distance_flown_m())
-    return replace(
-        plan,
-        min_clearance_m=float(np.min(check.clearance_m)) if check.clearance_m.size else float("inf"),
-        min_separation_m=float(np.min(check.separation_m)),
-    )
+    least = float(np.min(check.clearance_m)) if check.clearance_m.size else float("inf")
+    if least >= ctx.cap_m:  # nothing within the checks' cap: measure the least clearance itself
+        exact = check_positions(check.positions_m, check.s_m, ctx.field)
+        least = float(np.min(exact.clearance_m)) if exact.clearance_m.size else float("inf")
+    return replace(plan, min_clearance_m=least, min_separation_m=float(np.min(check.separation_m)))
 
 
 def _resolve(ctx: PlanningContext, violation: Violation, cursor: float) -> tuple[list[Phase], float]:
