@@ -108,9 +108,10 @@ class Roller:
     def blend(self, positions: FloatArray, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
         """``positions`` (T, N, 2) at ``s_m`` with each of ``phases`` blended in over its transition."""
         for phase in phases:
+            if not len(s_m) or s_m[-1] <= phase.trigger_s_m:  # not started anywhere (s_m increases)
+                continue
             progress = np.clip((s_m - phase.trigger_s_m) / self.transition_m, 0.0, 1.0)[:, None, None]
-            if np.any(progress > 0.0):
-                positions = positions + progress * (self.phase_positions(phase, s_m) - positions)
+            positions = positions + progress * (self.phase_positions(phase, s_m) - positions)
         return positions
 
     def rollout(self, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:

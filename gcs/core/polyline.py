@@ -25,10 +25,14 @@ class Polyline:
     arc_m: FloatArray
     _x: FloatArray = field(init=False, repr=False)  # contiguous coordinates, for np.interp
     _y: FloatArray = field(init=False, repr=False)
+    _first_direction: FloatArray = field(init=False, repr=False)  # unit vector of the first leg
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_x", np.ascontiguousarray(self.points_m[:, 0]))
         object.__setattr__(self, "_y", np.ascontiguousarray(self.points_m[:, 1]))
+        first = self.points_m[1] - self.points_m[0]
+        length = float(np.linalg.norm(first))
+        object.__setattr__(self, "_first_direction", first / length if length > 0.0 else np.zeros(2))
 
     @classmethod
     def through(cls, points_m: ArrayLike) -> Polyline:
@@ -57,10 +61,7 @@ class Polyline:
     def at_extended(self, s_m: ArrayLike) -> FloatArray:
         """Like :meth:`at`, but before the start the path continues straight back along its first leg."""
         s = np.asarray(s_m, dtype=float)
-        first = self.points_m[1] - self.points_m[0]
-        length = float(np.linalg.norm(first))
-        direction = first / length if length > 0.0 else np.zeros(2)
-        return self.at(s) + np.minimum(s, 0.0)[..., None] * direction
+        return self.at(s) + np.minimum(s, 0.0)[..., None] * self._first_direction
 
     def heading(self, s_m: ArrayLike) -> FloatArray:
         """ENU heading (radians, 0 = east, counter-clockwise) of the chord around each ``s_m``."""
