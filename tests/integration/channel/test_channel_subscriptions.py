@@ -112,7 +112,9 @@ def test_channels_of_one_configuration_share_a_session_and_still_see_each_other_
 ) -> None:
     observer = open_channel(GCS_SYSTEM_ID, [])
     first, second = open_channel(1, [2]), open_channel(2, [1])
-    assert first.zid == second.zid != observer.zid  # one zenoh session per configuration
+    # One zenoh session per configuration, and the agents' (connect to the observer's endpoint)
+    # joins the observer's own rather than linking to it over loopback TCP.
+    assert first.zid == second.zid == observer.zid
     assert first.wait_for_presence([2], WAIT_S) == frozenset()
     step = _publish_until_seen(second, first, 1)
     assert first.wait_for_step(step * STEP_US, WAIT_S) == {2: state_for(2, step * STEP_US, step - 1)}
