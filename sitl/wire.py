@@ -3,14 +3,15 @@
 The Fleet reports the paper's frame (ENU world, FLU body, Euler angles and Euler-angle rates, SI
 units). MAVLink wants NED/FRD, body rates, quaternions, WGS84 integers, centimetres per second and
 centi-degrees. Converting per message in Python would dominate the step time for a large swarm,
-so :func:`wire_state` converts every vehicle once per control period with numpy (through
-``protocols.frames``, the only module that knows the frame rules) and hands the endpoints plain
-Python lists, one row per vehicle, ready to be packed.
+so :class:`WireState` converts every vehicle at once with numpy (through ``protocols.frames``, the
+only module that knows the frame rules), each field at most once per control period and only
+if a message due in that period reads it, and hands the endpoints plain Python lists, one row per
+vehicle, ready to be packed.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -22,9 +23,18 @@ _PWM_MIN = 1000
 _PWM_SPAN = 1000
 
 
-@dataclass(frozen=True)
 class WireState:
     """One control period's telemetry for N vehicles in MAVLink units; row i is vehicle index i.
+
+    Read-only. Each group of fields is converted for all vehicles the first time a message of the
+    period needs it, and kept: a field that no message due this period reads (the quaternion and
+    WGS84 position at their default 10 Hz, the wind, GPS course) costs nothing.
+
+    Args:
+        telemetry: the fleet's ``FleetTelemetry`` (paper frame, SI units), N rows.
+        home: the world's home, the origin of the local NED frame.
+        omega_max_rad_s: each vehicle's rotor speed limit in rad/s (scalar or N values), the PWM
+            full scale of SERVO_OUTPUT_RAW.
 
     Attributes:
         t_us: simulated time in microseconds.
@@ -52,32 +62,135 @@ class WireState:
         home_lat_e7, home_lon_e7, home_alt_mm: the home position (HOME_POSITION).
     """
 
-    t_us: int
-    time_boot_ms: int
-    euler_ned_rad: list[list[float]]
-    body_rates_rad_s: list[list[float]]
-    quaternion_ned: list[list[float]]
-    pos_ned_m: list[list[float]]
-    vel_ned_mps: list[list[float]]
-    lat_e7: list[int]
-    lon_e7: list[int]
-    alt_mm: list[int]
-    relative_alt_mm: list[int]
-    vel_ned_cms: list[list[int]]
-    ground_speed_cms: list[int]
-    heading_cdeg: list[int]
-    course_cdeg: list[int]
-    servo_pwm: list[list[int]]
-    wind_direction_deg: list[float]
-    wind_speed_mps: list[float]
-    wind_speed_z_mps: list[float]
-    armed: list[bool]
-    custom_mode: list[int]
-    landed_state: list[int]
-    crashed: list[bool]
-    home_lat_e7: int
-    home_lon_e7: int
-    home_alt_mm: int
+    def __init__(self, telemetry: Any, home: frames.GeoPoint, omega_max_rad_s: ArrayLike) -> None:
+        self._telemetry = telemetry
+        self._home = home
+        self._omega_max_rad_s = omega_max_rad_s
+        self.t_us = int(telemetry.t_us)
+        self.time_boot_ms = self.t_us // 1000
+        self.home_lat_e7 = round(home.lat_deg * 1e7)
+        self.home_lon_e7 = round(home.lon_deg * 1e7)
+        self.home_alt_mm = round(home.alt_m * 1000.0)
+
+    # ---- attitude ------------------------------------------------------------------------------
+
+    @cached_property
+    def _euler_ned(self) -> np.ndarray:
+        return frames.euler_ned_from_paper(self._telemetry.euler_rad)
+
+    @cached_property
+    def euler_ned_rad(self) -> list[list[float]]:
+        return self._euler_ned.tolist()
+
+    @cached_property
+    def body_rates_rad_s(self) -> list[list[float]]:
+        rates_ned = frames.euler_rates_ned_from_paper(self._telemetry.euler_rates_rad_s)
+        return frames.body_rates_from_euler_rates(self._euler_ned, rates_ned).tolist()
+
+    @cached_property
+    def quaternion_ned(self) -> list[list[float]]:
+        return frames.quaternion_from_euler(self._euler_ned).tolist()
+
+    @cached_property
+    def heading_cdeg(self) -> list[int]:
+        return _centidegrees(self._euler_ned[:, 2]).tolist()
+
+    # ---- position and velocity -----------------------------------------------------------------
+
+    @cached_property
+    def _pos_ned(self) -> np.ndarray:
+        return frames.enu_to_ned(self._telemetry.pos_enu_m)
+
+    @cached_property
+    def _vel_ned(self) -> np.ndarray:
+        return frames.enu_to_ned(self._telemetry.vel_enu_mps)
+
+    @cached_property
+    def _geodetic(self) -> np.ndarray:
+        return frames.geodetic_from_local_ned(self._pos_ned, self._home)
+
+    @cached_property
+    def pos_ned_m(self) -> list[list[float]]:
+        return self._pos_ned.tolist()
+
+    @cached_property
+    def vel_ned_mps(self) -> list[list[float]]:
+        return self._vel_ned.tolist()
+
+    @cached_property
+    def lat_e7(self) -> list[int]:
+        return np.rint(self._geodetic[:, 0] * 1e7).astype(np.int64).tolist()
+
+    @cached_property
+    def lon_e7(self) -> list[int]:
+        return np.rint(self._geodetic[:, 1] * 1e7).astype(np.int64).tolist()
+
+    @cached_property
+    def alt_mm(self) -> list[int]:
+        return np.rint(self._geodetic[:, 2] * 1000.0).astype(np.int64).tolist()
+
+    @cached_property
+    def relative_alt_mm(self) -> list[int]:
+        return np.rint(-self._pos_ned[:, 2] * 1000.0).astype(np.int64).tolist()
+
+    @cached_property
+    def vel_ned_cms(self) -> list[list[int]]:
+        return np.rint(self._vel_ned * 100.0).astype(np.int64).tolist()
+
+    @cached_property
+    def ground_speed_cms(self) -> list[int]:
+        vel = self._vel_ned
+        return np.rint(np.hypot(vel[:, 0], vel[:, 1]) * 100.0).astype(np.int64).tolist()
+
+    @cached_property
+    def course_cdeg(self) -> list[int]:
+        vel = self._vel_ned
+        return _centidegrees(np.arctan2(vel[:, 1], vel[:, 0])).tolist()
+
+    # ---- motors and wind -----------------------------------------------------------------------
+
+    @cached_property
+    def servo_pwm(self) -> list[list[int]]:
+        rotor_fraction = np.asarray(self._telemetry.rotor_speed_rad_s, dtype=float) / np.reshape(
+            np.asarray(self._omega_max_rad_s, dtype=float), (-1, 1)
+        )
+        return (_PWM_MIN + np.rint(_PWM_SPAN * np.clip(rotor_fraction, 0.0, 1.0)).astype(np.int64)).tolist()
+
+    @cached_property
+    def _wind_ned(self) -> np.ndarray:
+        return frames.enu_to_ned(self._telemetry.wind_enu_mps)
+
+    @cached_property
+    def wind_speed_mps(self) -> list[float]:
+        return np.hypot(self._wind_ned[:, 0], self._wind_ned[:, 1]).tolist()
+
+    @cached_property
+    def wind_direction_deg(self) -> list[float]:
+        wind = self._wind_ned
+        from_deg = np.rad2deg(np.arctan2(-wind[:, 1], -wind[:, 0])) % 360.0
+        return np.where(np.hypot(wind[:, 0], wind[:, 1]) > 0.0, from_deg, 0.0).tolist()  # calm: 0
+
+    @cached_property
+    def wind_speed_z_mps(self) -> list[float]:
+        return self._wind_ned[:, 2].tolist()
+
+    # ---- state ---------------------------------------------------------------------------------
+
+    @cached_property
+    def armed(self) -> list[bool]:
+        return np.asarray(self._telemetry.armed, dtype=bool).tolist()
+
+    @cached_property
+    def custom_mode(self) -> list[int]:
+        return np.asarray(self._telemetry.mode, dtype=np.int64).tolist()
+
+    @cached_property
+    def landed_state(self) -> list[int]:
+        return np.asarray(self._telemetry.landed_state, dtype=np.int64).tolist()
+
+    @cached_property
+    def crashed(self) -> list[bool]:
+        return np.asarray(self._telemetry.crashed, dtype=bool).tolist()
 
 
 def _centidegrees(angle_rad: np.ndarray) -> np.ndarray:
@@ -86,55 +199,5 @@ def _centidegrees(angle_rad: np.ndarray) -> np.ndarray:
 
 
 def wire_state(telemetry: Any, home: frames.GeoPoint, omega_max_rad_s: ArrayLike) -> WireState:
-    """Convert a ``FleetTelemetry`` (ARCHITECTURE.md) to MAVLink units for every vehicle.
-
-    Args:
-        telemetry: the fleet's telemetry (paper frame, SI units), N rows.
-        home: the world's home, the origin of the local NED frame.
-        omega_max_rad_s: each vehicle's rotor speed limit in rad/s (scalar or N values), the
-            PWM full scale of SERVO_OUTPUT_RAW.
-    """
-    euler_ned = frames.euler_ned_from_paper(telemetry.euler_rad)
-    rates_ned = frames.euler_rates_ned_from_paper(telemetry.euler_rates_rad_s)
-    body_rates = frames.body_rates_from_euler_rates(euler_ned, rates_ned)
-    quaternion = frames.quaternion_from_euler(euler_ned)
-    pos_ned = frames.enu_to_ned(telemetry.pos_enu_m)
-    vel_ned = frames.enu_to_ned(telemetry.vel_enu_mps)
-    geodetic = frames.geodetic_from_local_ned(pos_ned, home)
-    ground_speed = np.hypot(vel_ned[:, 0], vel_ned[:, 1])
-    rotor_fraction = np.asarray(telemetry.rotor_speed_rad_s, dtype=float) / np.reshape(
-        np.asarray(omega_max_rad_s, dtype=float), (-1, 1)
-    )
-    pwm = _PWM_MIN + np.rint(_PWM_SPAN * np.clip(rotor_fraction, 0.0, 1.0)).astype(np.int64)
-    wind_ned = frames.enu_to_ned(telemetry.wind_enu_mps)
-    wind_speed = np.hypot(wind_ned[:, 0], wind_ned[:, 1])
-    wind_from_deg = np.rad2deg(np.arctan2(-wind_ned[:, 1], -wind_ned[:, 0])) % 360.0  # calm: 0
-    t_us = int(telemetry.t_us)
-    return WireState(
-        t_us=t_us,
-        time_boot_ms=t_us // 1000,
-        euler_ned_rad=euler_ned.tolist(),
-        body_rates_rad_s=body_rates.tolist(),
-        quaternion_ned=quaternion.tolist(),
-        pos_ned_m=pos_ned.tolist(),
-        vel_ned_mps=vel_ned.tolist(),
-        lat_e7=np.rint(geodetic[:, 0] * 1e7).astype(np.int64).tolist(),
-        lon_e7=np.rint(geodetic[:, 1] * 1e7).astype(np.int64).tolist(),
-        alt_mm=np.rint(geodetic[:, 2] * 1000.0).astype(np.int64).tolist(),
-        relative_alt_mm=np.rint(-pos_ned[:, 2] * 1000.0).astype(np.int64).tolist(),
-        vel_ned_cms=np.rint(vel_ned * 100.0).astype(np.int64).tolist(),
-        ground_speed_cms=np.rint(ground_speed * 100.0).astype(np.int64).tolist(),
-        heading_cdeg=_centidegrees(euler_ned[:, 2]).tolist(),
-        course_cdeg=_centidegrees(np.arctan2(vel_ned[:, 1], vel_ned[:, 0])).tolist(),
-        servo_pwm=pwm.tolist(),
-        wind_direction_deg=np.where(wind_speed > 0.0, wind_from_deg, 0.0).tolist(),
-        wind_speed_mps=wind_speed.tolist(),
-        wind_speed_z_mps=wind_ned[:, 2].tolist(),
-        armed=np.asarray(telemetry.armed, dtype=bool).tolist(),
-        custom_mode=np.asarray(telemetry.mode, dtype=np.int64).tolist(),
-        landed_state=np.asarray(telemetry.landed_state, dtype=np.int64).tolist(),
-        crashed=np.asarray(telemetry.crashed, dtype=bool).tolist(),
-        home_lat_e7=round(home.lat_deg * 1e7),
-        home_lon_e7=round(home.lon_deg * 1e7),
-        home_alt_mm=round(home.alt_m * 1000.0),
-    )
+    """The :class:`WireState` of a ``FleetTelemetry`` (ARCHITECTURE.md), converted as it is read."""
+    return WireState(telemetry, home, omega_max_rad_s)

@@ -175,7 +175,7 @@ class Autopilot:
         return ACCEPTED
 
     def set_attitude_target(
-        self, i: int, t_us: int, euler_rad: FloatArray | None, thrust_n: float | None
+        self, i: int, t_us: int, euler_rad: tuple[float, float, float] | None, thrust_n: float | None
     ) -> CommandOutcome:
         """Store an attitude (paper frame, rad) and/or thrust (N) setpoint; ``None`` keeps the old.
 

@@ -97,6 +97,18 @@ def _start_poses(
     return pos, yaw
 
 
+def _three_finite_angles(value: ArrayLike) -> tuple[float, float, float] | None:
+    """Three finite floats from a (3,) array or sequence, else None (checked with floats: per setpoint)."""
+    values = value.tolist() if isinstance(value, np.ndarray) else value
+    try:
+        roll, pitch, yaw = (float(v) for v in values)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        return None
+    if not (math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)):
+        return None
+    return roll, pitch, yaw
+
+
 class Fleet:
     """N quadrotors, their autopilots and their world, advanced in whole physics steps.
 
@@ -160,6 +172,7 @@ class Fleet:
         self.params = params
         self._constants = ModelConstants.from_params(params.vehicle)
         self._dt_s = params.physics_step_us * 1e-6
+        self._max_thrust_n = params.vehicle.max_thrust_n
         self._integrator = Rk4Integrator(self.count, self._constants)
         self._mixer = Mixer(params.vehicle, self._constants, self._dt_s)
         self._attitude = BacksteppingAttitude(params.autopilot, self._constants, self.count)
@@ -310,8 +323,8 @@ class Fleet:
             return refused
         euler = None
         if euler_rad is not None:
-            euler = np.asarray(euler_rad, dtype=float)
-            if euler.shape != (3,) or not np.all(np.isfinite(euler)):
+            euler = _three_finite_angles(euler_rad)
+            if euler is None:
                 return denied("attitude setpoint must be three finite angles")
             if abs(euler[0]) > math.pi or abs(euler[1]) > math.pi / 2.0:
                 return denied("attitude setpoint out of range (|roll| <= pi, |pitch| <= pi/2)")
@@ -320,7 +333,7 @@ class Fleet:
             value = float(thrust_normalised)
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 return denied(f"thrust must be in [0, 1], got {thrust_normalised}")
-            thrust_n = float(thrust_newtons(value, self.params.vehicle.max_thrust_n))
+            thrust_n = float(thrust_newtons(value, self._max_thrust_n))
         return self._autopilot.set_attitude_target(i, self.time_us, euler, thrust_n)
 
     # ----- parameters -----------------------------------------------------------------------
