@@ -71,6 +71,8 @@ class SitlProcess:
             # short enough that a wait (no telemetry meanwhile) never reads as a lost link.
             "--grace-s", repr(mission.safety.link_loss_timeout_s / 2.0),
         ]  # fmt: skip
+        for sysid, silent_at_s in sorted(mission.silences().items()):
+            command += ["--silence", f"{sysid}@{silent_at_s!r}"]
         log_path = out_dir / "sitl.log"
         with log_path.open("wb") as log:
             process = subprocess.Popen(

@@ -22,7 +22,13 @@ from pydantic_core import PydanticCustomError
 from protocols import graph
 from protocols.errors import UserError
 from protocols.mission_checks import mission_problems
-from protocols.mission_derive import effective_model, formation_offsets, leader_indices, topology_edges
+from protocols.mission_derive import (
+    effective_model,
+    formation_offsets,
+    leader_indices,
+    topology_edges,
+    vehicle_index,
+)
 from protocols.mission_file import Document, describe, format_path, read_mission_document, resolve_location
 from protocols.mission_models import (
     NAME_PATTERN,
@@ -35,6 +41,7 @@ from protocols.mission_models import (
     Reference,
     Safety,
     Section,
+    SilenceFault,
     Timing,
     Topology,
     Vehicle,
@@ -80,6 +87,8 @@ class Mission(Section):
             blocks the planned flight makes the swarm hold, re-plan from there and fly on, or
             land where it is when there is no plan (the run then fails saying why).
         gains, safety, timing, outputs, planner, zenoh: see their models.
+        faults: faults the built-in SITL injects (a vehicle that goes silent in flight), to test
+            how the swarm copes.
         vehicle_model: mass and thrust of every vehicle, where its own ``model`` leaves a field out.
     """
 
@@ -100,6 +109,7 @@ class Mission(Section):
     outputs: Outputs = Outputs()
     planner: Planner = Planner()
     zenoh: Zenoh = Zenoh()
+    faults: list[SilenceFault] = Field(default_factory=list)
     vehicle_model: VehicleModel = VehicleModel()
 
     @model_validator(mode="before")
@@ -141,6 +151,13 @@ class Mission(Section):
             if vehicle.system_id == system_id:
                 return vehicle
         raise UserError(f"the mission of swarm {self.swarm} has no vehicle with system id {system_id}.")
+
+    def silences(self) -> dict[int, float]:
+        """The simulated time (s) each faulty vehicle goes silent at, by system id (``faults``)."""
+        return {
+            self.vehicles[vehicle_index(self.vehicles, f.vehicle)].system_id: f.silent_at_s
+            for f in self.faults
+        }
 
     def leader_ids(self) -> tuple[int, ...]:
         """System ids of the initial leaders, in file order."""

@@ -21,6 +21,7 @@ from protocols.mission_derive import (
     formation_offsets,
     leader_indices,
     topology_edges,
+    vehicle_index,
 )
 from protocols.mission_models import SITL
 
@@ -266,6 +267,29 @@ def check_timing(mission: Mission) -> list[Problem]:
     return problems
 
 
+def check_faults(mission: Mission) -> list[Problem]:
+    """Each fault names a simulated vehicle, at most once."""
+    problems: list[Problem] = []
+    seen: set[int] = set()
+    for k, fault in enumerate(mission.faults):
+        index = vehicle_index(mission.vehicles, fault.vehicle)
+        path: Path = ("faults", k, "vehicle")
+        if index is None:
+            problems.append((path, f"{fault.vehicle!r} is not a vehicle of the mission"))
+        elif mission.vehicles[index].connection != SITL:
+            problems.append(
+                (
+                    path,
+                    f"{mission.vehicles[index].name} is not simulated; only the built-in SITL injects faults",
+                )
+            )
+        elif index in seen:
+            problems.append((path, f"{mission.vehicles[index].name} already has a fault"))
+        else:
+            seen.add(index)
+    return problems
+
+
 CHECKS = (
     check_finite,
     check_vehicles,
@@ -274,6 +298,7 @@ CHECKS = (
     check_topology,
     check_geometry,
     check_timing,
+    check_faults,
 )
 
 

@@ -276,6 +276,19 @@ class Timing(Section):
         return {**DEFAULT_MESSAGE_RATES_HZ, **value} if isinstance(value, dict) else value
 
 
+class SilenceFault(Section):
+    """A simulated vehicle that goes silent in flight, as with a dead radio (fault injection).
+
+    Attributes:
+        vehicle: the vehicle (name or system id); it must be simulated (``connection: sitl``).
+        silent_at_s: simulated time from which it sends nothing and ignores what it receives;
+            its physics (and its autopilot's setpoint-loss failsafe) keep running.
+    """
+
+    vehicle: VehicleRef
+    silent_at_s: Annotated[float, Field(ge=0.0)]
+
+
 class Outputs(Section):
     """Where a run writes its tlogs, metrics.json and figures."""
 

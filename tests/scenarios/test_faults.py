@@ -11,6 +11,7 @@ import pytest
 
 from gcs.cli import main
 from gcs.supervisor import Supervisor
+from gcs.telemetry import read_tlog
 from protocols.errors import UserError
 from tests.scenarios.conftest import MISSIONS, edited_mission
 
@@ -46,7 +47,29 @@ def test_invalid_mission_never_starts_anything(tmp_path: Path, capsys: pytest.Ca
     assert not out_dir.exists()
 
 
-def test_vehicle_lost_in_flight_is_reported_and_the_rest_land(tmp_path: Path) -> None:
+def test_vehicle_that_goes_silent_in_flight_is_reported_and_the_rest_land(tmp_path: Path) -> None:
+    def f2_radio_dies_at_15_s(document: dict) -> None:
+        document["faults"] = [{"vehicle": "F2", "silent_at_s": 15.0}]
+        document["outputs"]["plots"] = False
+
+    mission = edited_mission("paper-s1-diamond", tmp_path / "silent.yaml", f2_radio_dies_at_15_s)
+    result = Supervisor(mission, tmp_path / "run").run()
+    assert not result.ok
+    silent = result.outcomes[3]
+    assert silent.status == "link_lost", silent
+    assert "vehicle 3 (F2) sent nothing for 2 s" in silent.reason
+    for sysid in (1, 2, 4):
+        outcome = result.outcomes[sysid]
+        assert outcome.status == "neighbour_lost", outcome
+        assert 3 in outcome.lost
+        assert outcome.landed, outcome
+    # Its tlog stops where its radio died; the others' go on to their landing.
+    assert read_tlog(result.out_dir / "vehicle-3.tlog").t_s[-1] < 15.0
+    assert min(read_tlog(result.out_dir / f"vehicle-{i}.tlog").t_s[-1] for i in (1, 2, 4)) > 15.0
+    assert result.metrics["collisions"]["count"] == 0
+
+
+def test_agent_killed_in_flight_is_reported_and_the_rest_land(tmp_path: Path) -> None:
     killed: list[int] = []
     supervisor: Supervisor | None = None
 
