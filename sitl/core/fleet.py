@@ -217,10 +217,11 @@ class Fleet:
             self._wind_acc = wind_acceleration(self._wind, self._constants)
         elif not self._numpy_reference:
             steps = min(max_steps, self._autopilot.steps_until_tick(t_us, step_us))
+        checks_due = True
         if self._numpy_reference:
             self._numpy_step(euler_d, thrust_n, motors_on)
         else:
-            steps = advance(
+            steps, checks_due = advance(
                 state=state,
                 rotor_speed_rad_s=self._rotor_speed,
                 gyro_omega=self._gyro,
@@ -237,7 +238,8 @@ class Fleet:
                 guard=self._collisions.guard(state[POSITION], self._autopilot.crashed),
             )
         self.time_us = t_us + steps * step_us
-        self._check_crashes(self._on_ground, self._impact, events)
+        if checks_due:
+            self._check_crashes(self._on_ground, self._impact, events)
         return steps
 
     def _numpy_step(self, euler_d: FloatArray, thrust_n: FloatArray, motors_on: NDArray[np.bool_]) -> None:

@@ -11,7 +11,8 @@ wind do not change, so the fleet calls :func:`advance` once per tick interval. W
 between is the crash checks' business (:mod:`sitl.core.world`), which run in Python on the state
 after the call. So that skipping them for the steps inside a call changes nothing, the kernel
 stops after the first step at which any of those checks could find something or would refresh
-its caches (see :class:`CrashGuard`); the fleet then runs them exactly as after every step.
+its caches (see :class:`~sitl.core.world.CrashGuard`); the fleet then runs them exactly as after
+every step, and skips them when nothing is due after the last step.
 
 Arrays are component-major as in :mod:`sitl.core.dynamics`: state (12, N), rotor speeds (4, N).
 """
@@ -263,7 +264,7 @@ def _advance(  # noqa: PLR0917 (numba: positional arguments)
     half_skin_sq: float,
     candidates: NDArray[np.intp],
     contact_sq: float,
-) -> int:
+) -> tuple[int, bool]:
     work = np.empty(44)
     k = np.empty((4, 12))
     count = state.shape[1]
@@ -285,7 +286,7 @@ def _advance(  # noqa: PLR0917 (numba: positional arguments)
                 k,
             )
             _ground(state, n, on_ground, impact)
-        if step + 1 < steps and _checks_due(
+        if _checks_due(
             state,
             on_ground,
             impact,
@@ -298,8 +299,8 @@ def _advance(  # noqa: PLR0917 (numba: positional arguments)
             candidates,
             contact_sq,
         ):
-            return step + 1
-    return steps
+            return step + 1, True
+    return steps, False
 
 
 def advance(
@@ -318,7 +319,7 @@ def advance(
     on_ground: BoolArray,
     impact_mps: FloatArray,
     guard: CrashGuard,
-) -> int:
+) -> tuple[int, bool]:
     """Run up to ``steps`` physics steps in place; stop early after one that needs the crash checks.
 
     Args:
@@ -338,32 +339,32 @@ def advance(
         guard: when to stop early.
 
     Returns:
-        The number of steps run (1..steps).
+        The number of steps run (1..steps), and whether the crash checks must run now; when
+        not, they would find nothing and refresh no cache, so the caller may skip them.
     """
-    return int(
-        _advance(
-            state,
-            rotor_speed_rad_s,
-            gyro_omega,
-            euler_d_rad,
-            thrust_n,
-            motors_on,
-            wind_acc,
-            coefficients,
-            inverse_mix,
-            input_matrix,
-            steps,
-            on_ground,
-            impact_mps,
-            guard.crashed,
-            guard.obstacle_at,
-            guard.obstacle_free_sq,
-            guard.pairs_at,
-            guard.half_skin_sq,
-            guard.candidates,
-            guard.contact_sq,
-        )
+    steps_run, checks_due = _advance(
+        state,
+        rotor_speed_rad_s,
+        gyro_omega,
+        euler_d_rad,
+        thrust_n,
+        motors_on,
+        wind_acc,
+        coefficients,
+        inverse_mix,
+        input_matrix,
+        steps,
+        on_ground,
+        impact_mps,
+        guard.crashed,
+        guard.obstacle_at,
+        guard.obstacle_free_sq,
+        guard.pairs_at,
+        guard.half_skin_sq,
+        guard.candidates,
+        guard.contact_sq,
     )
+    return int(steps_run), bool(checks_due)
 
 
 def compile_now() -> None:
