@@ -15,7 +15,8 @@ from protocols.mission import Mission, MissionError, load_mission
 from protocols.world import World
 
 MISSIONS_DIR = Path(__file__).resolve().parents[3] / "missions"
-PAPER_MISSIONS = sorted(MISSIONS_DIR.glob("*.yaml"))
+MISSION_FILES = sorted(MISSIONS_DIR.glob("*.yaml"))
+PAPER_MISSIONS = sorted(MISSIONS_DIR.glob("paper-*.yaml"))
 
 MINIMAL = {
     "swarm": "test",
@@ -53,12 +54,17 @@ def test_the_paper_missions_are_all_there() -> None:
     }
 
 
-@pytest.mark.parametrize("path", PAPER_MISSIONS, ids=lambda p: p.stem)
-def test_every_mission_file_validates_and_documents_its_departures(path: Path) -> None:
+@pytest.mark.parametrize("path", MISSION_FILES, ids=lambda p: p.stem)
+def test_every_mission_file_validates_and_says_what_it_flies(path: Path) -> None:
     mission = load_mission(path)
     assert mission.topology_report().ok
-    assert "paper" in path.read_text(encoding="utf-8").split("\n", 1)[0].lower()
-    assert "departure" in path.read_text(encoding="utf-8").lower()
+    text = path.read_text(encoding="utf-8")
+    assert text.startswith("# ")
+    if path.stem.startswith("paper-"):
+        assert "paper" in text.split("\n", 1)[0].lower()
+        assert "departure" in text.lower()
+    else:
+        assert "not from the paper" in text.lower()
 
 
 def test_s1_matches_the_paper_table() -> None:
