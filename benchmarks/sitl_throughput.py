@@ -16,6 +16,13 @@ For each fleet size N it prints the real-time factor (simulated seconds per seco
 One MAVLink network holds at most 254 vehicles (one-byte system ids, 255 is the GCS), so the
 telemetry column is measured up to N = 250 and left blank for N = 1000.
 
+``step us``: the simulator's side of one lockstep control step over real TCP sockets, in this
+process: every vehicle armed in GUIDED, a client socket per vehicle sends the step's
+SET_ATTITUDE_TARGET (packed beforehand), and :meth:`~sitl.simulator.Simulator.serve_once` is timed
+until it has advanced: poll, receive and decode N setpoints, ``Fleet.step``, telemetry conversion,
+encoding and one TCP write per vehicle. The clients' own work is not counted. This is the
+simulator's share of a lockstep mission's step time (the GCS's share comes on top).
+
 The last line is a lockstep run end to end (``lockstep_rtf``): the ``swarm-gcs sitl`` subprocess
 and a minimal GCS in this process answering every step over TCP (wall clock, two processes).
 
@@ -28,6 +35,7 @@ the best of ``--repeats`` runs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import signal
@@ -44,7 +52,7 @@ from protocols import frames
 from protocols.mavlink_dialect import mavlink, mavutil
 from protocols.mavlink_profile import MAX_VEHICLES, CopterMode
 from protocols.world import World
-from sitl.clock import RealTimePacer
+from sitl.clock import LockstepPacer, RealTimePacer
 from sitl.core import Fleet, SimParams
 from sitl.core.dynamics import bare_physics_steps
 from sitl.core.kernel import compile_now
@@ -54,12 +62,12 @@ CONTROL_PERIOD_US = 20_000
 Clock = Callable[[], float]
 
 
-def _hovering_fleet(count: int) -> Fleet:
-    """N vehicles on a 3 m grid at 10 m, armed and holding position in LOITER."""
+def _armed_fleet(count: int, mode: CopterMode = CopterMode.LOITER) -> Fleet:
+    """N vehicles on a 3 m grid at 10 m, armed in ``mode`` (LOITER: holding position)."""
     positions = [(3.0 * (i % 32), 3.0 * (i // 32), 10.0) for i in range(count)]
     fleet = Fleet(count, SimParams(), World(), np.random.default_rng(0), initial_pos_enu_m=positions)
     for i in range(count):
-        fleet.set_mode(i, CopterMode.LOITER)
+        fleet.set_mode(i, mode)
         fleet.arm(i)
     return fleet
 
@@ -86,7 +94,7 @@ def bare_rtf(count: int, clock: Clock) -> float:
 
 def physics_rtf(count: int, clock: Clock) -> float:
     """Real-time factor of ``Fleet.step`` alone, hovering."""
-    fleet = _hovering_fleet(count)
+    fleet = _armed_fleet(count)
     periods = _periods(count)
     start = clock()
     for _ in range(periods):
@@ -99,7 +107,7 @@ def telemetry_rtf(count: int, clock: Clock) -> tuple[float, float]:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
         sink.bind(("127.0.0.1", 0))
         sink_address = sink.getsockname()
-        fleet = _hovering_fleet(count)
+        fleet = _armed_fleet(count)
         ports = [VehiclePorts(("127.0.0.1", 0), sink_address) for _ in range(count)]
         home = frames.GeoPoint(World().home.lat_deg, World().home.lon_deg, World().home.alt_m)
         with Simulator(fleet, ports, RealTimePacer(math.inf), CONTROL_PERIOD_US, home) as simulator:
@@ -112,6 +120,49 @@ def telemetry_rtf(count: int, clock: Clock) -> tuple[float, float]:
             elapsed = clock() - start
             sent = sum(endpoint.counters.sent for endpoint in simulator.endpoints) - sent_before
     return periods * CONTROL_PERIOD_US * 1e-6 / elapsed, sent / elapsed
+
+
+def lockstep_step_us(count: int, clock: Clock, periods: int = 200) -> float:
+    """Microseconds of simulator work per lockstep control step, over TCP (see the module doc)."""
+    fleet = _armed_fleet(count, CopterMode.GUIDED)
+    ports = [VehiclePorts(("127.0.0.1", 0)) for _ in range(count)]
+    home = frames.GeoPoint(World().home.lat_deg, World().home.lon_deg, World().home.alt_m)
+    sender = mavlink.MAVLink(None, 255, 190)
+    thrust = SimParams().vehicle.mass_kg * 9.81 / SimParams().vehicle.max_thrust_n
+    setpoints = [
+        [
+            sender.set_attitude_target_encode(
+                20 * k, i + 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0, 0, 0, thrust
+            ).pack(sender)
+            for i in range(count)
+        ]
+        for k in range(periods + 1)
+    ]
+    pacer = LockstepPacer(grace_s=60.0, speedup=math.inf)
+    with Simulator(fleet, ports, pacer, CONTROL_PERIOD_US, home) as simulator:
+        clients = [socket.create_connection(transport.tcp_address) for transport in simulator.transports]
+        try:
+            for client in clients:
+                client.setblocking(False)
+            simulator.start()
+            elapsed = 0.0
+            for k in range(periods):
+                for client, frame in zip(clients, setpoints[fleet.time_us // CONTROL_PERIOD_US], strict=True):
+                    client.sendall(frame)
+                start = clock()
+                while not simulator.serve_once():
+                    pass
+                elapsed += clock() - start
+                for client in clients:
+                    with contextlib.suppress(BlockingIOError):
+                        while client.recv(1 << 16):
+                            pass
+                if k == 0:  # the first step puts the vehicles under offboard control: not timed
+                    elapsed = 0.0
+        finally:
+            for client in clients:
+                client.close()
+    return elapsed / (periods - 1) * 1e6
 
 
 def _process_cpu_s(pid: int) -> float:
@@ -181,17 +232,21 @@ def main() -> None:
     args = parser.parse_args()
     clock: Clock = time.process_time if args.cpu else time.perf_counter
     compile_now()  # the kernel's first call compiles it (or loads it from numba's cache): not timed
-    print(f"{'N':>5} {'bare rtf':>10} {'physics rtf':>12} {'ratio':>6} {'telemetry rtf':>14} {'msg/s':>9}")
+    print(
+        f"{'N':>5} {'bare rtf':>10} {'physics rtf':>12} {'ratio':>6} {'telemetry rtf':>14} {'msg/s':>9}"
+        f" {'step us':>9}"
+    )
     for count in args.counts:
         bare = max(bare_rtf(count, clock) for _ in range(args.repeats))
         physics = max(physics_rtf(count, clock) for _ in range(args.repeats))
         ratio = bare / physics
         row = f"{count:>5} {bare:>10.1f} {physics:>12.1f} {ratio:>6.2f}"
         if count > MAX_VEHICLES:  # no system ids left: telemetry cannot be sent for this many
-            print(f"{row} {'n/a':>14} {'n/a':>9}")
+            print(f"{row} {'n/a':>14} {'n/a':>9} {'n/a':>9}")
             continue
         telemetry, rate = max(telemetry_rtf(count, clock) for _ in range(args.repeats))
-        print(f"{row} {telemetry:>14.2f} {rate:>9.0f}")
+        step_us = min(lockstep_step_us(count, clock) for _ in range(args.repeats))
+        print(f"{row} {telemetry:>14.2f} {rate:>9.0f} {step_us:>9.0f}")
     if args.lockstep:
         wall, cpu = lockstep_rtf(args.lockstep)
         print(
