@@ -50,7 +50,7 @@ class AgentRunner(Protocol):
 
 
 class ThreadAgents:
-    """Every agent in a thread of this process, each with its own link and its own zenoh session."""
+    """Every agent in a thread of this process, each with its own link and channel (one zenoh session)."""
 
     def __init__(
         self, mission_path: Path, mission: Mission, settings: dict[int, AgentSettings], stop: threading.Event

@@ -41,6 +41,7 @@ briefly to store and notify; every reader takes the same lock. Malformed payload
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import threading
 import time
@@ -421,7 +422,7 @@ class NeighbourChannel:
             for sysid in sorted(frozenset(keys.validate_sysid(i) for i in ids) - {self._own}):
                 if sysid not in self._state_subs and not self._closed:
                     self._state_subs[sysid] = self._session.declare_subscriber(
-                        keys.state_key(self._swarm, sysid), self._on_state
+                        keys.state_key(self._swarm, sysid), functools.partial(self._on_state_of, sysid)
                     )
 
     def _watch_epoch_links(self) -> None:
@@ -538,20 +539,24 @@ class NeighbourChannel:
         return received
 
     def _on_state(self, sample: zenoh.Sample) -> None:
+        """A state received by the observer's wildcard subscription: the key names the sender."""
         key = str(sample.key_expr)
         sysid = self._sysid_of_key.get(key)
         if sysid is None:
             sysid = keys.sysid_from_state_key(self._swarm, key)
             if sysid is not None:  # at most 255 valid keys, so the cache stays small
                 self._sysid_of_key[key] = sysid
-        if sysid == self._own:
-            return
+        if sysid != self._own:
+            self._on_state_of(sysid, sample)
+
+    def _on_state_of(self, sysid: int | None, sample: zenoh.Sample) -> None:
+        """A state received from vehicle ``sysid`` (the subscription's key, so nothing to parse)."""
         try:
-            state = decode_state(sample.payload.to_bytes())
+            state = _decoded_state(sample.payload.to_bytes())
             if sysid != state.sysid:
-                raise CodecError(f"a state of vehicle {state.sysid} arrived on key {key}")
+                raise CodecError(f"a state of vehicle {state.sysid} arrived on key {sample.key_expr}")
         except CodecError as error:
-            self._count_malformed(f"{key}: {error}")
+            self._count_malformed(f"{sample.key_expr}: {error}")
             return
         now_s = self._clock_s()
         with self._lock:
@@ -743,6 +748,28 @@ class NeighbourChannel:
 
     def __exit__(self, *_exc: object) -> None:
         self.close()
+
+
+_DECODED_LIMIT = 4096
+_decoded: dict[bytes, NeighbourState] = {}
+
+
+def _decoded_state(payload: bytes) -> NeighbourState:
+    """``decode_state``, once per payload in this process.
+
+    Agents that run as threads share a session, so each state a vehicle publishes reaches every
+    channel subscribed to it here (its k neighbours and the supervisor's observer): the first
+    decodes it, the others find the same frozen state by its bytes (hashing 127 bytes costs a
+    tenth of decoding them). Malformed payloads are not remembered: each receiver counts them. The
+    table is emptied when full; dict reads and writes are atomic, so the callbacks need no lock.
+    """
+    state = _decoded.get(payload)
+    if state is None:
+        state = decode_state(payload)
+        if len(_decoded) >= _DECODED_LIMIT:
+            _decoded.clear()
+        _decoded[payload] = state
+    return state
 
 
 def _release(waiters: list[threading.Lock]) -> None:
