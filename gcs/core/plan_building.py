@@ -24,6 +24,7 @@ from protocols.graph import check_leader_paths
 # them by arc length and so cuts their corners by a few millimetres, finds them clear.
 PLANNING_ALLOWANCE_M = 0.05
 _FIRST_CHUNK = 256  # samples measured ahead first when looking for a plan's next violation
+POINTS_AHEAD = 16  # single points of the committed rollout computed together (see rollout_point)
 # Plan checks compare clearances with the clearance only; beyond this much more they are not measured.
 CHECK_CAP_ABOVE_M = 1.0
 
@@ -225,11 +226,15 @@ def blocked_end(ctx: PlanningContext, s_m: float) -> float:
     return float(ctx.s_grid[-1])
 
 
-def rollout_point(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> FloatArray:
+def rollout_point(
+    ctx: PlanningContext, phases: Sequence[Phase], s_m: float, ahead_m: Sequence[float] = ()
+) -> FloatArray:
     """Every vehicle's position (N, 2) under ``phases`` (extending ``ctx.phases``) at arc length ``s_m``.
 
     The committed phases' part is kept per point: candidates that differ only after the
-    committed phases (a split's station-keeping modes) ask for the same points.
+    committed phases (a split's station-keeping modes) ask for the same points. It is computed
+    for ``ahead_m`` (points likely to be asked next) at the same time, in one vectorised
+    rollout (elementwise, so each point's value is what it would be alone).
     """
     committed = tuple(ctx.phases)
     if len(phases) < len(committed) or any(a is not b for a, b in zip(phases, committed, strict=False)):
@@ -244,7 +249,12 @@ def rollout_point(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> 
     at = np.array([s_m])
     base = memo[1].get(s_m)
     if base is None:
-        base = memo[1][s_m] = ctx.roller.rollout(committed, at)
+        points = np.array([s_m, *(p for p in ahead_m if p not in memo[1])])
+        order = np.argsort(points, kind="stable")  # rollouts take increasing arc lengths
+        positions = ctx.roller.rollout(committed, points[order])
+        for k, row in zip(order, positions, strict=True):
+            memo[1][points[k]] = row[None]
+        base = memo[1][s_m]
     return ctx.roller.blend(base, phases[len(committed) :], at)[0]
 
 
@@ -314,19 +324,63 @@ def check_committed(ctx: PlanningContext, upto: int | None = None) -> RolloutChe
     if valid < 2 or last is None:
         check = check_positions(positions[:hi], ctx.s_grid[:hi], ctx.field, cap_m=ctx.cap_m)
     else:
-        old, lo = last[1], valid - 1
+        lo = valid - 1
         tail = check_positions(
             positions[lo:hi], ctx.s_grid[lo:hi], ctx.field, first_point=False, cap_m=ctx.cap_m
         )
-        check = RolloutCheck(
-            s_m=ctx.s_grid[:hi],
-            positions_m=positions[:hi],
-            clearance_m=np.concatenate([old.clearance_m[:lo], tail.clearance_m]),
-            clearance_source=np.concatenate([old.clearance_source[:lo], tail.clearance_source]),
-            separation_m=np.concatenate([old.separation_m[:lo], tail.separation_m]),
-        )
+        check = continue_check(last[1], tail, lo)
     ctx.committed_check = (phases, check)
     return check
+
+
+def continue_check(head: RolloutCheck, tail: RolloutCheck, at: int) -> RolloutCheck:
+    """``head``'s first ``at`` samples, then ``tail`` (checked with first_point=False from sample ``at``)."""
+    return RolloutCheck(
+        s_m=np.concatenate([head.s_m[:at], tail.s_m]),
+        positions_m=np.concatenate([head.positions_m[:at], tail.positions_m]),
+        clearance_m=np.concatenate([head.clearance_m[:at], tail.clearance_m]),
+        clearance_source=np.concatenate([head.clearance_source[:at], tail.clearance_source]),
+        separation_m=np.concatenate([head.separation_m[:at], tail.separation_m]),
+    )
+
+
+class GrowingCheck:
+    """The check of fixed ``phases`` (extending ``ctx.phases``) on ``s_grid[lo:hi]`` for growing ``hi``.
+
+    A candidate tries its return at later and later points; its phases before the return are the
+    same each time, so their check is measured once per sample and grown as needed.
+    """
+
+    def __init__(self, ctx: PlanningContext, phases: Sequence[Phase], lo: int) -> None:
+        self._ctx = ctx
+        self._phases = tuple(phases)
+        self._lo = lo
+        self._check: RolloutCheck | None = None
+
+    def until(self, hi: int) -> RolloutCheck:
+        """The check on ``s_grid[lo:hi]``."""
+        ctx, lo = self._ctx, self._lo
+        have = 0 if self._check is None else len(self._check.s_m)
+        if have < hi - lo:
+            start = lo if self._check is None else lo + have - 1
+            part = check_positions(
+                rollout_window(ctx, self._phases, start, hi),
+                ctx.s_grid[start:hi],
+                ctx.field,
+                first_point=self._check is None,
+                cap_m=ctx.cap_m,
+            )
+            self._check = part if self._check is None else continue_check(self._check, part, have - 1)
+        check = self._check
+        assert check is not None
+        n = hi - lo
+        return RolloutCheck(
+            s_m=check.s_m[:n],
+            positions_m=check.positions_m[:n],
+            clearance_m=check.clearance_m[: n - 1],
+            clearance_source=check.clearance_source[: n - 1],
+            separation_m=check.separation_m[:n],
+        )
 
 
 def first_committed_violation(ctx: PlanningContext, from_s_m: float) -> Violation | None:
@@ -347,8 +401,13 @@ def first_committed_violation(ctx: PlanningContext, from_s_m: float) -> Violatio
         upto = 2 * len(check.s_m)
 
 
-def relative_path_frame(ctx: PlanningContext, phases: Sequence[Phase], s_m: float) -> np.ndarray:
-    """Where ``phases`` put every vehicle at ``s_m``, relative to the leader, in its path frame (N, 2)."""
-    at = rollout_point(ctx, phases, s_m)
+def relative_path_frame(
+    ctx: PlanningContext, phases: Sequence[Phase], s_m: float, ahead_m: Sequence[float] = ()
+) -> np.ndarray:
+    """Where ``phases`` put every vehicle at ``s_m``, relative to the leader, in its path frame (N, 2).
+
+    ``ahead_m``: points likely to be asked next (see :func:`rollout_point`).
+    """
+    at = rollout_point(ctx, phases, s_m, ahead_m)
     leader = ctx.config.sysids.index(ctx.config.leader)
     return (at - at[leader]) @ rotation(float(ctx.path.heading(min(s_m, ctx.path.length_m))))

@@ -14,10 +14,13 @@ import numpy as np
 from gcs.core.plan import Phase
 from gcs.core.plan_building import (
     PLANNING_ALLOWANCE_M,
+    POINTS_AHEAD,
+    GrowingCheck,
     InfeasibleError,
     PlanningContext,
     blocked_end,
     check_window,
+    continue_check,
     describe_violation,
     grid,
     grid_slice,
@@ -27,9 +30,10 @@ from gcs.core.plan_building import (
     offsets_in_path_frame,
     relative_path_frame,
     rollout_point,
+    rollout_window,
     staged_phases,
 )
-from gcs.core.plan_check import Violation
+from gcs.core.plan_check import Violation, check_positions
 from gcs.core.polyline import Polyline, drop_collinear
 from gcs.core.topology_switch import assign_slots, file_edges, line_slots, rotation, stage_transition
 from gcs.core.visibility import shortest_path, smooth_corners
@@ -204,23 +208,39 @@ def with_return(
     step = max(4 * config.sample_step_m, 1.0)
     ahead = int(np.ceil(config.look_ahead_m / config.sample_step_m))
     last_start = ctx.s_grid[-1] - (len(config.sysids) + 1) * config.transition_m
-    for s_ret in np.arange(max(hold_from, ctx.hold_until_m), last_start, step):
+    returns = np.arange(max(hold_from, ctx.hold_until_m), last_start, step)
+    before_return = GrowingCheck(
+        ctx, [*ctx.phases, *switch], grid_slice(ctx, trigger - config.sample_step_m, trigger)[0]
+    )
+    for index, s_ret in enumerate(returns):
         k = int(np.searchsorted(ctx.s_grid, s_ret))
         # A return takes at least one transition, so this much must be clear whatever it is.
         least = int(np.searchsorted(ctx.s_grid, s_ret + config.transition_m + config.look_ahead_m))
         if not np.all(ctx.nominal_clear[k : max(k + ahead, least) + 1]):
             continue
-        back = return_phases(
-            ctx, relative_path_frame(ctx, [*ctx.phases, *switch], float(s_ret)), float(s_ret), name
-        )
+        next_points = [float(p) for p in returns[index + 1 : index + POINTS_AHEAD]]
+        hold = relative_path_frame(ctx, [*ctx.phases, *switch], float(s_ret), next_points)
+        back = return_phases(ctx, hold, float(s_ret), name)
         if back is None:
             continue
         end = float(s_ret) + len(back) * config.transition_m
         if not np.all(ctx.nominal_clear[k : int(np.searchsorted(ctx.s_grid, end + config.look_ahead_m)) + 1]):
             continue  # the nominal formation would have to be left again right after the return
         phases = [*ctx.phases, *switch, *back]
-        window = grid_slice(ctx, trigger - config.sample_step_m, end + config.sample_step_m)
-        check = check_window(ctx, phases, *window)
+        lo, hi = grid_slice(ctx, trigger - config.sample_step_m, end + config.sample_step_m)
+        # The return moves nothing up to its first trigger: that part is the same for every return.
+        cut = int(np.searchsorted(ctx.s_grid, min(p.trigger_s_m for p in back), "right"))
+        if cut - lo >= 2 and cut < hi:
+            tail = check_positions(
+                rollout_window(ctx, phases, cut - 1, hi),
+                ctx.s_grid[cut - 1 : hi],
+                ctx.field,
+                first_point=False,
+                cap_m=ctx.cap_m,
+            )
+            check = continue_check(before_return.until(cut), tail, cut - 1 - lo)
+        else:
+            check = check_window(ctx, phases, lo, hi)
         violation = check.first_violation(config.sysids, config.clearance_m, config.min_separation_m, trigger)
         if violation is None:
             return Candidate(name=name, phases=(*switch, *back), window_end_m=end)
