@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from gcs.core.obstacle_field import FloatArray, ObstacleField
 from gcs.core.plan import OffsetFrame, Phase, Plan, Vec3
@@ -50,6 +51,7 @@ class PlanningContext:
     committed: tuple[tuple[Phase, ...], FloatArray] | None = None  # rollout of ``phases`` on s_grid
     committed_check: tuple[tuple[Phase, ...], RolloutCheck] | None = None  # its check
     committed_points: tuple[tuple[Phase, ...], dict[float, FloatArray]] | None = None  # at single points
+    unclear_count: tuple[np.ndarray, np.ndarray] | None = None  # (nominal_clear, running count of False)
     roller: Roller = field(init=False)
     leader_path_enu_m: tuple[Vec3, ...] = field(init=False)
 
@@ -216,14 +218,28 @@ def describe_violation(ctx: PlanningContext, violation: Violation) -> str:
     )
 
 
+def nominal_clear_between(ctx: PlanningContext, start: ArrayLike, stop: ArrayLike) -> NDArray[np.bool_]:
+    """Whether ``ctx.nominal_clear[start:stop]`` is all true, for each pair of sample indices.
+
+    Slices as Python does (clamped to the grid; an empty slice is clear), from a running count of
+    the unclear samples, so that many stretches are tested at once.
+    """
+    clear = ctx.nominal_clear
+    if ctx.unclear_count is None or ctx.unclear_count[0] is not clear:
+        ctx.unclear_count = (clear, np.concatenate([[0], np.cumsum(~clear)]))
+    count = ctx.unclear_count[1]
+    size = len(clear)
+    lo = np.clip(np.asarray(start), 0, size)
+    hi = np.clip(np.asarray(stop), 0, size)
+    return (hi <= lo) | (count[hi] == count[np.minimum(lo, hi)])
+
+
 def blocked_end(ctx: PlanningContext, s_m: float) -> float:
     """End of the stretch from ``s_m`` on where the nominal formation is not clear over the look-ahead."""
     ahead = int(np.ceil(ctx.config.look_ahead_m / ctx.config.sample_step_m))
-    clear = ctx.nominal_clear
-    for k in range(int(np.searchsorted(ctx.s_grid, s_m)), len(clear)):
-        if np.all(clear[k : k + ahead + 1]):
-            return float(ctx.s_grid[k])
-    return float(ctx.s_grid[-1])
+    k = np.arange(int(np.searchsorted(ctx.s_grid, s_m)), len(ctx.nominal_clear))
+    clear = np.flatnonzero(nominal_clear_between(ctx, k, k + ahead + 1))
+    return float(ctx.s_grid[k[clear[0]]]) if len(clear) else float(ctx.s_grid[-1])
 
 
 def rollout_point(

@@ -25,6 +25,7 @@ from gcs.core.plan_building import (
     grid,
     grid_slice,
     make_phase,
+    nominal_clear_between,
     nominal_edges,
     nominal_phase,
     offsets_in_path_frame,
@@ -209,16 +210,17 @@ def with_return(
     ahead = int(np.ceil(config.look_ahead_m / config.sample_step_m))
     last_start = ctx.s_grid[-1] - (len(config.sysids) + 1) * config.transition_m
     returns = np.arange(max(hold_from, ctx.hold_until_m), last_start, step)
+    # A return takes at least one transition, so this much must be clear whatever it is.
+    first = np.searchsorted(ctx.s_grid, returns)
+    least = np.searchsorted(ctx.s_grid, returns + config.transition_m + config.look_ahead_m)
+    possible = nominal_clear_between(ctx, first, np.maximum(first + ahead, least) + 1)
     before_return = GrowingCheck(
         ctx, [*ctx.phases, *switch], grid_slice(ctx, trigger - config.sample_step_m, trigger)[0]
     )
-    for index, s_ret in enumerate(returns):
-        k = int(np.searchsorted(ctx.s_grid, s_ret))
-        # A return takes at least one transition, so this much must be clear whatever it is.
-        least = int(np.searchsorted(ctx.s_grid, s_ret + config.transition_m + config.look_ahead_m))
-        if not np.all(ctx.nominal_clear[k : max(k + ahead, least) + 1]):
-            continue
-        next_points = [float(p) for p in returns[index + 1 : index + POINTS_AHEAD]]
+    tries = np.flatnonzero(possible)
+    for n, index in enumerate(tries):
+        s_ret, k = returns[index], int(first[index])
+        next_points = [float(p) for p in returns[tries[n + 1 : n + POINTS_AHEAD]]]
         hold = relative_path_frame(ctx, [*ctx.phases, *switch], float(s_ret), next_points)
         back = return_phases(ctx, hold, float(s_ret), name)
         if back is None:
