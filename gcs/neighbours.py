@@ -33,8 +33,15 @@ block until that peer's lease expires, never longer. Multicast scouting is off b
 private to the endpoints given. For agents on several machines, give listen endpoints on the
 machine's address, or use client mode to a zenoh router.
 
-Threads: zenoh runs the subscriber callbacks on its own threads. They decode, then hold one lock
-briefly to store and notify; every reader takes the same lock. Malformed payloads are counted in
+Threads: zenoh-python runs a callback on a Python thread of its own per subscriber by default, so
+every delivered state woke a thread and handed the GIL over (a 64-vehicle swarm in one process had
+over 300 such threads, and a dozen context switches per vehicle per step). State callbacks are
+therefore declared direct (``zenoh.handlers.Callback(..., indirect=False)``): they run on the thread
+that delivers the sample, zenoh's receive thread, or in-process the publisher's own thread inside
+``put``. That is safe because they never block: they decode, then hold one lock briefly to store
+and notify (every reader takes the same lock), and no code holds that lock while it calls zenoh.
+Measured: a 16-vehicle grid 2.1x -> 3.5x real time, 64 vehicles 0.44x -> 0.72x. Epoch and presence
+callbacks (rare) keep zenoh's default. Malformed payloads are counted in
 :attr:`NeighbourChannel.stats` and dropped.
 """
 
@@ -345,7 +352,7 @@ class NeighbourChannel:
             # subscriptions being declared to it already (declarations travel in order).
             if self._observe_swarm:
                 self._declared.append(
-                    self._session.declare_subscriber(keys.state_selector(swarm), self._on_state)
+                    self._session.declare_subscriber(keys.state_selector(swarm), _direct(self._on_state))
                 )
             else:
                 self.watch(self._neighbours)
@@ -422,7 +429,8 @@ class NeighbourChannel:
             for sysid in sorted(frozenset(keys.validate_sysid(i) for i in ids) - {self._own}):
                 if sysid not in self._state_subs and not self._closed:
                     self._state_subs[sysid] = self._session.declare_subscriber(
-                        keys.state_key(self._swarm, sysid), functools.partial(self._on_state_of, sysid)
+                        keys.state_key(self._swarm, sysid),
+                        _direct(functools.partial(self._on_state_of, sysid)),
                     )
 
     def _watch_epoch_links(self) -> None:
@@ -748,6 +756,14 @@ class NeighbourChannel:
 
     def __exit__(self, *_exc: object) -> None:
         self.close()
+
+
+def _direct(callback: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback:
+    """``callback`` run on the thread that delivers the sample, not on a Python thread of its own.
+
+    See "Threads" in the module docstring: only for callbacks that never block.
+    """
+    return zenoh.handlers.Callback(callback, indirect=False)
 
 
 _DECODED_LIMIT = 4096
