@@ -11,7 +11,11 @@ from protocols.geometry import (
     ObstacleSet,
     distance_to_obstacles,
     obstacle_clearance,
+    point_segment_distance,
+    point_segment_distance_pairs,
     segment_clear,
+    segment_segment_distance,
+    segment_segment_distance_pairs,
     segments_clearance,
 )
 from protocols.world import Circle, Polygon, Segment
@@ -126,3 +130,22 @@ def test_segments_clearance_is_vectorised_over_segments() -> None:
             segments_clearance(starts[k : k + 1], ends[k : k + 1], OBSTACLES)[0]
         )
     assert result[0] == pytest.approx(1.0)  # the ELL's top at y = 4
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pair_distances_are_the_broadcast_entries_bit_for_bit(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    a0 = rng.uniform(-50.0, 50.0, (60, 2))
+    a1 = a0 + rng.uniform(-5.0, 5.0, (60, 2))
+    a1[:3] = a0[:3]  # point-like segments
+    b0 = rng.uniform(-50.0, 50.0, (25, 2))
+    b1 = b0 + rng.uniform(-30.0, 30.0, (25, 2))
+    rows, cols = np.nonzero(rng.random((60, 25)) < 0.4)
+    np.testing.assert_array_equal(
+        point_segment_distance_pairs(a0[rows], b0[cols], b1[cols]),
+        point_segment_distance(a0, b0, b1)[rows, cols],
+    )
+    np.testing.assert_array_equal(
+        segment_segment_distance_pairs(a0[rows], a1[rows], b0[cols], b1[cols]),
+        segment_segment_distance(a0, a1, b0, b1)[rows, cols],
+    )

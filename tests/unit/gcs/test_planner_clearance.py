@@ -1,0 +1,97 @@
+"""The planner's clearance queries (gcs.core.obstacle_field) against a plain all-pairs computation.
+
+The planner measures only the obstacles that can be nearest to a segment (bounds, k-d trees) and
+may cap what it measures; these tests hold it to the all-pairs answer of protocols.geometry,
+value for value and source for source, on seeded random fields of circles, walls and polygons.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.core.obstacle_field import ObstacleField
+from gcs.core.polyline import drop_collinear
+from protocols.geometry import point_segment_distance, segment_segment_distance
+from protocols.world import Polygon
+from tests.support.obstacle_fields import random_obstacles
+
+
+def _field(seed: int) -> ObstacleField:
+    rng = np.random.default_rng(seed)
+    obstacles = random_obstacles(
+        rng,
+        int(rng.integers(1, 40)),
+        x_m=(0.0, 100.0),
+        y_m=(0.0, 100.0),
+        circle_share=0.5,
+        radius_m=(0.5, 6.0),
+        half_length_m=(0.5, 30.0),
+        thickness_m=float(rng.uniform(0.0, 1.0)),
+    )
+    x, y = rng.uniform(20.0, 80.0, 2)
+    obstacles.append(Polygon(vertices_m=[(x, y), (x + 8.0, y), (x + 8.0, y + 5.0), (x + 3.0, y + 9.0)]))
+    return ObstacleField.from_obstacles(obstacles)
+
+
+def _segments(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A random walk (consecutive moves, like a rollout) and some long random segments."""
+    rng = np.random.default_rng(seed + 1)
+    walk = np.cumsum(rng.normal(0.0, 0.5, (400, 2)), axis=0) + rng.uniform(0.0, 100.0, 2)
+    a = np.vstack([walk[:-1], rng.uniform(-10.0, 110.0, (50, 2))])
+    b = np.vstack([walk[1:], rng.uniform(-10.0, 110.0, (50, 2))])
+    return a, b
+
+
+def _all_pairs(field: ObstacleField, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least clearance and its source over every disk and capsule: disks first, first on ties."""
+    columns = [
+        point_segment_distance(field.disk_center_m, a, b).T - field.disk_radius_m,
+        segment_segment_distance(a, b, field.capsule_a_m, field.capsule_b_m) - field.capsule_radius_m,
+    ]
+    sources = np.concatenate([field.disk_source, field.capsule_source])
+    every = np.concatenate(columns, axis=1)
+    nearest = np.argmin(every, axis=1)
+    return every[np.arange(len(a)), nearest], sources[nearest]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_segment_clearance_is_the_all_pairs_minimum(seed: int) -> None:
+    field = _field(seed)
+    a, b = _segments(seed)
+    value, source = field.segment_clearance_and_source(a, b)
+    expected_value, expected_source = _all_pairs(field, a, b)
+    np.testing.assert_array_equal(value, expected_value)
+    np.testing.assert_array_equal(source, expected_source)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_capped_segment_clearance_is_exact_below_the_cap(seed: int) -> None:
+    field = _field(seed)
+    a, b = _segments(seed)
+    cap = 2.5
+    value, source = field.segment_clearance_and_source(a, b, cap)
+    expected_value, expected_source = _all_pairs(field, a, b)
+    near = expected_value < cap
+    assert np.any(near) and not np.all(near)  # the cap matters in this field
+    np.testing.assert_array_equal(value[near], expected_value[near])
+    np.testing.assert_array_equal(source[near], expected_source[near])
+    assert np.all(value[~near] == cap) and np.all(source[~near] == -1)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_points_are_clear_as_their_clearance_says(seed: int) -> None:
+    field = _field(seed)
+    points = np.random.default_rng(seed + 2).uniform(-10.0, 110.0, (3000, 2))
+    for clearance in (0.5, 2.0):
+        expected = field.point_clearance(points) >= clearance
+        assert np.any(expected) and not np.all(expected)
+        np.testing.assert_array_equal(field.points_are_clear(points, clearance), expected)
+
+
+def test_dropping_collinear_points_keeps_the_corners_and_the_ends() -> None:
+    corner = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0, 1.0], [3.0, 2.5], [2.0, 3.5]])
+    np.testing.assert_array_equal(drop_collinear(corner), [[0.0, 0.0], [3.0, 0.0], [3.0, 2.5], [2.0, 3.5]])
+    # Going back on itself is a turn, not a straight run.
+    back = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 0.0]])
+    np.testing.assert_array_equal(drop_collinear(back), back)
