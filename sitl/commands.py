@@ -188,5 +188,5 @@ class CommandHandler:
         wire = self._endpoint.wire
         if wire is None:
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "home position: no telemetry yet"
-        self._replies.append(messages.home_position(wire, self._endpoint.index))
+        self._replies.append(messages.build("HOME_POSITION", wire, self._endpoint.index))
         return _ACCEPTED

@@ -161,17 +161,26 @@ class VehicleEndpoint:
     # ---- telemetry ----------------------------------------------------------------------------
 
     def publish(self, wire: WireState) -> None:
-        """Queue the telemetry due at ``wire.t_us`` according to the stream schedule."""
+        """Queue the telemetry due at ``wire.t_us`` according to the stream schedule.
+
+        Streamed messages are framed from their fields, without pymavlink message objects.
+        """
         self._wire = wire
-        i = self.index
+        outgoing, frame, i = self._outgoing, self._framer.frame_fields, self.index
         for name in self.schedule.due(wire.t_us):
-            self.send(self.build(name, wire, i))
+            outgoing.append(frame(*self._fields(name, wire, i)))
+            self.counters.sent += 1
 
     def build(self, name: str, wire: WireState, i: int) -> mavlink.MAVLink_message:
         """Build streamed message ``name`` for vehicle ``i`` (HEARTBEAT carries the failsafe flag)."""
+        message_class, fields = self._fields(name, wire, i)
+        return message_class(*fields)
+
+    def _fields(self, name: str, wire: WireState, i: int) -> tuple[type, messages.Fields]:
+        message_class, fields = messages.TELEMETRY[name]
         if name == "HEARTBEAT":
-            return messages.heartbeat(wire, i, self.failsafe_active)
-        return messages.TELEMETRY_BUILDERS[name](wire, i)
+            return message_class, messages.heartbeat(wire, i, self.failsafe_active)
+        return message_class, fields(wire, i)
 
     def announce(self, severity: int, text: str) -> None:
         """Queue a STATUSTEXT (MAV_SEVERITY ``severity``) for the operator."""

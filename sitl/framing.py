@@ -20,9 +20,10 @@ Unsigned MAVLink 2 only: the SITL does not sign its frames.
 
 from __future__ import annotations
 
+import inspect
 import operator
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from protocols.mavlink_dialect import mavlink
@@ -34,6 +35,7 @@ _CRC = struct.Struct("<H")
 _ZERO = b"\x00"
 
 PayloadPacker = Callable[[Any], bytes]
+FieldsPacker = Callable[[Sequence[Any]], bytes]
 MessageBuilder = Callable[[bytes], Any]
 
 
@@ -82,6 +84,36 @@ def _payload_packer(message_class: type) -> PayloadPacker:
         return pack(*flat)
 
     return pack_with_arrays
+
+
+def _fields_packer(message_class: type) -> FieldsPacker:
+    """A function packing a message's fields given in constructor order (see ``Framer.frame_fields``).
+
+    Fields left out at the end take the constructor's defaults (MAVLink 2 extension fields). Char
+    arrays are given as raw bytes, as the constructor takes them; numeric arrays are flattened.
+    """
+    parameters = list(inspect.signature(message_class.__init__).parameters.values())[1:]
+    defaults = tuple(p.default for p in parameters)
+    names = [p.name for p in parameters]
+    types = dict(zip(message_class.fieldnames, message_class.fieldtypes, strict=True))
+    wire = [
+        (names.index(name), length > 0 and types[name] != "char")
+        for name, length in zip(message_class.ordered_fieldnames, message_class.array_lengths, strict=True)
+    ]
+    pack = message_class.unpacker.pack
+    count = len(defaults)
+
+    def pack_fields(fields: Sequence[Any]) -> bytes:
+        values = tuple(fields) + defaults[len(fields) :] if len(fields) < count else fields
+        flat: list[Any] = []
+        for index, is_array in wire:
+            if is_array:
+                flat.extend(values[index])
+            else:
+                flat.append(values[index])
+        return pack(*flat)
+
+    return pack_fields
 
 
 def _message_builder(message_class: type) -> MessageBuilder:
@@ -160,6 +192,7 @@ class Framer:
         self.component_id = component_id
         self.seq = 0
         self._packers: dict[type, PayloadPacker] = {}
+        self._fields_packers: dict[type, FieldsPacker] = {}
 
     def frame(self, message: Any) -> bytes:
         """The MAVLink 2 frame of ``message`` (a pymavlink message object), with the next sequence."""
@@ -167,8 +200,21 @@ class Framer:
         packer = self._packers.get(message_class)
         if packer is None:
             packer = self._packers[message_class] = _payload_packer(message_class)
+        return self._frame_payload(message_class, packer(message))
+
+    def frame_fields(self, message_class: type, fields: Sequence[Any]) -> bytes:
+        """The frame ``message_class(*fields).pack`` would give, without making the message object.
+
+        ``fields`` are in the constructor's order; trailing extension fields may be left out.
+        """
+        packer = self._fields_packers.get(message_class)
+        if packer is None:
+            packer = self._fields_packers[message_class] = _fields_packer(message_class)
+        return self._frame_payload(message_class, packer(fields))
+
+    def _frame_payload(self, message_class: type, full_payload: bytes) -> bytes:
         # MAVLink 2 truncates trailing zero bytes of the payload, keeping at least one byte.
-        payload = packer(message).rstrip(_ZERO) or _ZERO
+        payload = full_payload.rstrip(_ZERO) or _ZERO
         msg_id = message_class.id
         header = _HEADER.pack(
             _MAGIC_V2,

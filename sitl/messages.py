@@ -1,19 +1,25 @@
 """Outgoing MAVLink messages of a simulated vehicle, built from a :class:`~sitl.wire.WireState` row.
 
-Each builder returns a pymavlink message object (plain data); the endpoint packs it at the network
-edge. :data:`TELEMETRY_BUILDERS` maps the streamed message names of
-``protocols.mavlink_profile.DEFAULT_MESSAGE_RATES_HZ`` to their builders, so a stream rate, a
-REQUEST_MESSAGE and a REQUEST_DATA_STREAM all go through the same table.
+A streamed message's builder returns its fields in the pymavlink constructor's order (plain
+data): the endpoint frames them straight into bytes (:meth:`sitl.framing.Framer.frame_fields`)
+without making a message object, the costliest part of sending one. :data:`TELEMETRY` maps the
+streamed message names of ``protocols.mavlink_profile.DEFAULT_MESSAGE_RATES_HZ`` to their class
+and builder, so a stream rate, a REQUEST_MESSAGE (:func:`build`, a message object) and a
+REQUEST_DATA_STREAM all go through the same table. The other messages (STATUSTEXT,
+AUTOPILOT_VERSION) are built as message objects.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from protocols.mavlink_dialect import mavlink
 from sitl.wire import WireState
 
-Builder = Callable[[WireState, int], mavlink.MAVLink_message]
+Fields = tuple[Any, ...]
+"""A message's field values in its pymavlink constructor's order."""
+FieldsBuilder = Callable[[WireState, int], Fields]
 
 _SENSORS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -53,7 +59,7 @@ _VEHICLE_CAPABILITIES = (
 FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
 
 
-def heartbeat(w: WireState, i: int, critical: bool = False) -> mavlink.MAVLink_message:
+def heartbeat(w: WireState, i: int, critical: bool = False) -> Fields:
     """HEARTBEAT: ArduPilot Copter identity (so tools map modes), armed bit, mode and state.
 
     Args:
@@ -74,7 +80,7 @@ def heartbeat(w: WireState, i: int, critical: bool = False) -> mavlink.MAVLink_m
         status = mavlink.MAV_STATE_ACTIVE
     else:
         status = mavlink.MAV_STATE_STANDBY
-    return mavlink.MAVLink_heartbeat_message(
+    return (
         mavlink.MAV_TYPE_QUADROTOR,
         mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
         base_mode,
@@ -84,33 +90,31 @@ def heartbeat(w: WireState, i: int, critical: bool = False) -> mavlink.MAVLink_m
     )
 
 
-def attitude(w: WireState, i: int) -> mavlink.MAVLink_message:
+def attitude(w: WireState, i: int) -> Fields:
     """ATTITUDE: NED/FRD Euler angles and FRD body rates."""
     roll, pitch, yaw = w.euler_ned_rad[i]
     p, q, r = w.body_rates_rad_s[i]
-    return mavlink.MAVLink_attitude_message(w.time_boot_ms, roll, pitch, yaw, p, q, r)
+    return (w.time_boot_ms, roll, pitch, yaw, p, q, r)
 
 
-def attitude_quaternion(w: WireState, i: int) -> mavlink.MAVLink_message:
+def attitude_quaternion(w: WireState, i: int) -> Fields:
     """ATTITUDE_QUATERNION: NED/FRD quaternion ``[w, x, y, z]`` and FRD body rates."""
     q1, q2, q3, q4 = w.quaternion_ned[i]
     p, q, r = w.body_rates_rad_s[i]
-    return mavlink.MAVLink_attitude_quaternion_message(
-        w.time_boot_ms, q1, q2, q3, q4, p, q, r, (0.0, 0.0, 0.0, 0.0)
-    )
+    return (w.time_boot_ms, q1, q2, q3, q4, p, q, r, (0.0, 0.0, 0.0, 0.0))
 
 
-def local_position_ned(w: WireState, i: int) -> mavlink.MAVLink_message:
+def local_position_ned(w: WireState, i: int) -> Fields:
     """LOCAL_POSITION_NED: position relative to home and velocity, NED metres and m/s."""
     x, y, z = w.pos_ned_m[i]
     vx, vy, vz = w.vel_ned_mps[i]
-    return mavlink.MAVLink_local_position_ned_message(w.time_boot_ms, x, y, z, vx, vy, vz)
+    return (w.time_boot_ms, x, y, z, vx, vy, vz)
 
 
-def global_position_int(w: WireState, i: int) -> mavlink.MAVLink_message:
+def global_position_int(w: WireState, i: int) -> Fields:
     """GLOBAL_POSITION_INT: WGS84 position, AMSL and relative altitude, NED velocity, heading."""
     vx, vy, vz = w.vel_ned_cms[i]
-    return mavlink.MAVLink_global_position_int_message(
+    return (
         w.time_boot_ms,
         w.lat_e7[i],
         w.lon_e7[i],
@@ -123,9 +127,9 @@ def global_position_int(w: WireState, i: int) -> mavlink.MAVLink_message:
     )
 
 
-def gps_raw_int(w: WireState, i: int) -> mavlink.MAVLink_message:
+def gps_raw_int(w: WireState, i: int) -> Fields:
     """GPS_RAW_INT: a perfect 3D fix at the true position (noise is the Fleet's business)."""
-    return mavlink.MAVLink_gps_raw_int_message(
+    return (
         w.t_us,
         mavlink.GPS_FIX_TYPE_3D_FIX,
         w.lat_e7[i],
@@ -139,7 +143,7 @@ def gps_raw_int(w: WireState, i: int) -> mavlink.MAVLink_message:
     )
 
 
-def sys_status(w: WireState, i: int) -> mavlink.MAVLink_message:
+def sys_status(w: WireState, i: int) -> Fields:
     """SYS_STATUS: sensors present/enabled/healthy; controllers enabled only while armed.
 
     A crashed vehicle reports its rate and attitude control, motor outputs and AHRS unhealthy.
@@ -150,19 +154,17 @@ def sys_status(w: WireState, i: int) -> mavlink.MAVLink_message:
     # No geofence is present, so none is breached: its health bit is set, as ArduPilot does
     # (tools such as MAVProxy read a clear bit as "fence breach").
     health = (present & ~_BROKEN_BY_CRASH if w.crashed[i] else present) | mavlink.MAV_SYS_STATUS_GEOFENCE
-    return mavlink.MAVLink_sys_status_message(
-        present, enabled, health, 0, _UINT16_UNKNOWN, -1, -1, 0, 0, 0, 0, 0, 0
-    )
+    return (present, enabled, health, 0, _UINT16_UNKNOWN, -1, -1, 0, 0, 0, 0, 0, 0)
 
 
-def extended_sys_state(w: WireState, i: int) -> mavlink.MAVLink_message:
+def extended_sys_state(w: WireState, i: int) -> Fields:
     """EXTENDED_SYS_STATE: the landed state (MAV_LANDED_STATE)."""
-    return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, w.landed_state[i])
+    return (mavlink.MAV_VTOL_STATE_UNDEFINED, w.landed_state[i])
 
 
-def home_position(w: WireState, _i: int) -> mavlink.MAVLink_message:
+def home_position(w: WireState, _i: int) -> Fields:
     """HOME_POSITION: the world's home, the origin of the local NED frame."""
-    return mavlink.MAVLink_home_position_message(
+    return (
         w.home_lat_e7,
         w.home_lon_e7,
         w.home_alt_mm,
@@ -177,15 +179,15 @@ def home_position(w: WireState, _i: int) -> mavlink.MAVLink_message:
     )
 
 
-def servo_output_raw(w: WireState, i: int) -> mavlink.MAVLink_message:
+def servo_output_raw(w: WireState, i: int) -> Fields:
     """SERVO_OUTPUT_RAW: the four rotor outputs as PWM ``1000 + 1000·ω/ω_max`` (µs)."""
     s1, s2, s3, s4 = w.servo_pwm[i]
-    return mavlink.MAVLink_servo_output_raw_message(w.t_us & 0xFFFFFFFF, 0, s1, s2, s3, s4, 0, 0, 0, 0)
+    return (w.t_us & 0xFFFFFFFF, 0, s1, s2, s3, s4, 0, 0, 0, 0)
 
 
-def wind(w: WireState, i: int) -> mavlink.MAVLink_message:
+def wind(w: WireState, i: int) -> Fields:
     """WIND: direction the wind comes from (deg), horizontal speed and vertical speed (down)."""
-    return mavlink.MAVLink_wind_message(w.wind_direction_deg[i], w.wind_speed_mps[i], w.wind_speed_z_mps[i])
+    return (w.wind_direction_deg[i], w.wind_speed_mps[i], w.wind_speed_z_mps[i])
 
 
 def autopilot_version(system_id: int) -> mavlink.MAVLink_message:
@@ -200,24 +202,32 @@ def statustext(severity: int, text: str) -> mavlink.MAVLink_message:
     return mavlink.MAVLink_statustext_message(severity, text[:50].encode("ascii", "replace"))
 
 
-TELEMETRY_BUILDERS: dict[str, Builder] = {
-    "HEARTBEAT": heartbeat,
-    "ATTITUDE": attitude,
-    "ATTITUDE_QUATERNION": attitude_quaternion,
-    "LOCAL_POSITION_NED": local_position_ned,
-    "GLOBAL_POSITION_INT": global_position_int,
-    "GPS_RAW_INT": gps_raw_int,
-    "SYS_STATUS": sys_status,
-    "EXTENDED_SYS_STATE": extended_sys_state,
-    "HOME_POSITION": home_position,
-    "SERVO_OUTPUT_RAW": servo_output_raw,
-    "WIND": wind,
+TELEMETRY: dict[str, tuple[type, FieldsBuilder]] = {
+    "HEARTBEAT": (mavlink.MAVLink_heartbeat_message, heartbeat),
+    "ATTITUDE": (mavlink.MAVLink_attitude_message, attitude),
+    "ATTITUDE_QUATERNION": (mavlink.MAVLink_attitude_quaternion_message, attitude_quaternion),
+    "LOCAL_POSITION_NED": (mavlink.MAVLink_local_position_ned_message, local_position_ned),
+    "GLOBAL_POSITION_INT": (mavlink.MAVLink_global_position_int_message, global_position_int),
+    "GPS_RAW_INT": (mavlink.MAVLink_gps_raw_int_message, gps_raw_int),
+    "SYS_STATUS": (mavlink.MAVLink_sys_status_message, sys_status),
+    "EXTENDED_SYS_STATE": (mavlink.MAVLink_extended_sys_state_message, extended_sys_state),
+    "HOME_POSITION": (mavlink.MAVLink_home_position_message, home_position),
+    "SERVO_OUTPUT_RAW": (mavlink.MAVLink_servo_output_raw_message, servo_output_raw),
+    "WIND": (mavlink.MAVLink_wind_message, wind),
 }
-"""Streamed messages by name; every name in ``DEFAULT_MESSAGE_RATES_HZ`` has a builder."""
+"""Streamed messages by name: pymavlink class and fields builder; every name in
+``DEFAULT_MESSAGE_RATES_HZ`` has one."""
+
+
+def build(name: str, w: WireState, i: int) -> mavlink.MAVLink_message:
+    """Streamed message ``name`` of vehicle ``i`` as a pymavlink message object."""
+    message_class, fields = TELEMETRY[name]
+    return message_class(*fields(w, i))
+
 
 MESSAGE_NAMES_BY_ID: dict[int, str] = {
     msg_id: message_class.msgname
     for msg_id, message_class in mavlink.mavlink_map.items()
-    if message_class.msgname in TELEMETRY_BUILDERS
+    if message_class.msgname in TELEMETRY
 }
 """Message id → name for the streamed messages (SET_MESSAGE_INTERVAL and REQUEST_MESSAGE use ids)."""

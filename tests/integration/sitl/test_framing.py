@@ -24,10 +24,10 @@ def _all_outgoing_messages() -> list[mavlink.MAVLink_message]:
     fleet.arm(0)
     fleet.step(200_000)
     wire = wire_state(fleet.telemetry(), _HOME, fleet.get_param("VEH_OMEGA_MAX"))
-    streamed = [builder(wire, i) for builder in messages.TELEMETRY_BUILDERS.values() for i in range(2)]
+    streamed = [messages.build(name, wire, i) for name in messages.TELEMETRY for i in range(2)]
     return [
         *streamed,
-        messages.heartbeat(wire, 0, critical=True),
+        mavlink.MAVLink_heartbeat_message(*messages.heartbeat(wire, 0, critical=True)),
         messages.autopilot_version(1),
         messages.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Crash: hit the ground at 4.2 m/s"),
         mavlink.MAVLink_command_ack_message(400, 2, 0, 0, 255, 190),
@@ -41,7 +41,7 @@ def test_framer_matches_pymavlink_pack() -> None:
     reference = mavlink.MAVLink(None, 7, 1)
     framer = Framer(7, 1)
     outgoing = _all_outgoing_messages()
-    assert {m.get_type() for m in outgoing} >= set(messages.TELEMETRY_BUILDERS)
+    assert {m.get_type() for m in outgoing} >= set(messages.TELEMETRY)
     for _ in range(2):  # twice round, so sequence numbers pass 255 and wrap the same way
         for message in outgoing * 10:
             expected = message.pack(reference)
@@ -49,6 +49,24 @@ def test_framer_matches_pymavlink_pack() -> None:
             assert framer.frame(message) == expected, message.get_type()
     decoded = mavlink.MAVLink(None).parse_buffer(b"".join(framer.frame(m) for m in outgoing))
     assert [m.get_type() for m in decoded] == [m.get_type() for m in outgoing]
+
+
+def test_framing_from_fields_matches_pymavlink_pack() -> None:
+    fleet = build_fleet(2, World())
+    fleet.arm(0)
+    fleet.step(200_000)
+    wire = wire_state(fleet.telemetry(), _HOME, fleet.get_param("VEH_OMEGA_MAX"))
+    reference = mavlink.MAVLink(None, 7, 1)
+    framer = Framer(7, 1)
+    extra = [
+        (mavlink.MAVLink_heartbeat_message, messages.heartbeat(wire, 1, critical=True)),
+        (mavlink.MAVLink_statustext_message, (mavlink.MAV_SEVERITY_INFO, b"Landed")),  # char array
+    ]
+    streamed = [(cls, fields(wire, i)) for cls, fields in messages.TELEMETRY.values() for i in range(2)]
+    for message_class, fields in [*streamed, *extra]:
+        expected = message_class(*fields).pack(reference)
+        reference.seq = (reference.seq + 1) % 256
+        assert framer.frame_fields(message_class, fields) == expected, message_class.msgname
 
 
 _SETPOINT_IDS = frozenset({mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET})
