@@ -102,6 +102,13 @@ def _fields_packer(message_class: type) -> FieldsPacker:
     ]
     pack = message_class.unpacker.pack
     count = len(defaults)
+    if len(wire) > 1 and not any(is_array for _, is_array in wire):
+        get = operator.itemgetter(*(index for index, _ in wire))
+
+        def pack_scalars(fields: Sequence[Any]) -> bytes:
+            return pack(*get(tuple(fields) + defaults[len(fields) :] if len(fields) < count else fields))
+
+        return pack_scalars
 
     def pack_fields(fields: Sequence[Any]) -> bytes:
         values = tuple(fields) + defaults[len(fields) :] if len(fields) < count else fields
