@@ -52,6 +52,7 @@ class PlanningContext:
     committed_check: tuple[tuple[Phase, ...], RolloutCheck] | None = None  # its check
     committed_points: tuple[tuple[Phase, ...], dict[float, FloatArray]] | None = None  # at single points
     unclear_count: tuple[np.ndarray, np.ndarray] | None = None  # (nominal_clear, running count of False)
+    leader_paths_ok: dict[tuple[int, tuple[tuple[int, int], ...]], bool] = field(default_factory=dict)
     roller: Roller = field(init=False)
     leader_path_enu_m: tuple[Vec3, ...] = field(init=False)
 
@@ -133,7 +134,10 @@ def make_phase(
     for t, members in enumerate(teams):
         member_ids = {sysids[v] for v in members}
         inner = [(local[a], local[b]) for a, b in edge_tuple if a in member_ids and b in member_ids]
-        if not check_leader_paths(len(members), inner, [0]).ok:
+        topology = (len(members), tuple(inner))
+        if topology not in ctx.leader_paths_ok:  # the same few topologies recur in every candidate
+            ctx.leader_paths_ok[topology] = check_leader_paths(len(members), inner, [0]).ok
+        if not ctx.leader_paths_ok[topology]:
             raise InfeasibleError(
                 f"formation {formation!r}: team {t} has a vehicle with no path to its leader"
             )
@@ -387,16 +391,28 @@ class GrowingCheck:
                 cap_m=ctx.cap_m,
             )
             self._check = part if self._check is None else continue_check(self._check, part, have - 1)
-        check = self._check
-        assert check is not None
-        n = hi - lo
-        return RolloutCheck(
-            s_m=check.s_m[:n],
-            positions_m=check.positions_m[:n],
-            clearance_m=check.clearance_m[: n - 1],
-            clearance_source=check.clearance_source[: n - 1],
-            separation_m=check.separation_m[:n],
-        )
+        assert self._check is not None
+        return _first_samples(self._check, hi - lo)
+
+    @property
+    def measured(self) -> int:
+        """How many samples (from ``lo``) are measured."""
+        return 0 if self._check is None else len(self._check.s_m)
+
+    def seed(self, check: RolloutCheck, samples: int) -> None:
+        """Take the first ``samples`` of ``check``, a check from ``lo`` of phases that agree with
+        these there (the same phases and more, whose first trigger is at or after those samples)."""
+        self._check = _first_samples(check, samples)
+
+
+def _first_samples(check: RolloutCheck, samples: int) -> RolloutCheck:
+    return RolloutCheck(
+        s_m=check.s_m[:samples],
+        positions_m=check.positions_m[:samples],
+        clearance_m=check.clearance_m[: samples - 1],
+        clearance_source=check.clearance_source[: samples - 1],
+        separation_m=check.separation_m[:samples],
+    )
 
 
 def first_committed_violation(ctx: PlanningContext, from_s_m: float) -> Violation | None:

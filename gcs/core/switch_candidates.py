@@ -232,7 +232,8 @@ def with_return(
         lo, hi = grid_slice(ctx, trigger - config.sample_step_m, end + config.sample_step_m)
         # The return moves nothing up to its first trigger: that part is the same for every return.
         cut = int(np.searchsorted(ctx.s_grid, min(p.trigger_s_m for p in back), "right"))
-        if cut - lo >= 2 and cut < hi:
+        reusable = cut - lo >= 2 and cut < hi
+        if reusable and before_return.measured:
             tail = check_positions(
                 rollout_window(ctx, phases, cut - 1, hi),
                 ctx.s_grid[cut - 1 : hi],
@@ -243,6 +244,8 @@ def with_return(
             check = continue_check(before_return.until(cut), tail, cut - 1 - lo)
         else:
             check = check_window(ctx, phases, lo, hi)
+            if reusable:
+                before_return.seed(check, cut - lo)
         violation = check.first_violation(config.sysids, config.clearance_m, config.min_separation_m, trigger)
         if violation is None:
             return Candidate(name=name, phases=(*switch, *back), window_end_m=end)

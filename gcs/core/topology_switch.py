@@ -87,7 +87,7 @@ def stage_transition(
     """
     current = np.array(old_m, dtype=float)
     stages: list[FloatArray] = []
-    moving = [i for i in range(len(current)) if not np.allclose(current[i], new_m[i])]
+    moving = [int(i) for i in np.flatnonzero(~np.all(np.isclose(current, new_m), axis=1))]
     while moving:
         chosen = None
         for size in range(len(moving), 0, -1):
