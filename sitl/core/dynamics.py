@@ -171,9 +171,12 @@ def coupling_acceleration(
 
 
 def wind_acceleration(wind_enu_mps: FloatArray, constants: ModelConstants) -> FloatArray:
-    """The state-independent acceleration (3, N): drag of the wind (c/m) w, minus g on z, m/s²."""
+    """The state-independent acceleration (…, 3, N): drag of the wind (c/m) w, minus g on z, m/s².
+
+    ``wind_enu_mps`` is (3, N), or (S, 3, N) for the winds of S successive physics steps.
+    """
     acc = constants.drag_per_mass * wind_enu_mps
-    acc[2] -= constants.gravity_mps2
+    acc[..., 2, :] -= constants.gravity_mps2
     return acc
 
 

@@ -13,7 +13,8 @@ One physics step (default 2000 µs), in a fixed order, for all vehicles at once:
 5. ground contact, then crash checks (hard landing, obstacle, vehicle–vehicle).
 
 Steps 2–5 run compiled (:mod:`sitl.core.kernel`), several physics steps per call between two
-ticks of the autopilot's outer loop while the wind is constant; the crash checks then run on the
+ticks of the autopilot's outer loop (the wind of each of those steps sampled ahead, in one call,
+unless a shared turbulence field makes it depend on position); the crash checks then run on the
 state after the call, and the kernel stops early at any step after which they could find
 something. ``numpy_reference=True`` runs the same model one step at a time with the numpy
 implementation (:mod:`sitl.core.attitude_control`, :mod:`sitl.core.mixer`,
@@ -212,11 +213,17 @@ class Fleet:
         step_us = self.params.physics_step_us
         euler_d, thrust_n, motors_on = self._autopilot.update(t_us, events)
         steps = 1
-        if not self._wind_field.is_constant:
-            self._wind = self._wind_field.velocity(t_us, state[POSITION])
-            self._wind_acc = wind_acceleration(self._wind, self._constants)
-        elif not self._numpy_reference:
+        if not self._numpy_reference:
             steps = min(max_steps, self._autopilot.steps_until_tick(t_us, step_us))
+        wind_acc = self._wind_acc[None]  # (1, 3, N): the same for every step
+        winds = None
+        if not self._wind_field.is_constant:
+            if self._wind_field.depends_on_position:
+                steps = 1  # the wind of a later step depends on where this one ends
+            winds = self._wind_field.velocities(t_us + step_us * np.arange(steps), state[POSITION])
+            self._wind = winds[0]
+            wind_acc = wind_acceleration(winds, self._constants)
+            self._wind_acc = wind_acc[0]
         checks_due = True
         if self._numpy_reference:
             self._numpy_step(euler_d, thrust_n, motors_on)
@@ -228,7 +235,7 @@ class Fleet:
                 euler_d_rad=np.ascontiguousarray(euler_d),
                 thrust_n=np.ascontiguousarray(thrust_n),
                 motors_on=motors_on,
-                wind_acc=self._wind_acc,
+                wind_acc=wind_acc,
                 coefficients=self._coefficients,
                 inverse_mix=self._mixer.inverse,
                 input_matrix=self._constants.input_matrix,
@@ -237,6 +244,8 @@ class Fleet:
                 impact_mps=self._impact,
                 guard=self._collisions.guard(state[POSITION], self._autopilot.crashed),
             )
+        if winds is not None:  # the wind of the last step run, as the reference would hold it
+            self._wind, self._wind_acc = winds[steps - 1], wind_acc[steps - 1]
         self.time_us = t_us + steps * step_us
         if checks_due:
             self._check_crashes(self._on_ground, self._impact, events)

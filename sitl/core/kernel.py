@@ -6,8 +6,9 @@ of numpy call overhead however small N is: about 100 µs per 2 ms step at N = 4.
 the same arithmetic, in the same order (so results agree to rounding; no fastmath), as one numba
 function over plain loops, and runs as many physics steps per call as the caller allows.
 
-Between two ticks of the autopilot's outer loop the setpoints, the motor flags and a constant
-wind do not change, so the fleet calls :func:`advance` once per tick interval. What may happen in
+Between two ticks of the autopilot's outer loop the setpoints and the motor flags do not change,
+so the fleet calls :func:`advance` once per tick interval, with the wind of each of those steps
+when it changes (known ahead unless it depends on where the vehicles fly). What may happen in
 between is the crash checks' business (:mod:`sitl.core.world`), which run in Python on the state
 after the call. So that skipping them for the steps inside a call changes nothing, the kernel
 stops after the first step at which any of those checks could find something or would refresh
@@ -269,6 +270,7 @@ def _advance(  # noqa: PLR0917 (numba: positional arguments)
     k = np.empty((4, 12))
     count = state.shape[1]
     for step in range(steps):
+        wind_step = wind_acc[step if wind_acc.shape[0] > 1 else 0]
         for n in range(count):
             _vehicle_step(
                 state,
@@ -277,7 +279,7 @@ def _advance(  # noqa: PLR0917 (numba: positional arguments)
                 euler_d,
                 thrust_n,
                 motors_on,
-                wind_acc,
+                wind_step,
                 coeffs,
                 inverse_mix,
                 input_matrix,
@@ -329,7 +331,8 @@ def advance(
         euler_d_rad: (3, N) attitude setpoints, paper frame, rad.
         thrust_n: (N,) collective thrust setpoints, N.
         motors_on: (N,) False forces zero thrust and torque.
-        wind_acc: (3, N) the state-independent acceleration (wind drag minus g), m/s².
+        wind_acc: (S, 3, N) the state-independent acceleration (wind drag minus g), m/s², of
+            each step (S = steps), or one for all (S = 1).
         coefficients: :func:`kernel_coefficients`.
         inverse_mix: (4, 4) M⁻¹ of Eq. 12.
         input_matrix: (4, 4) ``ModelConstants.input_matrix``.
@@ -382,7 +385,7 @@ def compile_now() -> None:
         euler_d_rad=np.zeros((3, 1)),
         thrust_n=np.zeros(1),
         motors_on=np.zeros(1, dtype=bool),
-        wind_acc=np.zeros((3, 1)),
+        wind_acc=np.zeros((1, 3, 1)),
         coefficients=np.zeros(_COEFFS),
         inverse_mix=np.eye(4),
         input_matrix=np.eye(4),

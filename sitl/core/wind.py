@@ -114,18 +114,33 @@ class WindField:
         """True when the wind never changes (no gusts, no turbulence)."""
         return not self._gusts and self._turbulence is None
 
+    @property
+    def depends_on_position(self) -> bool:
+        """True when the wind at a vehicle depends on where it is (a shared turbulence field)."""
+        return self._turbulence is not None and not self._turbulence.per_vehicle
+
     def velocity(self, t_us: int, pos_enu_m: FloatArray) -> FloatArray:
         """The air velocity (3, N) in m/s at time ``t_us`` µs at the vehicles' positions (3, N)."""
+        return self.velocities(np.array([t_us]), pos_enu_m)[0]
+
+    def velocities(self, times_us: NDArray[np.int64], pos_enu_m: FloatArray) -> FloatArray:
+        """The air velocity (S, 3, N) in m/s at each of S times (µs) at the positions (3, N).
+
+        For a wind that does not depend on position (:attr:`depends_on_position`), this is the
+        wind the vehicles meet over the next S physics steps wherever they fly.
+        """
         count = pos_enu_m.shape[1]
-        t_s = t_us * 1e-6
-        base = self._constant.copy()
+        t_s = np.asarray(times_us, dtype=np.int64) * 1e-6
+        base = np.repeat(self._constant.T, t_s.size, axis=0)  # (S, 3)
         for gust in self._gusts:
-            base[:, 0] += gust_velocity(gust, t_s)
-        result = np.repeat(base, count, axis=1)
+            for k, t in enumerate(t_s.tolist()):
+                base[k] += gust_velocity(gust, t)
+        result = np.repeat(base[:, :, None], count, axis=2)
         if self._turbulence is not None:
             if self._turbulence.per_vehicle:
-                t_local = np.full(count, t_s)
+                t_local = np.repeat(t_s[:, None], count, axis=1)
             else:
-                t_local = t_s - self._carry_per_speed @ pos_enu_m[:2]
-            result += np.einsum("ak,akn->an", self._amplitude, np.cos(self._omega * t_local + self._phase))
+                t_local = t_s[:, None] - self._carry_per_speed @ pos_enu_m[:2]
+            angle = self._omega[None] * t_local[:, None, None, :] + self._phase[None]
+            result += np.einsum("ak,sakn->san", self._amplitude, np.cos(angle))
         return result

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from protocols.mavlink_profile import CopterMode
 from protocols.world import Circle, Gust, Turbulence, Wind, World
@@ -48,13 +49,14 @@ def _arm_offboard(fleet: Fleet) -> None:
         assert fleet.arm(i).accepted
 
 
-def test_turbulent_gusty_flight_with_motor_lag_agrees_with_the_reference() -> None:
+@pytest.mark.parametrize("per_vehicle", [True, False])  # False: a shared field, wind depends on position
+def test_turbulent_gusty_flight_with_motor_lag_agrees_with_the_reference(per_vehicle: bool) -> None:
     params = SimParams(vehicle={"motor_tau_s": 0.03})
     world = World(
         wind=Wind(
             constant_mps=(1.0, -0.5, 0.0),
             gusts=[Gust(start_s=0.5, end_s=2.0, peak_mps=(1.0, 1.0, -1.0))],
-            turbulence=Turbulence(intensity_mps=(0.8, 0.8, 0.3)),
+            turbulence=Turbulence(intensity_mps=(0.8, 0.8, 0.3), per_vehicle=per_vehicle),
         )
     )
     fleets = _pair(4, params, world, [(0.0, 0.0, 5.0), (4.0, 0.0, 5.0), (8.0, 0.0, 5.0), (12.0, 0.0, 5.0)])
