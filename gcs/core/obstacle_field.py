@@ -275,6 +275,9 @@ class ObstacleField:
                 point_segment_distance(origin[None], self.capsule_a_m, self.capsule_b_m)[0]
                 - self.capsule_radius_m
             )
+            ray_mid, ray_half = 0.5 * (origin + ends), 0.5 * reach
+            cap_mid = 0.5 * (self.capsule_a_m + self.capsule_b_m)
+            cap_reach = 0.5 * np.hypot(*(self.capsule_b_m - self.capsule_a_m).T) + self.capsule_radius_m
             for nearest in _nearest_first(gap):
                 rows = np.flatnonzero(clear)
                 if len(rows) == 0:
@@ -282,13 +285,14 @@ class ObstacleField:
                 chunk = nearest[gap[nearest] < reach[rows].max() + clearance_m]
                 if len(chunk) == 0:
                     break
-                d = segment_segment_distance(
-                    np.broadcast_to(origin, (len(rows), 2)),
-                    ends[rows],
-                    self.capsule_a_m[chunk],
-                    self.capsule_b_m[chunk],
+                # Only pairs whose midpoints are near enough can block; the rest are measured exactly.
+                lower = _distances(ray_mid[rows], cap_mid[chunk]) - ray_half[rows, None] - cap_reach[chunk]
+                ray, cap = np.nonzero(lower < clearance_m + _PRUNE_SLACK_M)
+                j = chunk[cap]
+                d = segment_segment_distance_pairs(
+                    origin, ends[rows[ray]], self.capsule_a_m[j], self.capsule_b_m[j]
                 )
-                clear[rows] = np.min(d - self.capsule_radius_m[chunk], axis=1) >= clearance_m
+                clear[rows[ray[d - self.capsule_radius_m[j] < clearance_m]]] = False
         return clear
 
     def segment_clearance(self, seg_a_m: ArrayLike, seg_b_m: ArrayLike) -> FloatArray:
