@@ -25,6 +25,7 @@ import contextlib
 import errno
 import select
 import socket
+import struct
 from collections.abc import Callable, Collection
 
 from protocols.errors import UserError
@@ -137,6 +138,14 @@ class VehicleLink:
         self._socket: socket.socket | None = getattr(self._conn, "port", None)
         if not isinstance(self._socket, socket.socket):
             self._socket = None
+        self._tcp = self._socket is not None and self._socket.type == socket.SOCK_STREAM
+        self._receive_timeout_s = -1.0  # the socket's SO_RCVTIMEO (TCP), -1 before the first wait
+        if self._tcp:
+            # Blocking mode with a kernel receive timeout: a wait for telemetry is one recv system
+            # call (one release of the GIL) instead of select then recv; sends stay non-blocking
+            # (MSG_DONTWAIT), as pymavlink's were.
+            assert self._socket is not None
+            self._socket.setblocking(True)
         self.bad_frames = 0
         self.messages_received = 0
         self.closed = False
@@ -155,8 +164,18 @@ class VehicleLink:
         self._sink = sink
 
     def send(self, message: mavlink.MAVLink_message) -> None:
-        """Pack ``message`` with our ids and sequence number and write it to the vehicle."""
-        self._conn.write(message.pack(self._conn.mav))
+        """Pack ``message`` with our ids and sequence number and write it to the vehicle.
+
+        Like pymavlink's writers it never blocks: a message the connection cannot take now, or
+        that a closed connection refuses, is dropped (the reader reports a closed connection).
+        """
+        data = message.pack(self._conn.mav)
+        if not self._tcp:
+            self._conn.write(data)
+            return
+        assert self._socket is not None
+        with contextlib.suppress(OSError):
+            self._socket.send(data, socket.MSG_DONTWAIT)
 
     def wait_readable(self, timeout_s: float) -> bool:
         """Block up to ``timeout_s`` seconds for incoming bytes; True when some are waiting."""
@@ -168,12 +187,13 @@ class VehicleLink:
             return False
         return bool(readable)
 
-    def read(self, decode: Collection[int] | None = None) -> list[Received]:
-        """Read what has arrived (non-blocking) and return the valid frames in it, in order.
+    def read(self, decode: Collection[int] | None = None, timeout_s: float = 0.0) -> list[Received]:
+        """Read what has arrived and return the valid frames in it, in order.
 
         Args:
             decode: message ids to decode into pymavlink messages; the other valid frames come back
                 as :class:`RawFrame`. None decodes every message.
+            timeout_s: wait up to this long for bytes when none are waiting (0: do not wait).
 
         Corrupt frames (garbage, bad CRC, unknown id, refused signature) are counted in
         :attr:`bad_frames` and dropped; a frame split across reads is completed by the next one.
@@ -181,7 +201,7 @@ class VehicleLink:
         Raises:
             LinkClosedError: when the peer closed a TCP connection.
         """
-        data = self._recv_chunk()
+        data = self._recv_chunk(timeout_s)
         if not data:
             return []
         self._pending += data
@@ -256,17 +276,24 @@ class VehicleLink:
             return None
         return RawFrame(frame, msg_id, msg_type.msgname, frame[5], frame[6])
 
-    def _recv_chunk(self) -> bytes:
+    def _recv_chunk(self, timeout_s: float) -> bytes:
         if self.closed:
             raise LinkClosedError(f"{self.name}: link {self.connection!r} is closed")
-        if self._socket is None or self._socket.type != socket.SOCK_STREAM:
+        if not self._tcp:
+            if timeout_s > 0.0 and not self.wait_readable(timeout_s):
+                return b""
             data = self._conn.recv(_READ_CHUNK_BYTES)
             return bytes(data) if data else b""
         # TCP: read the socket directly so that end of stream is an error we handle, rather than
         # pymavlink's printed message and silent reconnect attempts.
+        assert self._socket is not None
         try:
-            data = self._socket.recv(_READ_CHUNK_BYTES)
-        except BlockingIOError:
+            if timeout_s <= 0.0:
+                data = self._socket.recv(_READ_CHUNK_BYTES, socket.MSG_DONTWAIT)
+            else:
+                self._set_receive_timeout(timeout_s)
+                data = self._socket.recv(_READ_CHUNK_BYTES)
+        except BlockingIOError:  # nothing waiting, or nothing arrived within the timeout
             return b""
         except OSError as error:
             if error.errno in (errno.ECONNRESET, errno.EPIPE, errno.ENOTCONN):
@@ -275,6 +302,15 @@ class VehicleLink:
         if not data:
             raise LinkClosedError(f"{self.name}: connection {self.connection!r} closed by the vehicle")
         return data
+
+    def _set_receive_timeout(self, timeout_s: float) -> None:
+        """Set SO_RCVTIMEO (at least 1 µs: zero would mean "wait forever") when it changes."""
+        if timeout_s == self._receive_timeout_s:
+            return
+        assert self._socket is not None
+        seconds, micros = divmod(max(round(timeout_s * 1e6), 1), 1_000_000)
+        self._socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, struct.pack("@ll", seconds, micros))
+        self._receive_timeout_s = timeout_s
 
     def close(self) -> None:
         """Close the connection; safe to call more than once."""

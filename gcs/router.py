@@ -157,9 +157,7 @@ class Router:
 
     def pump(self, timeout_s: float) -> int:
         """Wait up to ``timeout_s`` for data, read it and dispatch it; returns the message count."""
-        if not self.link.wait_readable(timeout_s):
-            return 0
-        messages = self.link.read(self._decode)
+        messages = self.link.read(self._decode, timeout_s)
         for message in messages:
             self.dispatch(message)
         return len(messages)

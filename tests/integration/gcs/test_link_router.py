@@ -171,3 +171,21 @@ def test_nobody_listening_is_a_user_error() -> None:
         port = unused.getsockname()[1]
     with pytest.raises(UserError, match=f"vehicle 9: cannot open MAVLink connection 'tcp:127.0.0.1:{port}'"):
         VehicleLink(f"tcp:127.0.0.1:{port}", name="vehicle 9")
+
+
+def test_a_tcp_read_waits_for_telemetry_up_to_its_timeout(vehicle: FakeVehicle) -> None:
+    """One recv with a kernel receive timeout: nothing within it reads as nothing, not as an error."""
+    link = VehicleLink(vehicle.connection, name="vehicle 2")
+    try:
+        vehicle.wait_connected()
+        assert link.read(timeout_s=0.05) == []
+        vehicle.heartbeat(custom_mode=CopterMode.GUIDED)
+        received: list = []
+        for _ in range(100):  # the heartbeat may arrive in pieces; each read waits for more
+            received += link.read(timeout_s=5.0)
+            if received:
+                break
+        assert [m.get_type() for m in received] == ["HEARTBEAT"]
+        assert link.read() == []  # without a timeout: nothing waiting, nothing read
+    finally:
+        link.close()
