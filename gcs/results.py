@@ -22,7 +22,10 @@ A run directory holds what the supervisor wrote during the mission:
 undefined, no wall-clock values, so the same logs always give the same bytes). Times in seconds
 of the vehicles' clock, distances in metres, energy in newton-seconds:
 
-* ``schema``: 1; ``vehicles``: system ids; ``duration_s``: last logged time;
+* ``schema``: 1; ``vehicles``: system ids; ``duration_s``: when the last vehicle was seen
+  disarmed after its flight (its first disarmed HEARTBEAT after the last armed one), or the last
+  logged time when a vehicle never disarmed (how long a log runs on after that depends on when
+  its agent stopped reading, which a loaded machine changes);
   ``liftoff_s``: first time a vehicle is 0.2 m above its first logged height;
   ``flight_end_s``: start of the ``land`` phase, or the last logged time; ``hold_s``: start of
   the ``hold`` phase (null when the swarm never held).
@@ -454,7 +457,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
     return {
         "schema": SCHEMA_VERSION,
         "vehicles": list(run.sysids),
-        "duration_s": float(track.t_s[-1]) if track.t_s.size else None,
+        "duration_s": _duration_s(run, track),
         "liftoff_s": liftoff,
         "flight_end_s": flight_end,
         "hold_s": run.phase_start_s(HOLD_PHASE),
@@ -487,6 +490,17 @@ def compute_metrics(run: Run) -> dict[str, object]:
         },
         "energy": _energy(run),
     }
+
+
+def _duration_s(run: Run, track: metrics.SwarmTrack) -> float | None:
+    """See ``duration_s`` in the module docstring."""
+    disarmed = []
+    for v in run.vehicles.values():
+        armed = np.flatnonzero(v.armed)
+        if armed.size == 0 or armed[-1] + 1 >= v.armed.size:
+            return float(track.t_s[-1]) if track.t_s.size else None
+        disarmed.append(float(v.status_t_s[armed[-1] + 1]))
+    return max(disarmed, default=None)
 
 
 def _canonical(value: object) -> object:
