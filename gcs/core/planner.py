@@ -42,17 +42,14 @@ from gcs.core.plan_building import (
     InfeasibleError,
     PlanningContext,
     blocked_end,
-    check_committed,
     describe_violation,
-    first_committed_violation,
     grid,
-    grid_slice,
     nominal_phase,
     offsets_in_path_frame,
     plan_of,
-    rollout_window,
 )
 from gcs.core.plan_check import RolloutCheck, Violation, check_positions
+from gcs.core.plan_rollouts import check_committed, first_committed_violation, grid_slice, rollout_window
 from gcs.core.planner_config import PlannerConfig, validate_config
 from gcs.core.polyline import Polyline
 from gcs.core.switch_candidates import SPLIT_MODES, Candidate, line_candidate, split_candidate

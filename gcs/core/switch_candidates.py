@@ -14,27 +14,29 @@ import numpy as np
 from gcs.core.plan import Phase
 from gcs.core.plan_building import (
     PLANNING_ALLOWANCE_M,
-    POINTS_AHEAD,
-    GrowingCheck,
     InfeasibleError,
     PlanningContext,
     blocked_end,
-    check_window,
-    continue_check,
     describe_violation,
     grid,
-    grid_slice,
     make_phase,
     nominal_clear_between,
     nominal_edges,
     nominal_phase,
     offsets_in_path_frame,
-    relative_path_frame,
-    rollout_point,
-    rollout_window,
     staged_phases,
 )
 from gcs.core.plan_check import Violation, check_positions
+from gcs.core.plan_rollouts import (
+    POINTS_AHEAD,
+    GrowingCheck,
+    check_window,
+    continue_check,
+    grid_slice,
+    relative_path_frame,
+    rollout_point,
+    rollout_window,
+)
 from gcs.core.polyline import Polyline, drop_collinear
 from gcs.core.topology_switch import assign_slots, file_edges, line_slots, rotation, stage_transition
 from gcs.core.visibility import shortest_path, smooth_corners
