@@ -12,7 +12,7 @@ fields, so this module does not depend on how they are validated.
 
 The distance primitives are those of ``protocols.geometry``; what this module adds is what the
 planner needs on top: the source obstacle of every minimum (for messages), subsets near a path,
-virtual walls, and the nearest-first fan test of a visibility search.
+virtual walls, and queries that measure only the obstacles that can matter (exact all the same).
 """
 
 from __future__ import annotations
@@ -35,8 +35,7 @@ from protocols.geometry import (
 FloatArray = NDArray[np.float64]
 
 _NO_CLEARANCE = np.inf
-_NEAR_CHUNK = 32  # obstacles tried first in a visibility fan (see _nearest_first)
-_PRUNE_SLACK_M = 1e-6  # covers rounding in the bounds that rule obstacles out of a segment's minimum
+PRUNE_SLACK_M = 1e-6  # covers rounding in the bounds that rule obstacles out of a segment's minimum
 
 
 def _points_in_polygon(points: FloatArray, vertices: FloatArray) -> NDArray[np.bool_]:
@@ -249,52 +248,6 @@ class ObstacleField:
             clear[rows[_points_in_polygon(pts[rows], vertices)]] = False
         return clear
 
-    def fan_is_clear(self, origin_m: ArrayLike, ends_m: ArrayLike, clearance_m: float) -> NDArray[np.bool_]:
-        """Which segments from one origin to each end keep ``clearance_m`` from every obstacle.
-
-        The fast test for a visibility search: it assumes the origin and every end are already
-        known to be at least ``clearance_m`` clear (graph nodes are), which reduces the disk test
-        to two matrix products, and it tests obstacles nearest first.
-
-        Args:
-            origin_m: (2,) common start of the segments.
-            ends_m: (M, 2) other ends.
-            clearance_m: least distance to keep from every obstacle surface.
-
-        Returns:
-            (M,) booleans.
-        """
-        origin = np.asarray(origin_m, dtype=float).reshape(2)
-        ends = np.asarray(ends_m, dtype=float).reshape(-1, 2)
-        clear = np.ones(len(ends), dtype=bool)
-        if len(self.disk_radius_m):
-            clear = _fan_clear_of_disks(origin, ends, self.disk_center_m, self.disk_radius_m + clearance_m)
-        if len(self.capsule_radius_m):
-            reach = np.linalg.norm(ends - origin, axis=1)
-            gap = (
-                point_segment_distance(origin[None], self.capsule_a_m, self.capsule_b_m)[0]
-                - self.capsule_radius_m
-            )
-            ray_mid, ray_half = 0.5 * (origin + ends), 0.5 * reach
-            cap_mid = 0.5 * (self.capsule_a_m + self.capsule_b_m)
-            cap_reach = 0.5 * np.hypot(*(self.capsule_b_m - self.capsule_a_m).T) + self.capsule_radius_m
-            for nearest in _nearest_first(gap):
-                rows = np.flatnonzero(clear)
-                if len(rows) == 0:
-                    break
-                chunk = nearest[gap[nearest] < reach[rows].max() + clearance_m]
-                if len(chunk) == 0:
-                    break
-                # Only pairs whose midpoints are near enough can block; the rest are measured exactly.
-                lower = _distances(ray_mid[rows], cap_mid[chunk]) - ray_half[rows, None] - cap_reach[chunk]
-                ray, cap = np.nonzero(lower < clearance_m + _PRUNE_SLACK_M)
-                j = chunk[cap]
-                d = segment_segment_distance_pairs(
-                    origin, ends[rows[ray]], self.capsule_a_m[j], self.capsule_b_m[j]
-                )
-                clear[rows[ray[d - self.capsule_radius_m[j] < clearance_m]]] = False
-        return clear
-
     def segment_clearance(self, seg_a_m: ArrayLike, seg_b_m: ArrayLike) -> FloatArray:
         """Least clearance along each straight segment, metres (≤ 0 where it touches an obstacle).
 
@@ -346,12 +299,12 @@ class ObstacleField:
             np.min(_far_corner(self.disk_center_m, lo, hi) - self.disk_radius_m, initial=np.inf),
             np.min(_far_corner(cap_mid, lo, hi) - self.capsule_radius_m, initial=np.inf),
         )
-        reach_all = min(upper_all, cap_m) + float(np.max(half)) + _PRUNE_SLACK_M
+        reach_all = min(upper_all, cap_m) + float(np.max(half)) + PRUNE_SLACK_M
         disk = disk[_box_distance(self.disk_center_m, lo, hi) - self.disk_radius_m <= reach_all]
         cap = cap[_box_distance(cap_mid, lo, hi) - cap_reach <= reach_all]
         # Per segment, (K, M) layouts: reductions over obstacles run along the long axis.
-        disk_gap = _distances(self.disk_center_m[disk], mid)
-        cap_gap = _distances(cap_mid[cap], mid)
+        disk_gap = distance_matrix(self.disk_center_m[disk], mid)
+        cap_gap = distance_matrix(cap_mid[cap], mid)
         # Clearance to an obstacle is at most the midpoints' distance less its radius...
         upper = (
             np.minimum(
@@ -361,7 +314,7 @@ class ObstacleField:
                 ),
                 cap_m,
             )
-            + _PRUNE_SLACK_M
+            + PRUNE_SLACK_M
         )
         # ...and at least that distance less both half-lengths and the radius.
         if len(disk):
@@ -399,56 +352,9 @@ def _far_corner(points: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArra
     return np.hypot(gap[:, 0], gap[:, 1])
 
 
-def _distances(points: FloatArray, others: FloatArray) -> FloatArray:
+def distance_matrix(points: FloatArray, others: FloatArray) -> FloatArray:
     """Distances between each of M points (M, 2) and each of K others (K, 2), shape (M, K)."""
     return np.hypot(points[:, 0:1] - others[:, 0], points[:, 1:2] - others[:, 1])
-
-
-def _nearest_first(distance_m: FloatArray) -> list[NDArray[np.intp]]:
-    """Obstacle indices by distance from a fan's origin, in chunks growing fourfold from 32."""
-    order = np.argsort(distance_m)
-    chunks, start, size = [], 0, _NEAR_CHUNK
-    while start < len(order):
-        chunks.append(order[start : start + size])
-        start += size
-        size *= 4
-    return chunks
-
-
-def _fan_clear_of_disks(
-    origin: FloatArray, ends: FloatArray, centers: FloatArray, radii: FloatArray
-) -> NDArray[np.bool_]:
-    """Which segments origin→end miss every disk, given that every end point is outside every disk.
-
-    With clear end points a disk meets a segment only if its centre projects inside the segment
-    and lies nearer than its radius to the segment's line, so matrix products decide it. Disks
-    are tried nearest first: in a dense field the near ones hide most ends, and only the
-    survivors are tested against the farther ones (and only disks within reach of a survivor).
-    """
-    rel_ends = ends - origin
-    length = np.linalg.norm(rel_ends, axis=1)
-    direction = rel_ends / np.where(length > 0.0, length, 1.0)[:, None]
-    rel_centers = centers - origin
-    gap = np.linalg.norm(rel_centers, axis=1) - radii
-    clear = np.ones(len(ends), dtype=bool)
-    for nearest in _nearest_first(gap):
-        rows = np.flatnonzero(clear)
-        if len(rows) == 0:
-            break
-        chunk = nearest[gap[nearest] < length[rows].max()]
-        if len(chunk) == 0:
-            break
-        clear[rows] = ~_fan_hits(direction[rows], length[rows], rel_centers[chunk], radii[chunk])
-    return clear
-
-
-def _fan_hits(
-    direction: FloatArray, length: FloatArray, rel_centers: FloatArray, radii: FloatArray
-) -> NDArray[np.bool_]:
-    """Whether each ray segment (unit direction, length) from the origin enters any disk."""
-    along = direction @ rel_centers.T
-    across = np.abs(direction[:, 0:1] * rel_centers[:, 1] - direction[:, 1:2] * rel_centers[:, 0])
-    return np.any((across < radii) & (along > 0.0) & (along < length[:, None]), axis=1)
 
 
 def _take_min(

@@ -22,12 +22,14 @@ import heapq
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gcs.core.obstacle_field import FloatArray, ObstacleField
+from gcs.core.obstacle_field import PRUNE_SLACK_M, FloatArray, ObstacleField, distance_matrix
+from protocols.geometry import point_segment_distance, segment_segment_distance_pairs
 
 _MIN_SIDES = 8
 _MAX_SIDES = 64
 _OUTSIDE_M = 1e-3  # corners sit this far outside the circumscribed polygon's inscribed circle
 _CLEAR_TOL_M = 1e-9
+_NEAR_CHUNK = 32  # obstacles tried first in a visibility fan (see _nearest_first)
 
 
 def sides_for_tolerance(radius_m: ArrayLike, tolerance_m: float) -> NDArray[np.int64]:
@@ -150,7 +152,7 @@ def _astar(
         candidates = np.flatnonzero(supporting & ~closed & (tentative < cost))
         if len(candidates) == 0:
             continue
-        visible = candidates[field.fan_is_clear(here, nodes[candidates], clearance_m - _CLEAR_TOL_M)]
+        visible = candidates[_fan_is_clear(field, here, nodes[candidates], clearance_m - _CLEAR_TOL_M)]
         cost[visible] = tentative[visible]
         parent[visible] = u
         for v in visible:
@@ -237,3 +239,100 @@ def _fillet(
     start_angle = np.arctan2(start[1] - center[1], start[0] - center[0])
     angles = start_angle + side * abs(turn_rad) * np.arange(chords + 1) / chords
     return center + radius_m * np.column_stack([np.cos(angles), np.sin(angles)])
+
+
+def _fan_is_clear(
+    field: ObstacleField, origin_m: ArrayLike, ends_m: ArrayLike, clearance_m: float
+) -> NDArray[np.bool_]:
+    """Which segments from one origin to each end keep ``clearance_m`` from every obstacle.
+
+    The fast test for a visibility search: it assumes the origin and every end are already
+    known to be at least ``clearance_m`` clear (graph nodes are), which reduces the disk test
+    to two matrix products, and it tests obstacles nearest first.
+
+    Args:
+        field: the obstacles.
+        origin_m: (2,) common start of the segments.
+        ends_m: (M, 2) other ends.
+        clearance_m: least distance to keep from every obstacle surface.
+
+    Returns:
+        (M,) booleans.
+    """
+    origin = np.asarray(origin_m, dtype=float).reshape(2)
+    ends = np.asarray(ends_m, dtype=float).reshape(-1, 2)
+    clear = np.ones(len(ends), dtype=bool)
+    if len(field.disk_radius_m):
+        clear = _fan_clear_of_disks(origin, ends, field.disk_center_m, field.disk_radius_m + clearance_m)
+    if len(field.capsule_radius_m):
+        reach = np.linalg.norm(ends - origin, axis=1)
+        gap = (
+            point_segment_distance(origin[None], field.capsule_a_m, field.capsule_b_m)[0]
+            - field.capsule_radius_m
+        )
+        ray_mid, ray_half = 0.5 * (origin + ends), 0.5 * reach
+        cap_mid = 0.5 * (field.capsule_a_m + field.capsule_b_m)
+        cap_reach = 0.5 * np.hypot(*(field.capsule_b_m - field.capsule_a_m).T) + field.capsule_radius_m
+        for nearest in _nearest_first(gap):
+            rows = np.flatnonzero(clear)
+            if len(rows) == 0:
+                break
+            chunk = nearest[gap[nearest] < reach[rows].max() + clearance_m]
+            if len(chunk) == 0:
+                break
+            # Only pairs whose midpoints are near enough can block; the rest are measured exactly.
+            lower = distance_matrix(ray_mid[rows], cap_mid[chunk]) - ray_half[rows, None] - cap_reach[chunk]
+            ray, cap = np.nonzero(lower < clearance_m + PRUNE_SLACK_M)
+            j = chunk[cap]
+            d = segment_segment_distance_pairs(
+                origin, ends[rows[ray]], field.capsule_a_m[j], field.capsule_b_m[j]
+            )
+            clear[rows[ray[d - field.capsule_radius_m[j] < clearance_m]]] = False
+    return clear
+
+
+def _nearest_first(distance_m: FloatArray) -> list[NDArray[np.intp]]:
+    """Obstacle indices by distance from a fan's origin, in chunks growing fourfold from 32."""
+    order = np.argsort(distance_m)
+    chunks, start, size = [], 0, _NEAR_CHUNK
+    while start < len(order):
+        chunks.append(order[start : start + size])
+        start += size
+        size *= 4
+    return chunks
+
+
+def _fan_clear_of_disks(
+    origin: FloatArray, ends: FloatArray, centers: FloatArray, radii: FloatArray
+) -> NDArray[np.bool_]:
+    """Which segments origin→end miss every disk, given that every end point is outside every disk.
+
+    With clear end points a disk meets a segment only if its centre projects inside the segment
+    and lies nearer than its radius to the segment's line, so matrix products decide it. Disks
+    are tried nearest first: in a dense field the near ones hide most ends, and only the
+    survivors are tested against the farther ones (and only disks within reach of a survivor).
+    """
+    rel_ends = ends - origin
+    length = np.linalg.norm(rel_ends, axis=1)
+    direction = rel_ends / np.where(length > 0.0, length, 1.0)[:, None]
+    rel_centers = centers - origin
+    gap = np.linalg.norm(rel_centers, axis=1) - radii
+    clear = np.ones(len(ends), dtype=bool)
+    for nearest in _nearest_first(gap):
+        rows = np.flatnonzero(clear)
+        if len(rows) == 0:
+            break
+        chunk = nearest[gap[nearest] < length[rows].max()]
+        if len(chunk) == 0:
+            break
+        clear[rows] = ~_fan_hits(direction[rows], length[rows], rel_centers[chunk], radii[chunk])
+    return clear
+
+
+def _fan_hits(
+    direction: FloatArray, length: FloatArray, rel_centers: FloatArray, radii: FloatArray
+) -> NDArray[np.bool_]:
+    """Whether each ray segment (unit direction, length) from the origin enters any disk."""
+    along = direction @ rel_centers.T
+    across = np.abs(direction[:, 0:1] * rel_centers[:, 1] - direction[:, 1:2] * rel_centers[:, 0])
+    return np.any((across < radii) & (along > 0.0) & (along < length[:, None]), axis=1)
