@@ -6,10 +6,10 @@ one raw MAVLink frame, exactly what ``mavfile.setup_logfile`` writes and what
 we clear the timestamp's two low bits (pymavlink reads them back as a link id).
 
 Why our own writer rather than ``mavfile.setup_logfile``: pymavlink logs only inside
-``recv_msg``, which parses byte by byte (about 23k msg/s here); a link that decodes whole reads
-with ``parse_buffer`` (about 120k msg/s, what the lockstep speed targets need) never passes through
-it, so nothing would be logged. The writer takes each decoded message from the link instead, and
-keeps the frame bytes as received (``get_msgbuf()``), so the log is what the vehicle sent.
+``recv_msg``, which parses byte by byte (about 23k msg/s here); our link frames whole reads itself
+(``gcs.link``: it decodes only the messages the GCS handles) and never passes through it, so
+nothing would be logged. The writer takes each valid frame from the link instead, decoded or not,
+and keeps its bytes as received (``get_msgbuf()``), so the log is what the vehicle sent.
 
 Time: the record timestamp comes from an injected clock (wall clock by default, as tlogs
 conventionally carry; the supervisor may pass the simulated clock). Nothing downstream depends on
@@ -31,7 +31,7 @@ _LINK_ID_BITS = 3
 
 
 class MavlinkFrame(Protocol):
-    """What the writer needs of a decoded pymavlink message."""
+    """What the writer needs of a received frame: a pymavlink message or a link's ``RawFrame``."""
 
     def get_msgbuf(self) -> bytes | bytearray:
         """The message's raw frame bytes."""
@@ -78,7 +78,7 @@ class TlogWriter:
         self.count = 0
 
     def write(self, msg: MavlinkFrame) -> None:
-        """Log one decoded message as received; BAD_DATA is skipped, as pymavlink does."""
+        """Log one received frame as it arrived; BAD_DATA is skipped, as pymavlink does."""
         if msg.get_type() == "BAD_DATA":
             return
         self.write_frame(self._clock_us(), msg.get_msgbuf())
