@@ -61,6 +61,7 @@ _ATTITUDE_AND_THRUST = 0b0000_0111
 # own heading, so no motor spins to turn the vehicle towards a heading we guessed.
 _THRUST_ONLY = _ATTITUDE_AND_THRUST | 0b1000_0000
 _UNUSED_Q = (1.0, 0.0, 0.0, 0.0)
+_HOLDING_BIT = int(StateFlags.HOLDING)  # tested as a plain int: an IntFlag operation costs ~1 us
 _HEARTBEAT_PERIOD_S = 1.0
 _PRESENCE_PERIOD_MS = 1000  # simulated time between "preflight done" states before the start
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
@@ -428,6 +429,7 @@ class Agent:
         watch = ObstacleWatch(program)
         coming: tuple[FormationEpoch, bool] | None = None  # the hold epoch announced, and by us?
         hold: Hold | None = None
+        linked: FormationEpoch | None = None
         while True:
             t_us = t_ms * 1000
             if hold is not None and hold.replanned is not None and t_us >= hold.resume_t_us:
@@ -447,9 +449,11 @@ class Agent:
                     return
             elif t_us >= hold.land_t_us:
                 raise _FlightEnded("held", hold.reason, hold=hold)
-            neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
-            if neighbours_of != channel.neighbours:
-                channel.set_neighbours(neighbours_of)
+            if epoch is not linked:  # a new epoch: its neighbours (the edge list is the swarm's)
+                linked = epoch
+                neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
+                if neighbours_of != channel.neighbours:
+                    channel.set_neighbours(neighbours_of)
             is_leader = epoch.leader_of_team.get(epoch.team_of[self.sysid]) == self.sysid
             if hold is None:
                 moving = program.offsets_at(epoch.epoch, t_us)
@@ -471,7 +475,7 @@ class Agent:
                 hold is None
                 and coming is None
                 and any(
-                    s.flags & StateFlags.HOLDING and s.t_us >= program.flight.start_t_us
+                    int(s.flags) & _HOLDING_BIT and s.t_us >= program.flight.start_t_us
                     for s in states.values()
                 )
             ):
@@ -490,7 +494,7 @@ class Agent:
             )
             self._acc_cmd = output.acc_cmd_enu_mps2
             self._thrust_n = output.thrust_n
-            q = tuple(float(c) for c in quaternion_ned_from_paper(output.euler_rad))
+            q = tuple(quaternion_ned_from_paper(output.euler_rad).tolist())
             self._send_setpoint(router, t_ms, q, float(normalised_thrust(output.thrust_n, max_thrust_n)))
             t_ms = self._next_step(router)
 

@@ -118,6 +118,7 @@ class Supervisor:
     ) -> None:
         self.mission_path = Path(mission_path)
         self.mission = load_mission(self.mission_path)
+        self.sysids = self.mission.system_ids()
         self.out_dir = Path(out_dir if out_dir is not None else self.mission.outputs.directory)
         if agents not in ("threads", "processes"):
             raise UserError(f"--agents must be 'threads' or 'processes', not {agents!r}.")
@@ -286,7 +287,7 @@ class Supervisor:
 
     def _latest_states(self, channel: NeighbourChannel) -> dict:
         states = {}
-        for sysid in self.mission.system_ids():
+        for sysid in self.sysids:
             entry = channel.latest(sysid)
             if entry is not None:
                 states[sysid] = entry[0]
