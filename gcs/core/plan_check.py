@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -26,8 +27,9 @@ class _Team:
     path: Polyline
     own_path: bool  # flown from the phase's trigger (a team not led by the swarm leader)
     frame: OffsetFrame
-    columns: tuple[int, ...]
-    offsets_m: tuple[tuple[float, float], ...]
+    columns: np.ndarray  # (k,) vehicle columns of the rollout
+    x_m: FloatArray  # (k,) the members' offsets
+    y_m: FloatArray
 
 
 class Roller:
@@ -68,11 +70,9 @@ class Roller:
                         else self.leader_path,
                         own_path=own,
                         frame=phase.offsets_frame[team],
-                        columns=tuple(self._column[sysid] for sysid in members),
-                        offsets_m=tuple(
-                            (float(phase.offsets_m[sysid][0]), float(phase.offsets_m[sysid][1]))
-                            for sysid in members
-                        ),
+                        columns=np.array([self._column[sysid] for sysid in members], dtype=np.intp),
+                        x_m=np.array([float(phase.offsets_m[sysid][0]) for sysid in members]),
+                        y_m=np.array([float(phase.offsets_m[sysid][1]) for sysid in members]),
                     )
                 )
             memo = (phase, tuple(teams))  # the phase is kept alive, so its id is not reused
@@ -88,21 +88,20 @@ class Roller:
         for team in self._layout(phase):
             path = team.path
             along = s_m - phase.trigger_s_m if team.own_path else s_m
+            # All members at once: (T, k) arrays, elementwise the same arithmetic as one by one.
+            x, y = team.x_m, team.y_m
             if team.frame == "trail":
-                held = np.minimum(along, path.length_m)
-                for column, (x, _) in zip(team.columns, team.offsets_m, strict=True):
-                    out[:, column] = path.at_extended(held + x)
+                out[:, team.columns] = path.at_extended(np.minimum(along, path.length_m)[:, None] + x)
                 continue
             head_pos = path.at(along)
             if team.frame == "path":
                 heading = path.heading(along)
-                c, s = np.cos(heading), np.sin(heading)
-                for column, (x, y) in zip(team.columns, team.offsets_m, strict=True):
-                    out[:, column, 0] = head_pos[:, 0] + (c * x - s * y)
-                    out[:, column, 1] = head_pos[:, 1] + (s * x + c * y)
+                c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+                out[:, team.columns, 0] = head_pos[:, 0:1] + (c * x - s * y)
+                out[:, team.columns, 1] = head_pos[:, 1:2] + (s * x + c * y)
             else:
-                for column, offset in zip(team.columns, team.offsets_m, strict=True):
-                    out[:, column] = head_pos + np.asarray(offset)
+                out[:, team.columns, 0] = head_pos[:, 0:1] + x
+                out[:, team.columns, 1] = head_pos[:, 1:2] + y
         return out
 
     def blend(self, positions: FloatArray, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
@@ -219,6 +218,12 @@ def _closest_pair(points: FloatArray) -> tuple[int, int]:
     return int(a), int(b)
 
 
+@cache
+def _pairs(count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every vehicle pair (i < j) of ``count`` vehicles, as two index arrays."""
+    return np.triu_indices(count, k=1)
+
+
 def check_plan(plan: Plan, field: ObstacleField, s_m: FloatArray) -> RolloutCheck:
     """Roll ``plan`` out on ``s_m`` and measure clearance and separation along it."""
     return check_positions(rollout(plan, s_m), s_m, field)
@@ -253,8 +258,10 @@ def check_positions(
         clearance[0] = np.minimum(clearance[0], start_clear)
         source[0] = np.where(start_clear < clearance[0] + 1e-12, start_source, source[0])
     if count > 1:
-        i, j = np.triu_indices(count, k=1)
-        separation = np.min(np.linalg.norm(positions[:, i] - positions[:, j], axis=-1), axis=1)
+        i, j = _pairs(count)
+        gap = positions[:, i] - positions[:, j]
+        # The least squared distance, then its root: the same as the least norm, bit for bit.
+        separation = np.sqrt(np.min(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1], axis=1))
     else:
         separation = np.full(len(s_m), np.inf)
     return RolloutCheck(
