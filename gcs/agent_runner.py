@@ -1,27 +1,43 @@
-"""How a mission run hosts its agents: as threads of the supervisor's process, or as processes.
+"""How a mission run hosts its agents: as threads of the supervisor's process, or in processes.
 
-Both runners give the supervisor the same view: start them, wait, read each agent's outcome and
-preflight failures, ask them to land (the shared stop event, or SIGINT to each process). An agent
-process prints its outcome as one JSON line on stdout (``swarm-gcs agent``); its stderr goes to
-``agent-<sysid>.log`` in the run directory.
+Every runner gives the supervisor the same view: start them, wait, read each agent's outcome and
+preflight failures, ask them to land (the shared stop event, or SIGINT to each process). The
+modes (``--agents``):
+
+- ``threads``: every agent a thread of the supervisor's process (one zenoh session, one core: the
+  GIL serialises them);
+- ``processes``: one ``swarm-gcs agent`` process per vehicle (one zenoh session each);
+- ``groups[:K]``: K ``swarm-gcs agent`` processes (default: the CPU count, at most the vehicle
+  count), each running a contiguous block of the vehicles (by system id) as threads on one zenoh
+  session, so that the agents use every core without one session per vehicle.
+
+An agent process prints one JSON line on stdout per vehicle as soon as that vehicle's agent ends:
+its outcome (the fields of :class:`gcs.agent.AgentOutcome`), or ``{"sysid": S, "error": "..."}``
+when it failed without one (preflight). Its stderr goes to ``agent-<first sysid>.log`` in the run
+directory. A process that dies leaves its remaining vehicles without an outcome: the supervisor
+reports each of them lost.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import IO, Protocol
 
 from gcs.agent import Agent, AgentOutcome, AgentSettings
 from protocols.errors import UserError
 from protocols.mission import Mission
 
 _STOP_TIMEOUT_S = 60.0
+_ERROR_PREFIX = "swarm-gcs agent: error: "
 
 
 class AgentRunner(Protocol):
@@ -43,19 +59,69 @@ class AgentRunner(Protocol):
         """Preflight or crash messages of agents that ended without an outcome."""
 
     def pids(self) -> dict[int, int]:
-        """Process id of each agent (processes only; empty for threads)."""
+        """Process id hosting each agent, by system id (processes and groups only; empty for threads)."""
 
     def close(self) -> None:
         """Make sure every agent has ended (asks them to land, then stops them)."""
 
 
+@dataclass(frozen=True)
+class AgentsMode:
+    """A parsed ``--agents`` value.
+
+    Attributes:
+        kind: ``threads``, ``processes`` or ``groups``.
+        groups: the number of agent processes asked for (``groups`` only; None: the CPU count).
+    """
+
+    kind: str
+    groups: int | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> AgentsMode:
+        """Parse ``threads``, ``processes``, ``groups`` or ``groups:K`` (K ≥ 1).
+
+        Raises:
+            UserError: any other value (one line naming it and the accepted forms).
+        """
+        kind, colon, count = text.partition(":")
+        if kind in ("threads", "processes", "groups") and not colon:
+            return cls(kind)
+        if kind == "groups" and count.isdigit() and int(count) >= 1:
+            return cls(kind, int(count))
+        raise UserError(
+            f"--agents must be 'threads', 'processes', 'groups' or 'groups:K' with K >= 1, not {text!r}."
+        )
+
+    def vehicle_groups(self, sysids: Sequence[int]) -> list[tuple[int, ...]]:
+        """The system ids each agent process runs (empty for ``threads``).
+
+        ``groups`` splits the vehicles, sorted by system id, into K contiguous blocks whose sizes
+        differ by at most one; K is capped at the vehicle count.
+        """
+        ordered = sorted(sysids)
+        if self.kind == "threads":
+            return []
+        if self.kind == "processes":
+            return [(sysid,) for sysid in ordered]
+        count = min(self.groups or os.cpu_count() or 1, len(ordered))
+        size, extra = divmod(len(ordered), count)
+        bounds = [i * size + min(i, extra) for i in range(count + 1)]
+        return [tuple(ordered[bounds[i] : bounds[i + 1]]) for i in range(count)]
+
+    def runner(
+        self, mission_path: Path, mission: Mission, settings: dict[int, AgentSettings], stop: threading.Event
+    ) -> AgentRunner:
+        """The runner of this mode for the agents of ``settings``."""
+        if self.kind == "threads":
+            return ThreadAgents(mission, settings, stop)
+        return ProcessAgents(mission_path, settings, stop, self.vehicle_groups(list(settings)))
+
+
 class ThreadAgents:
     """Every agent in a thread of this process, each with its own link and channel (one zenoh session)."""
 
-    def __init__(
-        self, mission_path: Path, mission: Mission, settings: dict[int, AgentSettings], stop: threading.Event
-    ) -> None:
-        del mission_path  # the agents share the parsed mission
+    def __init__(self, mission: Mission, settings: dict[int, AgentSettings], stop: threading.Event) -> None:
         self._agents = {sysid: Agent(mission, sysid, s, stop=stop) for sysid, s in settings.items()}
         self._stop = stop
         self._outcomes: dict[int, AgentOutcome] = {}
@@ -96,9 +162,14 @@ class ThreadAgents:
         with self._lock:
             return dict(self._outcomes)
 
-    def failures(self) -> list[str]:
+    def failed(self) -> dict[int, str]:
+        """The failure message of every agent that ended without an outcome, by system id."""
         with self._lock:
-            return [self._failures[s] for s in sorted(self._failures)]
+            return dict(self._failures)
+
+    def failures(self) -> list[str]:
+        failed = self.failed()
+        return [failed[s] for s in sorted(failed)]
 
     def pids(self) -> dict[int, int]:
         return {}
@@ -108,49 +179,120 @@ class ThreadAgents:
         self.join(_STOP_TIMEOUT_S)
 
 
+class _AgentProcess:
+    """One ``swarm-gcs agent`` process and the outcome lines it has printed so far."""
+
+    def __init__(self, command: list[str], sysids: tuple[int, ...], log_path: Path) -> None:
+        self.sysids = sysids
+        self.log_path = log_path
+        with log_path.open("wb") as log:
+            self.popen = subprocess.Popen(
+                command,
+                stdout=subprocess.PIPE,
+                stderr=log,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,  # Ctrl-C reaches the supervisor only, which forwards it
+            )
+        self.outcomes: dict[int, AgentOutcome] = {}
+        self.errors: dict[int, str] = {}
+        self.lock = threading.Lock()
+        assert self.popen.stdout is not None
+        self._reader = threading.Thread(
+            target=self._read, args=(self.popen.stdout,), name=f"agent-{sysids[0]}-stdout", daemon=True
+        )
+        self._reader.start()
+
+    def _read(self, stdout: IO[bytes]) -> None:
+        """Collect each vehicle's line as it comes (the supervisor learns of failures at once)."""
+        for raw in stdout:
+            try:
+                record = json.loads(raw)
+            except json.JSONDecodeError:
+                continue
+            if not isinstance(record, dict) or record.get("sysid") not in self.sysids:
+                continue
+            with self.lock:
+                if "error" in record:
+                    self.errors[record["sysid"]] = str(record["error"])
+                else:
+                    self.outcomes[record["sysid"]] = AgentOutcome(**{**record, "lost": tuple(record["lost"])})
+
+    def ended(self) -> bool:
+        """True when the process has exited and everything it printed has been read."""
+        if self.popen.poll() is None:
+            return False
+        self._reader.join()
+        return True
+
+    def failures(self) -> list[str]:
+        """Its vehicles' errors, and for a process that ended silent on some vehicles, why."""
+        with self.lock:
+            messages = [self.errors[s] for s in sorted(self.errors)]
+            silent = [s for s in self.sysids if s not in self.outcomes and s not in self.errors]
+        if silent and self.ended():
+            lines = self.log_path.read_text(errors="replace").strip().splitlines()
+            last = lines[-1].removeprefix(_ERROR_PREFIX) if lines else f"exit status {self.popen.returncode}"
+            messages.append(last if len(self.sysids) == 1 else f"vehicles {silent}: {last}")
+        return messages
+
+    def close(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.kill()
+            self.popen.wait()
+        self._reader.join()
+        assert self.popen.stdout is not None
+        self.popen.stdout.close()
+
+
 class ProcessAgents:
-    """Every agent a ``swarm-gcs agent`` process (in its own session, so Ctrl-C reaches only us)."""
+    """The agents in ``swarm-gcs agent`` processes: one per vehicle, or one per group of vehicles.
+
+    Args:
+        mission_path: the mission file each process loads.
+        settings: each vehicle's settings (its connection, the channel to join, the run directory).
+        stop: set to make every agent land and stop (forwarded to the processes as SIGINT).
+        groups: the system ids of each process (default: one process per vehicle).
+    """
 
     def __init__(
-        self, mission_path: Path, mission: Mission, settings: dict[int, AgentSettings], stop: threading.Event
+        self,
+        mission_path: Path,
+        settings: dict[int, AgentSettings],
+        stop: threading.Event,
+        groups: Sequence[tuple[int, ...]] | None = None,
     ) -> None:
-        del mission
         self._mission_path = mission_path
         self._settings = settings
+        self._groups = list(groups) if groups is not None else [(sysid,) for sysid in settings]
         self._stop = stop
         self._stop_sent = False
-        self._processes: dict[int, subprocess.Popen] = {}
-        self._outcomes: dict[int, AgentOutcome] = {}
+        self._processes: list[_AgentProcess] = []
 
-    def _command(self, sysid: int, settings: AgentSettings) -> list[str]:
-        command = [
-            sys.executable, "-m", "gcs.cli", "agent", str(self._mission_path),
-            "--vehicle", str(sysid), "--connection", settings.connection,
-        ]  # fmt: skip
-        if settings.run_dir is not None:
-            command += ["--out", str(settings.run_dir)]
-        for endpoint in settings.channel.connect:
+    def _command(self, sysids: tuple[int, ...]) -> list[str]:
+        first = self._settings[sysids[0]]  # the run directory and channel are the same for all
+        command = [sys.executable, "-m", "gcs.cli", "agent", str(self._mission_path)]
+        for sysid in sysids:
+            command += ["--vehicle", str(sysid), "--connection", self._settings[sysid].connection]
+        command += ["--preflight-timeout", f"{first.preflight_timeout_s:g}"]
+        if first.run_dir is not None:
+            command += ["--out", str(first.run_dir)]
+        for endpoint in first.channel.connect:
             command += ["--zenoh-connect", endpoint]
         return command
 
     def start(self) -> None:
-        for sysid, settings in self._settings.items():
-            log_dir = settings.run_dir or Path.cwd()
-            with (log_dir / f"agent-{sysid}.log").open("wb") as log:
-                self._processes[sysid] = subprocess.Popen(
-                    self._command(sysid, settings),
-                    stdout=subprocess.PIPE,
-                    stderr=log,
-                    stdin=subprocess.DEVNULL,
-                    start_new_session=True,
-                )
+        for sysids in self._groups:
+            log_dir = self._settings[sysids[0]].run_dir or Path.cwd()
+            self._processes.append(
+                _AgentProcess(self._command(sysids), sysids, log_dir / f"agent-{sysids[0]}.log")
+            )
 
     def _forward_stop(self) -> None:
         if self._stop.is_set() and not self._stop_sent:
             self._stop_sent = True
-            for process in self._processes.values():
-                if process.poll() is None:
-                    process.send_signal(signal.SIGINT)
+            for process in self._processes:
+                if process.popen.poll() is None:
+                    process.popen.send_signal(signal.SIGINT)
 
     def join(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -160,49 +302,23 @@ class ProcessAgents:
 
     def done(self) -> bool:
         self._forward_stop()
-        return all(process.poll() is not None for process in self._processes.values())
-
-    def _outcome(self, sysid: int) -> AgentOutcome | None:
-        process = self._processes[sysid]
-        if process.poll() is None or process.stdout is None:
-            return None
-        for line in process.stdout.read().decode(errors="replace").splitlines():
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            return AgentOutcome(**{**record, "lost": tuple(record["lost"])})
-        return None
+        return all(process.ended() for process in self._processes)
 
     def outcomes(self) -> dict[int, AgentOutcome]:
-        for sysid in self._processes:
-            if sysid not in self._outcomes:
-                outcome = self._outcome(sysid)
-                if outcome is not None:
-                    self._outcomes[sysid] = outcome
-        return dict(self._outcomes)
+        outcomes: dict[int, AgentOutcome] = {}
+        for process in self._processes:
+            with process.lock:
+                outcomes.update(process.outcomes)
+        return outcomes
 
     def failures(self) -> list[str]:
-        messages = []
-        outcomes = self.outcomes()
-        for sysid, process in sorted(self._processes.items()):
-            if process.poll() is not None and sysid not in outcomes:
-                log_dir = self._settings[sysid].run_dir or Path.cwd()
-                lines = (log_dir / f"agent-{sysid}.log").read_text(errors="replace").strip().splitlines()
-                last = lines[-1] if lines else f"exit status {process.returncode}"
-                messages.append(last.removeprefix("swarm-gcs agent: error: "))
-        return messages
+        return [message for process in self._processes for message in process.failures()]
 
     def pids(self) -> dict[int, int]:
-        return {sysid: process.pid for sysid, process in self._processes.items()}
+        return {sysid: process.popen.pid for process in self._processes for sysid in process.sysids}
 
     def close(self) -> None:
         self._stop.set()
         self.join(_STOP_TIMEOUT_S)
-        self.outcomes()  # read every outcome before the pipes close
-        for process in self._processes.values():
-            if process.poll() is None:
-                process.kill()
-                process.wait()
-            if process.stdout is not None:
-                process.stdout.close()
+        for process in self._processes:
+            process.close()

@@ -1,5 +1,6 @@
-"""``swarm-gcs run MISSION`` (fly a mission, judge it from the logs) and ``swarm-gcs agent`` (one
-vehicle's agent as its own process, as the run starts it with ``--agents processes``)."""
+"""``swarm-gcs run MISSION`` (fly a mission, judge it from the logs) and ``swarm-gcs agent`` (the
+agents of one or more vehicles as threads of their own process, as the run starts them with
+``--agents processes`` or ``--agents groups[:K]``; see :mod:`gcs.agent_runner`)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,10 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from protocols.errors import UserError
 from protocols.mavlink_profile import index_for_system_id, tcp_port
+
+_REPORT_POLL_S = 0.05  # how often the agent process looks for ended agents to report (s)
 
 
 def register(subparsers: Any) -> None:
@@ -29,31 +33,49 @@ def register(subparsers: Any) -> None:
     run.add_argument("--out", type=Path, help="run directory (default: the mission's outputs.directory)")
     run.add_argument(
         "--agents",
-        choices=["threads", "processes"],
         default="threads",
-        help="run the per-vehicle agents in this process (default) or as one process each",
+        metavar="threads|processes|groups[:K]",
+        help="run the per-vehicle agents as threads of this process (default), as one process "
+        "each, or in K processes of contiguous system ids (default K: the CPU count)",
     )
     run.set_defaults(func=run_command)
 
     agent = subparsers.add_parser(
         "agent",
-        help="run one vehicle's agent (its link and neighbour channel)",
-        description="Run the agent of one vehicle of a mission; prints its outcome as one JSON line.",
+        help="run vehicles' agents (their links and neighbour channels)",
+        description="Run the agents of one or more vehicles of a mission, as threads of this "
+        "process on one zenoh session; prints each vehicle's outcome as one JSON line when its "
+        "agent ends. Exit status 0 when all landed, 1 when one did not, 2 when one failed preflight.",
     )
     agent.add_argument("mission", type=Path, help="mission file (YAML or JSON)")
-    agent.add_argument("--vehicle", type=int, required=True, metavar="SYSID", help="the vehicle's system id")
+    agent.add_argument(
+        "--vehicle",
+        type=int,
+        action="append",
+        required=True,
+        metavar="SYSID",
+        help="a vehicle's system id (repeatable)",
+    )
     agent.add_argument(
         "--connection",
-        help="pymavlink connection string (default: the mission's; for sitl vehicles the "
-        "conventional TCP port 5760 + 10·i)",
+        action="append",
+        default=[],
+        help="pymavlink connection string, once per --vehicle in the same order (default: the "
+        "mission's; for sitl vehicles the conventional TCP port 5760 + 10·i)",
     )
-    agent.add_argument("--out", type=Path, help="directory for the vehicle's tlog")
+    agent.add_argument("--out", type=Path, help="directory for the vehicles' tlogs")
     agent.add_argument(
         "--zenoh-connect",
         action="append",
         default=[],
         metavar="ENDPOINT",
         help="zenoh endpoint to connect to (repeatable; default: the mission's)",
+    )
+    agent.add_argument(
+        "--preflight-timeout",
+        type=float,
+        metavar="S",
+        help="wall-clock wait for the first heartbeat and for the start epoch (s; default: the agent's own)",
     )
     agent.set_defaults(func=agent_command)
 
@@ -82,23 +104,41 @@ def run_command(args: argparse.Namespace) -> int:
 
 
 def agent_command(args: argparse.Namespace) -> int:
-    """Run one agent until its vehicle has landed; SIGINT/SIGTERM make it land and stop."""
-    from gcs.agent import Agent, AgentSettings
+    """Run the agents until their vehicles have landed; SIGINT/SIGTERM make them land and stop.
+
+    Each vehicle's line is printed as soon as its agent ends (the supervisor reads them as they
+    come): its outcome, or ``{"sysid": S, "error": "..."}`` when it failed preflight (also written
+    to stderr).
+    """
+    from gcs.agent import AgentSettings
+    from gcs.agent_runner import ThreadAgents
     from gcs.neighbours import ChannelConfig
     from protocols.mission import load_mission
     from protocols.mission_models import SITL
 
     mission = load_mission(args.mission)
-    vehicle = mission.vehicle(args.vehicle)
-    connection = args.connection or vehicle.connection
-    if connection == SITL:
-        connection = f"tcp:127.0.0.1:{tcp_port(index_for_system_id(args.vehicle))}"
-    channel = ChannelConfig(
+    sysids: list[int] = args.vehicle
+    if len(set(sysids)) != len(sysids):
+        raise UserError(f"--vehicle: a system id is given twice in {sysids}.")
+    if args.connection and len(args.connection) != len(sysids):
+        raise UserError(
+            f"--connection given {len(args.connection)} times for {len(sysids)} vehicles: "
+            "give one per --vehicle, in the same order, or none."
+        )
+    connections = args.connection or [mission.vehicle(sysid).connection for sysid in sysids]
+    channel = ChannelConfig(  # one configuration for all: the channels share one zenoh session
         mode=mission.zenoh.mode,
         listen=list(mission.zenoh.listen) if not args.zenoh_connect else [],
         connect=args.zenoh_connect or list(mission.zenoh.connect),
         presence_timeout_s=mission.zenoh.presence_timeout_s,
     )
+    preflight_timeout_s = (
+        AgentSettings.preflight_timeout_s if args.preflight_timeout is None else args.preflight_timeout
+    )
+    settings = {}
+    for sysid, given in zip(sysids, connections, strict=True):
+        connection = f"tcp:127.0.0.1:{tcp_port(index_for_system_id(sysid))}" if given == SITL else given
+        settings[sysid] = AgentSettings(connection, channel, args.out, preflight_timeout_s)
     stop = threading.Event()
 
     def request_stop(_signum: int, _frame: FrameType | None) -> None:
@@ -106,6 +146,23 @@ def agent_command(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
-    outcome = Agent(mission, args.vehicle, AgentSettings(connection, channel, args.out), stop=stop).run()
-    print(json.dumps(dataclasses.asdict(outcome)), flush=True)
-    return 0 if outcome.status == "landed" else 1
+    agents = ThreadAgents(mission, settings, stop)
+    agents.start()
+    reported: set[int] = set()
+    while True:
+        ended = agents.done()
+        lines = [dataclasses.asdict(o) for o in agents.outcomes().values()] + [
+            {"sysid": sysid, "error": error} for sysid, error in agents.failed().items()
+        ]
+        for line in lines:
+            if line["sysid"] not in reported:
+                reported.add(line["sysid"])
+                print(json.dumps(line), flush=True)
+                if "error" in line:
+                    print(f"swarm-gcs agent: error: {line['error']}", file=sys.stderr, flush=True)
+        if ended:
+            break
+        agents.join(_REPORT_POLL_S)
+    if agents.failed():
+        return 2
+    return 0 if all(o.status == "landed" for o in agents.outcomes().values()) else 1

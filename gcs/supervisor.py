@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.agent import AgentOutcome, AgentSettings
-from gcs.agent_runner import AgentRunner, ProcessAgents, ThreadAgents
+from gcs.agent_runner import AgentRunner, AgentsMode
 from gcs.flight_plan import NOMINAL_START_T_US
 from gcs.flight_program import FlightProgram
 from gcs.hold import Hold
@@ -102,7 +102,9 @@ class Supervisor:
     Args:
         mission_path: the mission file (validated before anything starts).
         out_dir: the run directory; default the mission's ``outputs.directory``.
-        agents: ``"threads"`` (one process) or ``"processes"`` (one ``swarm-gcs agent`` each).
+        agents: ``"threads"`` (one process), ``"processes"`` (one ``swarm-gcs agent`` each) or
+            ``"groups[:K]"`` (K ``swarm-gcs agent`` processes of contiguous system ids); see
+            :class:`gcs.agent_runner.AgentsMode`.
         progress: where to write the live progress line (None: nowhere).
         on_progress: called with the simulated time (s) at every progress tick (tests inject faults).
     """
@@ -120,9 +122,7 @@ class Supervisor:
         self.mission = load_mission(self.mission_path)
         self.sysids = self.mission.system_ids()
         self.out_dir = Path(out_dir if out_dir is not None else self.mission.outputs.directory)
-        if agents not in ("threads", "processes"):
-            raise UserError(f"--agents must be 'threads' or 'processes', not {agents!r}.")
-        self.agents_mode = agents
+        self.agents_mode = AgentsMode.parse(agents)
         self.progress = progress
         self.on_progress = on_progress
         self.stop = threading.Event()
@@ -168,8 +168,7 @@ class Supervisor:
                     sysid: AgentSettings(connection, agent_channel, self.out_dir, self.preflight_timeout_s)
                     for sysid, connection in connections.items()
                 }
-                runner_type = ThreadAgents if self.agents_mode == "threads" else ProcessAgents
-                self.runner = runner_type(self.mission_path, mission, settings, self.stop)
+                self.runner = self.agents_mode.runner(self.mission_path, mission, settings, self.stop)
                 result = self._fly(channel)
             except KeyboardInterrupt:
                 interrupted = True

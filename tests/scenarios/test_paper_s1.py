@@ -1,7 +1,8 @@
 """Paper scenario 1 (diamond, climb then fly to (0, 10, 10)) over the real path, judged from the logs.
 
 Also the determinism requirements: the same mission twice gives byte-identical ``metrics.json``,
-and agents as separate processes give the same metrics as agents in one process.
+and agents as separate processes (one per vehicle, or a few groups) give the same metrics as agents
+in one process.
 """
 
 from __future__ import annotations
@@ -50,3 +51,9 @@ def test_agents_as_processes_give_the_same_metrics(s1: RunResult, fly: Flight) -
     separate = fly("paper-s1-diamond", agents="processes")
     assert separate.ok, separate.reasons
     assert (separate.out_dir / "metrics.json").read_bytes() == (s1.out_dir / "metrics.json").read_bytes()
+
+
+def test_agents_in_groups_of_processes_give_the_same_metrics(s1: RunResult, fly: Flight) -> None:
+    grouped = fly("paper-s1-diamond", agents="groups:2")
+    assert grouped.ok, grouped.reasons
+    assert (grouped.out_dir / "metrics.json").read_bytes() == (s1.out_dir / "metrics.json").read_bytes()
