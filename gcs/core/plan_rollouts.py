@@ -107,13 +107,7 @@ def check_committed(ctx: PlanningContext, upto: int | None = None) -> RolloutChe
     last = ctx.committed_check
     valid = 0
     if last is not None:
-        shared = 0
-        while shared < min(len(last[0]), len(phases)) and last[0][shared] is phases[shared]:
-            shared += 1
-        changed = [*last[0][shared:], *phases[shared:]]
-        valid = len(last[1].s_m)
-        if changed:  # samples after the first changed trigger move
-            valid = min(valid, int(np.searchsorted(ctx.s_grid, min(p.trigger_s_m for p in changed), "right")))
+        valid, changed = _still_valid(ctx, last, phases)
         if not changed and valid >= upto:
             return last[1]
     positions = committed_rollout(ctx)
@@ -128,6 +122,49 @@ def check_committed(ctx: PlanningContext, upto: int | None = None) -> RolloutChe
         check = continue_check(last[1], tail, lo)
     ctx.committed_check = (phases, check)
     return check
+
+
+def _still_valid(
+    ctx: PlanningContext, last: tuple[tuple[Phase, ...], RolloutCheck], phases: tuple[Phase, ...]
+) -> tuple[int, bool]:
+    """How many samples of the check ``last`` (of its phases) hold for ``phases``, and whether they differ."""
+    shared = 0
+    while shared < min(len(last[0]), len(phases)) and last[0][shared] is phases[shared]:
+        shared += 1
+    changed = [*last[0][shared:], *phases[shared:]]
+    valid = len(last[1].s_m)
+    if changed:  # samples after the first changed trigger move
+        valid = min(valid, int(np.searchsorted(ctx.s_grid, min(p.trigger_s_m for p in changed), "right")))
+    return valid, bool(changed)
+
+
+def adopt_check(ctx: PlanningContext, check: RolloutCheck, lo: int) -> None:
+    """Keep ``check``, of ``ctx.phases`` on ``s_grid[lo:]`` (a candidate's, just committed), for
+    :func:`check_committed`, so that its samples are not measured again.
+
+    Its first move is not taken (it may fold in the first point's own clearance), so it is used
+    only when the committed check is still valid up to the sample after ``lo``.
+    """
+    last = ctx.committed_check
+    if last is None:
+        return
+    phases = tuple(ctx.phases)
+    valid, _ = _still_valid(ctx, last, phases)
+    at = valid - 1  # the sample from which the candidate's moves replace the old check's
+    if at < lo + 1 or at >= lo + len(check.s_m) - 1:
+        return
+    ctx.committed_check = (phases, continue_check(last[1], _samples_from(check, at - lo), at))
+
+
+def _samples_from(check: RolloutCheck, first: int) -> RolloutCheck:
+    """``check`` from its sample ``first`` on (the moves from there: as if checked with first_point=False)."""
+    return RolloutCheck(
+        s_m=check.s_m[first:],
+        positions_m=check.positions_m[first:],
+        clearance_m=check.clearance_m[first:],
+        clearance_source=check.clearance_source[first:],
+        separation_m=check.separation_m[first:],
+    )
 
 
 def continue_check(head: RolloutCheck, tail: RolloutCheck, at: int) -> RolloutCheck:

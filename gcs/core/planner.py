@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from gcs.core.obstacle_field import ObstacleField
-from gcs.core.plan import Phase, Plan, PlanResult
+from gcs.core.plan import Plan, PlanResult
 from gcs.core.plan_building import (
     PLANNING_ALLOWANCE_M,
     InfeasibleError,
@@ -49,7 +49,13 @@ from gcs.core.plan_building import (
     plan_of,
 )
 from gcs.core.plan_check import RolloutCheck, Violation, check_positions
-from gcs.core.plan_rollouts import check_committed, first_committed_violation, grid_slice, rollout_window
+from gcs.core.plan_rollouts import (
+    adopt_check,
+    check_committed,
+    first_committed_violation,
+    grid_slice,
+    rollout_window,
+)
 from gcs.core.planner_config import PlannerConfig, validate_config
 from gcs.core.polyline import Polyline
 from gcs.core.switch_candidates import SPLIT_MODES, Candidate, line_candidate, split_candidate
@@ -126,11 +132,13 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
             return _finish(ctx, check_committed(ctx))
         try:
             start = (len(ctx.phases), violation, cursor)
-            phases, cursor = _resolve(ctx, violation, cursor)
+            chosen = _resolve(ctx, violation, cursor)
         except InfeasibleError as later:
-            start, phases, cursor = _backtrack(ctx, resolved, blocked_end(ctx, violation.s_m), later)
+            start, chosen = _backtrack(ctx, resolved, blocked_end(ctx, violation.s_m), later)
         resolved.append(start)
-        ctx.phases.extend(phases)
+        ctx.phases.extend(chosen.phases)
+        adopt_check(ctx, chosen.check, chosen.check_from)
+        cursor = chosen.window_end_m
 
 
 def _backtrack(
@@ -138,7 +146,7 @@ def _backtrack(
     resolved: list[tuple[int, Violation, float]],
     hold_until_m: float,
     reason: InfeasibleError,
-) -> tuple[tuple[int, Violation, float], list[Phase], float]:
+) -> tuple[tuple[int, Violation, float], Candidate]:
     """Re-plan earlier stretches so that their topology is flown on until ``hold_until_m``.
 
     Tries the latest stretch first, then earlier ones (dropping the stretches after them), and
@@ -149,12 +157,12 @@ def _backtrack(
         del ctx.phases[start[0] :]
         ctx.hold_until_m = hold_until_m
         try:
-            phases, cursor = _resolve(ctx, start[1], start[2])
+            chosen = _resolve(ctx, start[1], start[2])
         except InfeasibleError:
             continue
         finally:
             ctx.hold_until_m = 0.0
-        return start, phases, cursor
+        return start, chosen
     raise reason
 
 
@@ -173,8 +181,8 @@ def _finish(ctx: PlanningContext, check: RolloutCheck) -> Plan:
     return replace(plan, min_clearance_m=least, min_separation_m=float(np.min(check.separation_m)))
 
 
-def _resolve(ctx: PlanningContext, violation: Violation, cursor: float) -> tuple[list[Phase], float]:
-    """Choose the topology that gets the swarm past ``violation``; return its phases and window end.
+def _resolve(ctx: PlanningContext, violation: Violation, cursor: float) -> Candidate:
+    """Choose the topology that gets the swarm past ``violation`` (the least costly feasible candidate).
 
     The switch is tried first where the leader detects the obstacle, then later in steps of half
     a transition (a switch may have to wait until the formation change itself is clear), up to
@@ -192,7 +200,7 @@ def _resolve(ctx: PlanningContext, violation: Violation, cursor: float) -> tuple
             window = grid_slice(ctx, float(trigger), max(c.window_end_m for c in feasible))
             discount = {True: 1.0, False: 1.0 - ctx.config.split_margin}
             best = min(feasible, key=lambda c: _effort(ctx, c, window) / discount[c.name == "line"])
-            return list(best.phases), best.window_end_m
+            return best
     reasons = "; ".join(f"{name}: {outcome}" for name, outcome in (first_outcomes or {}).items())
     raise InfeasibleError(f"{what}, and no topology gets past it ({reasons})")
 

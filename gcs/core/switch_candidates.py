@@ -26,7 +26,7 @@ from gcs.core.plan_building import (
     offsets_in_path_frame,
     staged_phases,
 )
-from gcs.core.plan_check import Violation, check_positions
+from gcs.core.plan_check import RolloutCheck, Violation, check_positions
 from gcs.core.plan_rollouts import (
     POINTS_AHEAD,
     GrowingCheck,
@@ -44,9 +44,22 @@ from gcs.core.visibility import shortest_path, smooth_corners
 
 @dataclass(frozen=True)
 class Candidate:
+    """A feasible topology for a stretch: its phases (after the committed ones) and their check.
+
+    Attributes:
+        name: "line" or "split".
+        phases: the switch, the return and everything between.
+        window_end_m: arc length where the return is complete.
+        check: the rollout check of the committed phases and these on ``s_grid[check_from:]``
+            (as far as measured), which the planner keeps when it commits them.
+        check_from: grid index of the check's first sample.
+    """
+
     name: str
     phases: tuple[Phase, ...]
     window_end_m: float
+    check: RolloutCheck
+    check_from: int
 
 
 def line_candidate(
@@ -250,7 +263,7 @@ def with_return(
                 before_return.seed(check, cut - lo)
         violation = check.first_violation(config.sysids, config.clearance_m, config.min_separation_m, trigger)
         if violation is None:
-            return Candidate(name=name, phases=(*switch, *back), window_end_m=end)
+            return Candidate(name=name, phases=(*switch, *back), window_end_m=end, check=check, check_from=lo)
         if violation.s_m < s_ret:
             raise InfeasibleError(
                 f"the {name} formation is not safe either: {describe_violation(ctx, violation)}"
