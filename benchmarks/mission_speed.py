@@ -4,6 +4,7 @@ Run by hand (it takes minutes and loads both cores):
 
     python benchmarks/mission_speed.py                 # S1 and grids of 16, 64, 128
     python benchmarks/mission_speed.py --grids 16      # S1 and one grid
+    python benchmarks/mission_speed.py --grids 16 64 --agents groups   # agents in CPU-count processes
 
 For each run it prints the wall time of the lockstep flight (start step to touchdown step), its
 simulated duration and real-time factor, the wall time of the whole run (with the landing, paced at
@@ -26,7 +27,9 @@ from pathlib import Path
 
 import yaml
 
+from gcs.agent_runner import AgentsMode
 from gcs.supervisor import RunResult, Supervisor
+from protocols.errors import UserError
 
 S1 = Path(__file__).resolve().parents[1] / "missions" / "paper-s1-diamond.yaml"
 GRID_SPACING_M = 2.0
@@ -147,11 +150,16 @@ def main() -> None:
     parser.add_argument("--skip-s1", action="store_true", help="fly only the grids")
     parser.add_argument(
         "--agents",
-        choices=("threads", "processes"),
         default="threads",
-        help="agents as threads here, or one process each (GCS CPU then counts the supervisor only)",
+        metavar="threads|processes|groups[:K]",
+        help="agents as threads here, one process each, or K processes of threads (default K: the "
+        "CPU count); with processes or groups the GCS CPU counts the supervisor only",
     )
     args = parser.parse_args()
+    try:
+        AgentsMode.parse(args.agents)  # a bad value fails in one line before anything flies
+    except UserError as error:
+        raise SystemExit(f"mission_speed.py: error: {error}") from None
     with tempfile.TemporaryDirectory(prefix="mission-speed-") as tmp:
         root = Path(tmp)
         if not args.skip_s1:
