@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -287,57 +288,74 @@ class ObstacleField:
         source = np.full(len(a), -1, dtype=np.int64)
         if self.is_empty or len(a) == 0:
             return best, source
+        bounds = self._bounds
         mid, half = 0.5 * (a + b), 0.5 * np.hypot(*(b - a).T)
-        disk = np.arange(len(self.disk_radius_m))
-        cap = np.arange(len(self.capsule_radius_m))
-        cap_mid = 0.5 * (self.capsule_a_m + self.capsule_b_m)
-        cap_reach = 0.5 * np.hypot(*(self.capsule_b_m - self.capsule_a_m).T) + self.capsule_radius_m
         # Box test: no midpoint is farther from an obstacle's midpoint than the box's far corner,
         # so an obstacle nearer than its far corner bounds every segment's clearance.
         lo, hi = mid.min(axis=0), mid.max(axis=0)
-        upper_all = min(
-            np.min(_far_corner(self.disk_center_m, lo, hi) - self.disk_radius_m, initial=np.inf),
-            np.min(_far_corner(cap_mid, lo, hi) - self.capsule_radius_m, initial=np.inf),
-        )
-        reach_all = min(upper_all, cap_m) + float(np.max(half)) + PRUNE_SLACK_M
-        disk = disk[_box_distance(self.disk_center_m, lo, hi) - self.disk_radius_m <= reach_all]
-        cap = cap[_box_distance(cap_mid, lo, hi) - cap_reach <= reach_all]
-        # Per segment, (K, M) layouts: reductions over obstacles run along the long axis.
-        disk_gap = distance_matrix(self.disk_center_m[disk], mid)
-        cap_gap = distance_matrix(cap_mid[cap], mid)
-        # Clearance to an obstacle is at most the midpoints' distance less its radius...
-        upper = (
-            np.minimum(
-                np.minimum(
-                    np.min(disk_gap - self.disk_radius_m[disk, None], axis=0, initial=np.inf),
-                    np.min(cap_gap - self.capsule_radius_m[cap, None], axis=0, initial=np.inf),
-                ),
-                cap_m,
+        upper_all = float((_far_corner(bounds.mid_m, lo, hi) - bounds.radius_m).min())
+        reach_all = min(upper_all, cap_m) + float(half.max()) + PRUNE_SLACK_M
+        near = np.flatnonzero(_box_distance(bounds.mid_m, lo, hi) - bounds.reach_m <= reach_all)
+        if len(near):
+            # Per segment, (K, M) layouts: reductions over obstacles run along the long axis.
+            gap = distance_matrix(bounds.mid_m[near], mid)
+            # Clearance to an obstacle is at most the midpoints' distance less its radius...
+            upper = np.minimum((gap - bounds.radius_m[near, None]).min(axis=0), cap_m) + PRUNE_SLACK_M
+            # ...and at least that distance less both half-lengths and the radius.
+            cols, rows = np.nonzero(gap - bounds.reach_m[near, None] - half <= upper)
+            j = near[cols]
+            disk = j < len(self.disk_radius_m)
+            d = np.full(gap.shape, np.inf)
+            k, r = j[disk], rows[disk]
+            d[cols[disk], r] = (
+                point_segment_distance_pairs(self.disk_center_m[k], a[r], b[r]) - self.disk_radius_m[k]
             )
-            + PRUNE_SLACK_M
-        )
-        # ...and at least that distance less both half-lengths and the radius.
-        if len(disk):
-            cols, rows = np.nonzero(disk_gap - self.disk_radius_m[disk, None] - half <= upper)
-            d = np.full(disk_gap.shape, np.inf)
-            j = disk[cols]
-            d[cols, rows] = (
-                point_segment_distance_pairs(self.disk_center_m[j], a[rows], b[rows]) - self.disk_radius_m[j]
+            k, r = j[~disk] - len(self.disk_radius_m), rows[~disk]
+            d[cols[~disk], r] = (
+                segment_segment_distance_pairs(a[r], b[r], self.capsule_a_m[k], self.capsule_b_m[k])
+                - self.capsule_radius_m[k]
             )
-            source, best = _take_min_columns(d, self.disk_source[disk], best, source)
-        if len(cap):
-            cols, rows = np.nonzero(cap_gap - cap_reach[cap, None] - half <= upper)
-            d = np.full(cap_gap.shape, np.inf)
-            j = cap[cols]
-            d[cols, rows] = (
-                segment_segment_distance_pairs(a[rows], b[rows], self.capsule_a_m[j], self.capsule_b_m[j])
-                - self.capsule_radius_m[j]
-            )
-            source, best = _take_min_columns(d, self.capsule_source[cap], best, source)
+            nearest = d.argmin(axis=0)  # the first on ties: disks before capsules, in field order
+            value = d[nearest, np.arange(len(a))]
+            measured = value < best
+            best[measured] = value[measured]
+            source[measured] = bounds.source[near[nearest[measured]]]
         if np.isfinite(cap_m):
             far = best >= cap_m
             best[far], source[far] = cap_m, -1
         return best, source
+
+    @cached_property
+    def _bounds(self) -> _Bounds:
+        return _Bounds.of(self)
+
+
+@dataclass(frozen=True)
+class _Bounds:
+    """Disks then capsules as midpoints with radii, for the bounds that prune clearance queries.
+
+    Attributes:
+        mid_m: (K, 2) disk centres, then capsule midpoints.
+        radius_m: (K,) disk radii, then capsule half-thicknesses.
+        reach_m: (K,) how far an obstacle's surface reaches beyond its midpoint's distance less
+            the radius: the radius, plus a capsule's half-length.
+        source: (K,) mission obstacle index of each.
+    """
+
+    mid_m: FloatArray
+    radius_m: FloatArray
+    reach_m: FloatArray
+    source: NDArray[np.int64]
+
+    @classmethod
+    def of(cls, field: ObstacleField) -> _Bounds:
+        half = 0.5 * np.hypot(*(field.capsule_b_m - field.capsule_a_m).T)
+        return cls(
+            mid_m=np.vstack([field.disk_center_m, 0.5 * (field.capsule_a_m + field.capsule_b_m)]),
+            radius_m=np.concatenate([field.disk_radius_m, field.capsule_radius_m]),
+            reach_m=np.concatenate([field.disk_radius_m, half + field.capsule_radius_m]),
+            source=np.concatenate([field.disk_source, field.capsule_source]),
+        )
 
 
 def _box_distance(points: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
@@ -365,13 +383,3 @@ def _take_min(
     value = distances[np.arange(len(distances)), column]
     better = value < best
     return np.where(better, sources[column], best_source), np.where(better, value, best)
-
-
-def _take_min_columns(
-    distances: FloatArray, sources: NDArray[np.int64], best: FloatArray, best_source: NDArray[np.int64]
-) -> tuple[NDArray[np.int64], FloatArray]:
-    """:func:`_take_min` for a (K, M) matrix: the minimum of each column (first on ties)."""
-    row = np.argmin(distances, axis=0)
-    value = distances[row, np.arange(distances.shape[1])]
-    better = value < best
-    return np.where(better, sources[row], best_source), np.where(better, value, best)
