@@ -86,15 +86,20 @@ class ObstacleSet:
         return int(self.height_m.shape[0])
 
 
+def _dot(u: FloatArray, v: FloatArray) -> FloatArray:
+    """Dot products of 2-vectors (..., 2), broadcast: x·x' + y·y', in that order."""
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
+
+
 def _point_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
     """Distance from points to segments, all (..., 2) and broadcast together: shape (...)."""
     direction = end - start
-    length_sq = np.einsum("...k,...k->...", direction, direction)
+    length_sq = _dot(direction, direction)
     safe_length_sq = np.where(length_sq > 0.0, length_sq, 1.0)  # a point-like segment: t = 0
     rel = points - start
-    t = np.clip(np.einsum("...k,...k->...", rel, direction) / safe_length_sq, 0.0, 1.0)
+    t = np.minimum(np.maximum(_dot(rel, direction) / safe_length_sq, 0.0), 1.0)
     closest = rel - t[..., None] * direction
-    return np.sqrt(np.einsum("...k,...k->...", closest, closest))
+    return np.sqrt(_dot(closest, closest))
 
 
 def point_segment_distance(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
