@@ -231,8 +231,8 @@ def nominal_clear_between(ctx: PlanningContext, start: ArrayLike, stop: ArrayLik
         ctx.unclear_count = (clear, np.concatenate([[0], np.cumsum(~clear)]))
     count = ctx.unclear_count[1]
     size = len(clear)
-    lo = np.clip(np.asarray(start), 0, size)
-    hi = np.clip(np.asarray(stop), 0, size)
+    lo = np.minimum(np.maximum(start, 0), size)
+    hi = np.minimum(np.maximum(stop, 0), size)
     return (hi <= lo) | (count[hi] == count[np.minimum(lo, hi)])
 
 

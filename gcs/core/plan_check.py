@@ -105,13 +105,22 @@ class Roller:
         return out
 
     def blend(self, positions: FloatArray, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
-        """``positions`` (T, N, 2) at ``s_m`` with each of ``phases`` blended in over its transition."""
+        """``positions`` (T, N, 2) at ``s_m`` with each of ``phases`` blended in over its transition.
+
+        Up to its trigger a phase's progress is 0 and it moves nothing, so it is laid out only
+        at the later samples (``s_m`` increases); ``positions`` itself is not changed.
+        """
+        out = positions
         for phase in phases:
-            if not len(s_m) or s_m[-1] <= phase.trigger_s_m:  # not started anywhere (s_m increases)
+            start = int(np.searchsorted(s_m, phase.trigger_s_m, "right"))
+            if start == len(s_m):  # not started anywhere
                 continue
-            progress = np.clip((s_m - phase.trigger_s_m) / self.transition_m, 0.0, 1.0)[:, None, None]
-            positions = positions + progress * (self.phase_positions(phase, s_m) - positions)
-        return positions
+            if out is positions:
+                out = positions.copy()
+            later = s_m[start:]
+            progress = np.minimum((later - phase.trigger_s_m) / self.transition_m, 1.0)[:, None, None]
+            out[start:] += progress * (self.phase_positions(phase, later) - out[start:])
+        return out
 
     def rollout(self, phases: Sequence[Phase], s_m: FloatArray) -> FloatArray:
         """Every vehicle's position under ``phases`` at arc lengths ``s_m`` (increasing), (T, N, 2)."""

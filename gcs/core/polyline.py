@@ -66,11 +66,11 @@ class Polyline:
     def heading(self, s_m: ArrayLike) -> FloatArray:
         """ENU heading (radians, 0 = east, counter-clockwise) of the chord around each ``s_m``."""
         s = np.asarray(s_m, dtype=float)
-        lo = np.clip(s - _HEADING_BASE_M, 0.0, max(self.length_m - 2 * _HEADING_BASE_M, 0.0))
+        lo = np.minimum(np.maximum(s - _HEADING_BASE_M, 0.0), max(self.length_m - 2 * _HEADING_BASE_M, 0.0))
         hi = np.minimum(lo + 2 * _HEADING_BASE_M, self.length_m)
-        dx = np.interp(hi, self.arc_m, self._x) - np.interp(lo, self.arc_m, self._x)
-        dy = np.interp(hi, self.arc_m, self._y) - np.interp(lo, self.arc_m, self._y)
-        return np.arctan2(dy, dx)
+        ends = np.stack([hi, lo])  # both chord ends in one interpolation per coordinate
+        x, y = np.interp(ends, self.arc_m, self._x), np.interp(ends, self.arc_m, self._y)
+        return np.arctan2(y[0] - y[1], x[0] - x[1])
 
 
 def drop_collinear(points_m: ArrayLike, tolerance_rad: float = 1e-9) -> FloatArray:
