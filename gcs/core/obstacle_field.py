@@ -289,37 +289,44 @@ class ObstacleField:
         if self.is_empty or len(a) == 0:
             return best, source
         bounds = self._bounds
-        mid, half = 0.5 * (a + b), 0.5 * np.hypot(*(b - a).T)
+        mid, half = 0.5 * (a + b), 0.5 * _norm(b - a)
         # Box test: no midpoint is farther from an obstacle's midpoint than the box's far corner,
         # so an obstacle nearer than its far corner bounds every segment's clearance.
-        lo, hi = mid.min(axis=0), mid.max(axis=0)
+        x, y = mid[:, 0], mid[:, 1]  # (column reductions: numpy's axis-0 ones on (M, 2) are slow)
+        lo, hi = np.array([x.min(), y.min()]), np.array([x.max(), y.max()])
         upper_all = float((_far_corner(bounds.mid_m, lo, hi) - bounds.radius_m).min())
         reach_all = min(upper_all, cap_m) + float(half.max()) + PRUNE_SLACK_M
         near = np.flatnonzero(_box_distance(bounds.mid_m, lo, hi) - bounds.reach_m <= reach_all)
         if len(near):
             # Per segment, (K, M) layouts: reductions over obstacles run along the long axis.
             gap = distance_matrix(bounds.mid_m[near], mid)
-            # Clearance to an obstacle is at most the midpoints' distance less its radius...
-            upper = np.minimum((gap - bounds.radius_m[near, None]).min(axis=0), cap_m) + PRUNE_SLACK_M
+            # Clearance to an obstacle is at most the cap, or the midpoints' distance less its radius...
+            if np.isfinite(cap_m):
+                upper = cap_m + PRUNE_SLACK_M
+            else:
+                upper = (gap - bounds.radius_m[near, None]).min(axis=0) + PRUNE_SLACK_M
             # ...and at least that distance less both half-lengths and the radius.
             cols, rows = np.nonzero(gap - bounds.reach_m[near, None] - half <= upper)
             j = near[cols]
             disk = j < len(self.disk_radius_m)
-            d = np.full(gap.shape, np.inf)
+            value = np.empty(len(j))
             k, r = j[disk], rows[disk]
-            d[cols[disk], r] = (
+            value[disk] = (
                 point_segment_distance_pairs(self.disk_center_m[k], a[r], b[r]) - self.disk_radius_m[k]
             )
             k, r = j[~disk] - len(self.disk_radius_m), rows[~disk]
-            d[cols[~disk], r] = (
+            value[~disk] = (
                 segment_segment_distance_pairs(a[r], b[r], self.capsule_a_m[k], self.capsule_b_m[k])
                 - self.capsule_radius_m[k]
             )
-            nearest = d.argmin(axis=0)  # the first on ties: disks before capsules, in field order
-            value = d[nearest, np.arange(len(a))]
-            measured = value < best
-            best[measured] = value[measured]
-            source[measured] = bounds.source[near[nearest[measured]]]
+            # Per segment the least value, and the first obstacle on ties (disks before capsules,
+            # in field order, as ``j`` numbers them).
+            np.minimum.at(best, rows, value)
+            tie = value == best[rows]
+            first = np.full(len(a), len(bounds.source))
+            np.minimum.at(first, rows[tie], j[tie])
+            hit = first < len(bounds.source)
+            source[hit] = bounds.source[first[hit]]
         if np.isfinite(cap_m):
             far = best >= cap_m
             best[far], source[far] = cap_m, -1
@@ -371,8 +378,20 @@ def _far_corner(points: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArra
 
 
 def distance_matrix(points: FloatArray, others: FloatArray) -> FloatArray:
-    """Distances between each of M points (M, 2) and each of K others (K, 2), shape (M, K)."""
-    return np.hypot(points[:, 0:1] - others[:, 0], points[:, 1:2] - others[:, 1])
+    """Distances between each of M points (M, 2) and each of K others (K, 2), shape (M, K).
+
+    For pruning bounds (with ``PRUNE_SLACK_M``): the plain root of the sum of squares, within an
+    ulp or so of the exact distance and several times faster than ``np.hypot``.
+    """
+    dx = points[:, 0:1] - others[:, 0]
+    dy = points[:, 1:2] - others[:, 1]
+    return np.sqrt(dx * dx + dy * dy)
+
+
+def _norm(vectors: FloatArray) -> FloatArray:
+    """Lengths of (M, 2) vectors, for pruning bounds (as :func:`distance_matrix`)."""
+    x, y = vectors[:, 0], vectors[:, 1]
+    return np.sqrt(x * x + y * y)
 
 
 def _take_min(
