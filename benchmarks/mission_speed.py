@@ -10,10 +10,11 @@ For each run it prints the wall time of the lockstep flight (start step to touch
 simulated duration and real-time factor, the wall time of the whole run (with the landing, paced at
 real time), and the GCS cost per vehicle per control step: the CPU time of this process (agents as
 threads, their zenoh sessions, the supervisor; the simulator is a separate process and not
-counted) divided by vehicles × control steps, over the lockstep flight (from the progress ticks)
-and over the whole run (which adds preflight, landing, and the metrics and figures computed from
-the logs afterwards). Targets (issue 4): S1 ≥ 20x real
-time; 64 vehicles at 50 Hz faster than real time on the project's 2-core machine.
+counted, nor are the agents with ``--agents processes`` or ``groups``) divided by vehicles ×
+control steps, over the lockstep flight (from the progress ticks) and over the whole run (which
+adds preflight, landing, and the metrics and figures computed from the logs afterwards). Targets
+(issue 4): S1 ≥ 20x real time; 64 vehicles at 50 Hz faster than real time on the project's 2-core
+machine.
 """
 
 from __future__ import annotations
