@@ -91,6 +91,15 @@ def _dot(u: FloatArray, v: FloatArray) -> FloatArray:
     return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
 
 
+def lengths(vectors: FloatArray) -> FloatArray:
+    """Euclidean length of each 2-vector (..., 2): shape (...).
+
+    The same value as ``np.linalg.norm(vectors, axis=-1)``, bit for bit (the same products, sum
+    and root), at a fraction of its cost on the small arrays the planner uses.
+    """
+    return np.sqrt(_dot(vectors, vectors))
+
+
 def _point_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
     """Distance from points to segments, all (..., 2) and broadcast together: shape (...)."""
     direction = end - start

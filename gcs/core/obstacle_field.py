@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from protocols.geometry import (
+    lengths,
     point_segment_distance,
     point_segment_distance_pairs,
     segment_segment_distance,
@@ -206,7 +207,7 @@ class ObstacleField:
         best = np.full(len(pts), _NO_CLEARANCE)
         source = np.full(len(pts), -1, dtype=np.int64)
         if len(self.disk_radius_m):
-            d = np.linalg.norm(pts[:, None, :] - self.disk_center_m[None, :, :], axis=-1) - self.disk_radius_m
+            d = lengths(pts[:, None, :] - self.disk_center_m[None, :, :]) - self.disk_radius_m
             source, best = _take_min(d, self.disk_source, best, source)
         if len(self.capsule_radius_m):
             d = point_segment_distance(pts, self.capsule_a_m, self.capsule_b_m) - self.capsule_radius_m

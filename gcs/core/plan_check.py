@@ -18,6 +18,7 @@ import numpy as np
 from gcs.core.obstacle_field import FloatArray, ObstacleField
 from gcs.core.plan import OffsetFrame, Phase, Plan
 from gcs.core.polyline import Polyline
+from protocols.geometry import lengths
 
 
 @dataclass(frozen=True)
@@ -183,7 +184,7 @@ class RolloutCheck:
 
     def distance_flown_m(self) -> float:
         """Total distance flown by all vehicles over the rollout, metres."""
-        return float(np.sum(np.linalg.norm(np.diff(self.positions_m, axis=0), axis=-1)))
+        return float(np.sum(lengths(np.diff(self.positions_m, axis=0))))
 
     def first_violation(
         self, sysids: tuple[int, ...], clearance_m: float, separation_m: float, from_s_m: float = -np.inf

@@ -60,6 +60,7 @@ from gcs.core.planner_config import PlannerConfig, validate_config
 from gcs.core.polyline import Polyline
 from gcs.core.switch_candidates import SPLIT_MODES, Candidate, line_candidate, split_candidate
 from gcs.core.visibility import shortest_path, smooth_corners
+from protocols.geometry import lengths
 
 __all__ = ["PlannerConfig", "plan_mission"]
 
@@ -234,7 +235,7 @@ def _effort(ctx: PlanningContext, candidate: Candidate, window: tuple[int, int])
     positions = rollout_window(ctx, [*ctx.phases, *candidate.phases], *window)
     steps = np.diff(positions, axis=0)
     if ctx.config.cost == "path_length":
-        return float(np.sum(np.linalg.norm(steps, axis=-1)))
+        return float(np.sum(lengths(steps)))
     dt = np.diff(ctx.s_grid[window[0] : window[1]]) / ctx.config.cruise_speed_mps
     return float(np.sum(np.sum(steps**2, axis=(1, 2)) / dt))
 

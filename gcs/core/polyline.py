@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gcs.core.obstacle_field import FloatArray
+from protocols.geometry import lengths
 
 _HEADING_BASE_M = 1.0  # headings are taken over a chord of twice this, so corners turn smoothly
 
@@ -38,11 +39,11 @@ class Polyline:
     def through(cls, points_m: ArrayLike) -> Polyline:
         """The polyline through ``points_m``, dropping repeated points."""
         pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
-        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
+        keep = np.concatenate([[True], lengths(np.diff(pts, axis=0)) > 1e-9])
         pts = pts[keep]
         if len(pts) == 1:
             pts = np.vstack([pts, pts])
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        arc = np.concatenate([[0.0], np.cumsum(lengths(np.diff(pts, axis=0)))])
         return cls(points_m=pts, arc_m=arc)
 
     @property

@@ -40,6 +40,7 @@ from gcs.core.plan_rollouts import (
 from gcs.core.polyline import Polyline, drop_collinear
 from gcs.core.topology_switch import assign_slots, file_edges, line_slots, rotation, stage_transition
 from gcs.core.visibility import shortest_path, smooth_corners
+from protocols.geometry import lengths
 
 
 @dataclass(frozen=True)
@@ -178,7 +179,7 @@ def obstacle_side(ctx: PlanningContext, violation: Violation) -> float:
     """+1 when the offending vehicle is left of the leader's path (path frame y > 0), else −1."""
     point = np.asarray(violation.position_m)
     samples = ctx.s_grid[ctx.s_grid <= ctx.path.length_m]
-    nearest = samples[int(np.argmin(np.linalg.norm(ctx.path.at(samples) - point, axis=1)))]
+    nearest = samples[int(np.argmin(lengths(ctx.path.at(samples) - point)))]
     heading = float(ctx.path.heading(nearest))
     rel = point - ctx.path.at(nearest)
     lateral = -np.sin(heading) * rel[0] + np.cos(heading) * rel[1]

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gcs.core.obstacle_field import PRUNE_SLACK_M, FloatArray, ObstacleField, distance_matrix
-from protocols.geometry import point_segment_distance, segment_segment_distance_pairs
+from protocols.geometry import lengths, point_segment_distance, segment_segment_distance_pairs
 
 _MIN_SIDES = 8
 _MAX_SIDES = 64
@@ -132,7 +132,7 @@ def _astar(
 ) -> FloatArray | None:
     """A* from node 0 to node 1 over sight lines tested lazily, one vectorised query per expansion."""
     count = len(nodes)
-    heuristic = np.linalg.norm(nodes - nodes[1], axis=1)
+    heuristic = lengths(nodes - nodes[1])
     cost = np.full(count, np.inf)
     parent = np.full(count, -1, dtype=np.int64)
     closed = np.zeros(count, dtype=bool)
@@ -148,7 +148,7 @@ def _astar(
         here = nodes[u]
         to_node = nodes - here
         supporting = _cross(to_node, prev_all - here) * _cross(to_node, next_all - here) >= 0.0
-        tentative = cost[u] + np.linalg.norm(to_node, axis=1)
+        tentative = cost[u] + lengths(to_node)
         candidates = np.flatnonzero(supporting & ~closed & (tentative < cost))
         if len(candidates) == 0:
             continue
@@ -265,7 +265,7 @@ def _fan_is_clear(
     if len(field.disk_radius_m):
         clear = _fan_clear_of_disks(origin, ends, field.disk_center_m, field.disk_radius_m + clearance_m)
     if len(field.capsule_radius_m):
-        reach = np.linalg.norm(ends - origin, axis=1)
+        reach = lengths(ends - origin)
         gap = (
             point_segment_distance(origin[None], field.capsule_a_m, field.capsule_b_m)[0]
             - field.capsule_radius_m
@@ -313,10 +313,10 @@ def _fan_clear_of_disks(
     survivors are tested against the farther ones (and only disks within reach of a survivor).
     """
     rel_ends = ends - origin
-    length = np.linalg.norm(rel_ends, axis=1)
+    length = lengths(rel_ends)
     direction = rel_ends / np.where(length > 0.0, length, 1.0)[:, None]
     rel_centers = centers - origin
-    gap = np.linalg.norm(rel_centers, axis=1) - radii
+    gap = lengths(rel_centers) - radii
     clear = np.ones(len(ends), dtype=bool)
     for nearest in _nearest_first(gap):
         rows = np.flatnonzero(clear)
