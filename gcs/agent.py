@@ -154,7 +154,7 @@ class Agent:
         self._pos_enu = np.zeros(3)
         self._vel_enu = np.zeros(3)
         self._euler = np.zeros(3)
-        self._acc_cmd = np.zeros(3)
+        self._acc_feed = np.zeros(3)  # published for the neighbours' feed-forward
         self._thrust_n = 0.0
         self._last_heartbeat_sent_s = -np.inf
         self._log: TlogWriter | None = None
@@ -320,7 +320,7 @@ class Agent:
                 sysid=self.sysid,
                 pos_enu_m=self._pos_enu,
                 vel_enu_mps=self._vel_enu,
-                acc_enu_mps2=tuple(np.asarray(self._acc_cmd, dtype=float).tolist()),
+                acc_enu_mps2=tuple(np.asarray(self._acc_feed, dtype=float).tolist()),
                 euler_rad=self._euler,
                 thrust_n=self._thrust_n,
                 role=role,
@@ -491,8 +491,9 @@ class Agent:
                 reference,
                 config=config,
                 yaw_setpoint_rad=yaw_rad,
+                hops_to_leader=hops[self.sysid],
             )
-            self._acc_cmd = output.acc_cmd_enu_mps2
+            self._acc_feed = output.feed_forward_enu_mps2
             self._thrust_n = output.thrust_n
             q = tuple(quaternion_ned_from_paper(output.euler_rad).tolist())
             self._send_setpoint(router, t_ms, q, float(normalised_thrust(output.thrust_n, max_thrust_n)))

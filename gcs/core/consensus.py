@@ -19,6 +19,11 @@ time derivative of Eq. 8 in two places, both to keep the feed-forward graph acyc
   its own (they follow it); averaging them back (complete graph, w = 1) sustained an 8 s
   circling of the whole swarm of ±0.25 m on the SITL.
 
+What a vehicle publishes for its downstream neighbours to feed forward is its achieved command
+(the formation's acceleration plus its own correction) only within :data:`CORRECTION_HOPS` of a
+leader; farther away it relays the acceleration it fed forward itself
+(:func:`passes_on_correction`).
+
 At consensus (every ``xⱼ = r + dⱼ₀``) each ``x̄ᵢᵈ`` is exactly the vehicle's slot ``r + dᵢ₀``.
 Whether a topology lets every vehicle reach a leader is checked by ``protocols.graph``.
 """
@@ -57,6 +62,29 @@ def leader_hops(count: int, edges: Iterable[tuple[int, int]], leaders: Iterable[
                 hops[j] = hops[i] + 1
                 frontier.append(j)
     return hops
+
+
+CORRECTION_HOPS = 4
+"""Followers fewer hops than this from a leader pass their own correction on in what they publish.
+
+Passing commands on sums into a vehicle's feed-forward the correction of every vehicle on its way
+to the leader, each a control period older per hop, so the gain on an error the formation shares
+grows with the hop count. A 128-vehicle grid with each vehicle's 4 nearest as neighbours (17 hops)
+overshot its 3 m climb to 4.07 m and kept a ±0.5 m vertical wave until vehicles 10–12, 22–24, 35
+and 36 hit the ground at 3.5 m/s in the descent. Beyond this many hops a follower relays the
+acceleration it fed forward instead (its upstream neighbours' average), so no feed-forward holds
+more than three followers' corrections: the same grid then climbs to at most 3.14 m and lands.
+No follower of the paper's formations (four vehicles) or of the five-vehicle formations of the
+closed-loop tests has a neighbour downstream of it this far out, so what they feed forward is
+unchanged, and so is the quicker convergence that upstream corrections give a short chain (they
+carry it along as one body).
+"""
+
+
+def passes_on_correction(hops_to_leader: int) -> bool:
+    """Whether a vehicle this many hops from its leader publishes its achieved command (True) or
+    relays the acceleration it fed forward (False) for its downstream neighbours' feed-forward."""
+    return hops_to_leader < CORRECTION_HOPS
 
 
 Vector3 = tuple[float, float, float]

@@ -5,9 +5,11 @@ leader: it tracks the leader form of Eq. 8 (pinned to r, weighted by its neighbo
 position backstepping of Eq. 24. A vehicle without one is a follower: it tracks the follower form
 of Eq. 8 with the sliding-mode law. Either way the commanded acceleration is bounded, inverted to
 the paper-frame attitude and collective thrust by ``protocols.thrust_vector`` (the paper's
-"attitude consensus", Eq. 30), and the acceleration that setpoint really produces is returned for
-the agent to publish: its neighbours feed it forward at the next step (in lockstep, the state an
-agent publishes for step k carries the acceleration it commanded at step k − 1).
+"attitude consensus", Eq. 30). Besides the setpoint it returns the acceleration for the agent to
+publish, which its downstream neighbours feed forward at the next step (in lockstep, the state an
+agent publishes for step k carries what it computed at step k − 1): a leader's achieved command, a
+follower's command too, or, far from its leader, a relay of the acceleration it fed forward itself
+(see :func:`gcs.core.consensus.passes_on_correction`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gcs.core.consensus import consensus_target
+from gcs.core.consensus import consensus_target, passes_on_correction
 from gcs.core.formation import sliding_mode_command
 from gcs.core.gains import AccelerationLimits, ControlConfig
 from gcs.core.position import backstepping_command
@@ -46,7 +48,8 @@ class NeighbourInput:
     Attributes:
         pos_enu_m: its position at this step (3,).
         vel_enu_mps: its velocity at this step (3,).
-        acc_enu_mps2: the acceleration it commanded (its ``ControlOutput.acc_cmd_enu_mps2``) (3,).
+        acc_enu_mps2: the acceleration it published for feed-forward (its
+            ``ControlOutput.feed_forward_enu_mps2``) (3,).
         offset_m: its formation offset dⱼ₀, formation frame (3,).
         upstream: True when it is closer to a leader than this vehicle (fewer hops, see
             :func:`gcs.core.consensus.leader_hops`): only upstream accelerations are fed forward.
@@ -67,9 +70,13 @@ class ControlOutput:
         euler_rad: attitude setpoint ``[φ, θ, ψ]``, paper frame (ENU world, FLU body), rad.
         thrust_n: collective thrust setpoint, N (normalise with ``protocols.frames``).
         acc_cmd_enu_mps2: the ENU acceleration this setpoint produces once the attitude is reached,
-            after every limit: publish it as ``acc_enu_mps2`` for the neighbours' feed-forward.
+            after every limit.
         target: the consensus reference ``(x̄ᵢᵈ, v̄ᵢᵈ, āᵢᵈ)`` the vehicle tracked this step.
         law: the control law used.
+        feed_forward_enu_mps2: what to publish as ``acc_enu_mps2`` for the downstream neighbours'
+            feed-forward: the achieved command ``acc_cmd_enu_mps2`` of a leader and of a follower
+            near it, the acceleration it fed forward itself (``target.acc_enu_mps2``) of a
+            follower farther away (see :func:`gcs.core.consensus.passes_on_correction`).
     """
 
     euler_rad: FloatArray
@@ -77,6 +84,7 @@ class ControlOutput:
     acc_cmd_enu_mps2: FloatArray
     target: ReferenceSample
     law: ControlLaw
+    feed_forward_enu_mps2: FloatArray
 
 
 def limit_acceleration(acc_enu_mps2: ArrayLike, limits: AccelerationLimits) -> FloatArray:
@@ -111,6 +119,7 @@ def control_step(
     config: ControlConfig,
     yaw_setpoint_rad: float = 0.0,
     formation_heading_rad: float = 0.0,
+    hops_to_leader: int = 1,
 ) -> ControlOutput:
     """Compute one vehicle's setpoint for this control period.
 
@@ -128,6 +137,9 @@ def control_step(
         yaw_setpoint_rad: heading to hold, paper frame (0 faces east), rad.
         formation_heading_rad: heading of the formation frame, used only when
             ``config.rotate_offsets_with_heading`` (Eq. 25); the rate of the rotation is neglected.
+        hops_to_leader: this vehicle's hops to its leader in the neighbour graph
+            (:func:`gcs.core.consensus.leader_hops`); decides what a follower publishes for
+            feed-forward (:func:`gcs.core.consensus.passes_on_correction`). Ignored for a leader.
 
     Returns:
         The setpoint and the commanded acceleration to publish.
@@ -167,4 +179,7 @@ def control_step(
     euler, thrust = attitude_of_acceleration(*acc, float(yaw_setpoint_rad), config.thrust)
     achieved = acceleration_of_attitude(euler, thrust, config.thrust.mass_kg, config.thrust.gravity_mps2)
     target = ReferenceSample(np.array(t_pos), np.array(t_vel), np.array(t_acc))
-    return ControlOutput(np.array(euler), thrust, np.array(achieved), target, law)
+    feed_forward = np.array(
+        achieved if reference is not None or passes_on_correction(hops_to_leader) else t_acc
+    )
+    return ControlOutput(np.array(euler), thrust, np.array(achieved), target, law, feed_forward)

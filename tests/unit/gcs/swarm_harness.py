@@ -2,8 +2,8 @@
 
 It does what the agents do, without sockets: every 20 ms (zero-order hold) each vehicle reads the
 Fleet's telemetry of the current step, takes its neighbours' positions and velocities of that same
-step and the accelerations they commanded at the previous step (what a lockstep agent has when it
-computes: states are published before the commands), calls
+step and the feed-forward accelerations they published at the previous step (what a lockstep agent
+has when it computes: states are published before the commands), calls
 :func:`gcs.core.vehicle_control.control_step` and sends the setpoint with
 ``Fleet.set_attitude_target``. Metrics follow DESIGN.md and are computed from the telemetry.
 """
@@ -170,10 +170,11 @@ def fly(
                 neighbours,
                 reference if i == swarm.leader else None,
                 config=config,
+                hops_to_leader=int(hops[i]),
             )
         for i, out in outputs.items():
             fleet.set_attitude_target(i, out.euler_rad, float(normalised_thrust(out.thrust_n, max_thrust)))
-            published_acc[i] = out.acc_cmd_enu_mps2
+            published_acc[i] = out.feed_forward_enu_mps2
         if on_step is not None:
             on_step(t_s, outputs)
         times.append(t_s)

@@ -17,7 +17,7 @@ from gcs.core.gains import ControlConfig
 from gcs.core.position import backstepping_errors, backstepping_lyapunov
 from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
 from protocols.formations import generate
-from protocols.graph import complete_edges, ring_edges
+from protocols.graph import complete_edges, nearest_k_edges, ring_edges
 from protocols.world import Wind, World
 from sitl.core.fleet import Fleet
 from sitl.core.params import SimParams
@@ -206,3 +206,38 @@ def test_follower_reaches_the_boundary_layer_and_stays_in_it() -> None:
     reached_s = flight.t_s[::5][outside[-1] + 1]
     assert reached_s <= 1.5
     assert np.all(surface[flight.t_s >= reached_s] <= phi)
+
+
+class _Mission:
+    """The leader reference of a flight plan: climb, the path, rest at the goal, then the descent."""
+
+    def __init__(self, start_m: np.ndarray, goal_m: np.ndarray, rest_s: float) -> None:
+        profile = ReferenceProfile(cruise_speed_mps=1.0, climb_speed_mps=1.0, descent_speed_mps=1.0)
+        self.cruise = LeaderReference(start_m, [goal_m], profile, climb_altitude_m=goal_m[2])
+        self.land_s = self.cruise.end_s + rest_s
+        self.descent = LeaderReference(goal_m, [], profile, t0_s=self.land_s, land_altitude_m=0.0)
+
+    def sample(self, t_s: float) -> ReferenceSample:
+        return self.cruise.sample(t_s) if t_s < self.land_s else self.descent.sample(t_s)
+
+
+def test_a_128_vehicle_grid_on_nearest_4_climbs_and_lands_without_a_vertical_wave() -> None:
+    """benchmarks/mission_speed.py's 128 grid (12 columns, 2 m, 4 nearest, up to 17 hops), in process.
+
+    Fed forward along its hops, the command of every vehicle on the way to the leader overshot the
+    3 m climb to 4.07 m and kept a ±0.5 m vertical wave (formation error 0.95 m at the goal) until
+    eight vehicles hit the ground at 3.5 m/s in the descent. With no more than three followers'
+    corrections in any feed-forward (``CORRECTION_HOPS``), measured: highest 3.14 m, formation
+    error at the end of the rest at the goal 0.17 m, fastest descent 0.98 m/s, nothing crashed.
+    """
+    columns, count = 12, 128
+    offsets = np.array([[-2.0 * (i % columns), -2.0 * (i // columns), 0.0] for i in range(count)])
+    reference = _Mission(offsets[0], np.array([0.0, 5.0, 3.0]), rest_s=2.0)
+    fleet = _fleet(offsets)
+    swarm = Swarm(offsets, nearest_k_edges(offsets, 4), 0, reference)
+    flight = fly(fleet, swarm, ControlConfig(thrust=thrust_limits(fleet)), reference.descent.end_s)
+    at_goal = (flight.t_s >= reference.land_s - 1.0) & (flight.t_s < reference.land_s)
+    assert flight.pos_enu_m[..., 2].max() <= 3.3
+    assert flight.formation_errors()[at_goal].max() <= 0.25
+    assert flight.vel_enu_mps[..., 2].min() >= -1.5
+    assert not np.any(fleet.telemetry().crashed)

@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from gcs.core.consensus import CORRECTION_HOPS
 from gcs.core.gains import AccelerationLimits, ControlConfig
 from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
 from gcs.core.vehicle_control import ControlLaw, NeighbourInput, control_step, limit_acceleration
@@ -129,6 +130,29 @@ def test_follower_feeds_forward_only_its_upstream_neighbours_accelerations() -> 
     out = control_step([-2.0, 0.0, 5.0], ZERO, [-2.0, 0.0, 0.0], [ahead, behind], None, config=CONFIG)
     np.testing.assert_allclose(out.target.pos_enu_m, [-2.0, 0.0, 5.0])
     np.testing.assert_allclose(out.target.acc_enu_mps2, [1.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    ("hops", "passes_on"), [(1, True), (CORRECTION_HOPS - 1, True), (CORRECTION_HOPS, False)]
+)
+def test_a_follower_far_from_its_leader_publishes_what_it_fed_forward(hops: int, passes_on: bool) -> None:
+    """Near the leader a follower publishes its command (feed-forward plus its own correction);
+    from ``CORRECTION_HOPS`` on it relays the feed-forward alone, so corrections stop adding up."""
+    ahead = NeighbourInput([0.0, 0.0, 5.0], ZERO, [1.0, 0.0, 0.0], ZERO, upstream=True)
+    out = control_step(
+        [-3.0, 0.0, 5.0], ZERO, [-2.0, 0.0, 0.0], [ahead], None, config=CONFIG, hops_to_leader=hops
+    )
+    assert out.acc_cmd_enu_mps2[0] > 1.5  # the correction towards the slot is on top of the 1 m/s²
+    expected = out.acc_cmd_enu_mps2 if passes_on else out.target.acc_enu_mps2
+    np.testing.assert_array_equal(out.feed_forward_enu_mps2, expected)
+
+
+def test_a_leader_publishes_its_command_however_many_hops_it_is_given() -> None:
+    out = control_step(
+        ZERO, ZERO, ZERO, [], _still([1.0, 0.0, 0.0]), config=CONFIG, hops_to_leader=CORRECTION_HOPS
+    )
+    assert out.acc_cmd_enu_mps2[0] > 0.0
+    np.testing.assert_array_equal(out.feed_forward_enu_mps2, out.acc_cmd_enu_mps2)
 
 
 def test_follower_without_an_upstream_neighbour_is_refused() -> None:
