@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cache
 
 import numpy as np
 
 from gcs.core.obstacle_field import FloatArray, ObstacleField
 from gcs.core.plan import OffsetFrame, Phase, Plan
 from gcs.core.polyline import Polyline
+from gcs.core.topology_switch import vehicle_pairs
 from protocols.geometry import lengths
 
 
@@ -228,12 +228,6 @@ def _closest_pair(points: FloatArray) -> tuple[int, int]:
     return int(a), int(b)
 
 
-@cache
-def _pairs(count: int) -> tuple[np.ndarray, np.ndarray]:
-    """Every vehicle pair (i < j) of ``count`` vehicles, as two index arrays."""
-    return np.triu_indices(count, k=1)
-
-
 def check_plan(plan: Plan, field: ObstacleField, s_m: FloatArray) -> RolloutCheck:
     """Roll ``plan`` out on ``s_m`` and measure clearance and separation along it."""
     return check_positions(rollout(plan, s_m), s_m, field)
@@ -268,7 +262,7 @@ def check_positions(
         clearance[0] = np.minimum(clearance[0], start_clear)
         source[0] = np.where(start_clear < clearance[0] + 1e-12, start_source, source[0])
     if count > 1:
-        i, j = _pairs(count)
+        i, j = vehicle_pairs(count)
         gap = positions[:, i] - positions[:, j]
         # The least squared distance, then its root: the same as the least norm, bit for bit.
         separation = np.sqrt(np.min(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1], axis=1))

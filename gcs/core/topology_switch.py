@@ -14,6 +14,7 @@ between two vehicles is exact (the distance from the origin to a segment of rela
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cache
 from itertools import combinations, pairwise
 
 import numpy as np
@@ -52,7 +53,8 @@ def assign_slots(current_m: FloatArray, slots_m: FloatArray, leader: int, leader
     count = len(current_m)
     others = [i for i in range(count) if i != leader]
     free = [k for k in range(count) if k != leader_slot]
-    cost = np.sum((current_m[others, None, :] - slots_m[None, free, :]) ** 2, axis=-1)
+    squared = (current_m[others, None, :] - slots_m[None, free, :]) ** 2
+    cost = squared[..., 0] + squared[..., 1]  # (a sum over the last axis, without a reduction)
     rows, cols = linear_sum_assignment(cost)
     slot_of = np.full(count, leader_slot, dtype=int)
     slot_of[np.asarray(others, dtype=int)[rows]] = np.asarray(free, dtype=int)[cols]
@@ -64,8 +66,18 @@ def transition_min_distance(old_m: FloatArray, new_m: FloatArray) -> float:
     count = len(old_m)
     if count < 2:
         return np.inf
-    i, j = np.triu_indices(count, k=1)
-    return float(np.min(point_segment_distance(np.zeros((1, 2)), old_m[i] - old_m[j], new_m[i] - new_m[j])))
+    i, j = vehicle_pairs(count)
+    return float(np.min(point_segment_distance(_ORIGIN, old_m[i] - old_m[j], new_m[i] - new_m[j])))
+
+
+_ORIGIN = np.zeros((1, 2))
+_ORIGIN.setflags(write=False)
+
+
+@cache
+def vehicle_pairs(count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every vehicle pair (i < j) of ``count`` vehicles, as two index arrays (computed once per count)."""
+    return np.triu_indices(count, k=1)
 
 
 def stage_transition(
@@ -87,7 +99,9 @@ def stage_transition(
     """
     current = np.array(old_m, dtype=float)
     stages: list[FloatArray] = []
-    moving = [int(i) for i in np.flatnonzero(~np.all(np.isclose(current, new_m), axis=1))]
+    # np.isclose's test (finite offsets), without its overhead.
+    close = np.abs(current - new_m) <= 1e-8 + 1e-5 * np.abs(new_m)
+    moving = [int(i) for i in np.flatnonzero(~(close[:, 0] & close[:, 1]))]
     while moving:
         chosen = None
         for size in range(len(moving), 0, -1):
