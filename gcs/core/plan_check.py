@@ -261,13 +261,13 @@ def check_positions(
         # A polygon wholly containing a move is caught by the end point's inside test.
         clearance[0] = np.minimum(clearance[0], start_clear)
         source[0] = np.where(start_clear < clearance[0] + 1e-12, start_source, source[0])
-    if count > 1:
-        i, j = vehicle_pairs(count)
-        gap = positions[:, i] - positions[:, j]
-        # The least squared distance, then its root: the same as the least norm, bit for bit.
-        separation = np.sqrt(np.min(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1], axis=1))
-    else:
-        separation = np.full(len(s_m), np.inf)
+    separation = np.full(len(s_m), np.inf)
+    x, y = positions[..., 0], positions[..., 1]
+    for i, j in zip(*vehicle_pairs(count), strict=True):  # pair by pair: (T,) arrays, no reduction
+        dx, dy = x[:, i] - x[:, j], y[:, i] - y[:, j]
+        separation = np.minimum(separation, dx * dx + dy * dy)
+    # The least squared distance, then its root: the same as the least norm, bit for bit.
+    separation = np.sqrt(separation)
     return RolloutCheck(
         s_m=s_m,
         positions_m=positions,
