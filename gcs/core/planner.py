@@ -232,11 +232,16 @@ def _effort(ctx: PlanningContext, candidate: Candidate, window: tuple[int, int])
     relative motion: formation changes (squared slot displacements over the transition time) and
     the catch-up a longer team path causes.
     """
-    positions = rollout_window(ctx, [*ctx.phases, *candidate.phases], *window)
+    lo, hi = window
+    first = candidate.check_from
+    if first <= lo and hi <= first + len(candidate.check.s_m):  # rolled out for its check already
+        positions = candidate.check.positions_m[lo - first : hi - first]
+    else:
+        positions = rollout_window(ctx, [*ctx.phases, *candidate.phases], lo, hi)
     steps = np.diff(positions, axis=0)
     if ctx.config.cost == "path_length":
         return float(np.sum(lengths(steps)))
-    dt = np.diff(ctx.s_grid[window[0] : window[1]]) / ctx.config.cruise_speed_mps
+    dt = np.diff(ctx.s_grid[lo:hi]) / ctx.config.cruise_speed_mps
     return float(np.sum(np.sum(steps**2, axis=(1, 2)) / dt))
 
 
