@@ -196,7 +196,7 @@ def smooth_corners(
     Returns:
         (Q, 2) polyline with the same end points.
     """
-    out = [path_m[0]]
+    corners = []  # (corner, incoming direction, turn, widest radius) of each real corner
     for i in range(1, len(path_m) - 1):
         p0, p1, p2 = path_m[i - 1], path_m[i], path_m[i + 1]
         leg_in, leg_out = p1 - p0, p2 - p1
@@ -208,15 +208,32 @@ def smooth_corners(
         if abs(turn) < 1e-9:
             continue
         half_tan = np.tan(0.5 * abs(turn))
-        radius = min(turn_radius_m, 0.5 * min(len_in, len_out) / half_tan)
-        arc = None
-        for _ in range(4):
-            candidate = _fillet(p1, d_in, turn_rad=turn, radius_m=radius, max_chord_deg=max_chord_deg)
-            if np.all(field.segment_clearance(candidate[:-1], candidate[1:]) >= clearance_m - _CLEAR_TOL_M):
-                arc = candidate
-                break
-            radius *= 0.5
-        out.extend(arc if arc is not None else [p1])
+        corners.append((p1, d_in, turn, min(turn_radius_m, 0.5 * min(len_in, len_out) / half_tan)))
+
+    def fillet(corner: tuple[FloatArray, FloatArray, float, float], radius: float) -> FloatArray:
+        return _fillet(corner[0], corner[1], turn_rad=corner[2], radius_m=radius, max_chord_deg=max_chord_deg)
+
+    def narrowed(corner: tuple[FloatArray, FloatArray, float, float]) -> FloatArray | None:
+        """The widest of the arcs of half, a quarter and an eighth of the widest radius that is clear."""
+        for halvings in (1, 2, 3):
+            arc = fillet(corner, corner[3] * 0.5**halvings)
+            if np.all(field.segment_clearance(arc[:-1], arc[1:]) >= clearance_m - _CLEAR_TOL_M):
+                return arc
+        return None
+
+    # Every corner's widest arc is tested in one query (most are clear); the rest narrow one by one.
+    widest = [fillet(corner, corner[3]) for corner in corners]
+    widest_clear = []
+    if widest:
+        chords = field.segment_clearance(
+            np.vstack([arc[:-1] for arc in widest]), np.vstack([arc[1:] for arc in widest])
+        )
+        parts = np.split(chords, np.cumsum([len(arc) - 1 for arc in widest])[:-1])
+        widest_clear = [bool(np.all(part >= clearance_m - _CLEAR_TOL_M)) for part in parts]
+    out = [path_m[0]]
+    for corner, widest_arc, clear in zip(corners, widest, widest_clear, strict=True):
+        arc = widest_arc if clear else narrowed(corner)
+        out.extend(arc if arc is not None else [corner[0]])
     out.append(path_m[-1])
     return np.asarray(out)
 
