@@ -87,8 +87,15 @@ class ObstacleSet:
 
 
 def _dot(u: FloatArray, v: FloatArray) -> FloatArray:
-    """Dot products of 2-vectors (..., 2), broadcast: x·x' + y·y', in that order."""
-    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
+    """Dot products of 2- or 3-vectors (..., D), broadcast: x·x' + y·y' (+ z·z'), in that order.
+
+    The metrics measure 3-D points against 3-D paths with the same point-segment distance the
+    planner uses in 2-D.
+    """
+    total = u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
+    for axis in range(2, u.shape[-1]):
+        total = total + u[..., axis] * v[..., axis]
+    return total
 
 
 def lengths(vectors: FloatArray) -> FloatArray:
@@ -101,7 +108,7 @@ def lengths(vectors: FloatArray) -> FloatArray:
 
 
 def _point_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
-    """Distance from points to segments, all (..., 2) and broadcast together: shape (...)."""
+    """Distance from points to segments, all (..., D) and broadcast together: shape (...)."""
     direction = end - start
     length_sq = _dot(direction, direction)
     safe_length_sq = np.where(length_sq > 0.0, length_sq, 1.0)  # a point-like segment: t = 0
@@ -112,7 +119,7 @@ def _point_segment(points: FloatArray, start: FloatArray, end: FloatArray) -> Fl
 
 
 def point_segment_distance(points: FloatArray, start: FloatArray, end: FloatArray) -> FloatArray:
-    """Distance from each of M points (M, 2) to each of S segments (S, 2)-(S, 2): shape (M, S)."""
+    """Distance from each of M points (M, D) to each of S segments (S, D)-(S, D), D 2 or 3: (M, S)."""
     return _point_segment(points[:, None, :], start[None, :, :], end[None, :, :])
 
 
