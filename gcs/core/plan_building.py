@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,6 +54,12 @@ class PlanningContext:
     leader_paths_ok: dict[tuple[int, tuple[tuple[int, int], ...]], bool] = field(default_factory=dict)
     roller: Roller = field(init=False)
     leader_path_enu_m: tuple[Vec3, ...] = field(init=False)
+
+    @cached_property
+    def path_samples(self) -> tuple[FloatArray, FloatArray]:
+        """The grid samples on the leader's path (arc length at most its length) and its points there."""
+        s = self.s_grid[self.s_grid <= self.path.length_m]
+        return s, self.path.at(s)
 
     @property
     def cap_m(self) -> float:

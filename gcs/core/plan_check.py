@@ -94,13 +94,13 @@ class Roller:
             if team.frame == "trail":
                 out[:, team.columns] = path.at_extended(np.minimum(along, path.length_m)[:, None] + x)
                 continue
-            head_pos = path.at(along)
             if team.frame == "path":
-                heading = path.heading(along)
+                head_pos, heading = path.at_and_heading(along)
                 c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
                 out[:, team.columns, 0] = head_pos[:, 0:1] + (c * x - s * y)
                 out[:, team.columns, 1] = head_pos[:, 1:2] + (s * x + c * y)
             else:
+                head_pos = path.at(along)
                 out[:, team.columns, 0] = head_pos[:, 0:1] + x
                 out[:, team.columns, 1] = head_pos[:, 1:2] + y
         return out

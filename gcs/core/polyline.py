@@ -66,12 +66,22 @@ class Polyline:
 
     def heading(self, s_m: ArrayLike) -> FloatArray:
         """ENU heading (radians, 0 = east, counter-clockwise) of the chord around each ``s_m``."""
-        s = np.asarray(s_m, dtype=float)
-        lo = np.minimum(np.maximum(s - _HEADING_BASE_M, 0.0), max(self.length_m - 2 * _HEADING_BASE_M, 0.0))
-        hi = np.minimum(lo + 2 * _HEADING_BASE_M, self.length_m)
-        ends = np.stack([hi, lo])  # both chord ends in one interpolation per coordinate
+        ends = self._chord_ends(np.asarray(s_m, dtype=float))  # both ends in one interpolation
         x, y = np.interp(ends, self.arc_m, self._x), np.interp(ends, self.arc_m, self._y)
         return np.arctan2(y[0] - y[1], x[0] - x[1])
+
+    def at_and_heading(self, s_m: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """:meth:`at` and :meth:`heading` of the same arc lengths, with one interpolation per coordinate."""
+        s = np.asarray(s_m, dtype=float)
+        where = np.concatenate([s[None], self._chord_ends(s)])
+        x, y = np.interp(where, self.arc_m, self._x), np.interp(where, self.arc_m, self._y)
+        return np.stack([x[0], y[0]], axis=-1), np.arctan2(y[1] - y[2], x[1] - x[2])
+
+    def _chord_ends(self, s: FloatArray) -> FloatArray:
+        """The far and near ends of the heading chord around each arc length, stacked: (2, ...)."""
+        lo = np.minimum(np.maximum(s - _HEADING_BASE_M, 0.0), max(self.length_m - 2 * _HEADING_BASE_M, 0.0))
+        hi = np.minimum(lo + 2 * _HEADING_BASE_M, self.length_m)
+        return np.stack([hi, lo])
 
 
 def drop_collinear(points_m: ArrayLike, tolerance_rad: float = 1e-9) -> FloatArray:

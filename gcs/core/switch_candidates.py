@@ -178,8 +178,8 @@ def split_candidate(
 def obstacle_side(ctx: PlanningContext, violation: Violation) -> float:
     """+1 when the offending vehicle is left of the leader's path (path frame y > 0), else −1."""
     point = np.asarray(violation.position_m)
-    samples = ctx.s_grid[ctx.s_grid <= ctx.path.length_m]
-    nearest = samples[int(np.argmin(lengths(ctx.path.at(samples) - point)))]
+    samples, on_path = ctx.path_samples
+    nearest = samples[int(np.argmin(lengths(on_path - point)))]
     heading = float(ctx.path.heading(nearest))
     rel = point - ctx.path.at(nearest)
     lateral = -np.sin(heading) * rel[0] + np.cos(heading) * rel[1]
