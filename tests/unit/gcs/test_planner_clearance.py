@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gcs.core.obstacle_field import ObstacleField
-from gcs.core.polyline import drop_collinear
+from gcs.core.polyline import Polyline, drop_collinear
 from protocols.geometry import point_segment_distance, segment_segment_distance
 from protocols.world import Polygon
 from tests.support.obstacle_fields import random_obstacles
@@ -95,3 +95,12 @@ def test_dropping_collinear_points_keeps_the_corners_and_the_ends() -> None:
     # Going back on itself is a turn, not a straight run.
     back = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 0.0]])
     np.testing.assert_array_equal(drop_collinear(back), back)
+
+
+def test_position_and_heading_together_equal_each_alone() -> None:
+    rng = np.random.default_rng(9)
+    path = Polyline.through(np.cumsum(rng.normal(size=(12, 2)) * 5.0, axis=0))
+    s = np.linspace(-3.0, path.length_m + 3.0, 257)
+    points, heading = path.at_and_heading(s)
+    assert np.array_equal(points, path.at(s))
+    assert np.array_equal(heading, path.heading(s))

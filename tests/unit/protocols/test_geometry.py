@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from protocols.geometry import (
     ObstacleSet,
     distance_to_obstacles,
+    lengths,
     obstacle_clearance,
     point_segment_distance,
     point_segment_distance_pairs,
@@ -149,3 +150,11 @@ def test_pair_distances_are_the_broadcast_entries_bit_for_bit(seed: int) -> None
         segment_segment_distance_pairs(a0[rows], a1[rows], b0[cols], b1[cols]),
         segment_segment_distance(a0, a1, b0, b1)[rows, cols],
     )
+
+
+def test_lengths_are_numpy_norms_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    vectors = rng.normal(size=(400, 3, 2)) * 10.0 ** rng.uniform(-6, 4, size=(400, 3, 1))
+    assert np.array_equal(lengths(vectors), np.linalg.norm(vectors, axis=-1))
+    steps = np.diff(vectors, axis=0)  # not contiguous in the last axis's neighbours
+    assert np.array_equal(lengths(steps), np.linalg.norm(steps, axis=-1))
