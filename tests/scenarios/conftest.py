@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 from collections.abc import Callable
 from pathlib import Path
 
@@ -33,3 +34,21 @@ def edited_mission(source: str, target: Path, edit: Callable[[dict], None]) -> P
     edit(document)
     target.write_text(yaml.safe_dump(document))
     return target
+
+
+def refused_endpoint() -> str:
+    """A TCP connection string to a port bound by nobody listening: connecting is refused."""
+    with socket.socket() as unused:
+        unused.bind(("127.0.0.1", 0))
+        return f"tcp:127.0.0.1:{unused.getsockname()[1]}"
+
+
+def s1_with_f3_unreachable(target: Path, endpoint: str) -> Path:
+    """Scenario 1 with F3 (vehicle 4) at ``endpoint`` instead of the SITL, its model given (no
+    parameters to read from a vehicle that never answers)."""
+
+    def unreachable_f3(document: dict) -> None:
+        document["vehicles"][3]["connection"] = endpoint
+        document["vehicles"][3]["model"] = {"mass_kg": 0.26, "max_thrust_n": 7.7}
+
+    return edited_mission("paper-s1-diamond", target, unreachable_f3)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 from pathlib import Path
 
 import pytest
@@ -13,25 +12,14 @@ from gcs.cli import main
 from gcs.supervisor import Supervisor
 from gcs.telemetry import read_tlog
 from protocols.errors import UserError
-from tests.scenarios.conftest import MISSIONS, edited_mission
+from tests.scenarios.conftest import MISSIONS, edited_mission, refused_endpoint, s1_with_f3_unreachable
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]
 
 
-def _refused_endpoint() -> str:
-    with socket.socket() as unused:  # bound, never listening: connections are refused
-        unused.bind(("127.0.0.1", 0))
-        return f"tcp:127.0.0.1:{unused.getsockname()[1]}"
-
-
 def test_vehicle_that_never_appears_fails_preflight_naming_it(tmp_path: Path) -> None:
-    endpoint = _refused_endpoint()
-
-    def unreachable_f3(document: dict) -> None:
-        document["vehicles"][3]["connection"] = endpoint
-        document["vehicles"][3]["model"] = {"mass_kg": 0.26, "max_thrust_n": 7.7}
-
-    mission = edited_mission("paper-s1-diamond", tmp_path / "absent.yaml", unreachable_f3)
+    endpoint = refused_endpoint()
+    mission = s1_with_f3_unreachable(tmp_path / "absent.yaml", endpoint)
     with pytest.raises(UserError, match=rf"preflight failed: vehicle 4 \(F3\): cannot open .*{endpoint}"):
         Supervisor(mission, tmp_path / "run").run()
 

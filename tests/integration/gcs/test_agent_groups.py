@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -15,15 +14,9 @@ import pytest
 from gcs.agent_runner import AgentsMode
 from gcs.supervisor import Supervisor
 from protocols.errors import UserError
-from tests.scenarios.conftest import MISSIONS, edited_mission
+from tests.scenarios.conftest import MISSIONS, refused_endpoint, s1_with_f3_unreachable
 
 S1 = MISSIONS / "paper-s1-diamond.yaml"
-
-
-def _refused_endpoint() -> str:
-    with socket.socket() as unused:  # bound, never listening: connections are refused
-        unused.bind(("127.0.0.1", 0))
-        return f"tcp:127.0.0.1:{unused.getsockname()[1]}"
 
 
 def _agent(*options: str) -> subprocess.CompletedProcess[str]:
@@ -60,7 +53,7 @@ def test_groups_are_contiguous_blocks_of_system_ids_at_most_one_per_vehicle(
 
 @pytest.mark.integration
 def test_agent_process_prints_one_error_line_per_vehicle_that_fails_preflight() -> None:
-    refused = [_refused_endpoint(), _refused_endpoint()]
+    refused = [refused_endpoint(), refused_endpoint()]
     done = _agent("--vehicle", "2", "--connection", refused[0], "--vehicle", "4", "--connection", refused[1])
     assert done.returncode == 2, done.stderr
     records = {record["sysid"]: record for record in map(json.loads, done.stdout.splitlines())}
@@ -71,7 +64,7 @@ def test_agent_process_prints_one_error_line_per_vehicle_that_fails_preflight() 
 
 @pytest.mark.integration
 def test_agent_process_rejects_connections_that_do_not_pair_with_vehicles_in_one_line() -> None:
-    done = _agent("--vehicle", "1", "--vehicle", "2", "--connection", _refused_endpoint())
+    done = _agent("--vehicle", "1", "--vehicle", "2", "--connection", refused_endpoint())
     assert done.returncode == 2
     assert done.stdout == ""
     assert done.stderr.strip().splitlines() == [
@@ -83,13 +76,8 @@ def test_agent_process_rejects_connections_that_do_not_pair_with_vehicles_in_one
 @pytest.mark.integration
 @pytest.mark.scenario
 def test_group_preflight_failure_names_the_vehicle_while_its_group_mates_wait(tmp_path: Path) -> None:
-    endpoint = _refused_endpoint()
-
-    def unreachable_f3(document: dict) -> None:
-        document["vehicles"][3]["connection"] = endpoint
-        document["vehicles"][3]["model"] = {"mass_kg": 0.26, "max_thrust_n": 7.7}
-
-    mission = edited_mission("paper-s1-diamond", tmp_path / "absent.yaml", unreachable_f3)
+    endpoint = refused_endpoint()
+    mission = s1_with_f3_unreachable(tmp_path / "absent.yaml", endpoint)
     # Vehicle 3 shares the process and would wait for the start until its timeout: the failure is
     # only named (rather than "did not finish preflight") if its line is read while the process lives.
     with pytest.raises(UserError, match=rf"preflight failed: vehicle 4 \(F3\): cannot open .*{endpoint}"):
