@@ -10,7 +10,7 @@ packed here, at the network edge.
 Framing and decoding: a vehicle streams five messages every control period and the GCS reads two
 of them, so decoding every frame into a pymavlink object (about 8 µs each) cost more than the rest
 of a control step. :meth:`VehicleLink.read` therefore frames the stream itself and checks each
-MAVLink 2 frame's CRC (with the message's CRC_EXTRA, pymavlink's fastcrc-backed ``x25crc``);
+MAVLink 2 frame's CRC (``protocols.mavlink_dialect.frame_checksum``, with the message's CRC_EXTRA);
 only the message ids the caller asks for are decoded by pymavlink (``MAVLink.decode``), the
 others are returned as :class:`RawFrame` (type, sender and the frame's bytes: all a log and the
 link-loss clock need). Frames that pymavlink must judge are always decoded by it: MAVLink 1,
@@ -29,7 +29,7 @@ import struct
 from collections.abc import Callable, Collection
 
 from protocols.errors import UserError
-from protocols.mavlink_dialect import mavlink, mavutil
+from protocols.mavlink_dialect import frame_checksum, mavlink, mavutil
 from protocols.mavlink_profile import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 
 _READ_CHUNK_BYTES = 65536
@@ -270,9 +270,7 @@ class VehicleLink:
         msg_type = mavlink.mavlink_map.get(msg_id)
         if msg_type is None:
             return None
-        crc = mavlink.x25crc(frame[1:-_CRC_BYTES])
-        crc.accumulate(bytes((msg_type.crc_extra,)))
-        if crc.crc != frame[-2] | frame[-1] << 8:
+        if frame_checksum(frame[1:-_CRC_BYTES], msg_type.crc_extra) != frame[-2] | frame[-1] << 8:
             return None
         return RawFrame(frame, msg_id, msg_type.msgname, frame[5], frame[6])
 

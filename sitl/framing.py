@@ -26,7 +26,7 @@ import struct
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_dialect import frame_checksum, mavlink
 
 _MAGIC_V2 = 0xFD
 _HEADER = struct.Struct("<BBBBBBBHB")
@@ -37,18 +37,6 @@ _ZERO = b"\x00"
 PayloadPacker = Callable[[Any], bytes]
 FieldsPacker = Callable[[Sequence[Any]], bytes]
 MessageBuilder = Callable[[bytes], Any]
-
-
-def _crc16_portable(data: bytes) -> int:
-    return int(mavlink.x25crc(data).crc)
-
-
-def _crc16_fast(data: bytes) -> int:
-    return int(mavlink.mcrf4xx(data, 0xFFFF))
-
-
-# CRC-16/MCRF4XX as MAVLink uses it: pymavlink's C version (fastcrc) when it has one.
-_crc16 = _crc16_fast if getattr(mavlink, "mcrf4xx", None) is not None else _crc16_portable
 
 
 def _payload_packer(message_class: type) -> PayloadPacker:
@@ -170,9 +158,9 @@ def decode_whole_frames(data: bytes, message_ids: frozenset[int]) -> list[Any] |
             return None
         message_class = mavlink.mavlink_map[msg_id]
         body = data[offset + 1 : frame_end - _CRC.size]
-        if length > message_class.unpacker.size or _CRC.unpack_from(data, frame_end - _CRC.size)[0] != _crc16(
-            body + bytes((message_class.crc_extra,))
-        ):
+        if length > message_class.unpacker.size or _CRC.unpack_from(data, frame_end - _CRC.size)[
+            0
+        ] != frame_checksum(body, message_class.crc_extra):
             return None
         builder = _BUILDERS.get(msg_id)
         if builder is None:
@@ -236,5 +224,5 @@ class Framer:
         )
         self.seq = (self.seq + 1) & 0xFF
         body = header[1:] + payload
-        crc = _crc16(body + bytes((message_class.crc_extra,)))
+        crc = frame_checksum(body, message_class.crc_extra)
         return header + payload + _CRC.pack(crc)
