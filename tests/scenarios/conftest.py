@@ -52,3 +52,15 @@ def s1_with_f3_unreachable(target: Path, endpoint: str) -> Path:
         document["vehicles"][3]["model"] = {"mass_kg": 0.26, "max_thrust_n": 7.7}
 
     return edited_mission("paper-s1-diamond", target, unreachable_f3)
+
+
+def assert_passed_safely(metrics: dict, goal_radius_m: float) -> None:
+    """The issue's safety judgement of an obstacle run, from its metrics.json: no collision,
+    clearance at least the margin, separation at least the minimum in every epoch (transitions
+    included), the leader within ``goal_radius_m`` of the goal."""
+    assert metrics["collisions"]["count"] == 0
+    assert metrics["obstacles"]["min_clearance_m"] >= metrics["obstacles"]["margin_m"]
+    assert metrics["separation"]["min_m"] >= metrics["separation"]["required_m"]
+    for epoch in metrics["epochs"]:
+        assert epoch["min_separation_m"] >= metrics["separation"]["required_m"]
+    assert metrics["goal"]["error_m"] <= goal_radius_m

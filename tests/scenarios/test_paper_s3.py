@@ -14,7 +14,7 @@ import pytest
 
 from gcs.supervisor import RunResult
 from gcs.telemetry import read_tlog
-from tests.scenarios.conftest import Flight
+from tests.scenarios.conftest import Flight, assert_passed_safely
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]
 
@@ -46,12 +46,7 @@ def test_the_swarm_passes_safely_and_reaches_the_goal(request: pytest.FixtureReq
     run: RunResult = request.getfixturevalue(case)
     assert run.ok, run.reasons
     metrics = run.metrics
-    assert metrics["collisions"]["count"] == 0
-    assert metrics["obstacles"]["min_clearance_m"] >= metrics["obstacles"]["margin_m"]
-    assert metrics["separation"]["min_m"] >= metrics["separation"]["required_m"]
-    for epoch in metrics["epochs"]:  # every transition included
-        assert epoch["min_separation_m"] >= metrics["separation"]["required_m"]
-    assert metrics["goal"]["error_m"] <= GOAL_RADIUS_M
+    assert_passed_safely(metrics, GOAL_RADIUS_M)
     assert len(metrics["switches"]) >= 2
 
 

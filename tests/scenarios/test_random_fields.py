@@ -18,7 +18,7 @@ import pytest
 from gcs.supervisor import RunResult, Supervisor
 from protocols.errors import UserError
 from protocols.world import Segment
-from tests.scenarios.conftest import Flight
+from tests.scenarios.conftest import Flight, assert_passed_safely
 from tests.scenarios.random_fields import GOAL_M, WALL_THICKNESS_M, random_field, write_mission
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]
@@ -49,12 +49,7 @@ def test_a_random_field_is_passed_safely_to_the_goal(field_run: RunResult) -> No
     # The field matters: the swarm changed its topology for it and came back to its formation.
     assert metrics["switches"]
     assert metrics["epochs"][-1]["formation"] == metrics["epochs"][0]["formation"]
-    assert metrics["collisions"]["count"] == 0
-    assert metrics["obstacles"]["min_clearance_m"] >= metrics["obstacles"]["margin_m"]
-    assert metrics["separation"]["min_m"] >= metrics["separation"]["required_m"]
-    for epoch in metrics["epochs"]:  # every transition included
-        assert epoch["min_separation_m"] >= metrics["separation"]["required_m"]
-    assert metrics["goal"]["error_m"] <= GOAL_RADIUS_M
+    assert_passed_safely(metrics, GOAL_RADIUS_M)
 
 
 def test_a_goal_boxed_in_by_walls_is_refused_before_take_off(tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.scenarios.conftest import Flight, edited_mission
+from tests.scenarios.conftest import Flight, assert_passed_safely, edited_mission
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]
 
@@ -75,10 +75,7 @@ def test_the_swarm_re_plans_around_an_unmapped_obstacle_and_reaches_the_goal(
     assert switches[1]["cause"] == "re-planned from the hold with 1 more obstacle on the map"
     assert switches[1]["t_s"] == pytest.approx(metrics["hold_s"] + 3.0)
     assert [s["to"] for s in switches[2:]] == ["line", "diamond"]  # single file past it, then back
-    assert metrics["collisions"]["count"] == 0
-    assert metrics["obstacles"]["min_clearance_m"] >= metrics["obstacles"]["margin_m"]
-    assert metrics["separation"]["min_m"] >= metrics["separation"]["required_m"]
-    assert metrics["goal"]["error_m"] <= 0.2
+    assert_passed_safely(metrics, goal_radius_m=0.2)
     # The hold, the re-plan and the epochs agents announce replay exactly in lockstep.
     again = fly(mission)
     assert (again.out_dir / "metrics.json").read_bytes() == (result.out_dir / "metrics.json").read_bytes()

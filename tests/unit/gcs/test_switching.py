@@ -26,20 +26,21 @@ def _mission(name: str) -> Mission:
     return load_mission(MISSIONS / f"{name}.yaml")
 
 
-@pytest.fixture(scope="module")
-def gap() -> PhaseSchedule:
-    mission = _mission("paper-s3-case2-gap")
+def _schedule(name: str) -> PhaseSchedule:
+    mission = _mission(name)
     plan = mission_plan(mission)
     assert plan is not None
     return PhaseSchedule.build(mission, plan, START_US)
+
+
+@pytest.fixture(scope="module")
+def gap() -> PhaseSchedule:
+    return _schedule("paper-s3-case2-gap")
 
 
 @pytest.fixture(scope="module")
 def split() -> PhaseSchedule:
-    mission = _mission("paper-s3-case1-split")
-    plan = mission_plan(mission)
-    assert plan is not None
-    return PhaseSchedule.build(mission, plan, START_US)
+    return _schedule("paper-s3-case1-split")
 
 
 def _blocked_mission(tmp_path: Path) -> Path:
