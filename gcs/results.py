@@ -90,6 +90,7 @@ METRICS_FILENAME = "metrics.json"
 EPOCHS_FILENAME = "epochs.jsonl"
 MISSION_FILENAME = "mission.yaml"
 SCHEMA_VERSION = 1
+TAKEOFF_PHASE = "takeoff"
 LAND_PHASE = "land"
 HOLD_PHASE = "hold"
 CRUISE_PHASE = "cruise"

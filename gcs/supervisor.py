@@ -35,7 +35,7 @@ from gcs.flight_program import FlightProgram
 from gcs.hold import Hold
 from gcs.neighbours import ChannelConfig, NeighbourChannel
 from gcs.replan import replan
-from gcs.results import EPOCHS_FILENAME, LAND_PHASE, process_run
+from gcs.results import CRUISE_PHASE, EPOCHS_FILENAME, LAND_PHASE, TAKEOFF_PHASE, process_run
 from gcs.sitl_process import SitlProcess
 from gcs.switching import mission_plan
 from gcs.timeline import Timeline
@@ -197,9 +197,9 @@ class Supervisor:
         epoch, *pending = program.epochs()
         timeline = Timeline(self.out_dir / EPOCHS_FILENAME)
         timeline.add_epoch(epoch, program.offsets_track(epoch.epoch))
-        timeline.add_phase("takeoff", start_t_us)
+        timeline.add_phase(TAKEOFF_PHASE, start_t_us)
         if program.schedule is not None:
-            timeline.add_phase("cruise", program.schedule.path_start_t_us)
+            timeline.add_phase(CRUISE_PHASE, program.schedule.path_start_t_us)
         timeline.add_phase(LAND_PHASE, program.flight.land_t_us)
         channel.publish_epoch(epoch)
         wall_start = time.monotonic()
@@ -217,7 +217,8 @@ class Supervisor:
             hold = None if landing else channel.epoch(program.next_free_epoch)
             if hold is not None:  # an agent saw an unmapped obstacle across the flight
                 pending.clear()
-                after = replan(program, hold, Hold.resume_step(program.mission, hold.switch_t_us))
+                resume_t_us = Hold.resume_step(program.mission, hold.switch_t_us)
+                after = replan(program, hold, resume_t_us)
                 if isinstance(after, FlightProgram):
                     timeline.hold(hold, None)
                     program = after
@@ -226,7 +227,6 @@ class Supervisor:
                     timeline.add_phase(LAND_PHASE, program.flight.land_t_us)
                     last_flight_step_us = program.flight.touchdown_t_us - period_us
                 else:
-                    resume_t_us = Hold.resume_step(program.mission, hold.switch_t_us)
                     timeline.hold(hold, resume_t_us)
                     epoch, last_flight_step_us, landing = hold, resume_t_us, True
             while pending and sim_t_us >= max(start_t_us, pending[0].switch_t_us - _ANNOUNCE_AHEAD_US):
