@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.core.gains import ControlConfig
+from gcs.core.reference import ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
 from gcs.flight_plan import (
     control_config,
@@ -42,6 +43,7 @@ from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
 from gcs.obstacle_watch import ObstacleWatch
 from gcs.replan import hold_epoch, replan
 from gcs.router import CommandError, LinkTimeoutError, Router
+from gcs.step_driver import StepNeed, step_driver
 from gcs.switching import MovingOffsets, check_epoch_topology, mission_plan
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
 from protocols.errors import UserError
@@ -210,9 +212,8 @@ class Agent:
         except _FlightEnded as ended:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {ended.reason}")
         try:
-            self._arm_and_stream_until(router, channel, epoch.switch_t_us)
             program = FlightProgram.build(self.mission, self._plan, epoch.switch_t_us)
-            self._fly(router, channel, config, program, epoch)
+            step_driver().run(_Steps(self, router, channel, config=config, program=program, start=epoch))
         except _FlightEnded as ended:
             landed = self._land(router)
             hold = ended.hold
@@ -269,28 +270,25 @@ class Agent:
     def _on_attitude(self, message: mavlink.MAVLink_message) -> None:
         self._euler = euler_paper_from_ned_floats(message.roll, message.pitch, message.yaw)
 
-    def _next_step(self, router: Router) -> int:
-        """Pump the link until a stamp newer than the last answered one arrives; its ``time_boot_ms``.
+    def _read(self, router: Router, timeout_s: float) -> None:
+        """Read and dispatch what the vehicle sent, waiting up to ``timeout_s`` for it.
 
         Raises:
-            _FlightEnded: stop requested, or nothing from the vehicle for the link-loss timeout.
+            _FlightEnded: the vehicle closed the connection.
         """
-        while self._step_ms is None or self._step_ms <= self._answered_ms:
-            self._pump(router)
-        return self._step_ms
+        try:
+            router.pump(timeout_s)
+        except LinkClosedError as error:
+            raise _FlightEnded("link_lost", str(error), (self.sysid,)) from None
 
-    def _pump(self, router: Router) -> None:
-        """Read and dispatch what the vehicle sent (waiting up to 50 ms); keep our heartbeat going.
+    def _housekeep(self, router: Router) -> None:
+        """End on a stop request or a silent vehicle; keep our heartbeat going.
 
         Raises:
             _FlightEnded: stop requested, or nothing from the vehicle for the link-loss timeout.
         """
         if self.stop.is_set():
             raise _FlightEnded("aborted", f"{self.name}: stop requested, landing")
-        try:
-            router.pump(0.05)
-        except LinkClosedError as error:
-            raise _FlightEnded("link_lost", str(error), (self.sysid,)) from None
         if router.link_lost():
             raise _FlightEnded(
                 "link_lost",
@@ -301,6 +299,22 @@ class Agent:
         if now_s - self._last_heartbeat_sent_s >= _HEARTBEAT_PERIOD_S:
             router.send_heartbeat()
             self._last_heartbeat_sent_s = now_s
+
+    def _pump(self, router: Router) -> None:
+        """Read and dispatch what the vehicle sent (waiting up to 50 ms), then :meth:`_housekeep`."""
+        self._read(router, 0.05)
+        self._housekeep(router)
+
+    def _due_step(self) -> int | None:
+        """The newest telemetry stamp not answered yet, or None."""
+        t_ms = self._step_ms
+        return t_ms if t_ms is not None and t_ms > self._answered_ms else None
+
+    def _step_need(self, channel: NeighbourChannel, t_us: int, *, exact: bool) -> StepNeed | None:
+        """What step ``t_us`` waits for: the neighbours' states in lockstep, nothing in real time."""
+        if not self.lockstep:
+            return None
+        return StepNeed(channel, t_us, exact, self.mission.safety.link_loss_timeout_s)
 
     def _publish(
         self, channel: NeighbourChannel, t_ms: int, epoch: FormationEpoch | None, flags: StateFlags
@@ -378,126 +392,6 @@ class Agent:
                 self._publish(channel, t_ms, None, StateFlags.NONE)
             if self.clock_s() > deadline_s:
                 raise _FlightEnded("failed", f"{self.name}: the supervisor never announced the start")
-
-    def _arm_and_stream_until(self, router: Router, channel: NeighbourChannel, start_t_us: int) -> None:
-        """Arm, then answer every step with zero thrust on the ground until the start step.
-
-        The first answer goes out before the arm command: the vehicle then follows our zero thrust
-        from the step it arms instead of idling its motors for however long the command takes in
-        wall time (which would make the energy metric differ between runs). In lockstep every step
-        also waits until the neighbours have reached it, so the clock advances no faster than the
-        slowest agent and nobody who arms late finds the start step already past.
-        """
-        assert self._step_ms is not None
-        t_ms = self._step_ms
-        armed = False
-        while t_ms * 1000 < start_t_us:
-            self._publish(
-                channel, t_ms, None, StateFlags.ARMED | StateFlags.OFFBOARD if armed else StateFlags.NONE
-            )
-            if self.lockstep:
-                self._wait_neighbours_reached(channel, t_ms * 1000)
-            self._send_ground_setpoint(router, t_ms)
-            if not armed:
-                router.arm()
-                armed = True
-            t_ms = self._next_step(router)
-        if t_ms * 1000 > start_t_us:
-            raise _FlightEnded("failed", f"{self.name} missed the start step {start_t_us} us")
-
-    def _fly(
-        self,
-        router: Router,
-        channel: NeighbourChannel,
-        config: ControlConfig,
-        program: FlightProgram,
-        epoch: FormationEpoch,
-    ) -> None:
-        """The formation flight from the start step to the touchdown step.
-
-        With an obstacle plan the epochs come at the steps the program fixes, offsets follow the
-        phase, and a vehicle leading a team other than the swarm leader's tracks that team's
-        planned path; it stops when it is a follower again. An unmapped obstacle across the
-        flight brings a hold epoch (:mod:`gcs.replan`): the swarm holds, then flies on with the
-        re-planned program, or descends and lands (``_FlightEnded`` with status ``held``).
-        """
-        yaw_rad = float(self._euler[2])
-        flags = StateFlags.ARMED | StateFlags.OFFBOARD
-        max_thrust_n = config.thrust.max_thrust_n / self.mission.safety.max_thrust_fraction
-        t_ms = epoch.switch_t_us // 1000
-        hops = leader_hops_of(epoch)
-        watch = ObstacleWatch(program)
-        coming: tuple[FormationEpoch, bool] | None = None  # the hold epoch announced, and by us?
-        hold: Hold | None = None
-        linked: FormationEpoch | None = None
-        while True:
-            t_us = t_ms * 1000
-            if hold is not None and hold.replanned is not None and t_us >= hold.resume_t_us:
-                program, hold = hold.replanned, None
-                epoch = program.epoch(program.first_epoch)
-                hops, watch = leader_hops_of(epoch), ObstacleWatch(program)
-            if hold is None and coming is not None and t_us >= coming[0].switch_t_us:
-                epoch, hops = coming[0], leader_hops_of(coming[0])
-                hold = self._begin_hold(program, epoch, t_us, detected=coming[1])
-                coming = None
-            if hold is None:
-                newer = self._epoch_due(channel, program, epoch, t_us)
-                if newer is not None:
-                    epoch = newer
-                    hops = leader_hops_of(epoch)
-                if t_us >= program.flight.touchdown_t_us:
-                    return
-            elif t_us >= hold.land_t_us:
-                raise _FlightEnded("held", hold.reason, hold=hold)
-            if epoch is not linked:  # a new epoch: its neighbours (the edge list is the swarm's)
-                linked = epoch
-                neighbours_of = {j for i, j in epoch.edges if i == self.sysid}
-                if neighbours_of != channel.neighbours:
-                    channel.set_neighbours(neighbours_of)
-            is_leader = epoch.leader_of_team.get(epoch.team_of[self.sysid]) == self.sysid
-            if hold is None:
-                moving = program.offsets_at(epoch.epoch, t_us)
-                offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
-                reference = program.reference_of(self.sysid, is_leader, t_us)
-                if coming is None:
-                    sighting = watch.look(self._pos_enu, t_us, offsets)
-                    if sighting is not None and sighting.blocks:
-                        cause = f"hold: {self.name}: {sighting.describe(watch.margin_m)}"
-                        coming = (hold_epoch(program, t_us, cause), True)
-                        channel.publish_epoch(coming[0])
-            else:
-                moving, offsets, reference = None, hold.offsets_m, hold.reference_at(t_us)
-            airborne = StateFlags.AIRBORNE if self._pos_enu[2] > 0.2 else StateFlags.NONE
-            holding = StateFlags.HOLDING if hold is not None or coming is not None else StateFlags.NONE
-            self._publish(channel, t_ms, epoch, flags | airborne | holding)
-            states = self._neighbour_states(channel, t_us)
-            if (
-                hold is None
-                and coming is None
-                and any(
-                    int(s.flags) & _HOLDING_BIT and s.t_us >= program.flight.start_t_us
-                    for s in states.values()
-                )
-            ):
-                coming = (self._hold_epoch_announced(channel, program, t_us), False)
-            output = control_step(
-                self._pos_enu,
-                self._vel_enu,
-                offsets[self.sysid],
-                [
-                    _neighbour_input(s, offsets, moving, self.sysid, hops[s.sysid] < hops[self.sysid])
-                    for _, s in sorted(states.items())
-                ],
-                reference,
-                config=config,
-                yaw_setpoint_rad=yaw_rad,
-                hops_to_leader=hops[self.sysid],
-            )
-            self._acc_feed = output.feed_forward_enu_mps2
-            self._thrust_n = output.thrust_n
-            q = tuple(quaternion_ned_from_paper(output.euler_rad).tolist())
-            self._send_setpoint(router, t_ms, q, float(normalised_thrust(output.thrust_n, max_thrust_n)))
-            t_ms = self._next_step(router)
 
     def _begin_hold(self, program: FlightProgram, hold: FormationEpoch, t_us: int, *, detected: bool) -> Hold:
         """Hold from the hold epoch's step; the re-plan after it is computed now, as everyone does."""
@@ -582,11 +476,14 @@ class Agent:
         return newer
 
     def _neighbour_states(self, channel: NeighbourChannel, t_us: int) -> dict[int, NeighbourState]:
-        """The neighbours' states for this step: of step k in lockstep, the fresh latest in real time."""
+        """The neighbours' states for this step: of step k in lockstep, the fresh latest in real time.
+
+        Never waits: the step driver finishes a step when its states are in, or at the timeout.
+        """
         timeout_s = self.mission.safety.link_loss_timeout_s
         if self.lockstep:
             try:
-                return channel.wait_for_step(t_us, timeout_s)
+                return channel.wait_for_step(t_us, 0.0)
             except StepTimeoutError as error:
                 raise _FlightEnded(
                     "neighbour_lost",
@@ -608,15 +505,16 @@ class Agent:
             )
         return fresh
 
-    def _wait_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None:
-        """Wait until every neighbour has published a state of step ``t_us`` or later.
+    def _check_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None:
+        """Check that every neighbour has published a state of step ``t_us`` or later.
 
         On the ground the clock runs free until the vehicles arm, so a neighbour may skip the very
-        step we wait for; "reached" rather than "published exactly" cannot deadlock on that.
+        step we wait for; "reached" rather than "published exactly" cannot deadlock on that. Never
+        waits, like :meth:`_neighbour_states`.
         """
         timeout_s = self.mission.safety.link_loss_timeout_s
         try:
-            channel.wait_for_step_reached(t_us, timeout_s)
+            channel.wait_for_step_reached(t_us, 0.0)
         except StepTimeoutError as error:
             raise _FlightEnded(
                 "neighbour_lost",
@@ -635,6 +533,202 @@ class Agent:
         except (CommandError, LinkTimeoutError, LinkClosedError):
             return False
         return not router.status.armed
+
+
+class _Steps:
+    """The agent's control steps from arming to the touchdown step, as the step driver runs them.
+
+    On the ground (before the start step of epoch 0): every step publishes the state, waits in
+    lockstep until the neighbours have reached it, and answers with zero thrust; the first answer
+    goes out before the arm command, so that the vehicle follows our zero thrust from the step it
+    arms instead of idling its motors for however long the command takes in wall time (which
+    would make the energy metric differ between runs). Waiting for the neighbours keeps the
+    clock no faster than the slowest agent, so nobody who arms late finds the start step past.
+    From the start step: :class:`_Flight`.
+    """
+
+    def __init__(
+        self,
+        agent: Agent,
+        router: Router,
+        channel: NeighbourChannel,
+        *,
+        config: ControlConfig,
+        program: FlightProgram,
+        start: FormationEpoch,
+    ) -> None:
+        self._agent, self._router, self._channel = agent, router, channel
+        self._config, self._program, self._start = config, program, start
+        self._armed = False
+        self._flight: _Flight | None = None
+
+    @property
+    def over(self) -> bool:
+        return self._flight is not None and self._flight.over
+
+    def fileno(self) -> int:
+        return self._router.link.fileno()
+
+    def pump(self) -> None:
+        self._agent._read(self._router, 0.0)
+
+    def due(self) -> int | None:
+        return self._agent._due_step()
+
+    def housekeep(self) -> None:
+        self._agent._housekeep(self._router)
+
+    def begin(self, t_ms: int) -> StepNeed | None:
+        agent, t_us = self._agent, t_ms * 1000
+        if self._flight is None:
+            start_t_us = self._start.switch_t_us
+            if t_us < start_t_us:
+                flags = StateFlags.ARMED | StateFlags.OFFBOARD if self._armed else StateFlags.NONE
+                agent._publish(self._channel, t_ms, None, flags)
+                return agent._step_need(self._channel, t_us, exact=False)
+            if t_us > start_t_us:
+                raise _FlightEnded("failed", f"{agent.name} missed the start step {start_t_us} us")
+            self._flight = _Flight(
+                agent,
+                self._router,
+                self._channel,
+                config=self._config,
+                program=self._program,
+                epoch=self._start,
+            )
+        return self._flight.begin(t_ms)
+
+    def finish(self, t_ms: int) -> None:
+        if self._flight is not None:
+            self._flight.finish(t_ms)
+            return
+        agent = self._agent
+        if agent.lockstep:
+            agent._check_neighbours_reached(self._channel, t_ms * 1000)
+        agent._send_ground_setpoint(self._router, t_ms)
+        if not self._armed:
+            self._router.arm()
+            self._armed = True
+
+
+class _Flight:
+    """The formation flight's steps, from the start step to the touchdown step.
+
+    Each step: adopt the epoch due (with an obstacle plan the epochs come at the steps the
+    program fixes, offsets follow the phase, and a vehicle leading a team other than the swarm
+    leader's tracks that team's planned path), look for unmapped obstacles, publish the state
+    (:meth:`begin`); then, with the neighbours' states of the step, control and answer the vehicle
+    (:meth:`finish`). An unmapped obstacle across the flight brings a hold epoch
+    (:mod:`gcs.replan`): the swarm holds, then flies on with the re-planned program, or descends
+    and lands (``_FlightEnded`` with status ``held``).
+    """
+
+    def __init__(
+        self,
+        agent: Agent,
+        router: Router,
+        channel: NeighbourChannel,
+        *,
+        config: ControlConfig,
+        program: FlightProgram,
+        epoch: FormationEpoch,
+    ) -> None:
+        self._agent, self._router, self._channel, self._config = agent, router, channel, config
+        self._program, self._epoch = program, epoch
+        self._yaw_rad = float(agent._euler[2])
+        self._flags = StateFlags.ARMED | StateFlags.OFFBOARD
+        self._max_thrust_n = config.thrust.max_thrust_n / agent.mission.safety.max_thrust_fraction
+        self._hops = leader_hops_of(epoch)
+        self._watch = ObstacleWatch(program)
+        self._coming: tuple[FormationEpoch, bool] | None = None  # the hold epoch announced, and by us?
+        self._hold: Hold | None = None
+        self._linked: FormationEpoch | None = None
+        # What begin() fixed for its step, for finish().
+        self._moving: MovingOffsets | None = None
+        self._offsets: dict[int, tuple[float, float, float]] = {}
+        self._reference: ReferenceSample | None = None
+        self.over = False
+
+    def begin(self, t_ms: int) -> StepNeed | None:
+        agent, channel, t_us = self._agent, self._channel, t_ms * 1000
+        hold = self._hold
+        if hold is not None and hold.replanned is not None and t_us >= hold.resume_t_us:
+            self._program, self._hold = hold.replanned, None
+            self._adopt(self._program.epoch(self._program.first_epoch))
+            self._watch = ObstacleWatch(self._program)
+        if self._hold is None and self._coming is not None and t_us >= self._coming[0].switch_t_us:
+            announced, detected = self._coming
+            self._adopt(announced)
+            self._hold = agent._begin_hold(self._program, announced, t_us, detected=detected)
+            self._coming = None
+        hold, program = self._hold, self._program
+        if hold is None:
+            newer = agent._epoch_due(channel, program, self._epoch, t_us)
+            if newer is not None:
+                self._adopt(newer)
+            if t_us >= program.flight.touchdown_t_us:
+                self.over = True
+                return None
+        elif t_us >= hold.land_t_us:
+            raise _FlightEnded("held", hold.reason, hold=hold)
+        epoch = self._epoch
+        if epoch is not self._linked:  # a new epoch: its neighbours (the edge list is the swarm's)
+            self._linked = epoch
+            neighbours_of = {j for i, j in epoch.edges if i == agent.sysid}
+            if neighbours_of != channel.neighbours:
+                channel.set_neighbours(neighbours_of)
+        if hold is None:
+            is_leader = epoch.leader_of_team.get(epoch.team_of[agent.sysid]) == agent.sysid
+            self._moving = program.offsets_at(epoch.epoch, t_us)
+            self._offsets = epoch.offsets_enu_m if self._moving is None else self._moving.offsets_m
+            self._reference = program.reference_of(agent.sysid, is_leader, t_us)
+            if self._coming is None:
+                sighting = self._watch.look(agent._pos_enu, t_us, self._offsets)
+                if sighting is not None and sighting.blocks:
+                    cause = f"hold: {agent.name}: {sighting.describe(self._watch.margin_m)}"
+                    self._coming = (hold_epoch(program, t_us, cause), True)
+                    channel.publish_epoch(self._coming[0])
+        else:
+            self._moving, self._offsets, self._reference = None, hold.offsets_m, hold.reference_at(t_us)
+        airborne = StateFlags.AIRBORNE if agent._pos_enu[2] > 0.2 else StateFlags.NONE
+        holding = StateFlags.HOLDING if hold is not None or self._coming is not None else StateFlags.NONE
+        agent._publish(channel, t_ms, epoch, self._flags | airborne | holding)
+        return agent._step_need(channel, t_us, exact=True)
+
+    def _adopt(self, epoch: FormationEpoch) -> None:
+        self._epoch, self._hops = epoch, leader_hops_of(epoch)
+
+    def finish(self, t_ms: int) -> None:
+        agent, t_us, hops = self._agent, t_ms * 1000, self._hops
+        own = agent.sysid
+        states = agent._neighbour_states(self._channel, t_us)
+        if (
+            self._hold is None
+            and self._coming is None
+            and any(
+                int(s.flags) & _HOLDING_BIT and s.t_us >= self._program.flight.start_t_us
+                for s in states.values()
+            )
+        ):
+            self._coming = (agent._hold_epoch_announced(self._channel, self._program, t_us), False)
+        output = control_step(
+            agent._pos_enu,
+            agent._vel_enu,
+            self._offsets[own],
+            [
+                _neighbour_input(s, self._offsets, self._moving, own, hops[s.sysid] < hops[own])
+                for _, s in sorted(states.items())
+            ],
+            self._reference,
+            config=self._config,
+            yaw_setpoint_rad=self._yaw_rad,
+            hops_to_leader=hops[own],
+        )
+        agent._acc_feed = output.feed_forward_enu_mps2
+        agent._thrust_n = output.thrust_n
+        q = tuple(quaternion_ned_from_paper(output.euler_rad).tolist())
+        thrust = float(normalised_thrust(output.thrust_n, self._max_thrust_n))
+        agent._send_setpoint(self._router, t_ms, q, thrust)
 
 
 def _neighbour_input(

@@ -323,11 +323,12 @@ class NeighbourChannel:
         self._config = config or ChannelConfig()
         self._clock_s = clock_s
         self._lock = threading.Lock()
-        # Threads blocked in _wait_until: each its condition and a lock of its own, which a notifier
-        # releases (once) when the condition has become true. A waiter thus wakes once per wait, when
-        # the last state it needs arrives, not on every arrival (64 threaded agents woken k times a
-        # step each spent their time in context switches).
-        self._waiters: list[tuple[Callable[[], bool], threading.Lock]] = []
+        # Waits in progress: each its condition and how to wake it, called (once) by the notifier
+        # when the condition has become true: the release of a lock a thread blocks on in
+        # _wait_until, or notify_when_step's callback. A waiter thus wakes once per wait, when the
+        # last state it needs arrives, not on every arrival (64 threaded agents woken k times a step
+        # each spent their time in context switches).
+        self._waiters: list[tuple[Callable[[], bool], Callable[[], None]]] = []
         self._store = _Store()
         self._neighbours = self._checked_neighbours(neighbours)
         self._closed = False
@@ -486,7 +487,8 @@ class NeighbourChannel:
         """Block until every current neighbour has published its state of step ``t_us``.
 
         Wakes once, when the last missing state arrives (no polling). Ends early if a neighbour
-        that is still missing has left the swarm.
+        that is still missing has left the swarm. With ``timeout_s`` 0 it does not block: the
+        answer of :meth:`notify_when_step`'s wake-up.
 
         Returns:
             The neighbours' states of step ``t_us``, by system id (empty without neighbours).
@@ -495,23 +497,7 @@ class NeighbourChannel:
             StepTimeoutError: after ``timeout_s`` seconds, or when a missing neighbour left; it names
                 the missing vehicles and carries the states that did arrive.
         """
-        by_step, gone_ids = self._store.by_step, self._store.gone
-
-        def missing() -> frozenset[int]:
-            return frozenset(n for n in self._neighbours if t_us not in by_step.get(n, ()))
-
-        def ready() -> bool:
-            lacking = missing()
-            return not lacking or not lacking.isdisjoint(gone_ids)
-
-        self._wait_until(ready, timeout_s)
-        with self._lock:
-            lacking = missing()
-            gone = lacking & gone_ids
-            received = {n: by_step[n][t_us] for n in self._neighbours - lacking}
-        if lacking:
-            raise StepTimeoutError(t_us, lacking, frozenset(gone), received)
-        return received
+        return self._step_states(t_us, timeout_s, exact=True)
 
     def wait_for_step_reached(self, t_us: int, timeout_s: float) -> dict[int, NeighbourState]:
         """Block until every current neighbour has published a state of step ``t_us`` or later.
@@ -528,20 +514,51 @@ class NeighbourChannel:
             StepTimeoutError: after ``timeout_s`` seconds, or when a neighbour still behind left; it
                 names the vehicles behind and carries the newest states of the others.
         """
-        latest, gone_ids = self._store.latest, self._store.gone
+        return self._step_states(t_us, timeout_s, exact=False)
 
-        def behind() -> frozenset[int]:
-            return frozenset(n for n in self._neighbours if n not in latest or latest[n][0].t_us < t_us)
+    def notify_when_step(self, t_us: int, wake: Callable[[], None], *, exact: bool = True) -> None:
+        """Call ``wake()`` once, when :meth:`wait_for_step` (``exact``) or :meth:`wait_for_step_reached`
+        of ``t_us`` would return or end early (a missing neighbour left).
+
+        For a caller that waits on many things at once (:mod:`gcs.step_driver`) instead of
+        blocking a thread: it then asks with a timeout of 0. ``wake`` runs at once on this thread
+        when the step is already complete, else later on the thread that completes it (zenoh's,
+        or a publisher's of this process), outside the channel's lock; it must not block.
+        """
+        ready = self._step_ready(t_us, exact)
+        with self._lock:
+            if not ready():
+                self._waiters.append((ready, wake))
+                return
+        wake()
+
+    def _lacking(self, t_us: int, exact: bool) -> frozenset[int]:
+        """Current neighbours without a state of step ``t_us`` (``exact``) or of it or later (lock held)."""
+        if exact:
+            by_step = self._store.by_step
+            return frozenset(n for n in self._neighbours if t_us not in by_step.get(n, ()))
+        latest = self._store.latest
+        return frozenset(n for n in self._neighbours if n not in latest or latest[n][0].t_us < t_us)
+
+    def _step_ready(self, t_us: int, exact: bool) -> Callable[[], bool]:
+        """The condition (lock held) that ends a wait for step ``t_us``: complete, or one missing left."""
+        gone = self._store.gone
 
         def ready() -> bool:
-            lacking = behind()
-            return not lacking or not lacking.isdisjoint(gone_ids)
+            lacking = self._lacking(t_us, exact)
+            return not lacking or not lacking.isdisjoint(gone)
 
-        self._wait_until(ready, timeout_s)
+        return ready
+
+    def _step_states(self, t_us: int, timeout_s: float, *, exact: bool) -> dict[int, NeighbourState]:
+        self._wait_until(self._step_ready(t_us, exact), timeout_s)
         with self._lock:
-            lacking = behind()
-            gone = lacking & gone_ids
-            received = {n: latest[n][0] for n in self._neighbours - lacking}
+            lacking = self._lacking(t_us, exact)
+            if exact:
+                received = {n: self._store.by_step[n][t_us] for n in self._neighbours - lacking}
+            else:
+                received = {n: self._store.latest[n][0] for n in self._neighbours - lacking}
+            gone = lacking & self._store.gone
         if lacking:
             raise StepTimeoutError(t_us, lacking, frozenset(gone), received)
         return received
@@ -695,20 +712,21 @@ class NeighbourChannel:
         with self._lock:
             if ready() or timeout_s <= 0.0:
                 return
-            waiter = (ready, threading.Lock())
-            waiter[1].acquire()
+            blocker = threading.Lock()
+            blocker.acquire()
+            waiter = (ready, blocker.release)
             self._waiters.append(waiter)
-        if not waiter[1].acquire(timeout=max(deadline - time.monotonic(), 0.0)):
+        if not blocker.acquire(timeout=max(deadline - time.monotonic(), 0.0)):
             with self._lock:
                 if waiter in self._waiters:
                     self._waiters.remove(waiter)
 
-    def _take_waiters(self) -> list[threading.Lock]:
-        """Unregister the waiters whose condition now holds (lock held); release them after unlocking."""
+    def _take_waiters(self) -> list[Callable[[], None]]:
+        """Unregister the waiters whose condition now holds (lock held); wake them after unlocking."""
         if not self._waiters:
             return []
-        woken: list[threading.Lock] = []
-        waiting: list[tuple[Callable[[], bool], threading.Lock]] = []
+        woken: list[Callable[[], None]] = []
+        waiting: list[tuple[Callable[[], bool], Callable[[], None]]] = []
         for ready, wake in self._waiters:
             if ready():
                 woken.append(wake)
@@ -788,7 +806,7 @@ def _decoded_state(payload: bytes) -> NeighbourState:
     return state
 
 
-def _release(waiters: list[threading.Lock]) -> None:
-    """Wake the threads blocked on ``waiters`` (outside the store lock, so they find it free)."""
+def _release(waiters: list[Callable[[], None]]) -> None:
+    """Wake ``waiters`` (outside the store lock, so that they find it free)."""
     for wake in waiters:
-        wake.release()
+        wake()

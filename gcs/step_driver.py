@@ -1,0 +1,229 @@
+"""One thread that runs the control steps of every agent in this process.
+
+Why not a thread per agent doing its own waiting: each control step waits twice, for the
+vehicle's telemetry and for the neighbours' states, and with a thread per agent every wait ended
+in a hand-over of the GIL. With 64 agents in one process those hand-overs were most of the cost
+of a step: a 64-vehicle grid spent a third of its CPU in the kernel (about 110 futex calls per
+vehicle per step, measured with ``strace -c``) and ran at 0.5-0.6x real time. The driver waits on
+everything at once instead: one selector over every vehicle link, and the channels'
+:meth:`~gcs.neighbours.NeighbourChannel.notify_when_step` wake-ups, which in-process arrive on
+the driver's own thread (a state published by one agent is delivered inside its ``put``).
+
+The agent keeps its step logic (:class:`StepLoop`); the driver only decides when to call it. An
+agent thread hands its loop over with :meth:`StepDriver.run`, which blocks until the loop is over
+and raises, on the agent's thread, whatever ended it. A call of the loop that blocks (a command
+waiting for its acknowledgement, an epoch announcement not yet received) holds up the other
+agents of the process for that long; it does not deadlock them, as what it waits for comes from
+outside the process's steps.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import functools
+import os
+import selectors
+import threading
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+from gcs.neighbours import NeighbourChannel
+
+# How often every loop's housekeeping runs (stop requests, link loss, heartbeats, step deadlines).
+_HOUSEKEEPING_PERIOD_S = 0.05
+
+
+@dataclass(frozen=True)
+class StepNeed:
+    """What a begun step waits for before it can be finished.
+
+    Attributes:
+        channel: the agent's neighbour channel.
+        t_us: the step.
+        exact: the neighbours' states of exactly ``t_us`` (else of ``t_us`` or later).
+        timeout_s: how long to wait before finishing anyway (the loop then reports who is missing).
+    """
+
+    channel: NeighbourChannel
+    t_us: int
+    exact: bool
+    timeout_s: float
+
+
+class StepLoop(Protocol):
+    """An agent's steps, as the driver calls them (every call on the driver's thread).
+
+    Any call may raise to end the loop; the exception reaches the agent's thread.
+    """
+
+    @property
+    def over(self) -> bool:
+        """True once the loop has nothing more to do (checked after every call)."""
+
+    def fileno(self) -> int:
+        """The vehicle link's file descriptor, waited on for telemetry."""
+
+    def pump(self) -> None:
+        """Read and dispatch what the vehicle has sent, without waiting."""
+
+    def due(self) -> int | None:
+        """The stamp (``time_boot_ms``) of a step to begin now, or None."""
+
+    def begin(self, t_ms: int) -> StepNeed | None:
+        """Begin step ``t_ms`` (publish the state); what it waits for, or None to finish at once."""
+
+    def finish(self, t_ms: int) -> None:
+        """Finish step ``t_ms`` (read the neighbours' states without waiting, answer the vehicle)."""
+
+    def housekeep(self) -> None:
+        """Periodic checks and chores: a stop request, the link's silence, heartbeats."""
+
+
+class _Run:
+    """One loop in the driver's care: what it waits for and how it ended."""
+
+    def __init__(self, loop: StepLoop) -> None:
+        self.loop = loop
+        self.t_ms = -1  # the step begun and not yet finished
+        self.waiting: object | None = None  # the token of the wake-up awaited, None when idle
+        self.deadline_s = 0.0
+        self.done = threading.Event()
+        self.error: BaseException | None = None
+
+
+class StepDriver:
+    """Runs the step loops handed to it on one thread of its own (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._incoming: list[_Run] = []
+        self._thread: threading.Thread | None = None
+        self._thread_id = -1
+        self._woken: collections.deque[tuple[_Run, object]] = collections.deque()
+        self._wake_read, self._wake_write = os.pipe()
+        os.set_blocking(self._wake_read, False)
+        os.set_blocking(self._wake_write, False)
+        # A byte is in the pipe and not yet drained (a plain flag: its reads and writes are atomic).
+        self._poked = False
+
+    def run(self, loop: StepLoop) -> None:
+        """Run ``loop`` until it is over; raises what ended it otherwise (on the calling thread)."""
+        run = _Run(loop)
+        with self._lock:
+            self._incoming.append(run)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._serve, name="step-driver", daemon=True)
+                self._thread.start()
+        self._poke()
+        run.done.wait()
+        if run.error is not None:
+            raise run.error
+
+    # --- wake-ups ---------------------------------------------------------------------------
+
+    def _poke(self) -> None:
+        """Wake the driver's select (from any thread; one byte however often it is called)."""
+        if not self._poked:
+            self._poked = True
+            with contextlib.suppress(BlockingIOError):
+                os.write(self._wake_write, b"\0")
+
+    def _wake(self, run: _Run, token: object) -> None:
+        """A channel's notification that ``run``'s step can be finished (any thread)."""
+        self._woken.append((run, token))
+        if threading.get_ident() != self._thread_id:
+            self._poke()
+
+    # --- the driver's thread ------------------------------------------------------------------
+
+    def _serve(self) -> None:
+        self._thread_id = threading.get_ident()
+        selector = selectors.DefaultSelector()
+        selector.register(self._wake_read, selectors.EVENT_READ, None)
+        active: set[_Run] = set()
+        next_housekeeping_s = 0.0
+        try:
+            while True:
+                with self._lock:
+                    incoming, self._incoming = self._incoming, []
+                    if not incoming and not active:
+                        self._thread = None
+                        return
+                for run in incoming:
+                    active.add(run)
+                    selector.register(run.loop.fileno(), selectors.EVENT_READ, run)
+                    self._call(run, active, selector, self._advance)
+                timeout_s = 0.0 if self._woken else _HOUSEKEEPING_PERIOD_S
+                for key, _ in selector.select(timeout_s):
+                    if key.data is None:  # drained before the flag is cleared: no wake-up is lost
+                        with contextlib.suppress(BlockingIOError):
+                            os.read(self._wake_read, 4096)
+                        self._poked = False
+                    elif key.data in active:
+                        self._call(key.data, active, selector, self._pumped)
+                while self._woken:
+                    run, token = self._woken.popleft()
+                    if run in active and run.waiting is token:
+                        self._call(run, active, selector, self._finished)
+                now_s = time.monotonic()
+                if now_s >= next_housekeeping_s:
+                    next_housekeeping_s = now_s + _HOUSEKEEPING_PERIOD_S
+                    for run in list(active):
+                        self._call(run, active, selector, self._housekept)
+        finally:
+            selector.close()
+
+    def _call(self, run: _Run, active: set[_Run], selector: selectors.BaseSelector, step: object) -> None:
+        """Call ``step(run)``; end the run when it raises or its loop is over."""
+        try:
+            step(run)  # type: ignore[operator]
+            if not run.loop.over:
+                return
+        except BaseException as error:  # delivered to the agent's thread, never lost
+            run.error = error
+        active.discard(run)
+        selector.unregister(run.loop.fileno())
+        run.done.set()
+
+    def _pumped(self, run: _Run) -> None:
+        run.loop.pump()
+        self._advance(run)
+
+    def _advance(self, run: _Run) -> None:
+        """Begin every step that is due (one at a time), finishing those that need nothing."""
+        while run.waiting is None and not run.loop.over:
+            t_ms = run.loop.due()
+            if t_ms is None:
+                return
+            need = run.loop.begin(t_ms)
+            if run.loop.over:
+                return
+            if need is None:
+                run.loop.finish(t_ms)
+                continue
+            token = object()
+            run.t_ms, run.waiting = t_ms, token
+            run.deadline_s = time.monotonic() + need.timeout_s
+            need.channel.notify_when_step(
+                need.t_us, functools.partial(self._wake, run, token), exact=need.exact
+            )
+
+    def _finished(self, run: _Run) -> None:
+        run.waiting = None
+        run.loop.finish(run.t_ms)
+        self._advance(run)
+
+    def _housekept(self, run: _Run) -> None:
+        run.loop.housekeep()
+        if run.waiting is not None and time.monotonic() >= run.deadline_s:
+            self._finished(run)  # the loop names the neighbours still missing
+
+
+_DRIVER = StepDriver()
+
+
+def step_driver() -> StepDriver:
+    """This process's driver, shared by all its agents."""
+    return _DRIVER
