@@ -2,11 +2,11 @@
 
 Incoming bytes are decoded with pymavlink's ``parse_buffer`` on whole chunks, one parser per peer
 (:mod:`sitl.transport` says which peer sent them); a chunk that is only whole setpoint frames
-(the lockstep case) takes :func:`sitl.framing.decode_whole_frames` instead. Each message goes to
+(the lockstep case) takes :func:`protocols.mavlink_framing.decode_whole_frames` instead. Each message goes to
 the handler of its type in :attr:`VehicleEndpoint.handlers`. Handlers talk to the vehicle only
 through the ``Fleet`` contract (ARCHITECTURE.md) and queue replies as pymavlink message objects,
 which are framed into bytes at the network edge (:meth:`VehicleEndpoint.send`,
-:mod:`sitl.framing`).
+:mod:`protocols.mavlink_framing`).
 
 Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
 system, malformed setpoints and unknown commands are dropped or refused, and counted in
@@ -22,6 +22,7 @@ from typing import Any
 
 from protocols import frames
 from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_framing import Framer, decode_whole_frames
 from protocols.mavlink_profile import (
     AUTOPILOT_COMPONENT_ID,
     DEFAULT_MESSAGE_RATES_HZ,
@@ -30,7 +31,6 @@ from protocols.mavlink_profile import (
 from sitl import messages
 from sitl.commands import CommandHandler, CommandRequest
 from sitl.fleet_adapter import FleetLike, outcome_result
-from sitl.framing import Framer, decode_whole_frames
 from sitl.param_protocol import ParamProtocol
 from sitl.streams import StreamSchedule
 from sitl.wire import WireState

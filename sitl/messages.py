@@ -1,7 +1,7 @@
 """Outgoing MAVLink messages of a simulated vehicle, built from a :class:`~sitl.wire.WireState` row.
 
 A streamed message's builder returns its fields in the pymavlink constructor's order (plain
-data): the endpoint frames them straight into bytes (:meth:`sitl.framing.Framer.frame_fields`)
+data): the endpoint frames them straight into bytes (:meth:`protocols.mavlink_framing.Framer.frame_fields`)
 without making a message object, the costliest part of sending one. :data:`TELEMETRY` maps the
 streamed message names of ``protocols.mavlink_profile.DEFAULT_MESSAGE_RATES_HZ`` to their class
 and builder, so a stream rate, a REQUEST_MESSAGE (:func:`build`, a message object) and a

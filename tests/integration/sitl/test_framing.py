@@ -8,10 +8,10 @@ import pytest
 
 from protocols.frames import GeoPoint
 from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_framing import Framer, decode_whole_frames
 from protocols.world import World
 from sitl import messages
 from sitl.factory import build_fleet
-from sitl.framing import Framer, decode_whole_frames
 from sitl.wire import wire_state
 
 pytestmark = pytest.mark.integration

@@ -1,0 +1,228 @@
+"""Lean MAVLink 2 framing and deframing of pymavlink message objects, for the SITL and GCS hot paths.
+
+A 100-vehicle swarm at the default rates sends about 27,000 messages per simulated second, and
+pymavlink's ``MAVLink_message.pack`` spends most of its time on per-message Python overhead
+(header objects, CRC objects, a byte-by-byte loop stripping trailing zeros). :class:`Framer`
+produces the same bytes with the message class's own metadata (wire field order, ``struct``
+format, CRC extra) and pymavlink's CRC function, about three times faster. The integration tests
+check that both give identical frames for every message the simulator sends.
+
+Incoming, pymavlink's byte-by-byte parser costs about 25 µs per SET_ATTITUDE_TARGET, the one
+message every offboard vehicle receives every control period. :func:`decode_whole_frames` decodes
+a chunk that is nothing but whole, unsigned MAVLink 2 frames of a few known message types with a
+good CRC into the same message objects; anything else (a partial frame, a bad CRC, a signed or
+MAVLink 1 frame, another message type) makes it return None, and the caller hands the chunk to
+pymavlink as before, so every edge case keeps pymavlink's handling. The tests check that both
+give equal messages.
+
+Unsigned MAVLink 2 only: the SITL does not sign its frames.
+"""
+
+from __future__ import annotations
+
+import inspect
+import operator
+import struct
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from protocols.mavlink_dialect import frame_checksum, mavlink
+
+_MAGIC_V2 = 0xFD
+_HEADER = struct.Struct("<BBBBBBBHB")
+_HEADER_LEN = _HEADER.size
+_CRC = struct.Struct("<H")
+_ZERO = b"\x00"
+
+PayloadPacker = Callable[[Any], bytes]
+FieldsPacker = Callable[[Sequence[Any]], bytes]
+MessageBuilder = Callable[[bytes], Any]
+
+
+def _payload_packer(message_class: type) -> PayloadPacker:
+    """A function packing a message's fields in wire order with the class's ``struct`` format.
+
+    pymavlink keeps a char array both decoded (``text``) and raw (``_text_raw``); the raw bytes
+    are what goes on the wire, as one ``"50s"`` value. Numeric arrays are flattened.
+    """
+    types = dict(zip(message_class.fieldnames, message_class.fieldtypes, strict=True))
+    names = message_class.ordered_fieldnames
+    lengths = message_class.array_lengths  # in wire order, like ordered_fieldnames
+    attributes = [
+        f"_{name}_raw" if types[name] == "char" and length > 0 else name
+        for name, length in zip(names, lengths, strict=True)
+    ]
+    numeric_arrays = [
+        length > 0 and types[name] != "char" for name, length in zip(names, lengths, strict=True)
+    ]
+    get = operator.attrgetter(*attributes)
+    pack = message_class.unpacker.pack
+    if len(attributes) == 1:
+        return lambda message: pack(get(message))
+    if not any(numeric_arrays):
+        return lambda message: pack(*get(message))
+
+    def pack_with_arrays(message: Any) -> bytes:
+        flat: list[Any] = []
+        for value, is_array in zip(get(message), numeric_arrays, strict=True):
+            if is_array:
+                flat.extend(value)
+            else:
+                flat.append(value)
+        return pack(*flat)
+
+    return pack_with_arrays
+
+
+def _fields_packer(message_class: type) -> FieldsPacker:
+    """A function packing a message's fields given in constructor order (see ``Framer.frame_fields``).
+
+    Fields left out at the end take the constructor's defaults (MAVLink 2 extension fields). Char
+    arrays are given as raw bytes, as the constructor takes them; numeric arrays are flattened.
+    """
+    parameters = list(inspect.signature(message_class.__init__).parameters.values())[1:]
+    defaults = tuple(p.default for p in parameters)
+    names = [p.name for p in parameters]
+    types = dict(zip(message_class.fieldnames, message_class.fieldtypes, strict=True))
+    wire = [
+        (names.index(name), length > 0 and types[name] != "char")
+        for name, length in zip(message_class.ordered_fieldnames, message_class.array_lengths, strict=True)
+    ]
+    pack = message_class.unpacker.pack
+    count = len(defaults)
+    if len(wire) > 1 and not any(is_array for _, is_array in wire):
+        get = operator.itemgetter(*(index for index, _ in wire))
+
+        def pack_scalars(fields: Sequence[Any]) -> bytes:
+            return pack(*get(tuple(fields) + defaults[len(fields) :] if len(fields) < count else fields))
+
+        return pack_scalars
+
+    def pack_fields(fields: Sequence[Any]) -> bytes:
+        values = tuple(fields) + defaults[len(fields) :] if len(fields) < count else fields
+        flat: list[Any] = []
+        for index, is_array in wire:
+            if is_array:
+                flat.extend(values[index])
+            else:
+                flat.append(values[index])
+        return pack(*flat)
+
+    return pack_fields
+
+
+def _message_builder(message_class: type) -> MessageBuilder:
+    """A function making a message object from a payload, as pymavlink's ``MAVLink.decode`` does.
+
+    The payload is zero-extended to the full length (MAVLink 2 truncates trailing zeros), unpacked
+    with the class's ``struct`` format (wire order), arrays regrouped, and the fields passed to the
+    constructor in its order.
+    """
+    unpack = message_class.unpacker.unpack
+    size = message_class.unpacker.size
+    lengths = message_class.lengths  # in wire order; an array of L values takes L struct slots
+    starts = [sum(lengths[:order]) for order in range(len(lengths))]
+    spans = [(starts[order], lengths[order]) for order in message_class.orders]  # constructor order
+
+    def build(payload: bytes) -> Any:
+        values = unpack(payload + bytes(size - len(payload)))
+        fields = [
+            values[start] if length == 1 else list(values[start : start + length]) for start, length in spans
+        ]
+        return message_class(*fields)
+
+    return build
+
+
+_BUILDERS: dict[int, MessageBuilder] = {}
+
+
+def decode_whole_frames(data: bytes, message_ids: frozenset[int]) -> list[Any] | None:
+    """The messages of a chunk of whole unsigned MAVLink 2 frames with ids in ``message_ids``.
+
+    Returns:
+        The decoded messages in order (with their ``_header`` set, as pymavlink's), or None when
+        the chunk holds anything else: the caller then gives it to pymavlink's parser.
+    """
+    messages = []
+    offset, end = 0, len(data)
+    while offset < end:
+        if end - offset < _HEADER_LEN + _CRC.size or data[offset] != _MAGIC_V2:
+            return None
+        _, length, incompat, compat, seq, system_id, component_id, id_low, id_high = _HEADER.unpack_from(
+            data, offset
+        )
+        msg_id = id_low | id_high << 16
+        frame_end = offset + _HEADER_LEN + length + _CRC.size
+        if incompat or msg_id not in message_ids or frame_end > end:
+            return None
+        message_class = mavlink.mavlink_map[msg_id]
+        body = data[offset + 1 : frame_end - _CRC.size]
+        if length > message_class.unpacker.size or _CRC.unpack_from(data, frame_end - _CRC.size)[
+            0
+        ] != frame_checksum(body, message_class.crc_extra):
+            return None
+        builder = _BUILDERS.get(msg_id)
+        if builder is None:
+            builder = _BUILDERS[msg_id] = _message_builder(message_class)
+        message = builder(body[_HEADER_LEN - 1 :])
+        message._header = mavlink.MAVLink_header(
+            msg_id, incompat, compat, length, seq, system_id, component_id
+        )
+        messages.append(message)
+        offset = frame_end
+    return messages
+
+
+class Framer:
+    """Frames messages from one sender (system and component id), numbering them in sequence.
+
+    Args:
+        system_id: the sender's MAVLink system id.
+        component_id: the sender's component id.
+    """
+
+    def __init__(self, system_id: int, component_id: int) -> None:
+        self.system_id = system_id
+        self.component_id = component_id
+        self.seq = 0
+        self._packers: dict[type, PayloadPacker] = {}
+        self._fields_packers: dict[type, FieldsPacker] = {}
+
+    def frame(self, message: Any) -> bytes:
+        """The MAVLink 2 frame of ``message`` (a pymavlink message object), with the next sequence."""
+        message_class = type(message)
+        packer = self._packers.get(message_class)
+        if packer is None:
+            packer = self._packers[message_class] = _payload_packer(message_class)
+        return self._frame_payload(message_class, packer(message))
+
+    def frame_fields(self, message_class: type, fields: Sequence[Any]) -> bytes:
+        """The frame ``message_class(*fields).pack`` would give, without making the message object.
+
+        ``fields`` are in the constructor's order; trailing extension fields may be left out.
+        """
+        packer = self._fields_packers.get(message_class)
+        if packer is None:
+            packer = self._fields_packers[message_class] = _fields_packer(message_class)
+        return self._frame_payload(message_class, packer(fields))
+
+    def _frame_payload(self, message_class: type, full_payload: bytes) -> bytes:
+        # MAVLink 2 truncates trailing zero bytes of the payload, keeping at least one byte.
+        payload = full_payload.rstrip(_ZERO) or _ZERO
+        msg_id = message_class.id
+        header = _HEADER.pack(
+            _MAGIC_V2,
+            len(payload),
+            0,
+            0,
+            self.seq,
+            self.system_id,
+            self.component_id,
+            msg_id & 0xFFFF,
+            msg_id >> 16,
+        )
+        self.seq = (self.seq + 1) & 0xFF
+        body = header[1:] + payload
+        crc = frame_checksum(body, message_class.crc_extra)
+        return header + payload + _CRC.pack(crc)
