@@ -27,7 +27,8 @@ from numpy.typing import ArrayLike, NDArray
 from gcs.logs import sysid_of_tlog
 from protocols.errors import UserError
 from protocols.frames import euler_paper_from_ned, ned_to_enu
-from protocols.mavlink_dialect import mavlink, mavutil
+from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_frames import TlogFrames, read_tlog_frames
 
 FloatArray = NDArray[np.float64]
 
@@ -104,125 +105,30 @@ def wind_enu_from_wind_message(
     )
 
 
-class _Series:
-    """Rows of one message type with their times, dropping rows whose time does not advance."""
-
-    def __init__(self, width: int) -> None:
-        self.times: list[float] = []
-        self.rows: list[tuple[float, ...]] = []
-        self.width = width
-
-    def add(self, t_s: float, row: tuple[float, ...]) -> None:
-        if self.times and t_s <= self.times[-1]:
-            return
-        self.times.append(t_s)
-        self.rows.append(row)
-
-    def arrays(self) -> tuple[FloatArray, FloatArray]:
-        t = np.asarray(self.times, dtype=float)
-        rows = np.asarray(self.rows, dtype=float).reshape(len(self.rows), self.width)
-        return t, rows
-
-
-class _Reader:
-    """Accumulates one vehicle's messages in log order (a dispatch table keyed by message type).
-
-    Handlers keep the wire values; :meth:`result` converts frames and units once, on whole arrays.
-    """
-
-    def __init__(self, sysid: int) -> None:
-        self.sysid = sysid
-        self.stream_s = 0.0
-        self._servo_wraps = 0
-        self._servo_last_us = -1
-        self.position = _Series(6)
-        self.attitude = _Series(3)
-        self.motors = _Series(ROTOR_COUNT)
-        self.wind = _Series(3)
-        self.status = _Series(2)
-        self.landed = _Series(1)
-        self.events: list[StatusEvent] = []
-        self.params: dict[str, float] = {}
-        self.handlers = {
-            "LOCAL_POSITION_NED": self.on_local_position_ned,
-            "ATTITUDE": self.on_attitude,
-            "SERVO_OUTPUT_RAW": self.on_servo_output_raw,
-            "WIND": self.on_wind,
-            "HEARTBEAT": self.on_heartbeat,
-            "EXTENDED_SYS_STATE": self.on_extended_sys_state,
-            "STATUSTEXT": self.on_statustext,
-            "PARAM_VALUE": self.on_param_value,
-        }
-
-    def _boot_time(self, time_boot_ms: int) -> float:
-        self.stream_s = max(self.stream_s, time_boot_ms / 1000.0)
-        return time_boot_ms / 1000.0
-
-    def on_local_position_ned(self, msg: mavlink.MAVLink_message) -> None:
-        self.position.add(self._boot_time(msg.time_boot_ms), (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
-
-    def on_attitude(self, msg: mavlink.MAVLink_message) -> None:
-        self.attitude.add(self._boot_time(msg.time_boot_ms), (msg.roll, msg.pitch, msg.yaw))
-
-    def on_servo_output_raw(self, msg: mavlink.MAVLink_message) -> None:
-        if msg.time_usec < self._servo_last_us:
-            self._servo_wraps += 1
-        self._servo_last_us = msg.time_usec
-        t_s = (msg.time_usec + self._servo_wraps * _UINT32_SPAN) / 1e6
-        self.stream_s = max(self.stream_s, t_s)
-        self.motors.add(t_s, (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw))
-
-    def on_wind(self, msg: mavlink.MAVLink_message) -> None:
-        self.wind.add(self.stream_s, (msg.direction, msg.speed, msg.speed_z))
-
-    def on_heartbeat(self, msg: mavlink.MAVLink_message) -> None:
-        armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-        self.status.add(self.stream_s, (float(armed), float(msg.custom_mode)))
-
-    def on_extended_sys_state(self, msg: mavlink.MAVLink_message) -> None:
-        self.landed.add(self.stream_s, (float(msg.landed_state),))
-
-    def on_statustext(self, msg: mavlink.MAVLink_message) -> None:
-        self.events.append(StatusEvent(self.stream_s, int(msg.severity), str(msg.text).rstrip("\x00")))
-
-    def on_param_value(self, msg: mavlink.MAVLink_message) -> None:
-        self.params[str(msg.param_id).rstrip("\x00")] = float(msg.param_value)
-
-    def result(self) -> VehicleTelemetry:
-        t, pos_vel_ned = self.position.arrays()
-        att_t, euler_ned = self.attitude.arrays()
-        motor_t, pwm = self.motors.arrays()
-        wind_t, wind = self.wind.arrays()
-        status_t, status = self.status.arrays()
-        landed_t, landed = self.landed.arrays()
-        return VehicleTelemetry(
-            sysid=self.sysid,
-            t_s=t,
-            pos_enu_m=ned_to_enu(pos_vel_ned[:, :3]),
-            vel_enu_mps=ned_to_enu(pos_vel_ned[:, 3:]),
-            att_t_s=att_t,
-            euler_rad=euler_paper_from_ned(euler_ned),
-            motor_t_s=motor_t,
-            motor_fraction=np.clip((pwm - PWM_MIN_US) / PWM_SPAN_US, 0.0, 1.0),
-            wind_t_s=wind_t,
-            wind_enu_mps=wind_enu_from_wind_message(wind[:, 0], wind[:, 1], wind[:, 2]),
-            status_t_s=status_t,
-            armed=status[:, 0].astype(bool),
-            mode=status[:, 1].astype(np.int64),
-            landed_t_s=landed_t,
-            landed_state=landed[:, 0].astype(np.int64),
-            events=tuple(self.events),
-            params=dict(self.params),
-        )
+_HANDLED = (  # the message types the metrics and figures use
+    mavlink.MAVLink_local_position_ned_message,
+    mavlink.MAVLink_attitude_message,
+    mavlink.MAVLink_servo_output_raw_message,
+    mavlink.MAVLink_wind_message,
+    mavlink.MAVLink_heartbeat_message,
+    mavlink.MAVLink_extended_sys_state_message,
+    mavlink.MAVLink_statustext_message,
+    mavlink.MAVLink_param_value_message,
+)
 
 
 def read_tlog(path: str | Path, sysid: int | None = None) -> VehicleTelemetry:
-    """Read one vehicle's telemetry from a tlog with pymavlink.
+    """Read one vehicle's telemetry from a tlog.
+
+    The messages are those pymavlink's tlog reader (``mavutil.mavlink_connection(path)``) returns,
+    damaged records handled as it handles them (:func:`protocols.mavlink_frames.read_tlog_frames`),
+    but only the handled types are decoded, all messages of a type at once.
 
     Args:
-        path: the tlog file.
+        path: the file.
         sysid: the vehicle whose messages to keep (others in the file are ignored); by default the
-            id in the file name (``vehicle-<sysid>.tlog``), else the sender of the first HEARTBEAT.
+            id in the file name (``vehicle-<sysid>.tlog``), else the sender of the first HEARTBEAT
+            (messages logged before that heartbeat are ignored).
 
     Raises:
         UserError: the file is missing, or no vehicle can be told from it.
@@ -230,21 +136,104 @@ def read_tlog(path: str | Path, sysid: int | None = None) -> VehicleTelemetry:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: telemetry log not found.")
+    frames = read_tlog_frames(path.read_bytes(), [message_class.id for message_class in _HANDLED])
     wanted = sysid if sysid is not None else sysid_of_tlog(path)
-    connection = mavutil.mavlink_connection(str(path))
-    reader: _Reader | None = _Reader(wanted) if wanted is not None else None
-    try:
-        while (msg := connection.recv_msg()) is not None:
-            kind = msg.get_type()
-            if reader is None:
-                if kind != "HEARTBEAT":
-                    continue
-                reader = _Reader(msg.get_srcSystem())
-            handler = reader.handlers.get(kind)
-            if handler is not None and msg.get_srcSystem() == reader.sysid:
-                handler(msg)
-    finally:
-        connection.close()
-    if reader is None:
-        raise UserError(f"{path}: no HEARTBEAT in the log, so it names no vehicle; pass its system id.")
-    return reader.result()
+    first = 0
+    if wanted is None:
+        heartbeats = np.flatnonzero(frames.msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT)
+        if heartbeats.size == 0:
+            raise UserError(f"{path}: no HEARTBEAT in the log, so it names no vehicle; pass its system id.")
+        first = int(heartbeats[0])
+        wanted = int(frames.src_system[first])
+    rows = np.flatnonzero(frames.src_system == wanted)
+    return _telemetry(wanted, frames, rows[rows >= first])
+
+
+def _telemetry(sysid: int, frames: TlogFrames, rows: NDArray[np.int64]) -> VehicleTelemetry:
+    """The vehicle's telemetry from its handled frames ``rows``, in log order.
+
+    Handlers keep the wire values; frames and units are converted once, on whole arrays.
+    """
+    msg_id = frames.msg_id[rows]
+
+    def fields(message_class: type) -> tuple[NDArray[np.bool_], np.ndarray]:
+        mine = msg_id == message_class.id
+        return mine, frames.fields(rows[mine], message_class)
+
+    is_position, position = fields(mavlink.MAVLink_local_position_ned_message)
+    is_attitude, attitude = fields(mavlink.MAVLink_attitude_message)
+    is_servo, servo = fields(mavlink.MAVLink_servo_output_raw_message)
+    # The vehicle's clock at every frame; "stream time" of untimed messages is the latest before.
+    clock_s = np.full(len(rows), -np.inf)
+    clock_s[is_position] = position["time_boot_ms"] / 1000.0
+    clock_s[is_attitude] = attitude["time_boot_ms"] / 1000.0
+    clock_s[is_servo] = _unwrapped_us(servo["time_usec"]) / 1e6
+    stream_s = np.maximum.accumulate(np.maximum(clock_s, 0.0))
+
+    is_wind, wind = fields(mavlink.MAVLink_wind_message)
+    is_heartbeat, heartbeat = fields(mavlink.MAVLink_heartbeat_message)
+    is_landed, landed = fields(mavlink.MAVLink_extended_sys_state_message)
+    is_status, status = fields(mavlink.MAVLink_statustext_message)
+    _, param = fields(mavlink.MAVLink_param_value_message)
+
+    t, pos_vel_ned = _advancing(clock_s[is_position], position, ("x", "y", "z", "vx", "vy", "vz"))
+    att_t, euler_ned = _advancing(clock_s[is_attitude], attitude, ("roll", "pitch", "yaw"))
+    servos = tuple(f"servo{k + 1}_raw" for k in range(ROTOR_COUNT))
+    motor_t, pwm = _advancing(clock_s[is_servo], servo, servos)
+    wind_t, wind_rows = _advancing(stream_s[is_wind], wind, ("direction", "speed", "speed_z"))
+    status_t, keep = _advancing_mask(stream_s[is_heartbeat])
+    landed_t, landed_keep = _advancing_mask(stream_s[is_landed])
+    events = tuple(
+        StatusEvent(float(t_s), int(severity), _text(text))
+        for t_s, severity, text in zip(
+            stream_s[is_status].tolist(), status["severity"].tolist(), status["text"].tolist(), strict=True
+        )
+    )
+    params = {
+        _text(name): float(value)
+        for name, value in zip(param["param_id"].tolist(), param["param_value"].tolist(), strict=True)
+    }
+    return VehicleTelemetry(
+        sysid=sysid,
+        t_s=t,
+        pos_enu_m=ned_to_enu(pos_vel_ned[:, :3]),
+        vel_enu_mps=ned_to_enu(pos_vel_ned[:, 3:]),
+        att_t_s=att_t,
+        euler_rad=euler_paper_from_ned(euler_ned),
+        motor_t_s=motor_t,
+        motor_fraction=np.clip((pwm - PWM_MIN_US) / PWM_SPAN_US, 0.0, 1.0),
+        wind_t_s=wind_t,
+        wind_enu_mps=wind_enu_from_wind_message(wind_rows[:, 0], wind_rows[:, 1], wind_rows[:, 2]),
+        status_t_s=status_t,
+        armed=(heartbeat["base_mode"][keep] & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) != 0,
+        mode=heartbeat["custom_mode"][keep].astype(np.int64),
+        landed_t_s=landed_t,
+        landed_state=landed["landed_state"][landed_keep].astype(np.int64),
+        events=events,
+        params=params,
+    )
+
+
+def _unwrapped_us(time_usec: NDArray[np.uint32]) -> NDArray[np.int64]:
+    """A 32-bit microsecond clock unwrapped: every step backwards is one more wrap past 2**32."""
+    wraps = np.concatenate(([0], np.cumsum(time_usec[1:] < time_usec[:-1])))
+    return time_usec.astype(np.int64) + wraps * _UINT32_SPAN
+
+
+def _advancing_mask(t_s: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """The times that advance past every earlier one (a repeated step keeps its first sample), and which."""
+    earlier = np.maximum.accumulate(np.concatenate(([-np.inf], t_s)))[:-1]
+    keep = t_s > earlier
+    return t_s[keep], keep
+
+
+def _advancing(t_s: FloatArray, fields: np.ndarray, names: tuple[str, ...]) -> tuple[FloatArray, FloatArray]:
+    """:func:`_advancing_mask`, with the named fields of the kept samples as float columns, (K, len(names))."""
+    t, keep = _advancing_mask(t_s)
+    columns = [fields[name][keep].astype(float) for name in names]
+    return t, np.stack(columns, axis=1)
+
+
+def _text(raw: bytes) -> str:
+    """A MAVLink char array as pymavlink gives it: up to the first NUL, ASCII, other bytes replaced."""
+    return raw.split(b"\x00", 1)[0].decode("ascii", errors="replace")
