@@ -11,9 +11,10 @@ Framing and decoding: a vehicle streams five messages every control period and t
 of them, so decoding every frame into a pymavlink object (about 8 µs each) cost more than the rest
 of a control step. :meth:`VehicleLink.read` therefore frames the stream itself and checks each
 MAVLink 2 frame's CRC (``protocols.mavlink_dialect.frame_checksum``, with the message's CRC_EXTRA);
-only the message ids the caller asks for are decoded by pymavlink (``MAVLink.decode``), the
-others are returned as :class:`RawFrame` (type, sender and the frame's bytes: all a log and the
-link-loss clock need). Frames that pymavlink must judge are always decoded by it: MAVLink 1,
+only the message ids the caller asks for are decoded, into pymavlink's message objects, by the lean
+decoder of :mod:`protocols.mavlink_framing` (a third of ``MAVLink.decode``'s cost), the others are
+returned as :class:`RawFrame` (type, sender and the frame's bytes: all a log and the link-loss
+clock need). Frames that pymavlink must judge are always decoded by it: MAVLink 1,
 signed frames, and every frame once signing is set up on the connection (so an unsigned or
 wrongly signed frame is refused exactly as pymavlink refuses it). Garbage, bad CRCs, unknown
 message ids and frames pymavlink refuses are counted in :attr:`VehicleLink.bad_frames` and dropped.
@@ -30,6 +31,7 @@ from collections.abc import Callable, Collection
 
 from protocols.errors import UserError
 from protocols.mavlink_dialect import frame_checksum, mavlink, mavutil
+from protocols.mavlink_framing import Framer, decode_frame
 from protocols.mavlink_profile import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 
 _READ_CHUNK_BYTES = 65536
@@ -134,6 +136,7 @@ class VehicleLink:
         except (OSError, ValueError) as error:
             raise UserError(f"{name}: cannot open MAVLink connection {connection!r}: {error}.") from None
         self._conn.mav.robust_parsing = True
+        self._framer = Framer(source_system, source_component)
         self._pending = bytearray()  # received bytes not yet framed (a frame split across reads)
         self._socket: socket.socket | None = getattr(self._conn, "port", None)
         if not isinstance(self._socket, socket.socket):
@@ -164,12 +167,21 @@ class VehicleLink:
         self._sink = sink
 
     def send(self, message: mavlink.MAVLink_message) -> None:
-        """Pack ``message`` with our ids and sequence number and write it to the vehicle.
+        """Frame ``message`` with our ids and the next sequence number and write it to the vehicle.
 
-        Like pymavlink's writers it never blocks: a message the connection cannot take now, or
-        that a closed connection refuses, is dropped (the reader reports a closed connection).
+        Unsigned frames come from the lean framer (:mod:`protocols.mavlink_framing`, the bytes
+        pymavlink's ``pack`` gives, a third of the cost); once signing is set up, pymavlink packs
+        and signs. Like pymavlink's writers it never blocks: a message the connection cannot take
+        now, or that a closed connection refuses, is dropped (the reader reports a closed
+        connection).
         """
-        data = message.pack(self._conn.mav)
+        mav = self._conn.mav
+        if mav.signing.sign_outgoing:
+            mav.seq = self._framer.seq
+            data = message.pack(mav)
+            self._framer.seq = (self._framer.seq + 1) & 0xFF
+        else:
+            data = self._framer.frame(message)
         if not self._tcp:
             self._conn.write(data)
             return
@@ -244,8 +256,11 @@ class VehicleLink:
                 msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
                 if incompat & ~_IFLAG_SIGNED:  # a flag this MAVLink version does not define
                     message = None
-                elif signing or signed or decode is None or msg_id in decode:
+                elif signing or signed:
                     message = self._decoded(frame)
+                elif decode is None or msg_id in decode:
+                    # The lean decoder takes the frames it can judge; pymavlink judges the rest.
+                    message = decode_frame(frame) or self._decoded(frame)
                 else:
                     message = self._checked(frame, msg_id)
             if message is None:

@@ -124,11 +124,16 @@ def _message_builder(message_class: type) -> MessageBuilder:
     starts = [sum(lengths[:order]) for order in range(len(lengths))]
     spans = [(starts[order], lengths[order]) for order in message_class.orders]  # constructor order
 
+    types = dict(zip(message_class.fieldnames, message_class.fieldtypes, strict=True))
+    chars = [i for i, name in enumerate(message_class.fieldnames) if types[name] == "char"]
+
     def build(payload: bytes) -> Any:
         values = unpack(payload + bytes(size - len(payload)))
         fields = [
             values[start] if length == 1 else list(values[start : start + length]) for start, length in spans
         ]
+        for i in chars:  # pymavlink ends strings at their first padding zero
+            fields[i] = fields[i].rstrip(_ZERO)
         return message_class(*fields)
 
     return build
@@ -137,38 +142,56 @@ def _message_builder(message_class: type) -> MessageBuilder:
 _BUILDERS: dict[int, MessageBuilder] = {}
 
 
+def decode_frame(frame: bytes) -> Any | None:
+    """One whole unsigned MAVLink 2 frame as pymavlink's ``MAVLink.decode`` makes it, or None.
+
+    None when pymavlink must judge the frame or would refuse it: not MAVLink 2, signed or with
+    another incompatibility flag, a length that does not match the header, an unknown message id,
+    a payload longer than the message's, or a bad CRC.
+    """
+    end = len(frame)
+    if end < _HEADER_LEN + _CRC.size or frame[0] != _MAGIC_V2:
+        return None
+    _, length, incompat, compat, seq, system_id, component_id, id_low, id_high = _HEADER.unpack_from(frame)
+    msg_id = id_low | id_high << 16
+    message_class = mavlink.mavlink_map.get(msg_id)
+    if incompat or end != _HEADER_LEN + length + _CRC.size or message_class is None:
+        return None
+    crc = _CRC.unpack_from(frame, end - _CRC.size)[0]
+    if length > message_class.unpacker.size or crc != frame_checksum(
+        frame[1 : end - _CRC.size], message_class.crc_extra
+    ):
+        return None
+    builder = _BUILDERS.get(msg_id)
+    if builder is None:
+        builder = _BUILDERS[msg_id] = _message_builder(message_class)
+    message = builder(frame[_HEADER_LEN : end - _CRC.size])
+    message._header = mavlink.MAVLink_header(msg_id, incompat, compat, length, seq, system_id, component_id)
+    message._msgbuf = frame
+    message._crc = crc
+    message._signed = False
+    return message
+
+
 def decode_whole_frames(data: bytes, message_ids: frozenset[int]) -> list[Any] | None:
     """The messages of a chunk of whole unsigned MAVLink 2 frames with ids in ``message_ids``.
 
     Returns:
-        The decoded messages in order (with their ``_header`` set, as pymavlink's), or None when
-        the chunk holds anything else: the caller then gives it to pymavlink's parser.
+        The decoded messages in order (as :func:`decode_frame` makes them), or None when the chunk
+        holds anything else: the caller then gives it to pymavlink's parser.
     """
     messages = []
     offset, end = 0, len(data)
     while offset < end:
-        if end - offset < _HEADER_LEN + _CRC.size or data[offset] != _MAGIC_V2:
+        if end - offset < _HEADER_LEN + _CRC.size:
             return None
-        _, length, incompat, compat, seq, system_id, component_id, id_low, id_high = _HEADER.unpack_from(
-            data, offset
-        )
-        msg_id = id_low | id_high << 16
-        frame_end = offset + _HEADER_LEN + length + _CRC.size
-        if incompat or msg_id not in message_ids or frame_end > end:
+        frame_end = offset + _HEADER_LEN + data[offset + 1] + _CRC.size
+        msg_id = data[offset + 7] | data[offset + 8] << 8 | data[offset + 9] << 16
+        if msg_id not in message_ids or frame_end > end:
             return None
-        message_class = mavlink.mavlink_map[msg_id]
-        body = data[offset + 1 : frame_end - _CRC.size]
-        if length > message_class.unpacker.size or _CRC.unpack_from(data, frame_end - _CRC.size)[
-            0
-        ] != frame_checksum(body, message_class.crc_extra):
+        message = decode_frame(data[offset:frame_end])
+        if message is None:
             return None
-        builder = _BUILDERS.get(msg_id)
-        if builder is None:
-            builder = _BUILDERS[msg_id] = _message_builder(message_class)
-        message = builder(body[_HEADER_LEN - 1 :])
-        message._header = mavlink.MAVLink_header(
-            msg_id, incompat, compat, length, seq, system_id, component_id
-        )
         messages.append(message)
         offset = frame_end
     return messages

@@ -115,3 +115,29 @@ def test_with_signing_set_up_an_unsigned_frame_is_refused_even_when_not_decoded(
     assert received == []
     assert udp.link.bad_frames == 1
     assert udp.sink == []
+
+
+def test_sent_frames_are_numbered_in_sequence_and_decode_as_sent() -> None:
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    link = VehicleLink(f"tcp:127.0.0.1:{port}", name="vehicle 2")
+    vehicle, _ = listener.accept()
+    try:
+        sent = [
+            mavlink.MAVLink_set_attitude_target_message(t_ms, 2, 1, 7, (1.0, 0.0, 0.0, 0.0), 0, 0, 0, 0.5)
+            for t_ms in (20, 40, 60)
+        ]
+        for message in sent:
+            link.send(message)
+        reader = mavlink.MAVLink(None)
+        received: list[mavlink.MAVLink_message] = []
+        vehicle.settimeout(5.0)
+        while len(received) < len(sent):
+            received += reader.parse_buffer(vehicle.recv(4096)) or []
+        assert [m.get_seq() for m in received] == [0, 1, 2]
+        assert [(m.get_srcSystem(), m.get_srcComponent()) for m in received] == [(255, 190)] * 3
+        assert [m.time_boot_ms for m in received] == [20, 40, 60]
+    finally:
+        link.close()
+        vehicle.close()
+        listener.close()
