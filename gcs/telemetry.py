@@ -228,7 +228,7 @@ def _advancing_mask(t_s: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
 
 
 def _advancing(t_s: FloatArray, fields: np.ndarray, names: tuple[str, ...]) -> tuple[FloatArray, FloatArray]:
-    """:func:`_advancing_mask`, with the named fields of the kept samples as float columns, (K, len(names))."""
+    """:func:`_advancing_mask`, and the named fields of the kept samples as float columns, (K, N)."""
     t, keep = _advancing_mask(t_s)
     columns = [fields[name][keep].astype(float) for name in names]
     return t, np.stack(columns, axis=1)

@@ -168,11 +168,12 @@ def read_tlog_frames(data: bytes, message_ids: Collection[int]) -> TlogFrames:
 def _clean_log_frames(data: bytes, message_ids: frozenset[int]) -> TlogFrames | None:
     """The frames of a log that pymavlink reads record by record; None for any other log.
 
-    Such a log is whole records end to end (no garbage, nothing cut short), no MAVLink 1 frame
-    shorter than pymavlink's first read after a MAVLink 2 one (12 bytes), and all stamps within
-    pymavlink's resynchronisation window of each other. pymavlink then reads each record's stamp and
-    exactly its frame, and never resynchronises, so a bad frame costs only itself and the index
-    pass leaves nothing behind: only the wanted frames need judging.
+    Such a log is whole records end to end (no garbage), perhaps with the last one cut short; no
+    MAVLink 1 frame shorter than pymavlink's first read after a MAVLink 2 one (12 bytes); all stamps
+    within pymavlink's resynchronisation window of each other. pymavlink then reads each record's
+    stamp and exactly its frame, never resynchronises, and gets nothing from a last record cut
+    short, so a bad frame costs only itself and the index pass leaves nothing behind that matters:
+    only the wanted frames need judging.
     """
     n = len(data)
     records: list[int] = []
@@ -180,45 +181,45 @@ def _clean_log_frames(data: bytes, message_ids: frozenset[int]) -> TlogFrames | 
     try:  # walk the records by the lengths their headers give; what they hold is checked below
         while pos < n:
             records.append(pos)
-            if data[pos + 8] == MAGIC_V2:
-                pos += TLOG_STAMP_BYTES + frame_size(MAGIC_V2, data[pos + 9], data[pos + 10])
-            else:
-                pos += TLOG_STAMP_BYTES + frame_size(MAGIC_V1, data[pos + 9])
-    except IndexError:
-        return None
-    if pos != n:
-        return None
-    if not records:
-        return _frames_from(data, np.zeros((0, 5), dtype=np.int64))
-    byte = np.frombuffer(data, dtype=np.uint8).astype(np.int64)
-    start = np.array(records, dtype=np.int64) + TLOG_STAMP_BYTES
-    magic, length, flags = byte[start], byte[start + 1], byte[start + 2]
+            pos += TLOG_STAMP_BYTES + frame_size(data[pos + 8], data[pos + 9], data[pos + 10])
+    except IndexError:  # the last record ends within its frame's header
+        pos = n + 1
+    byte = np.frombuffer(data, dtype=np.uint8)
+    stamp_at = np.array(records, dtype=np.int64)
+    if pos > n:  # the last record is cut short: pymavlink reads nothing from it if it starts a frame
+        last = records.pop()
+        if last + TLOG_STAMP_BYTES < n and data[last + TLOG_STAMP_BYTES] not in (MAGIC_V1, MAGIC_V2):
+            return None
+        if last + TLOG_STAMP_BYTES > n:
+            stamp_at = stamp_at[:-1]
+    start = stamp_at[: len(records)] + TLOG_STAMP_BYTES
+    magic, length = byte[start].astype(np.int64), byte[start + 1].astype(np.int64)
     v2 = magic == MAGIC_V2
     if not np.all(v2 | (magic == MAGIC_V1)) or np.any(~v2 & (length < HEADER_V2 - HEADER_V1)):
         return None
-    stamps_us = (
-        byte[start[:, None] - TLOG_STAMP_BYTES + np.arange(TLOG_STAMP_BYTES)].astype(np.uint8).view(">u8")
-    )
-    if int(stamps_us.max()) - int(stamps_us.min()) > (_RESYNC_WINDOW_S - 1) * 1_000_000:
+    stamps_us = byte[stamp_at[:, None] + np.arange(TLOG_STAMP_BYTES)].view(">u8")
+    if stamps_us.size and int(stamps_us.max()) - int(stamps_us.min()) > (_RESYNC_WINDOW_S - 1) * 1_000_000:
         return None
-    msg_id = np.where(v2, byte[start + 7] | byte[start + 8] << 8 | byte[start + 9] << 16, byte[start + 5])
-    keep = np.isin(msg_id, list(message_ids)) & (~v2 | (flags & ~IFLAG_SIGNED == 0))
-    start, v2, length, msg_id = start[keep], v2[keep], length[keep], msg_id[keep]
+    head = byte[start[:, None] + np.arange(HEADER_V2)].astype(np.int64)  # every frame has 12 bytes or more
+    flags = np.where(v2, head[:, 2], 0)
+    msg_id = np.where(v2, head[:, 7] | head[:, 8] << 8 | head[:, 9] << 16, head[:, 5])
+    sysid = np.where(v2, head[:, 5], head[:, 3])
     header = np.where(v2, HEADER_V2, HEADER_V1)
+    signature = np.where(flags & IFLAG_SIGNED, SIGNATURE_BYTES, 0)
     crc_at = start + header + length
-    crc_extra = np.zeros_like(msg_id)
+    keep = np.flatnonzero(np.isin(msg_id, list(message_ids)) & (flags & ~IFLAG_SIGNED == 0))
+    crc_extra = np.zeros(len(keep), dtype=np.int64)
     for wanted in message_ids:
-        crc_extra[msg_id == wanted] = _MAVLINK_MAP[wanted].crc_extra
-    good = np.array(
+        crc_extra[msg_id[keep] == wanted] = _MAVLINK_MAP[wanted].crc_extra
+    good = keep[
         [
             frame_checksum(data[first + 1 : at], extra) == data[at] | data[at + 1] << 8
-            for first, at, extra in zip(start.tolist(), crc_at.tolist(), crc_extra.tolist(), strict=True)
-        ],
-        dtype=bool,
-    )
-    signed = v2 & (byte[start + 2] & IFLAG_SIGNED != 0)
-    size = crc_at + CRC_BYTES + np.where(signed, SIGNATURE_BYTES, 0) - start
-    sysid = np.where(v2, byte[start + 5], byte[start + 3])
+            for first, at, extra in zip(
+                start[keep].tolist(), crc_at[keep].tolist(), crc_extra.tolist(), strict=True
+            )
+        ]
+    ]
+    size = crc_at + CRC_BYTES + signature - start
     return _frames_from(data, np.stack([start, size, header, msg_id, sysid], axis=1)[good])
 
 
@@ -293,9 +294,12 @@ class _TlogReader:
                     ofs += record
                     continue
                 seen.add(msg_id)
+                before = (bytes(self.buf), self.expected, self.stamp_at, self.good_stamp_at, self.last_bad)
                 self.pos = ofs
                 outcome = self._recv()
-                if outcome is None:  # pymavlink raises AttributeError here
+                if outcome is None:  # pymavlink raises AttributeError: end the pass before this read
+                    self.buf[:] = before[0]
+                    self.expected, self.stamp_at, self.good_stamp_at, self.last_bad = before[1:]
                     return
                 if outcome >= 0 and _MAVLINK_MAP[outcome].instance_field is not None:
                     instanced.add(msg_id)
@@ -309,7 +313,8 @@ class _TlogReader:
             pass
 
     def _recv(self) -> int | None:
-        """One ``recv_msg``: None at the end, else the message id returned (-1 for BAD_DATA or unknown).
+        """One ``recv_msg``: None at the end, else the id of the message returned, or
+        :data:`_BAD_DATA` or :data:`_UNKNOWN`.
 
         A good frame with a wanted id is recorded in :attr:`found` (copied to :attr:`extra`).
         """
@@ -322,10 +327,9 @@ class _TlogReader:
             self.buf += chunk
             outcome = self._parse()
             if outcome is not None:
-                self.last_bad = outcome is _BAD
-                if outcome is _BAD:
-                    return -1
-                self.good_stamp_at = self.stamp_at
+                self.last_bad = outcome == _BAD_DATA
+                if not self.last_bad:
+                    self.good_stamp_at = self.stamp_at
                 return outcome
             if not chunk:
                 return None
@@ -345,17 +349,17 @@ class _TlogReader:
                 self.pos += 1
         self.stamp_at = pos
 
-    def _parse(self) -> int | object | None:
-        """pymavlink's ``parse_char`` on the buffer (robust parsing): a message id, -1, _BAD or None."""
+    def _parse(self) -> int | None:
+        """pymavlink's ``parse_char`` on the buffer (robust parsing): as :meth:`_recv`; None: more bytes."""
         buf = self.buf
         if not buf:
             return None
         magic = buf[0]
-        if magic != MAGIC_V1 and magic != MAGIC_V2:
+        if magic not in (MAGIC_V1, MAGIC_V2):
             starts = [k for k in (buf.find(marker, 1) for marker in _MARKERS) if k >= 0]
             del buf[: min(starts) if starts else len(buf)]
             self.expected = HEADER_V1 + CRC_BYTES
-            return _BAD
+            return _BAD_DATA
         header = HEADER_V2 if magic == MAGIC_V2 else HEADER_V1
         if len(buf) >= 3:
             self.expected = frame_size(magic, buf[1], buf[2])
@@ -366,26 +370,27 @@ class _TlogReader:
         self.expected = header + CRC_BYTES
         return self._judge(frame, header)
 
-    def _judge(self, frame: bytes, header: int) -> int | object:
-        """``MAVLink.decode`` of a whole frame without a signing key: message id, -1 (unknown) or _BAD."""
+    def _judge(self, frame: bytes, header: int) -> int:
+        """``MAVLink.decode`` of a whole frame without a signing key: as :meth:`_recv`."""
         if header == HEADER_V2:
             if frame[2] & ~IFLAG_SIGNED:
-                return _BAD
+                return _BAD_DATA
             msg_id, sysid = frame[7] | frame[8] << 8 | frame[9] << 16, frame[5]
         else:
             msg_id, sysid = frame[5], frame[3]
         message_type = _MAVLINK_MAP.get(msg_id)
         if message_type is None:
-            return -1
+            return _UNKNOWN
         if not checksum_ok(frame, message_type.crc_extra):
-            return _BAD
+            return _BAD_DATA
         if msg_id in self.message_ids:
             self.found.append((len(self.data) + len(self.extra), len(frame), header, msg_id, sysid))
             self.extra += frame
         return msg_id
 
 
-_BAD = object()  # a BAD_DATA outcome of the parser
+_UNKNOWN = -1  # a frame of a message id the dialect does not define (pymavlink's MAVLink_unknown)
+_BAD_DATA = -2  # garbage, a bad checksum or undefined incompat flags (pymavlink's MAVLink_bad_data)
 
 
 def _stamp_s(data: bytes, at: int) -> float:
