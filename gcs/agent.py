@@ -51,7 +51,7 @@ from protocols.frames import (
     enu_from_ned_floats,
     euler_paper_from_ned_floats,
     normalised_thrust,
-    quaternion_ned_from_paper,
+    quaternion_ned_from_paper_floats,
 )
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
@@ -726,7 +726,7 @@ class _Flight:
         )
         agent._acc_feed = output.feed_forward_enu_mps2
         agent._thrust_n = output.thrust_n
-        q = tuple(quaternion_ned_from_paper(output.euler_rad).tolist())
+        q = quaternion_ned_from_paper_floats(*output.euler_rad.tolist())
         thrust = float(normalised_thrust(output.thrust_n, self._max_thrust_n))
         agent._send_setpoint(self._router, t_ms, q, thrust)
 

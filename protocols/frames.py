@@ -154,15 +154,22 @@ def quaternion_from_euler(euler_rad: ArrayLike) -> FloatArray:
     """
     euler = np.asarray(euler_rad, dtype=float)
     if euler.shape == (3,):
-        halves = [0.5 * angle for angle in euler.tolist()]
-        q = _zyx_quaternion([math.cos(h) for h in halves], [math.sin(h) for h in halves])
-        lead = next((c for c in q if c != 0.0), 1.0)
-        return np.array(q) if lead > 0.0 else -np.array(q)
+        return np.array(_quaternion_floats(*euler.tolist()))
     half = 0.5 * euler
     c, s = np.cos(half), np.sin(half)
     q = np.stack(_zyx_quaternion(np.moveaxis(c, -1, 0), np.moveaxis(s, -1, 0)), axis=-1)
     lead = np.take_along_axis(q, np.argmax(q != 0.0, axis=-1)[..., None], axis=-1)
     return np.where(lead < 0.0, -q, q)
+
+
+def _quaternion_floats(
+    roll_rad: float, pitch_rad: float, yaw_rad: float
+) -> tuple[float, float, float, float]:
+    """:func:`quaternion_from_euler` of one attitude, with :mod:`math` (the same closed form)."""
+    halves = (0.5 * roll_rad, 0.5 * pitch_rad, 0.5 * yaw_rad)
+    q = _zyx_quaternion([math.cos(h) for h in halves], [math.sin(h) for h in halves])
+    lead = next((c for c in q if c != 0.0), 1.0)
+    return q if lead > 0.0 else (-q[0], -q[1], -q[2], -q[3])
 
 
 # Beyond this |sin(pitch)| the roll and yaw formulas lose their arguments to rounding (both
@@ -227,6 +234,13 @@ def is_unit_quaternion(q_wxyz: ArrayLike, tolerance: float = 1e-3) -> bool:
 def quaternion_ned_from_paper(euler_paper_rad: ArrayLike) -> FloatArray:
     """The MAVLink NED/FRD attitude quaternion of a vehicle whose paper attitude is ``[φ, θ, ψ]``."""
     return quaternion_from_euler(euler_ned_from_paper(euler_paper_rad))
+
+
+def quaternion_ned_from_paper_floats(
+    phi_rad: float, theta_rad: float, psi_rad: float
+) -> tuple[float, float, float, float]:
+    """:func:`quaternion_ned_from_paper` of one attitude given as floats (a setpoint), as floats."""
+    return _quaternion_floats(*euler_paper_from_ned_floats(phi_rad, theta_rad, psi_rad))
 
 
 def euler_paper_from_quaternion_ned(q_wxyz: ArrayLike) -> FloatArray:

@@ -90,6 +90,7 @@ def test_paper_attitude_maps_exactly_to_the_ned_frd_rotation(euler_paper: np.nda
     matrix = Rotation.from_quat(q, scalar_first=True).as_matrix()
     np.testing.assert_allclose(matrix, expected, atol=1e-9)
     assert angle_error(frames.euler_paper_from_quaternion_ned(q), euler_paper) < 1e-9
+    assert frames.quaternion_ned_from_paper_floats(*euler_paper.tolist()) == tuple(q.tolist())
 
 
 @settings(deadline=None)  # a shared, loaded machine: no per-example deadline
