@@ -166,10 +166,11 @@ class VehicleEndpoint:
         Streamed messages are framed from their fields, without pymavlink message objects.
         """
         self._wire = wire
+        due = self.schedule.due(wire.t_us)
         outgoing, frame, i = self._outgoing, self._framer.frame_fields, self.index
-        for name in self.schedule.due(wire.t_us):
+        for name in due:
             outgoing.append(frame(*self._fields(name, wire, i)))
-            self.counters.sent += 1
+        self.counters.sent += len(due)
 
     def build(self, name: str, wire: WireState, i: int) -> mavlink.MAVLink_message:
         """Build streamed message ``name`` for vehicle ``i`` (HEARTBEAT carries the failsafe flag)."""
@@ -234,14 +235,16 @@ class VehicleEndpoint:
         A refused setpoint is counted and changes nothing, not even the lockstep echo.
         """
         mask = int(message.type_mask)
-        euler: Any = None
+        euler: tuple[float, float, float] | None = None
         thrust: float | None = None
         if not mask & _IGNORE_ATTITUDE:
             q = message.q
             if not frames.is_unit_quaternion(q):
                 self.counters.rejected_setpoints += 1
                 return
-            euler = frames.euler_paper_from_quaternion_ned(q)
+            # frames.euler_paper_from_quaternion_ned as floats: the same closed forms, without
+            # the array round trip (one setpoint per vehicle per control period).
+            euler = frames.euler_paper_from_ned_floats(*frames.euler_from_quaternion(q).tolist())
         if not mask & _IGNORE_THRUST:
             thrust = float(message.thrust)
             if not 0.0 <= thrust <= 1.0:  # also false for NaN

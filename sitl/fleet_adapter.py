@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
-import numpy as np
+from numpy.typing import ArrayLike
 
 from protocols.mavlink_profile import CopterMode
 from sitl.core.events import CommandOutcome, FleetEvent
@@ -45,9 +45,9 @@ class FleetLike(Protocol):
         ...
 
     def set_attitude_target(
-        self, i: int, euler_rad: np.ndarray | None, thrust_normalised: float | None
+        self, i: int, euler_rad: ArrayLike | None, thrust_normalised: float | None
     ) -> CommandOutcome:
-        """Set the paper-frame attitude and 0..1 thrust setpoint (None keeps the previous one)."""
+        """Set the paper-frame attitude (3 angles, rad) and 0..1 thrust (None keeps the previous one)."""
         ...
 
     def telemetry(self) -> Any:

@@ -5,8 +5,10 @@ The step loop, in a fixed order each control period (rotorpy's lesson: one step 
 1. physics: ``Fleet.step(control_period_us)`` (whole physics steps);
 2. events: crash, failsafe, landed … become STATUSTEXTs of the vehicle concerned;
 3. telemetry: one ``Fleet.telemetry()``, converted for all vehicles at once
-   (:func:`sitl.wire.wire_state`), then each endpoint queues what its stream schedule says is due,
-   stamped with the new simulated time;
+   (:func:`sitl.wire.wire_state`), then vehicle by vehicle: its endpoint frames what its stream
+   schedule says is due, stamped with the new simulated time, and its transport sends that with
+   the step's events in one write, so a vehicle's GCS can start on the step while the next
+   vehicle's telemetry is framed;
 4. commands: sockets are served until the pacer (:mod:`sitl.clock`) allows the next period.
 
 Lockstep gating: the vehicles under offboard control at the new step gate the clock until they
@@ -196,7 +198,6 @@ class Simulator:
     def start(self) -> None:
         """Publish the telemetry of the initial state (time 0), so tools see the vehicles at once."""
         self._publish()
-        self._flush()
 
     def run(self, should_stop: Callable[[], bool]) -> None:
         """Serve and step until ``should_stop()`` is true (checked at least every 50 ms)."""
@@ -265,7 +266,6 @@ class Simulator:
             self._announce(event)
         self._publish()
         self._pacer.advanced(self.fleet.time_us)
-        self._flush()
 
     def _announce(self, event: FleetEvent) -> None:
         endpoint = self.endpoints[event.index]
@@ -276,6 +276,7 @@ class Simulator:
             endpoint.failsafe_active = False
 
     def _publish(self) -> None:
+        """Read the telemetry once, update who gates the clock, and send each vehicle's packets."""
         telemetry = self.fleet.telemetry()
         for index, silent_from_us in self._silence_at_us.items():
             if telemetry.t_us >= silent_from_us:
@@ -292,17 +293,14 @@ class Simulator:
             if offboard and e.index not in self._lagging and e.index not in self._silent
         ]
         self._gating = bool(self._unanswered)
-        self.wire = wire_state(telemetry, self._home, self.fleet.get_param(PARAM_OMEGA_MAX))
-        for endpoint in self.endpoints:
-            if endpoint.index not in self._silent:
-                endpoint.publish(self.wire)
-
-    def _flush(self) -> None:
-        """Send every vehicle's queued packets (after a step, when all have telemetry)."""
+        wire = self.wire = wire_state(telemetry, self._home, self.fleet.get_param(PARAM_OMEGA_MAX))
+        silent = self._silent
         for endpoint, transport in zip(self.endpoints, self.transports, strict=True):
-            packets = endpoint.take_outgoing()  # a silent vehicle's events are dropped here
-            if packets and endpoint.index not in self._silent:
-                transport.send(packets)
+            if endpoint.index in silent:
+                endpoint.take_outgoing()  # a dead radio: its events are dropped
+                continue
+            endpoint.publish(wire)
+            transport.send(endpoint.take_outgoing())
         self._replied.clear()
 
     def _flush_replies(self) -> None:

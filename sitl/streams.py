@@ -61,12 +61,14 @@ class StreamSchedule:
     def due(self, t_us: int) -> list[str]:
         """The names of the messages due at ``t_us``; marks them sent."""
         due = []
+        next_due_us = self._next_due_us
         for name, interval in self._interval_us.items():
-            if interval == DISABLED or self._next_due_us[name] > t_us:
+            next_due = next_due_us[name]
+            if interval == DISABLED or next_due > t_us:
                 continue
             due.append(name)
-            next_due = self._next_due_us[name] + interval
-            self._next_due_us[name] = next_due if next_due > t_us else t_us + interval
+            next_due += interval
+            next_due_us[name] = next_due if next_due > t_us else t_us + interval
         return due
 
 
