@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import math
+import random
+import struct
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
+from benchmarks.tlog_read import differences, read_tlog_pymavlink
 from gcs.logs import TlogWriter
-from gcs.telemetry import read_tlog, wind_enu_from_wind_message
+from gcs.telemetry import VehicleTelemetry, read_tlog, wind_enu_from_wind_message
 from protocols.errors import UserError
-from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_dialect import mavlink, mavutil
 from tests.unit.gcs import results_synthetic as synthetic
 
 
@@ -120,3 +126,238 @@ def test_missing_file_and_anonymous_log_are_user_errors(tmp_path: Path) -> None:
     (tmp_path / "flight.tlog").write_bytes(b"")
     with pytest.raises(UserError, match="no HEARTBEAT"):
         read_tlog(tmp_path / "flight.tlog")
+
+
+# --- The same telemetry as pymavlink's reader, on logs that are hard to read ------------------------
+#
+# The reference is the old reader (every message through ``mavutil.mavlink_connection(path)``), kept
+# in benchmarks/tlog_read.py. Every array must be equal bit for bit, and events and parameters too.
+
+_KEY = bytes(range(32))
+_POSITION_HEADER = bytes([0xFD, 20, 0, 0, 0, 2, 1, 32])  # the vehicle's LOCAL_POSITION_NED, seq 0, MAVLink 2
+_WALL_CLOCK_US = 1_765_000_000_000_000
+
+
+def _vehicle_messages(step: int) -> list[mavlink.MAVLink_message]:
+    """One 20 ms step of a vehicle's telemetry, with payloads that MAVLink 2 truncates."""
+    ms = 20 * step
+    messages = [
+        # trailing zero fields: MAVLink 2 drops them from the payload
+        mavlink.MAVLink_local_position_ned_message(ms, 0.1 * step, 0.0, -1.0, 0.5, 0.0, 0.0),
+        mavlink.MAVLink_attitude_message(ms, 0.01, -0.02, 0.3, 0.0, 0.0, 0.0),
+        mavlink.MAVLink_servo_output_raw_message(1000 * ms, 0, 1500, 1510, 1490, 1505, 0, 0, 0, 0),
+        mavlink.MAVLink_attitude_quaternion_message(ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),  # not handled
+    ]
+    if step % 5 == 0:
+        messages.append(mavlink.MAVLink_wind_message(90.0, 1.5, 0.0 if step % 2 else -0.2))
+    if step % 10 == 0:
+        armed = 0 if step == 0 else mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        messages.append(mavlink.MAVLink_heartbeat_message(2, 3, armed, 4 * (step // 10 % 2), 4, 3))
+        messages.append(mavlink.MAVLink_extended_sys_state_message(0, 1 + step // 10 % 2))
+    if step == 3:
+        messages.append(mavlink.MAVLink_statustext_message(2, b"crash: hit the ground", 0, 0))
+        messages.append(mavlink.MAVLink_param_value_message(b"VEH_MASS_KG", 0.26, 9, 2, 0))
+    return messages
+
+
+def _records(steps: int = 30, *, wall_clock: bool = False, short_mavlink1: bool = True) -> list[bytes]:
+    """A vehicle's log as records, packed by pymavlink: MAVLink 2, 1, signed, and another system's.
+
+    ``short_mavlink1`` allows MAVLink 1 frames shorter than 12 bytes (and adds one after a MAVLink 2
+    frame): pymavlink's first read after a MAVLink 2 frame (12 bytes) takes in part of the next
+    record then.
+    """
+    rng = random.Random(0)
+    vehicle = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    stranger = mavlink.MAVLink(None, srcSystem=9, srcComponent=1)
+    signer = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    signer.signing.secret_key, signer.signing.sign_outgoing = _KEY, True
+    records = []
+    for step in range(steps):
+        for message in _vehicle_messages(step):
+            kind = rng.random()
+            if kind < 0.15 and (short_mavlink1 or len(message.pack(vehicle, force_mavlink1=True)) >= 12):
+                frame = message.pack(vehicle, force_mavlink1=True)
+            elif kind < 0.25:
+                frame = message.pack(signer)
+            elif kind < 0.35:
+                frame = message.pack(stranger)
+            else:
+                frame = message.pack(vehicle)
+            stamp = struct.pack(">Q", _WALL_CLOCK_US + 20_000 * step if wall_clock else 0)
+            records.append(stamp + frame)
+        if step == 3 and short_mavlink1:
+            request = mavlink.MAVLink_param_request_list_message(1, 1)
+            records.append(stamp + request.pack(vehicle, force_mavlink1=True))
+    return records
+
+
+def _read_with_pymavlink(path: Path) -> VehicleTelemetry | None:
+    """The reference reading; None where pymavlink's index pass raises AttributeError.
+
+    The half-made connection stays open (``mavutil.mavfile_global`` holds it): closed here.
+    """
+    try:
+        return read_tlog_pymavlink(path)
+    except AttributeError:
+        mavutil.mavfile_global.close()
+    return None
+
+
+def _assert_reads_as_pymavlink(tmp_path: Path, data: bytes) -> None:
+    for name in ("vehicle-2.tlog", "flight.tlog"):  # the system id from the name, and from a heartbeat
+        path = tmp_path / name
+        path.write_bytes(data)
+        try:
+            expected: VehicleTelemetry | str = read_tlog_pymavlink(path)
+        except UserError as error:
+            expected = str(error)
+        try:
+            got: VehicleTelemetry | str = read_tlog(path)
+        except UserError as error:
+            got = str(error)
+        if isinstance(expected, str) or isinstance(got, str):
+            assert got == expected
+        else:
+            assert differences(got, expected) == [], name
+
+
+@pytest.mark.parametrize("short_mavlink1", [False, True])
+def test_mavlink1_signed_and_other_systems_read_as_pymavlink_reads_them(
+    tmp_path: Path, short_mavlink1: bool
+) -> None:
+    records = _records(short_mavlink1=short_mavlink1)
+    _assert_reads_as_pymavlink(tmp_path, b"".join(records))
+    v = read_tlog(tmp_path / "vehicle-2.tlog")
+    assert 10 < len(v.t_s) < 30  # the other system's positions are not the vehicle's
+    assert {r[8] for r in records} == {0xFD, 0xFE}  # MAVLink 2 and 1
+    assert any(r[8] == 0xFD and r[10] & 0x01 for r in records)  # signed
+    assert {r[13] for r in records if r[8] == 0xFD} == {2, 9}  # two systems
+
+
+def test_a_gcs_heartbeat_first_names_the_gcs_as_pymavlink_did(tmp_path: Path) -> None:
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    heartbeat = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(gcs)
+    records = _records(short_mavlink1=False)
+    _assert_reads_as_pymavlink(tmp_path, struct.pack(">Q", 0) + heartbeat + b"".join(records))
+    assert read_tlog(tmp_path / "flight.tlog").sysid == 255
+
+
+@pytest.mark.parametrize("wall_clock", [False, True])
+@pytest.mark.parametrize("where", [1, 7, 40, 41, 90])
+def test_garbage_between_records_reads_as_pymavlink_reads_it(
+    tmp_path: Path, wall_clock: bool, where: int
+) -> None:
+    records = _records(wall_clock=wall_clock)
+    records.insert(where, bytes([0x00, 0x17, 0xFD, 0x42, 0x99, 0xFE, 0x03, 0x55, 0x10, 0x20, 0x30]))
+    _assert_reads_as_pymavlink(tmp_path, b"".join(records))
+    assert len(read_tlog(tmp_path / "vehicle-2.tlog").t_s) > 10  # what follows the garbage is kept
+
+
+@pytest.mark.parametrize("wall_clock", [False, True])
+def test_corrupt_frames_read_as_pymavlink_reads_them(tmp_path: Path, wall_clock: bool) -> None:
+    records = [bytearray(r) for r in _records(wall_clock=wall_clock)]
+    records[5][-3] ^= 0x40  # a bad checksum
+    records[12][10] |= 0x04  # an incompat flag MAVLink 2 does not define (or a MAVLink 1 sequence)
+    records[20][15:18] = b"\xee\xee\x00"  # an id the dialect does not know
+    records[33][9] += 3  # a length that runs into the next record
+    _assert_reads_as_pymavlink(tmp_path, b"".join(records))
+
+
+@pytest.mark.parametrize("garbage", [False, True])  # a clean log otherwise, or not
+def test_a_far_stamp_after_bad_data_resynchronises_as_pymavlink_does(tmp_path: Path, garbage: bool) -> None:
+    records = [bytearray(r) for r in _records(wall_clock=True, short_mavlink1=garbage)]
+    position = next(k for k, r in enumerate(records) if k > 8 and r[8:16] == _POSITION_HEADER)
+    # BAD_DATA, then a stamp four days later: pymavlink slides to the next plausible stamp, and loses
+    # the position in between.
+    records[position - 1][-3] ^= 0x01
+    records[position][:8] = struct.pack(">Q", _WALL_CLOCK_US + 4 * 86_400_000_000)
+    if garbage:
+        records[40] = b"\x01\x02\x03" + records[40]
+    _assert_reads_as_pymavlink(tmp_path, b"".join(records))
+
+
+@pytest.mark.parametrize("cut", [1, 5, 8, 9, 10, 11, 20, -1])
+def test_a_last_record_cut_short_reads_as_pymavlink_reads_it(tmp_path: Path, cut: int) -> None:
+    records = _records()
+    while records[-1][8:16] != _POSITION_HEADER:  # end on the vehicle's LOCAL_POSITION_NED
+        records.pop()
+    data = b"".join(records)
+    _assert_reads_as_pymavlink(tmp_path, data[: len(data) - len(records[-1]) + cut % len(records[-1])])
+    last_s = struct.unpack_from("<I", records[-1], 18)[0] / 1000
+    t_s = read_tlog(tmp_path / "vehicle-2.tlog").t_s
+    assert len(t_s) > 10 and t_s[-1] < last_s  # every position but the cut one
+
+
+def test_a_short_frame_after_garbage_in_a_cut_last_record_reads_as_pymavlink_reads_it(tmp_path: Path) -> None:
+    """A last record "cut short" by the length its garbage claims, which hides a whole 10-byte frame:
+    pymavlink skips the garbage and returns that frame."""
+    landed = mavlink.MAVLink_extended_sys_state_message(0, 3).pack(
+        mavlink.MAVLink(None, srcSystem=2, srcComponent=1), force_mavlink1=True
+    )
+    data = b"".join(_records(short_mavlink1=False)) + struct.pack(">Q", 0) + b"\x55" + landed
+    _assert_reads_as_pymavlink(tmp_path, data)
+    assert read_tlog(tmp_path / "vehicle-2.tlog").landed_state[-1] == 3
+
+
+def test_a_cut_first_message_of_its_type_reads_the_rest_where_pymavlink_raises(tmp_path: Path) -> None:
+    """pymavlink's index pass fails on it (AttributeError): the one documented difference."""
+    data = b"".join(_records(short_mavlink1=False))
+    cut = struct.pack(">Q", 0) + mavlink.MAVLink_system_time_message(1, 2).pack(
+        mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    )
+    (tmp_path / "vehicle-2.tlog").write_bytes(data + cut[:-3])
+    assert _read_with_pymavlink(tmp_path / "vehicle-2.tlog") is None
+    (tmp_path / "whole.tlog").write_bytes(data)
+    whole = read_tlog(tmp_path / "whole.tlog", sysid=2)
+    assert differences(read_tlog(tmp_path / "vehicle-2.tlog"), whole) == []
+
+
+def test_a_tlog_written_by_pymavlink_reads_as_pymavlink_reads_it(tmp_path: Path) -> None:
+    """``mavfile.setup_logfile``: pymavlink logs what it receives, with wall-clock stamps."""
+    source = tmp_path / "source.tlog"
+    source.write_bytes(b"".join(_records()))
+    connection = mavutil.mavlink_connection(str(source))
+    connection.setup_logfile(str(tmp_path / "pymavlink.tlog"))
+    while connection.recv_msg() is not None:
+        pass
+    connection.close()
+    connection.logfile.close()
+    _assert_reads_as_pymavlink(tmp_path, (tmp_path / "pymavlink.tlog").read_bytes())
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    damage=st.lists(
+        st.tuples(
+            st.integers(0, 10**6),
+            st.sampled_from(["flip", "insert", "delete", "marker"]),
+            st.binary(min_size=1, max_size=12),
+        ),
+        max_size=4,
+    ),
+    cut=st.integers(0, 60),
+    wall_clock=st.booleans(),
+    short_mavlink1=st.booleans(),
+)
+def test_any_damage_reads_as_pymavlink_reads_it(
+    damage, cut: int, wall_clock: bool, short_mavlink1: bool
+) -> None:
+    data = bytearray(b"".join(_records(12, wall_clock=wall_clock, short_mavlink1=short_mavlink1)))
+    for offset, how, junk in damage:
+        at = offset % len(data)
+        if how == "flip":
+            data[at] ^= junk[0] or 1
+        elif how == "insert":
+            data[at:at] = junk
+        elif how == "delete":
+            del data[at : at + len(junk)]
+        else:
+            data[at] = 0xFD if junk[0] % 2 else 0xFE
+    data = data[: len(data) - cut]
+    with tempfile.TemporaryDirectory() as scratch:
+        path = Path(scratch) / "vehicle-2.tlog"
+        path.write_bytes(bytes(data))
+        expected = _read_with_pymavlink(path)
+        assume(expected is not None)  # pymavlink's index pass fails (see the test above)
+        assert differences(read_tlog(path), expected) == []
