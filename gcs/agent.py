@@ -42,7 +42,7 @@ from gcs.logs import TlogWriter, tlog_path
 from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
 from gcs.obstacle_watch import ObstacleWatch
 from gcs.replan import hold_epoch, replan
-from gcs.router import CommandError, LinkTimeoutError, Router
+from gcs.router import CommandError, LinkTimeoutError, PendingCommand, Router, arm_command
 from gcs.step_driver import StepNeed, step_driver
 from gcs.switching import MovingOffsets, check_epoch_topology, mission_plan
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
@@ -539,12 +539,12 @@ class _Steps:
     """The agent's control steps from arming to the touchdown step, as the step driver runs them.
 
     On the ground (before the start step of epoch 0): every step publishes the state, waits in
-    lockstep until the neighbours have reached it, and answers with zero thrust; the first answer
-    goes out before the arm command, so that the vehicle follows our zero thrust from the step it
-    arms instead of idling its motors for however long the command takes in wall time (which
-    would make the energy metric differ between runs). Waiting for the neighbours keeps the
-    clock no faster than the slowest agent, so nobody who arms late finds the start step past.
-    From the start step: :class:`_Flight`.
+    lockstep until the neighbours have reached it, and answers with zero thrust. The first answer
+    goes out before the arm command (whose ACK is polled, not waited for), so that the vehicle
+    follows our zero thrust from the step it arms instead of idling its motors for however long
+    the command takes in wall time (which would make the energy metric differ between runs).
+    Waiting for the neighbours keeps the clock no faster than the slowest agent, so nobody who
+    arms late finds the start step past. From the start step: :class:`_Flight`.
     """
 
     def __init__(
@@ -560,6 +560,9 @@ class _Steps:
         self._agent, self._router, self._channel = agent, router, channel
         self._config, self._program, self._start = config, program, start
         self._armed = False
+        # The arm command, sent with the first answer and acknowledged some steps later: the
+        # driver must not wait on it, or every other vehicle of the process would miss setpoints.
+        self._arming: PendingCommand | None = None
         self._flight: _Flight | None = None
 
     @property
@@ -577,6 +580,7 @@ class _Steps:
 
     def housekeep(self) -> None:
         self._agent._housekeep(self._router)
+        self._poll_arming()  # resends the arm command after a timeout even if no step comes
 
     def begin(self, t_ms: int) -> StepNeed | None:
         agent, t_us = self._agent, t_ms * 1000
@@ -588,6 +592,8 @@ class _Steps:
                 return agent._step_need(self._channel, t_us, exact=False)
             if t_us > start_t_us:
                 raise _FlightEnded("failed", f"{agent.name} missed the start step {start_t_us} us")
+            if not self._armed:
+                raise _FlightEnded("failed", f"{agent.name} was not armed by the start step {start_t_us} us")
             self._flight = _Flight(
                 agent,
                 self._router,
@@ -606,9 +612,14 @@ class _Steps:
         if agent.lockstep:
             agent._check_neighbours_reached(self._channel, t_ms * 1000)
         agent._send_ground_setpoint(self._router, t_ms)
-        if not self._armed:
-            self._router.arm()
-            self._armed = True
+        if self._arming is None and not self._armed:
+            self._arming = self._router.start_command(*arm_command())
+        self._poll_arming()
+
+    def _poll_arming(self) -> None:
+        """Armed once the vehicle has acknowledged (raises the router's error when it refuses)."""
+        if self._arming is not None and self._arming.poll() is not None:
+            self._arming, self._armed = None, True
 
 
 class _Flight:

@@ -242,40 +242,30 @@ class Router:
             LinkTimeoutError: no ACK after all retries.
             CommandError: the vehicle refused (with ``check``).
         """
-        padded = (tuple(float(p) for p in params) + (0.0,) * 7)[:7]
-        name = mavlink.enums["MAV_CMD"][command].name if command in mavlink.enums["MAV_CMD"] else str(command)
-        for attempt in range(retries + 1):
-            ack = self.expect("COMMAND_ACK", lambda m: m.command == command)
-            self.link.send(
-                mavlink.MAVLink_command_long_message(
-                    self.target_system, self.target_component, command, attempt, *padded
-                )
-            )
-            try:
-                reply = self.wait(ack, timeout_s, f"COMMAND_ACK for {name}")
-                while reply.result == mavlink.MAV_RESULT_IN_PROGRESS:
-                    reply = self.wait(
-                        self.expect("COMMAND_ACK", lambda m: m.command == command),
-                        timeout_s,
-                        f"final COMMAND_ACK for {name}",
-                    )
-            except LinkTimeoutError:
-                if attempt == retries:
-                    raise
-                continue
-            result = int(reply.result)
-            if check and result != mavlink.MAV_RESULT_ACCEPTED:
-                raise CommandError(
-                    f"{self.link.name} refused {name}: {_RESULT_NAMES.get(result, result)}", result
-                )
-            return result
-        raise AssertionError("unreachable")
+        pending = self.start_command(command, params, retries=retries, timeout_s=timeout_s, check=check)
+        while (result := pending.poll()) is None:
+            self.pump(pending.remaining_s())
+        return result
+
+    def start_command(
+        self,
+        command: int,
+        params: tuple[float, ...] = (),
+        *,
+        retries: int = 3,
+        timeout_s: float = 1.0,
+        check: bool = True,
+    ) -> PendingCommand:
+        """Send COMMAND_LONG now and return its wait, for a caller that must not block on it.
+
+        The caller keeps pumping the link (the ACK is dispatched like any message) and polls the
+        returned :class:`PendingCommand`; the arguments are those of :meth:`command_long`.
+        """
+        return PendingCommand(self, command, params, retries=retries, timeout_s=timeout_s, check=check)
 
     def arm(self, *, force: bool = False, timeout_s: float = 1.0) -> None:
         """Arm the motors (raises :class:`CommandError` when the vehicle refuses)."""
-        self.command_long(
-            mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, _FORCE_MAGIC if force else 0.0), timeout_s=timeout_s
-        )
+        self.command_long(*arm_command(force=force), timeout_s=timeout_s)
 
     def disarm(self, *, force: bool = False, timeout_s: float = 1.0) -> None:
         """Disarm the motors; ``force`` disarms even in flight (emergency stop)."""
@@ -318,3 +308,85 @@ class Router:
         self.command_long(
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(message_id), interval_us), timeout_s=timeout_s
         )
+
+
+def arm_command(*, force: bool = False) -> tuple[int, tuple[float, ...]]:
+    """The MAV_CMD and parameters that arm the motors (``force`` overrides the vehicle's checks)."""
+    return mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, _FORCE_MAGIC if force else 0.0)
+
+
+class PendingCommand:
+    """A COMMAND_LONG sent and its COMMAND_ACK awaited, resent after each timeout (see
+    :meth:`Router.command_long`). It advances only when polled; the router's pump delivers the ACK.
+    """
+
+    def __init__(
+        self,
+        router: Router,
+        command: int,
+        params: tuple[float, ...],
+        *,
+        retries: int,
+        timeout_s: float,
+        check: bool,
+    ) -> None:
+        self._router = router
+        self._command = command
+        self._params = (tuple(float(p) for p in params) + (0.0,) * 7)[:7]
+        self._retries, self._timeout_s, self._check = retries, timeout_s, check
+        enums = mavlink.enums["MAV_CMD"]
+        self.name = enums[command].name if command in enums else str(command)
+        self._attempt = -1
+        self._in_progress = False  # the vehicle said IN_PROGRESS: wait for its final ACK, no resend
+        self._send()
+
+    def _send(self) -> None:
+        self._attempt += 1
+        self._expect()
+        self._router.link.send(
+            mavlink.MAVLink_command_long_message(
+                self._router.target_system,
+                self._router.target_component,
+                self._command,
+                self._attempt,
+                *self._params,
+            )
+        )
+
+    def _expect(self) -> None:
+        command = self._command
+        self._ack = self._router.expect("COMMAND_ACK", lambda m: m.command == command)
+        self._deadline_s = self._router.clock_s() + self._timeout_s
+
+    def remaining_s(self) -> float:
+        """Seconds until the current attempt times out (at least 0)."""
+        return max(self._deadline_s - self._router.clock_s(), 0.0)
+
+    def poll(self) -> int | None:
+        """The final MAV_RESULT once it has come, None while waiting (resending after a timeout).
+
+        Raises:
+            LinkTimeoutError: no ACK after all retries.
+            CommandError: the vehicle refused (with ``check``).
+        """
+        reply = self._ack.message
+        if reply is None:
+            if self.remaining_s() > 0.0:
+                return None
+            self._router.cancel(self._ack)
+            if self._attempt == self._retries:
+                what = f"{'final ' if self._in_progress else ''}COMMAND_ACK for {self.name}"
+                raise LinkTimeoutError(f"{self._router.link.name}: no {what} within {self._timeout_s:g} s")
+            self._in_progress = False
+            self._send()
+            return None
+        if reply.result == mavlink.MAV_RESULT_IN_PROGRESS:
+            self._in_progress = True
+            self._expect()
+            return None
+        result = int(reply.result)
+        if self._check and result != mavlink.MAV_RESULT_ACCEPTED:
+            raise CommandError(
+                f"{self._router.link.name} refused {self.name}: {_RESULT_NAMES.get(result, result)}", result
+            )
+        return result

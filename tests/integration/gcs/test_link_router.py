@@ -8,7 +8,7 @@ from collections.abc import Iterator
 import pytest
 
 from gcs.link import LinkClosedError, VehicleLink
-from gcs.router import CommandError, LinkTimeoutError, Router
+from gcs.router import CommandError, LinkTimeoutError, Router, arm_command
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MASS_KG, CopterMode
@@ -102,6 +102,24 @@ def test_command_without_ack_times_out_naming_the_vehicle(
     with pytest.raises(LinkTimeoutError, match="vehicle 2: no COMMAND_ACK for MAV_CMD_COMPONENT_ARM_DISARM"):
         router.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), retries=1, timeout_s=0.1)
     assert sum(m.get_type() == "COMMAND_LONG" for m in vehicle.received) == 2
+
+
+def test_a_started_command_is_polled_without_blocking_and_in_progress_waits_for_the_final_ack(
+    vehicle: FakeVehicle, logged: tuple[Router, list[mavlink.MAVLink_message]]
+) -> None:
+    router, sink = logged
+    answers = iter([mavlink.MAV_RESULT_IN_PROGRESS])
+    vehicle.command_result = lambda _cmd: next(answers)
+    pending = router.start_command(*arm_command(), timeout_s=5.0)
+    assert pending.poll() is None  # nothing has been read yet: no wait, no answer
+    while not any(m.get_type() == "COMMAND_ACK" for m in sink):
+        router.pump(1.0)
+    assert pending.poll() is None  # IN_PROGRESS: still waiting, nothing resent
+    vehicle.send(mavlink.MAVLink_command_ack_message(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+    while (result := pending.poll()) is None:
+        router.pump(pending.remaining_s())
+    assert result == mavlink.MAV_RESULT_ACCEPTED
+    assert sum(m.get_type() == "COMMAND_LONG" for m in vehicle.received) == 1
 
 
 def test_parameter_read(logged: tuple[Router, list[mavlink.MAVLink_message]]) -> None:
