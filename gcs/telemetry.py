@@ -11,6 +11,11 @@ Frames and units (see protocols.frames): positions and velocities ENU in metres 
 attitude as the paper's ``[φ, θ, ψ]`` (ENU/FLU, ψ = 0 faces east) in radians; wind ENU m/s, the
 velocity of the air (where it blows to).
 
+Reading: the file is split into records and judged in memory as pymavlink's tlog reader would
+(:mod:`protocols.mavlink_frames`: the same messages, damaged records included), and only the
+handled message types are unpacked, each type at once with numpy; about 20 times faster than
+decoding every message with pymavlink (``benchmarks/tlog_read.py``).
+
 The WIND message (ardupilotmega) follows ArduPilot: ``direction`` is where the wind comes FROM in
 degrees clockwise from north, ``speed`` the horizontal speed, ``speed_z`` the vertical component
 in NED (positive down), all m/s.
@@ -150,9 +155,10 @@ def read_tlog(path: str | Path, sysid: int | None = None) -> VehicleTelemetry:
 
 
 def _telemetry(sysid: int, frames: TlogFrames, rows: NDArray[np.int64]) -> VehicleTelemetry:
-    """The vehicle's telemetry from its handled frames ``rows``, in log order.
+    """The vehicle's telemetry from its handled frames ``rows`` of ``frames``, in log order.
 
-    Handlers keep the wire values; frames and units are converted once, on whole arrays.
+    Each message type is unpacked at once, into wire values; frames and units are converted once, on
+    whole arrays.
     """
     msg_id = frames.msg_id[rows]
 

@@ -86,6 +86,7 @@ class TlogFrames:
         start: where each frame starts in ``data``, shape (K,).
         size: each frame's length in bytes, signature included, (K,).
         header: its header length, :data:`HEADER_V1` or :data:`HEADER_V2`, (K,).
+        payload: the payload bytes it carries (its length byte; MAVLink 2 drops trailing zeros), (K,).
         msg_id: its message id, (K,).
         src_system: its sender's system id, (K,).
     """
@@ -94,16 +95,9 @@ class TlogFrames:
     start: NDArray[np.int64]
     size: NDArray[np.int64]
     header: NDArray[np.int64]
+    payload: NDArray[np.int64]
     msg_id: NDArray[np.int64]
     src_system: NDArray[np.int64]
-
-    def payload_length(self) -> NDArray[np.int64]:
-        """Payload bytes each frame carries (its length byte: MAVLink 2 drops trailing zeros), (K,)."""
-        return np.frombuffer(self.data, dtype=np.uint8)[self.start + 1].astype(np.int64)
-
-    def frame(self, k: int) -> bytes:
-        """The bytes of frame ``k``."""
-        return self.data[self.start[k] : self.start[k] + self.size[k]]
 
     def fields(self, rows: NDArray[np.int64], message_class: type) -> np.ndarray:
         """The fields of frames ``rows`` (all of ``message_class``) as a structured array, (R,).
@@ -115,7 +109,7 @@ class TlogFrames:
         dtype = wire_dtype(message_class)
         column = np.arange(dtype.itemsize)
         first = self.start[rows] + self.header[rows]
-        inside = column < self.payload_length()[rows][:, None]
+        inside = column < self.payload[rows][:, None]
         everything = np.frombuffer(self.data, dtype=np.uint8)
         payloads = np.where(inside, everything[np.where(inside, first[:, None] + column, 0)], 0)
         return np.ascontiguousarray(payloads, dtype=np.uint8).view(dtype).reshape(len(rows))
@@ -226,11 +220,13 @@ def _clean_log_frames(data: bytes, message_ids: frozenset[int]) -> TlogFrames | 
 def _frames_from(data: bytes, found: list[tuple[int, int, int, int, int]] | NDArray[np.int64]) -> TlogFrames:
     """:class:`TlogFrames` from rows of (start, size, header, msg_id, src_system)."""
     columns = np.asarray(found, dtype=np.int64).reshape(len(found), 5)
+    start = columns[:, 0]
     return TlogFrames(
         data=data,
-        start=columns[:, 0],
+        start=start,
         size=columns[:, 1],
         header=columns[:, 2],
+        payload=np.frombuffer(data, dtype=np.uint8)[start + 1].astype(np.int64),
         msg_id=columns[:, 3],
         src_system=columns[:, 4],
     )

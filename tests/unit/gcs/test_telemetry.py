@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from benchmarks.tlog_read import differences, read_tlog_pymavlink
 from gcs.logs import TlogWriter
 from gcs.telemetry import VehicleTelemetry, read_tlog, wind_enu_from_wind_message
+from protocols import mavlink_frames
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink, mavutil
 from tests.unit.gcs import results_synthetic as synthetic
@@ -361,3 +362,38 @@ def test_any_damage_reads_as_pymavlink_reads_it(
         expected = _read_with_pymavlink(path)
         assume(expected is not None)  # pymavlink's index pass fails (see the test above)
         assert differences(read_tlog(path), expected) == []
+
+
+# --- Frame helpers (protocols.mavlink_frames) ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("how", ["mavlink2", "mavlink1", "signed"])
+def test_frame_size_and_checksum_of_pymavlink_frames(how: str) -> None:
+    mav = mavlink.MAVLink(None, srcSystem=3, srcComponent=1)
+    if how == "signed":
+        mav.signing.secret_key, mav.signing.sign_outgoing = _KEY, True
+    for message in _vehicle_messages(10):
+        frame = bytearray(message.pack(mav, force_mavlink1=how == "mavlink1"))
+        assert mavlink_frames.frame_size(frame[0], frame[1], frame[2]) == len(frame)
+        extra = message.crc_extra
+        assert mavlink_frames.checksum_ok(bytes(frame), extra)
+        assert not mavlink_frames.checksum_ok(bytes(frame), extra ^ 1)
+        signature = mavlink_frames.SIGNATURE_BYTES if how == "signed" else 0
+        for k in range(1, len(frame) - signature):  # every byte from the length to the checksum counts
+            frame[k] ^= 0x10
+            assert not mavlink_frames.checksum_ok(bytes(frame), extra)
+            frame[k] ^= 0x10
+
+
+def test_wire_dtype_unpacks_every_message_as_struct_does() -> None:
+    rng = np.random.default_rng(7)
+    for message_class in mavlink.mavlink_map.values():
+        payload = rng.integers(0, 256, message_class.unpacker.size, dtype=np.uint8).tobytes()
+        record = np.frombuffer(payload, dtype=mavlink_frames.wire_dtype(message_class))[0]
+        fields = [np.atleast_1d(record[name]).tolist() for name in message_class.ordered_fieldnames]
+        expected = [
+            v.rstrip(b"\x00") if isinstance(v, bytes) else v for v in message_class.unpacker.unpack(payload)
+        ]
+        assert repr([v for field in fields for v in field]) == repr(expected), (
+            message_class.msgname
+        )  # NaN too
