@@ -151,10 +151,13 @@ class WireState:
 
     @cached_property
     def servo_pwm(self) -> list[list[int]]:
-        rotor_fraction = np.asarray(self._telemetry.rotor_speed_rad_s, dtype=float) / np.reshape(
-            np.asarray(self._omega_max_rad_s, dtype=float), (-1, 1)
-        )
-        return (_PWM_MIN + np.rint(_PWM_SPAN * np.clip(rotor_fraction, 0.0, 1.0)).astype(np.int64)).tolist()
+        omega_max = np.asarray(self._omega_max_rad_s, dtype=float)
+        if omega_max.ndim:  # one limit per vehicle: divides that vehicle's row
+            omega_max = omega_max.reshape(-1, 1)
+        rotor_fraction = np.asarray(self._telemetry.rotor_speed_rad_s, dtype=float) / omega_max
+        # np.clip(·, 0, 1) through the ufuncs themselves: the same values, without clip's wrappers.
+        fraction = np.minimum(np.maximum(rotor_fraction, 0.0), 1.0)
+        return (_PWM_MIN + np.rint(_PWM_SPAN * fraction).astype(np.int64)).tolist()
 
     @cached_property
     def _wind_ned(self) -> np.ndarray:

@@ -228,7 +228,7 @@ class Autopilot:
         if t_us >= self._next_tick_us:
             self._transitions(t_us, events)
             self._holding = self.armed & ~self.offboard_active()
-            self._any_holding = bool(self._holding.any())
+            self._any_holding = np.count_nonzero(self._holding) > 0
             if self._any_holding:
                 self._update_hold()
             self._next_tick_us = t_us + self._tick_us
@@ -252,16 +252,20 @@ class Autopilot:
         self._hold_euler, self._hold_thrust = hold_euler, hold_thrust
 
     def _transitions(self, t_us: int, events: list[FleetEvent]) -> None:
-        """The mode logic of one step; the common all-offboard case costs a few array operations."""
+        """The mode logic of one step; the common all-offboard case costs a few array operations.
+
+        Flags are tested with ``np.count_nonzero``, a third of ``ndarray.any``'s cost on the small
+        arrays of a swarm (this runs at every outer-loop tick).
+        """
         fresh = (t_us - self.last_setpoint_us <= self._timeout_us) & (self.last_setpoint_us >= 0)
         guided = self.mode == _GUIDED
         start = self.armed & guided & fresh & ~self.following
-        if start.any():
+        if np.count_nonzero(start):
             self.following |= start
             self.failsafe &= ~start
             self.takeoff_active &= ~start
         lost = self.following & ~fresh
-        if lost.any():
+        if np.count_nonzero(lost):
             for i in np.flatnonzero(lost):
                 self.following[i] = False
                 self.failsafe[i] = True
@@ -270,16 +274,16 @@ class Autopilot:
                 events.append(
                     _event(i, EventKind.FAILSAFE, Severity.WARNING, "Failsafe: setpoints lost, holding", t_us)
                 )
-        if self.failsafe.any():
+        if np.count_nonzero(self.failsafe):
             for i in np.flatnonzero(self.failsafe & (t_us - self.failsafe_since_us >= self._land_after_us)):
                 self.set_mode(int(i), CopterMode.LAND)
                 events.append(
                     _event(i, EventKind.FAILSAFE, Severity.CRITICAL, "Failsafe: no setpoints, landing", t_us)
                 )
                 events.append(_event(i, EventKind.MODE, Severity.INFO, "Mode LAND", t_us))
-        if (self.armed & ~guided).any():
+        if np.count_nonzero(self.armed & ~guided):
             self._landing_transitions(t_us, events)
-        if self.takeoff_active.any():
+        if np.count_nonzero(self.takeoff_active):
             reached = self.takeoff_active & (
                 np.abs(self._state[Z] - self.target_enu_m[2]) <= self.params.autopilot.takeoff_reached_m
             )
@@ -289,7 +293,7 @@ class Autopilot:
 
     def _landing_transitions(self, t_us: int, events: list[FleetEvent]) -> None:
         rtl = self.armed & (self.mode == _RTL) & ~self.rtl_descending
-        if rtl.any():
+        if np.count_nonzero(rtl):
             offset = self._state[POSITION][:2] - self.home_xy_m
             arrived = rtl & (np.hypot(offset[0], offset[1]) <= self.params.autopilot.rtl_arrive_m)
             self.rtl_descending |= arrived

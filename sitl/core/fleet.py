@@ -270,7 +270,7 @@ class Fleet:
     ) -> None:
         crashed = self._autopilot.crashed
         t_us = self.time_us
-        if on_ground.any():
+        if np.count_nonzero(on_ground):
             for i in np.flatnonzero((impact_mps > self.params.vehicle.crash_speed_mps) & ~crashed):
                 self._crash(int(i), f"Crash: hit the ground at {impact_mps[i]:.1f} m/s", events, t_us)
         pos = self._state[POSITION]
