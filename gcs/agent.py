@@ -557,8 +557,8 @@ class _Steps:
         program: FlightProgram,
         start: FormationEpoch,
     ) -> None:
-        self._agent, self._router, self._channel = agent, router, channel
-        self._config, self._program, self._start = config, program, start
+        self.agent, self.router, self.channel = agent, router, channel
+        self.config, self.program, self.start = config, program, start
         self._armed = False
         # The arm command, sent with the first answer and acknowledged some steps later: the
         # driver must not wait on it, or every other vehicle of the process would miss setpoints.
@@ -570,50 +570,43 @@ class _Steps:
         return self._flight is not None and self._flight.over
 
     def fileno(self) -> int:
-        return self._router.link.fileno()
+        return self.router.link.fileno()
 
     def pump(self) -> None:
-        self._agent._read(self._router, 0.0)
+        self.agent._read(self.router, 0.0)
 
     def due(self) -> int | None:
-        return self._agent._due_step()
+        return self.agent._due_step()
 
     def housekeep(self) -> None:
-        self._agent._housekeep(self._router)
+        self.agent._housekeep(self.router)
         self._poll_arming()  # resends the arm command after a timeout even if no step comes
 
     def begin(self, t_ms: int) -> StepNeed | None:
-        agent, t_us = self._agent, t_ms * 1000
+        agent, t_us = self.agent, t_ms * 1000
         if self._flight is None:
-            start_t_us = self._start.switch_t_us
+            start_t_us = self.start.switch_t_us
             if t_us < start_t_us:
                 flags = StateFlags.ARMED | StateFlags.OFFBOARD if self._armed else StateFlags.NONE
-                agent._publish(self._channel, t_ms, None, flags)
-                return agent._step_need(self._channel, t_us, exact=False)
+                agent._publish(self.channel, t_ms, None, flags)
+                return agent._step_need(self.channel, t_us, exact=False)
             if t_us > start_t_us:
                 raise _FlightEnded("failed", f"{agent.name} missed the start step {start_t_us} us")
             if not self._armed:
                 raise _FlightEnded("failed", f"{agent.name} was not armed by the start step {start_t_us} us")
-            self._flight = _Flight(
-                agent,
-                self._router,
-                self._channel,
-                config=self._config,
-                program=self._program,
-                epoch=self._start,
-            )
+            self._flight = _Flight(self)
         return self._flight.begin(t_ms)
 
     def finish(self, t_ms: int) -> None:
         if self._flight is not None:
             self._flight.finish(t_ms)
             return
-        agent = self._agent
+        agent = self.agent
         if agent.lockstep:
-            agent._check_neighbours_reached(self._channel, t_ms * 1000)
-        agent._send_ground_setpoint(self._router, t_ms)
+            agent._check_neighbours_reached(self.channel, t_ms * 1000)
+        agent._send_ground_setpoint(self.router, t_ms)
         if self._arming is None and not self._armed:
-            self._arming = self._router.start_command(*arm_command())
+            self._arming = self.router.start_command(*arm_command())
         self._poll_arming()
 
     def _poll_arming(self) -> None:
@@ -634,17 +627,9 @@ class _Flight:
     and lands (``_FlightEnded`` with status ``held``).
     """
 
-    def __init__(
-        self,
-        agent: Agent,
-        router: Router,
-        channel: NeighbourChannel,
-        *,
-        config: ControlConfig,
-        program: FlightProgram,
-        epoch: FormationEpoch,
-    ) -> None:
-        self._agent, self._router, self._channel, self._config = agent, router, channel, config
+    def __init__(self, steps: _Steps) -> None:
+        agent, config, program, epoch = steps.agent, steps.config, steps.program, steps.start
+        self._agent, self._router, self._channel, self._config = agent, steps.router, steps.channel, config
         self._program, self._epoch = program, epoch
         self._yaw_rad = float(agent._euler[2])
         self._flags = StateFlags.ARMED | StateFlags.OFFBOARD
