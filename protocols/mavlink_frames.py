@@ -180,13 +180,16 @@ def _clean_log_frames(data: bytes, message_ids: frozenset[int]) -> TlogFrames | 
         pos = n + 1
     byte = np.frombuffer(data, dtype=np.uint8)
     stamp_at = np.array(records, dtype=np.int64)
+    whole_end = n
     if pos > n:  # the last record is cut short: pymavlink reads nothing from it if it starts a frame
-        last = records.pop()
-        if last + TLOG_STAMP_BYTES < n and data[last + TLOG_STAMP_BYTES] not in (MAGIC_V1, MAGIC_V2):
+        whole_end = records.pop()
+        cut_frame_at = whole_end + TLOG_STAMP_BYTES
+        if cut_frame_at < n and data[cut_frame_at] not in (MAGIC_V1, MAGIC_V2):
             return None
-        if last + TLOG_STAMP_BYTES > n:
+        if cut_frame_at > n:  # not even its stamp is whole
             stamp_at = stamp_at[:-1]
     start = stamp_at[: len(records)] + TLOG_STAMP_BYTES
+    size = np.append(stamp_at[1 : len(records)], whole_end) - start  # as the walk found them
     magic, length = byte[start].astype(np.int64), byte[start + 1].astype(np.int64)
     v2 = magic == MAGIC_V2
     if not np.all(v2 | (magic == MAGIC_V1)) or np.any(~v2 & (length < HEADER_V2 - HEADER_V1)):
@@ -199,21 +202,14 @@ def _clean_log_frames(data: bytes, message_ids: frozenset[int]) -> TlogFrames | 
     msg_id = np.where(v2, head[:, 7] | head[:, 8] << 8 | head[:, 9] << 16, head[:, 5])
     sysid = np.where(v2, head[:, 5], head[:, 3])
     header = np.where(v2, HEADER_V2, HEADER_V1)
-    signature = np.where(flags & IFLAG_SIGNED, SIGNATURE_BYTES, 0)
-    crc_at = start + header + length
     keep = np.flatnonzero(np.isin(msg_id, list(message_ids)) & (flags & ~IFLAG_SIGNED == 0))
     crc_extra = np.zeros(len(keep), dtype=np.int64)
     for wanted in message_ids:
         crc_extra[msg_id[keep] == wanted] = _MAVLINK_MAP[wanted].crc_extra
+    first, end = start[keep].tolist(), (start + size)[keep].tolist()
     good = keep[
-        [
-            frame_checksum(data[first + 1 : at], extra) == data[at] | data[at + 1] << 8
-            for first, at, extra in zip(
-                start[keep].tolist(), crc_at[keep].tolist(), crc_extra.tolist(), strict=True
-            )
-        ]
+        [checksum_ok(data[a:b], extra) for a, b, extra in zip(first, end, crc_extra.tolist(), strict=True)]
     ]
-    size = crc_at + CRC_BYTES + signature - start
     return _frames_from(data, np.stack([start, size, header, msg_id, sysid], axis=1)[good])
 
 
