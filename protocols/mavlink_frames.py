@@ -1,23 +1,28 @@
 """MAVLink frames read without pymavlink's per-byte parser: their sizes, their checksums, and the
 frames of a tlog exactly as pymavlink's tlog reader returns them.
 
-pymavlink parses a stream byte by byte and makes a message object of every frame (about 20-40 µs a
+pymavlink parses a stream byte by byte and makes a message object of every frame (about 20 µs a
 frame here). Readers that need only a few message types (the GCS link, the tlog reader) frame the
-bytes themselves with :func:`frame_size` and judge a frame with :func:`checksum_ok`, and decode only
-what they use.
+bytes themselves with :func:`frame_size`, judge a frame with :func:`checksum_ok`, and decode only
+what they use (:func:`wire_dtype`, :meth:`TlogFrames.fields`).
 
 A tlog is a sequence of records: an 8-byte big-endian timestamp in microseconds, then one MAVLink
 frame (see :mod:`gcs.logs`). :func:`read_tlog_frames` returns the good frames of chosen message
-types in the order, and with the exact contents, that ``mavutil.mavlink_connection(path).recv_msg()``
-(pymavlink 2.4's ``mavmmaplog``) returns them, including for damaged logs: pymavlink reads a
-record's stamp, then as many bytes as its parser asks for; garbage becomes BAD_DATA up to the next
-start marker, a frame with a bad checksum becomes BAD_DATA whole, and after a BAD_DATA a stamp more
-than three days away from the last good one makes it slide forward a byte at a time to a plausible
+types in the order, and with the contents, that ``mavutil.mavlink_connection(path).recv_msg()``
+(pymavlink 2.4's ``mavmmaplog``) returns them, damaged logs included. pymavlink reads a record's
+stamp, then as many bytes as its parser asks for; garbage becomes BAD_DATA up to the next start
+marker, a frame with a bad checksum becomes BAD_DATA whole, and after a BAD_DATA a stamp more than
+three days away from the last good one makes it slide forward a byte at a time to a plausible
 stamp. Before reading, ``mavmmaplog`` indexes the file, decoding the first record of every message
-type with the same parser, and leaves that parser's state behind; that is reproduced too, so a
-damaged log reads the same as with pymavlink. The one difference: where the index pass meets a
-first record of a type cut short by the end of the file, pymavlink raises AttributeError; here the
-index pass ends and the record is dropped, as the reading pass drops it.
+type with the same parser, and leaves that parser's state behind.
+
+A log of whole records (the last one may be cut short) whose stamps lie within three days of each
+other is judged in bulk: pymavlink reads it record by record and nothing carries over from one
+record to the next. Any other log goes through :class:`_TlogReader`, a byte-exact model of
+pymavlink's reading, index pass included (about 5 times faster than pymavlink, 4 times slower than
+the bulk path). The one difference from pymavlink: where its index pass meets the first record of
+a type cut short by the end of the file, pymavlink raises AttributeError; here the index pass
+ends before that record, which the reading pass then drops as pymavlink's does.
 """
 
 from __future__ import annotations

@@ -206,21 +206,22 @@ def _read_with_pymavlink(path: Path) -> VehicleTelemetry | None:
 
 
 def _assert_reads_as_pymavlink(tmp_path: Path, data: bytes) -> None:
-    for name in ("vehicle-2.tlog", "flight.tlog"):  # the system id from the name, and from a heartbeat
+    """The system id from the file name, from the first heartbeat, and given (the other system)."""
+    for name, sysid in (("vehicle-2.tlog", None), ("flight.tlog", None), ("flight.tlog", 9)):
         path = tmp_path / name
         path.write_bytes(data)
         try:
-            expected: VehicleTelemetry | str = read_tlog_pymavlink(path)
+            expected: VehicleTelemetry | str = read_tlog_pymavlink(path, sysid)
         except UserError as error:
             expected = str(error)
         try:
-            got: VehicleTelemetry | str = read_tlog(path)
+            got: VehicleTelemetry | str = read_tlog(path, sysid)
         except UserError as error:
             got = str(error)
         if isinstance(expected, str) or isinstance(got, str):
             assert got == expected
         else:
-            assert differences(got, expected) == [], name
+            assert differences(got, expected) == [], (name, sysid)
 
 
 @pytest.mark.parametrize("short_mavlink1", [False, True])
