@@ -13,8 +13,11 @@ framed by the SITL's own framer (``protocols.mavlink_framing.Framer``): ATTITUDE
 ATTITUDE_QUATERNION, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and SERVO_OUTPUT_RAW every 20 ms step,
 WIND at 10 Hz, GPS_RAW_INT at 5 Hz, HEARTBEAT, SYS_STATUS and EXTENDED_SYS_STATE at 1 Hz,
 parameters and a status text at the start.
-For each set it prints the records read, the messages per second of each reader (wall time over the
-whole set, one process, one core) and the ratio.
+
+For each set it prints the records read, the messages per second of each reader (the fastest of
+``--repeats`` wall times over the whole set, one process: the machine is shared) and the ratio.
+:func:`read_tlog_pymavlink` is also the reference ``tests/unit/gcs/test_telemetry.py`` compares the
+reader with.
 """
 
 from __future__ import annotations
@@ -244,9 +247,8 @@ def write_synthetic_vehicle_log(path: Path, sysid: int, duration_s: float) -> in
     with TlogWriter(path, clock_us=lambda: 0) as log:
         for step in range(round(duration_s * 1e6 / STEP_US) + 1):
             t_us = step * STEP_US
-            for message_class, fields in (start if step == 0 else []) + _step_messages(
-                t_us, step, column, row
-            ):
+            messages = _step_messages(t_us, step, column, row)
+            for message_class, fields in start + messages if step == 0 else messages:
                 log.write_frame(_WALL_CLOCK_START_US + t_us, framer.frame_fields(message_class, fields))
         return log.count
 
