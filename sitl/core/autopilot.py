@@ -226,17 +226,37 @@ class Autopilot:
             ``(euler_d_rad (3, N), thrust_n (N,), motors_on (N,))``.
         """
         if t_us >= self._next_tick_us:
-            self._transitions(t_us, events)
-            self._holding = self.armed & ~self.offboard_active()
-            self._any_holding = np.count_nonzero(self._holding) > 0
-            if self._any_holding:
-                self._update_hold()
+            if self._all_following(t_us):  # the mode logic would change nothing; nobody holds
+                self._holding[:] = False
+                self._any_holding = False
+            else:
+                self._transitions(t_us, events)
+                self._holding = self.armed & ~self.offboard_active()
+                self._any_holding = np.count_nonzero(self._holding) > 0
+                if self._any_holding:
+                    self._update_hold()
             self._next_tick_us = t_us + self._tick_us
         if not self._any_holding:
             return self.setpoint_euler_rad, self.setpoint_thrust_n, self.armed
         euler_d = np.where(self._holding, self._hold_euler, self.setpoint_euler_rad)
         thrust = np.where(self._holding, self._hold_thrust, self.setpoint_thrust_n)
         return euler_d, thrust, self.armed
+
+    def _all_following(self, t_us: int) -> bool:
+        """True when every vehicle is in offboard flight: armed in GUIDED, following setpoints that
+        are still fresh at ``t_us``, no failsafe or takeoff pending.
+
+        Then :meth:`_transitions` has nothing to do (nothing starts, nothing is lost, no failsafe
+        timer runs, no vehicle outside GUIDED lands, no takeoff completes) and nobody holds: the
+        tick of a swarm in lockstep flight costs these few array operations instead of the
+        state machine's.
+        """
+        if np.count_nonzero(self.failsafe) or np.count_nonzero(self.takeoff_active):
+            return False
+        last = self.last_setpoint_us
+        fresh = (t_us - last <= self._timeout_us) & (last >= 0)
+        flying = self.following & fresh & self.armed & (self.mode == _GUIDED)
+        return np.count_nonzero(flying) == flying.size
 
     def _update_hold(self) -> None:
         """Recompute the position hold's setpoints for every vehicle (used where holding)."""
