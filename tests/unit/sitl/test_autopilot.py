@@ -229,3 +229,31 @@ def test_commands_act_at_the_next_physics_step_whatever_the_outer_loop_rate() ->
     fleet.step(2_000)
     assert fleet.telemetry().offboard_active[0]
     assert fleet.telemetry().thrust_n[0] == 0.0
+
+
+def test_the_offboard_flight_shortcut_changes_nothing() -> None:
+    """A tick skipped because every vehicle follows fresh setpoints gives what the state machine gives.
+
+    Three vehicles fly offboard (the shortcut taken), then one stops answering (failsafe hold and
+    LAND: the state machine runs), then answers again; the fleet without the shortcut must match
+    it bit for bit, events included.
+    """
+    params = SimParams(failsafe={"setpoint_timeout_s": 0.2, "land_after_s": 0.4})
+    positions = [(0.0, 0.0, 5.0), (3.0, 0.0, 5.0), (0.0, 3.0, 5.0)]
+    fast, reference = (make_fleet(3, params=params, positions=positions) for _ in range(2))
+    taken = []
+    shortcut = fast._autopilot._all_following
+    fast._autopilot._all_following = lambda t_us: taken.append(shortcut(t_us)) or taken[-1]
+    reference._autopilot._all_following = lambda t_us: False
+    tilt = (np.array([0.05, -0.03, 0.2]), hover_fraction(params) * 1.02)
+    logs: list[list[str]] = [[], []]
+    for log, fleet in zip(logs, (fast, reference), strict=True):
+        offboard(fleet)
+        for seconds, indices in ((1.0, [0, 1, 2]), (0.8, [0, 2]), (0.5, [0, 1, 2])):
+            events = fly(fleet, seconds, lambda f: tilt, indices)
+            log.extend(f"{e.t_us} {e.index} {e.text}" for e in events)
+    assert any(taken) and not all(taken)
+    assert "Failsafe: no setpoints, landing" in " ".join(logs[0])
+    assert logs[0] == logs[1]
+    np.testing.assert_array_equal(fast.true_state(), reference.true_state())
+    assert fast.telemetry().mode.tolist() == reference.telemetry().mode.tolist()
