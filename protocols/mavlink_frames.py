@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import re
 import struct
+from array import array
 from collections.abc import Collection
 from dataclasses import dataclass
 
@@ -112,12 +113,11 @@ class TlogFrames:
         pymavlink's ``MAVLink.decode`` unpacks it: field names and types of :func:`wire_dtype`.
         """
         dtype = wire_dtype(message_class)
-        column = np.arange(dtype.itemsize)
-        first = self.start[rows] + self.header[rows]
-        inside = column < self.payload[rows][:, None]
-        everything = np.frombuffer(self.data, dtype=np.uint8)
-        payloads = np.where(inside, everything[np.where(inside, first[:, None] + column, 0)], 0)
-        return np.ascontiguousarray(payloads, dtype=np.uint8).view(dtype).reshape(len(rows))
+        padded = np.frombuffer(self.data + bytes(dtype.itemsize), dtype=np.uint8)  # a payload may end it
+        windows = np.lib.stride_tricks.sliding_window_view(padded, dtype.itemsize)
+        payloads = windows[self.start[rows] + self.header[rows]]  # (R, itemsize), what follows included
+        payloads[np.arange(dtype.itemsize) >= self.payload[rows][:, None]] = 0
+        return payloads.view(dtype).reshape(len(rows))
 
 
 _NUMPY_OF_STRUCT = {
@@ -175,7 +175,7 @@ def _clean_log_frames(data: bytes, message_ids: frozenset[int]) -> TlogFrames | 
     only the wanted frames need judging.
     """
     n = len(data)
-    records: list[int] = []
+    records = array("q")  # where each record starts
     pos = 0
     try:  # walk the records by the lengths their headers give; what they hold is checked below
         while pos < n:
@@ -183,29 +183,34 @@ def _clean_log_frames(data: bytes, message_ids: frozenset[int]) -> TlogFrames | 
             pos += TLOG_STAMP_BYTES + frame_size(data[pos + 8], data[pos + 9], data[pos + 10])
     except IndexError:  # the last record ends within its frame's header
         pos = n + 1
-    byte = np.frombuffer(data, dtype=np.uint8)
-    stamp_at = np.array(records, dtype=np.int64)
-    whole_end = n
+    whole_end, cut_stamp = n, False  # where the whole records end; whether a cut one has its stamp
     if pos > n:  # the last record is cut short: pymavlink reads nothing from it if it starts a frame
         whole_end = records.pop()
         cut_frame_at = whole_end + TLOG_STAMP_BYTES
         if cut_frame_at < n and data[cut_frame_at] not in (MAGIC_V1, MAGIC_V2):
             return None
-        if cut_frame_at > n:  # not even its stamp is whole
-            stamp_at = stamp_at[:-1]
-    start = stamp_at[: len(records)] + TLOG_STAMP_BYTES
-    size = np.append(stamp_at[1 : len(records)], whole_end) - start  # as the walk found them
+        cut_stamp = cut_frame_at <= n
+    byte = np.frombuffer(data, dtype=np.uint8)
+    record_at = np.frombuffer(records, dtype=np.int64)
+    start = record_at + TLOG_STAMP_BYTES
+    size = np.append(record_at[1:], whole_end) - start  # as the walk found them
+    stamp_at = np.append(record_at, whole_end) if cut_stamp else record_at
     magic, length = byte[start].astype(np.int64), byte[start + 1].astype(np.int64)
     v2 = magic == MAGIC_V2
     if not np.all(v2 | (magic == MAGIC_V1)) or np.any(~v2 & (length < HEADER_V2 - HEADER_V1)):
         return None
-    stamps_us = byte[stamp_at[:, None] + np.arange(TLOG_STAMP_BYTES)].view(">u8")
+    stamps_us = np.zeros(len(stamp_at), dtype=np.uint64)
+    for k in range(TLOG_STAMP_BYTES):  # big-endian
+        stamps_us = stamps_us << np.uint64(8) | byte[stamp_at + k]
     if stamps_us.size and int(stamps_us.max()) - int(stamps_us.min()) > (_RESYNC_WINDOW_S - 1) * 1_000_000:
         return None
-    head = byte[start[:, None] + np.arange(HEADER_V2)].astype(np.int64)  # every frame has 12 bytes or more
-    flags = np.where(v2, head[:, 2], 0)
-    msg_id = np.where(v2, head[:, 7] | head[:, 8] << 8 | head[:, 9] << 16, head[:, 5])
-    sysid = np.where(v2, head[:, 5], head[:, 3])
+
+    def head(k: int) -> NDArray[np.int64]:  # byte k of every frame's header (every frame has 12 or more)
+        return byte[start + k].astype(np.int64)
+
+    flags = np.where(v2, head(2), 0)
+    msg_id = np.where(v2, head(7) | head(8) << 8 | head(9) << 16, head(5))
+    sysid = np.where(v2, head(5), head(3))
     header = np.where(v2, HEADER_V2, HEADER_V1)
     keep = np.flatnonzero(np.isin(msg_id, list(message_ids)) & (flags & ~IFLAG_SIGNED == 0))
     crc_extra = np.zeros(len(keep), dtype=np.int64)
@@ -274,18 +279,19 @@ class _TlogReader:
         instanced: set[int] = set()
         ofs = 0
         while ofs + TLOG_STAMP_BYTES + HEADER_V1 < n:
-            marker, payload_length = data[ofs + 8], data[ofs + 9]
+            frame_at = ofs + TLOG_STAMP_BYTES
+            marker, payload_length = data[frame_at], data[frame_at + 1]
             if marker == MAGIC_V1:
-                msg_id, payload_at = data[ofs + 13], ofs + 14
+                msg_id, payload_at = data[frame_at + 5], frame_at + HEADER_V1
             elif marker == MAGIC_V2:
-                if ofs + TLOG_STAMP_BYTES + HEADER_V2 > n:
+                if frame_at + HEADER_V2 > n:
                     break
-                msg_id = data[ofs + 15] | data[ofs + 16] << 8 | data[ofs + 17] << 16
-                payload_at = ofs + 18
+                msg_id = data[frame_at + 7] | data[frame_at + 8] << 8 | data[frame_at + 9] << 16
+                payload_at = frame_at + HEADER_V2
             else:
                 ofs += 1
                 continue
-            record = TLOG_STAMP_BYTES + frame_size(marker, payload_length, data[ofs + 10])
+            record = TLOG_STAMP_BYTES + frame_size(marker, payload_length, data[frame_at + 2])
             if msg_id not in seen:
                 if msg_id not in _MAVLINK_MAP:
                     ofs += record
