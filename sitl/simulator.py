@@ -32,6 +32,8 @@ import selectors
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from protocols import frames
 from protocols.errors import UserError
 from protocols.mavlink_profile import (
@@ -281,7 +283,7 @@ class Simulator:
         for index, silent_from_us in self._silence_at_us.items():
             if telemetry.t_us >= silent_from_us:
                 self._silent.add(index)
-        self._offboard = [bool(flag) for flag in telemetry.offboard_active]
+        self._offboard = np.asarray(telemetry.offboard_active, dtype=bool).tolist()
         self._lagging = {
             index: echo
             for index, echo in self._lagging.items()
