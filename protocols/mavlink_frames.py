@@ -47,6 +47,7 @@ SIGNATURE_BYTES = 13
 IFLAG_SIGNED = 0x01
 TLOG_STAMP_BYTES = 8
 
+_MAX_PAYLOAD_BYTES = 255
 _STAMP = struct.Struct(">Q")
 _RESYNC_WINDOW_S = 3 * 24 * 60 * 60  # a stamp this far from the last good one is not trusted
 _MARKERS = (bytes([MAGIC_V2]), bytes([MAGIC_V1]))
@@ -88,7 +89,8 @@ class TlogFrames:
 
     Attributes:
         data: the file's bytes, followed by copies of the frames pymavlink assembled from bytes that
-            are not contiguous in the file (only in damaged logs).
+            are not contiguous in the file (only in damaged logs), then 255 zero bytes (so that a
+            payload read at its message's full length never runs past the end).
         start: where each frame starts in ``data``, shape (K,).
         size: each frame's length in bytes, signature included, (K,).
         header: its header length, :data:`HEADER_V1` or :data:`HEADER_V2`, (K,).
@@ -113,8 +115,7 @@ class TlogFrames:
         pymavlink's ``MAVLink.decode`` unpacks it: field names and types of :func:`wire_dtype`.
         """
         dtype = wire_dtype(message_class)
-        padded = np.frombuffer(self.data + bytes(dtype.itemsize), dtype=np.uint8)  # a payload may end it
-        windows = np.lib.stride_tricks.sliding_window_view(padded, dtype.itemsize)
+        windows = np.lib.stride_tricks.sliding_window_view(np.frombuffer(self.data, np.uint8), dtype.itemsize)
         payloads = windows[self.start[rows] + self.header[rows]]  # (R, itemsize), what follows included
         payloads[np.arange(dtype.itemsize) >= self.payload[rows][:, None]] = 0
         return payloads.view(dtype).reshape(len(rows))
@@ -228,7 +229,7 @@ def _frames_from(data: bytes, found: list[tuple[int, int, int, int, int]] | NDAr
     columns = np.asarray(found, dtype=np.int64).reshape(len(found), 5)
     start = columns[:, 0]
     return TlogFrames(
-        data=data,
+        data=data + bytes(_MAX_PAYLOAD_BYTES),
         start=start,
         size=columns[:, 1],
         header=columns[:, 2],
