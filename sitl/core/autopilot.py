@@ -251,11 +251,15 @@ class Autopilot:
         tick of a swarm in lockstep flight costs these few array operations instead of the
         state machine's.
         """
-        if np.count_nonzero(self.failsafe) or np.count_nonzero(self.takeoff_active):
+        following = self.following
+        if (
+            np.count_nonzero(following) != following.size
+            or np.count_nonzero(self.failsafe)
+            or np.count_nonzero(self.takeoff_active)
+        ):
             return False
         last = self.last_setpoint_us
-        fresh = (t_us - last <= self._timeout_us) & (last >= 0)
-        flying = self.following & fresh & self.armed & (self.mode == _GUIDED)
+        flying = (t_us - last <= self._timeout_us) & (last >= 0) & self.armed & (self.mode == _GUIDED)
         return np.count_nonzero(flying) == flying.size
 
     def _update_hold(self) -> None:
