@@ -10,7 +10,7 @@ packed here, at the network edge.
 Framing and decoding: a vehicle streams five messages every control period and the GCS reads two
 of them, so decoding every frame into a pymavlink object (about 8 µs each) cost more than the rest
 of a control step. :meth:`VehicleLink.read` therefore frames the stream itself and checks each
-MAVLink 2 frame's CRC (``protocols.mavlink_dialect.frame_checksum``, with the message's CRC_EXTRA);
+MAVLink 2 frame's CRC (``protocols.mavlink_frames.checksum_ok``, with the message's CRC_EXTRA);
 only the message ids the caller asks for are decoded, into pymavlink's message objects, by the lean
 decoder of :mod:`protocols.mavlink_framing` (a third of ``MAVLink.decode``'s cost), the others are
 returned as :class:`RawFrame` (type, sender and the frame's bytes: all a log and the link-loss
@@ -30,19 +30,13 @@ import struct
 from collections.abc import Callable, Collection
 
 from protocols.errors import UserError
-from protocols.mavlink_dialect import frame_checksum, mavlink, mavutil
+from protocols.mavlink_dialect import mavlink, mavutil
+from protocols.mavlink_frames import HEADER_V2, IFLAG_SIGNED, MAGIC_V1, MAGIC_V2, checksum_ok, frame_size
 from protocols.mavlink_framing import Framer, decode_frame
 from protocols.mavlink_profile import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 
 _READ_CHUNK_BYTES = 65536
-_MAGIC_V2 = 0xFD
-_MAGIC_V1 = 0xFE
-_MARKERS = (bytes([_MAGIC_V2]), bytes([_MAGIC_V1]))
-_HEADER_V2 = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
-_CRC_BYTES = 2
-_SIGNATURE_BYTES = 13
-_HEADER_V1 = 6
-_IFLAG_SIGNED = 0x01
+_MARKERS = (bytes([MAGIC_V2]), bytes([MAGIC_V1]))
 
 
 class RawFrame:
@@ -232,29 +226,29 @@ class VehicleLink:
         i, end = 0, len(buf)
         while i < end:
             magic = buf[i]
-            if magic not in (_MAGIC_V2, _MAGIC_V1):  # garbage up to the next start marker
+            if magic not in (MAGIC_V2, MAGIC_V1):  # garbage up to the next start marker
                 starts = [k for k in (buf.find(m, i) for m in _MARKERS) if k >= 0]
                 i = min(starts) if starts else end
                 self.bad_frames += 1
                 continue
-            if magic == _MAGIC_V1:
+            if magic == MAGIC_V1:
                 if end - i < 2:
                     break
-                size = _HEADER_V1 + buf[i + 1] + _CRC_BYTES
+                size = frame_size(MAGIC_V1, buf[i + 1])
                 if end - i < size:
                     break
                 message = self._decoded(bytes(buf[i : i + size]))
             else:
-                if end - i < _HEADER_V2:
+                if end - i < HEADER_V2:
                     break
                 incompat = buf[i + 2]
-                signed = incompat & _IFLAG_SIGNED
-                size = _HEADER_V2 + buf[i + 1] + _CRC_BYTES + (_SIGNATURE_BYTES if signed else 0)
+                signed = incompat & IFLAG_SIGNED
+                size = frame_size(MAGIC_V2, buf[i + 1], incompat)
                 if end - i < size:
                     break
                 frame = bytes(buf[i : i + size])
                 msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
-                if incompat & ~_IFLAG_SIGNED:  # a flag this MAVLink version does not define
+                if incompat & ~IFLAG_SIGNED:  # a flag this MAVLink version does not define
                     message = None
                 elif signing or signed:
                     message = self._decoded(frame)
@@ -283,9 +277,7 @@ class VehicleLink:
     def _checked(frame: bytes, msg_id: int) -> RawFrame | None:
         """An unsigned MAVLink 2 frame whose CRC checks out, left undecoded; None when it does not."""
         msg_type = mavlink.mavlink_map.get(msg_id)
-        if msg_type is None:
-            return None
-        if frame_checksum(frame[1:-_CRC_BYTES], msg_type.crc_extra) != frame[-2] | frame[-1] << 8:
+        if msg_type is None or not checksum_ok(frame, msg_type.crc_extra):
             return None
         return RawFrame(frame, msg_id, msg_type.msgname, frame[5], frame[6])
 

@@ -541,12 +541,24 @@ class NeighbourChannel:
         return frozenset(n for n in self._neighbours if n not in latest or latest[n][0].t_us < t_us)
 
     def _step_ready(self, t_us: int, exact: bool) -> Callable[[], bool]:
-        """The condition (lock held) that ends a wait for step ``t_us``: complete, or one missing left."""
-        gone = self._store.gone
+        """The condition (lock held) that ends a wait for step ``t_us``: complete, or one missing left.
+
+        It is evaluated at every state a waiting channel receives, so it builds nothing.
+        """
+        gone, by_step, latest = self._store.gone, self._store.by_step, self._store.latest
 
         def ready() -> bool:
-            lacking = self._lacking(t_us, exact)
-            return not lacking or not lacking.isdisjoint(gone)
+            complete = True
+            for n in self._neighbours:
+                if (
+                    (t_us not in by_step.get(n, ()))
+                    if exact
+                    else (n not in latest or latest[n][0].t_us < t_us)
+                ):
+                    if n in gone:
+                        return True
+                    complete = False
+            return complete
 
         return ready
 

@@ -27,8 +27,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from protocols.mavlink_dialect import frame_checksum, mavlink
+from protocols.mavlink_frames import MAGIC_V2, checksum_ok
 
-_MAGIC_V2 = 0xFD
 _HEADER = struct.Struct("<BBBBBBBHB")
 _HEADER_LEN = _HEADER.size
 _CRC = struct.Struct("<H")
@@ -150,17 +150,14 @@ def decode_frame(frame: bytes) -> Any | None:
     a payload longer than the message's, or a bad CRC.
     """
     end = len(frame)
-    if end < _HEADER_LEN + _CRC.size or frame[0] != _MAGIC_V2:
+    if end < _HEADER_LEN + _CRC.size or frame[0] != MAGIC_V2:
         return None
     _, length, incompat, compat, seq, system_id, component_id, id_low, id_high = _HEADER.unpack_from(frame)
     msg_id = id_low | id_high << 16
     message_class = mavlink.mavlink_map.get(msg_id)
     if incompat or end != _HEADER_LEN + length + _CRC.size or message_class is None:
         return None
-    crc = _CRC.unpack_from(frame, end - _CRC.size)[0]
-    if length > message_class.unpacker.size or crc != frame_checksum(
-        frame[1 : end - _CRC.size], message_class.crc_extra
-    ):
+    if length > message_class.unpacker.size or not checksum_ok(frame, message_class.crc_extra):
         return None
     builder = _BUILDERS.get(msg_id)
     if builder is None:
@@ -168,7 +165,7 @@ def decode_frame(frame: bytes) -> Any | None:
     message = builder(frame[_HEADER_LEN : end - _CRC.size])
     message._header = mavlink.MAVLink_header(msg_id, incompat, compat, length, seq, system_id, component_id)
     message._msgbuf = frame
-    message._crc = crc
+    message._crc = _CRC.unpack_from(frame, end - _CRC.size)[0]
     message._signed = False
     return message
 
@@ -235,7 +232,7 @@ class Framer:
         payload = full_payload.rstrip(_ZERO) or _ZERO
         msg_id = message_class.id
         header = _HEADER.pack(
-            _MAGIC_V2,
+            MAGIC_V2,
             len(payload),
             0,
             0,
