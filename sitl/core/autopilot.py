@@ -4,7 +4,9 @@ Per-vehicle flags are arrays, so the logic is a handful of vectorised operations
 transitions (a failsafe, a touchdown) loop only over the vehicles they concern, to say so in an
 event. :meth:`Autopilot.update` gives, every physics step and for every vehicle, the attitude and
 thrust setpoint that the backstepping loop then tracks; the outer loop behind it (mode logic and
-position hold) runs at ``outer_rate_hz`` and at the first step after any command:
+position hold) runs at ``outer_rate_hz`` and at the first step after any command (in offboard
+flight, where a tick can only find a setpoint gone stale, the ticks before that could happen are
+skipped, so the physics runs a whole control period per kernel call):
 
 * armed in GUIDED and following fresh SET_ATTITUDE_TARGETs: the last setpoint (offboard);
 * otherwise armed: the position hold towards a target (LOITER, GUIDED before its first setpoint
@@ -229,13 +231,14 @@ class Autopilot:
             if self._all_following(t_us):  # the mode logic would change nothing; nobody holds
                 self._holding[:] = False
                 self._any_holding = False
+                self._next_tick_us = self._first_tick_with_a_stale_setpoint(t_us)
             else:
                 self._transitions(t_us, events)
                 self._holding = self.armed & ~self.offboard_active()
                 self._any_holding = np.count_nonzero(self._holding) > 0
                 if self._any_holding:
                     self._update_hold()
-            self._next_tick_us = t_us + self._tick_us
+                self._next_tick_us = t_us + self._tick_us
         if not self._any_holding:
             return self.setpoint_euler_rad, self.setpoint_thrust_n, self.armed
         euler_d = np.where(self._holding, self._hold_euler, self.setpoint_euler_rad)
@@ -261,6 +264,19 @@ class Autopilot:
         last = self.last_setpoint_us
         flying = (t_us - last <= self._timeout_us) & (last >= 0) & self.armed & (self.mode == _GUIDED)
         return np.count_nonzero(flying) == flying.size
+
+    def _first_tick_with_a_stale_setpoint(self, t_us: int) -> int:
+        """The first tick after ``t_us`` (on its ``outer_rate_hz`` grid) at which a setpoint is stale.
+
+        Called when every vehicle is in offboard flight (:meth:`_all_following`). Until a setpoint
+        goes stale the ticks in between would change nothing: only a command (which makes the next
+        step tick, :meth:`_changed`) or a stale setpoint starts a transition, and nobody holds. A
+        setpoint received at ``last`` is stale from ``last + timeout + 1`` µs on (``fresh`` is
+        ``t − last <= timeout``).
+        """
+        stale_at_us = int(self.last_setpoint_us.min()) + self._timeout_us + 1
+        ticks = max(1, -(-(stale_at_us - t_us) // self._tick_us))
+        return t_us + ticks * self._tick_us
 
     def _update_hold(self) -> None:
         """Recompute the position hold's setpoints for every vehicle (used where holding)."""
