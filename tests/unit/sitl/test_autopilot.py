@@ -7,7 +7,8 @@ import pytest
 
 from protocols.mavlink_profile import CopterMode
 from sitl.core import EventKind, LandedState, MavResult, SimParams
-from tests.unit.sitl.conftest import fly, fly_until, hover_fraction, make_fleet, offboard
+from sitl.core import fleet as fleet_module
+from tests.unit.sitl.conftest import CONTROL_PERIOD_US, fly, fly_until, hover_fraction, make_fleet, offboard
 
 
 def _kinds(events: list) -> list[EventKind]:
@@ -257,3 +258,18 @@ def test_the_offboard_flight_shortcut_changes_nothing() -> None:
     assert logs[0] == logs[1]
     np.testing.assert_array_equal(fast.true_state(), reference.true_state())
     assert fast.telemetry().mode.tolist() == reference.telemetry().mode.tolist()
+
+
+def test_offboard_flight_runs_a_control_period_per_kernel_call(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The ticks skipped in offboard flight let the kernel integrate the whole period at once."""
+    fleet = make_fleet(2, positions=[(0.0, 0.0, 5.0), (3.0, 0.0, 5.0)])
+    offboard(fleet)
+    level = (np.zeros(3), hover_fraction(fleet.params))
+    fly(fleet, 0.2, lambda f: level)  # following from here on
+    calls = []
+    advance = fleet_module.advance
+    monkeypatch.setattr(fleet_module, "advance", lambda **kw: calls.append(kw["steps"]) or advance(**kw))
+    fly(fleet, 0.2, lambda f: level)
+    steps_per_period = CONTROL_PERIOD_US // fleet.params.physics_step_us
+    assert calls == [steps_per_period] * 10
+    assert fleet.telemetry().offboard_active.all()
