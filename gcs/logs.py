@@ -85,8 +85,7 @@ class TlogWriter:
 
     def write_frame(self, t_us: int, frame: bytes | bytearray) -> None:
         """Log one raw MAVLink frame with timestamp ``t_us`` (microseconds, low two bits cleared)."""
-        self._file.write(_TIMESTAMP.pack(int(t_us) & ~_LINK_ID_BITS))
-        self._file.write(frame)
+        self._file.write(_TIMESTAMP.pack(int(t_us) & ~_LINK_ID_BITS) + frame)
         self.count += 1
 
     def flush(self) -> None:
