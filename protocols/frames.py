@@ -183,29 +183,15 @@ def euler_from_quaternion(q_wxyz: ArrayLike) -> FloatArray:
     The quaternion is normalised first; callers that must reject non-unit input check
     :func:`is_unit_quaternion` before calling. At pitch ±90° roll and yaw are not separable: roll
     is then set to zero and yaw carries the whole rotation about the vertical (as scipy does). A
-    vehicle can be there, so that is a result, not a warning. Yaw lies in [−π, π].
+    vehicle can be there, so that is a result, not a warning. Yaw lies in [−π, π]. One quaternion
+    is converted with :func:`euler_from_quaternion_floats`, many at once with numpy.
 
     Raises:
         ValueError: a quaternion of zero norm.
     """
     q = np.asarray(q_wxyz, dtype=float)
     if q.shape == (4,):
-        w, x, y, z = (float(c) for c in q)
-        norm = math.sqrt(w * w + x * x + y * y + z * z)
-        if norm == 0.0:
-            raise ValueError("a zero-norm quaternion is not a rotation")
-        w, x, y, z = w / norm, x / norm, y / norm, z / norm
-        sin_pitch = 2.0 * (w * y - x * z)
-        if abs(sin_pitch) >= _GIMBAL_LOCK_SIN:
-            yaw = float(wrap_angle(2.0 * math.atan2(z, w)))
-            return np.array([0.0, math.copysign(math.pi / 2.0, sin_pitch), yaw])
-        return np.array(
-            [
-                math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-                math.asin(sin_pitch),
-                math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-            ]
-        )
+        return np.array(euler_from_quaternion_floats(*q.tolist()))
     norm = np.linalg.norm(q, axis=-1, keepdims=True)
     if np.any(norm == 0.0):
         raise ValueError("a zero-norm quaternion is not a rotation")
@@ -222,13 +208,43 @@ def euler_from_quaternion(q_wxyz: ArrayLike) -> FloatArray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
+def euler_from_quaternion_floats(w: float, x: float, y: float, z: float) -> Vector3:
+    """:func:`euler_from_quaternion` of one quaternion given as floats (a received setpoint).
+
+    The same closed forms and gimbal-lock rule as the array form, with :mod:`math`: one setpoint
+    per vehicle per control period would otherwise pay numpy's per-call cost several times.
+
+    Raises:
+        ValueError: a quaternion of zero norm.
+    """
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if norm == 0.0:
+        raise ValueError("a zero-norm quaternion is not a rotation")
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    sin_pitch = 2.0 * (w * y - x * z)
+    if abs(sin_pitch) >= _GIMBAL_LOCK_SIN:
+        return (0.0, math.copysign(math.pi / 2.0, sin_pitch), _wrap_one(2.0 * math.atan2(z, w)))
+    return (
+        math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+        math.asin(sin_pitch),
+        math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+    )
+
+
 def is_unit_quaternion(q_wxyz: ArrayLike, tolerance: float = 1e-3) -> bool:
-    """True when every component is finite and the norm is within ``tolerance`` of one."""
-    q = np.asarray(q_wxyz, dtype=float)
-    if q.shape == (4,):
-        components = [float(c) for c in q]
-        return all(math.isfinite(c) for c in components) and abs(math.hypot(*components) - 1.0) <= tolerance
-    return bool(np.all(np.isfinite(q)) and abs(float(np.linalg.norm(q)) - 1.0) <= tolerance)
+    """True when every component is finite and the norm is within ``tolerance`` of one.
+
+    One quaternion (a list or tuple of four numbers, as pymavlink decodes a setpoint's ``q``, or a
+    (4,) array) is checked with floats, without numpy's per-call cost.
+    """
+    if isinstance(q_wxyz, list | tuple) and len(q_wxyz) == 4:
+        components = [float(c) for c in q_wxyz]
+    else:
+        q = np.asarray(q_wxyz, dtype=float)
+        if q.shape != (4,):
+            return bool(np.all(np.isfinite(q)) and abs(float(np.linalg.norm(q)) - 1.0) <= tolerance)
+        components = q.tolist()
+    return all(math.isfinite(c) for c in components) and abs(math.hypot(*components) - 1.0) <= tolerance
 
 
 def quaternion_ned_from_paper(euler_paper_rad: ArrayLike) -> FloatArray:
@@ -246,6 +262,11 @@ def quaternion_ned_from_paper_floats(
 def euler_paper_from_quaternion_ned(q_wxyz: ArrayLike) -> FloatArray:
     """The paper's ``[φ, θ, ψ]`` from a MAVLink NED/FRD attitude quaternion."""
     return euler_paper_from_ned(euler_from_quaternion(q_wxyz))
+
+
+def euler_paper_from_quaternion_ned_floats(w: float, x: float, y: float, z: float) -> Vector3:
+    """:func:`euler_paper_from_quaternion_ned` of one quaternion given as floats (a setpoint), as floats."""
+    return euler_paper_from_ned_floats(*euler_from_quaternion_floats(w, x, y, z))
 
 
 @dataclass(frozen=True)
@@ -346,4 +367,6 @@ def thrust_newtons(normalised: ArrayLike, max_thrust_n: float) -> FloatArray:
     """Collective thrust in newtons from a 0..1 normalised thrust (inputs outside are clipped)."""
     if not max_thrust_n > 0.0:
         raise ValueError(f"maximum thrust must be positive, got {max_thrust_n} N")
+    if isinstance(normalised, float | int):  # one setpoint: floats, not numpy's per-call overhead
+        return np.float64(min(max(float(normalised), 0.0), 1.0) * max_thrust_n)
     return np.clip(np.asarray(normalised, dtype=float), 0.0, 1.0) * max_thrust_n

@@ -234,3 +234,82 @@ def test_float_forms_for_received_messages_match_the_array_forms(vec: np.ndarray
     assert frames.euler_paper_from_ned_floats(*euler.tolist()) == tuple(
         frames.euler_paper_from_ned(euler).tolist()
     )
+
+
+# Quaternions of any norm (not only unit ones) and thrusts on both sides of [0, 1], with the
+# values where the float and array forms could part: signed zeros, NaN, the clip bounds.
+# (Components below 1e-100 would underflow the norm to zero, which both forms refuse differently.)
+COMPONENT = st.floats(-2.0, 2.0, allow_nan=False).filter(lambda c: c == 0.0 or abs(c) > 1e-100)
+QUATERNIONS = st.tuples(COMPONENT, COMPONENT, COMPONENT, COMPONENT).filter(any)
+THRUST = st.one_of(
+    st.floats(-2.0, 2.0), st.sampled_from([-0.0, 0.0, 1.0, math.nan, math.inf, -math.inf]), st.integers(-2, 2)
+)
+
+
+def same_floats(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Bit for bit: equal values, equal signs of zero, NaN where the other has NaN."""
+    return np.array_equal(np.array(a).view(np.int64), np.array(b).view(np.int64))
+
+
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
+@given(THRUST, st.floats(0.1, 100.0))
+def test_one_thrust_scales_with_floats_exactly_like_an_array(normalised: float, max_thrust_n: float) -> None:
+    one = (float(frames.thrust_newtons(normalised, max_thrust_n)),)
+    in_array = frames.thrust_newtons(np.array([normalised]), max_thrust_n)
+    assert same_floats(one, (float(in_array[0]),))
+    assert same_floats(one, (float(frames.thrust_newtons(np.asarray(float(normalised)), max_thrust_n)),))
+
+
+def test_one_thrust_of_minus_zero_keeps_the_sign_the_array_form_gives() -> None:
+    array_form = float(frames.thrust_newtons(np.array([-0.0]), 10.0)[0])
+    assert same_floats((float(frames.thrust_newtons(-0.0, 10.0)),), (array_form,))
+
+
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
+@given(QUATERNIONS)
+def test_one_quaternion_with_floats_converts_like_a_swarm_with_numpy(q: tuple[float, ...]) -> None:
+    """The setpoint's float path and the numpy path are two codings of one map: equal to rounding."""
+    one = frames.euler_from_quaternion_floats(*q)
+    many = frames.euler_from_quaternion(np.array([q, q]))[1]
+    assert angle_error(np.array(one), many) < 1e-12
+    assert same_floats(one, tuple(frames.euler_from_quaternion(list(q)).tolist()))
+    assert same_floats(
+        frames.euler_paper_from_quaternion_ned_floats(*q),
+        tuple(frames.euler_paper_from_quaternion_ned(np.array(q)).tolist()),
+    )
+
+
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
+@given(ANGLE, st.sampled_from([-1.0, 1.0]), ANGLE)
+def test_one_quaternion_at_gimbal_lock_wraps_yaw_like_the_array_form(
+    roll: float, sign: float, yaw: float
+) -> None:
+    q = tuple(frames.quaternion_from_euler([roll, sign * math.pi / 2.0, yaw]).tolist())
+    one = frames.euler_from_quaternion_floats(*q)
+    assert one[0] == 0.0 and one[1] == sign * math.pi / 2.0
+    norm = math.sqrt(sum(c * c for c in q))
+    assert same_floats((one[2],), (float(frames.wrap_angle(2.0 * math.atan2(q[3] / norm, q[0] / norm))),))
+
+
+def test_one_zero_quaternion_is_refused_by_the_float_path_too() -> None:
+    with pytest.raises(ValueError, match="zero-norm"):
+        frames.euler_from_quaternion_floats(0.0, 0.0, 0.0, 0.0)
+
+
+@settings(deadline=None)  # a shared, loaded machine: no per-example deadline
+@given(
+    st.tuples(*[st.one_of(COMPONENT, st.sampled_from([math.nan, math.inf, -0.0]))] * 4),
+    st.sampled_from([1e-3, 1e-9, 0.5]),
+)
+def test_one_quaternion_as_a_list_is_checked_like_an_array(q: tuple[float, ...], tolerance: float) -> None:
+    expected = frames.is_unit_quaternion(np.array(q), tolerance)
+    assert frames.is_unit_quaternion(list(q), tolerance) is expected
+    assert frames.is_unit_quaternion(q, tolerance) is expected
+    norm = float(np.linalg.norm(q))
+    if math.isfinite(norm) and abs(abs(norm - 1.0) - tolerance) > 1e-12:  # away from the boundary
+        assert frames.is_unit_quaternion(np.array([q]), tolerance) is expected
+
+
+def test_unit_quaternion_check_takes_the_array_path_for_other_shapes() -> None:
+    assert frames.is_unit_quaternion([[1.0, 0.0], [0.0, 0.0]])
+    assert not frames.is_unit_quaternion([1.0, 0.0, 0.0, math.nan])
