@@ -242,9 +242,8 @@ class VehicleEndpoint:
             if not frames.is_unit_quaternion(q):
                 self.counters.rejected_setpoints += 1
                 return
-            # frames.euler_paper_from_quaternion_ned as floats: the same closed forms, without
-            # the array round trip (one setpoint per vehicle per control period).
-            euler = frames.euler_paper_from_ned_floats(*frames.euler_from_quaternion(q).tolist())
+            # As floats end to end: one setpoint per vehicle per control period.
+            euler = frames.euler_paper_from_quaternion_ned_floats(*q)
         if not mask & _IGNORE_THRUST:
             thrust = float(message.thrust)
             if not 0.0 <= thrust <= 1.0:  # also false for NaN
