@@ -13,18 +13,21 @@ a chunk that is nothing but whole, unsigned MAVLink 2 frames of a few known mess
 good CRC into the same message objects; anything else (a partial frame, a bad CRC, a signed or
 MAVLink 1 frame, another message type) makes it return None, and the caller hands the chunk to
 pymavlink as before, so every edge case keeps pymavlink's handling. The tests check that both
-give equal messages.
+give equal messages. A receiver that only reads the fields takes :func:`decode_whole_frame_values`
+instead: the same frames and checks, the field values without the message objects (about a third
+of the cost of a decode is making those objects).
 
 Unsigned MAVLink 2 only: the SITL does not sign its frames.
 """
 
 from __future__ import annotations
 
+import collections
 import inspect
 import operator
 import struct
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 from protocols.mavlink_dialect import frame_checksum, mavlink
 from protocols.mavlink_frames import MAGIC_V2, checksum_ok
@@ -36,7 +39,8 @@ _ZERO = b"\x00"
 
 PayloadPacker = Callable[[Any], bytes]
 FieldsPacker = Callable[[Sequence[Any]], bytes]
-MessageBuilder = Callable[[bytes], Any]
+FieldsUnpacker = Callable[[bytes], list[Any]]
+_T = TypeVar("_T")
 
 
 def _payload_packer(message_class: type) -> PayloadPacker:
@@ -111,12 +115,12 @@ def _fields_packer(message_class: type) -> FieldsPacker:
     return pack_fields
 
 
-def _message_builder(message_class: type) -> MessageBuilder:
-    """A function making a message object from a payload, as pymavlink's ``MAVLink.decode`` does.
+def _fields_unpacker(message_class: type) -> FieldsUnpacker:
+    """A function giving a payload's field values in constructor order, as ``MAVLink.decode`` does.
 
     The payload is zero-extended to the full length (MAVLink 2 truncates trailing zeros), unpacked
-    with the class's ``struct`` format (wire order), arrays regrouped, and the fields passed to the
-    constructor in its order.
+    with the class's ``struct`` format (wire order), arrays regrouped into lists, char arrays cut
+    at their first padding zero, and the fields put in the constructor's order.
     """
     unpack = message_class.unpacker.unpack
     size = message_class.unpacker.size
@@ -127,19 +131,54 @@ def _message_builder(message_class: type) -> MessageBuilder:
     types = dict(zip(message_class.fieldnames, message_class.fieldtypes, strict=True))
     chars = [i for i, name in enumerate(message_class.fieldnames) if types[name] == "char"]
 
-    def build(payload: bytes) -> Any:
+    def unpack_fields(payload: bytes) -> list[Any]:
         values = unpack(payload + bytes(size - len(payload)))
         fields = [
             values[start] if length == 1 else list(values[start : start + length]) for start, length in spans
         ]
         for i in chars:  # pymavlink ends strings at their first padding zero
             fields[i] = fields[i].rstrip(_ZERO)
-        return message_class(*fields)
+        return fields
 
-    return build
+    return unpack_fields
 
 
-_BUILDERS: dict[int, MessageBuilder] = {}
+class _Decoder:
+    """What decoding one message type needs, made once per type (the checks read it too)."""
+
+    __slots__ = ("crc_extra", "max_length", "message_class", "unpack_fields", "values_type")
+
+    def __init__(self, message_class: type) -> None:
+        self.message_class = message_class
+        self.crc_extra: int = message_class.crc_extra
+        self.max_length: int = message_class.unpacker.size
+        self.unpack_fields = _fields_unpacker(message_class)
+        names = list(inspect.signature(message_class.__init__).parameters)[1:]
+        self.values_type = collections.namedtuple(f"{message_class.msgname}_values", names)  # type: ignore[misc]
+
+
+_DECODERS: dict[int, _Decoder] = {}
+
+
+def _checked_frame(frame: bytes) -> tuple[_Decoder, tuple[int, ...]] | None:
+    """The decoder and header fields of a frame :func:`decode_frame` accepts, or None (see there)."""
+    end = len(frame)
+    if end < _HEADER_LEN + _CRC.size or frame[0] != MAGIC_V2:
+        return None
+    header = _HEADER.unpack_from(frame)
+    _, length, incompat, _, _, _, _, id_low, id_high = header
+    msg_id = id_low | id_high << 16
+    decoder = _DECODERS.get(msg_id)
+    if decoder is None:
+        message_class = mavlink.mavlink_map.get(msg_id)
+        if message_class is None:
+            return None
+        decoder = _DECODERS[msg_id] = _Decoder(message_class)
+    if incompat or end != _HEADER_LEN + length + _CRC.size or length > decoder.max_length:
+        return None
+    if not checksum_ok(frame, decoder.crc_extra):
+        return None
+    return decoder, header
 
 
 def decode_frame(frame: bytes) -> Any | None:
@@ -149,25 +188,56 @@ def decode_frame(frame: bytes) -> Any | None:
     another incompatibility flag, a length that does not match the header, an unknown message id,
     a payload longer than the message's, or a bad CRC.
     """
-    end = len(frame)
-    if end < _HEADER_LEN + _CRC.size or frame[0] != MAGIC_V2:
+    checked = _checked_frame(frame)
+    if checked is None:
         return None
-    _, length, incompat, compat, seq, system_id, component_id, id_low, id_high = _HEADER.unpack_from(frame)
-    msg_id = id_low | id_high << 16
-    message_class = mavlink.mavlink_map.get(msg_id)
-    if incompat or end != _HEADER_LEN + length + _CRC.size or message_class is None:
-        return None
-    if length > message_class.unpacker.size or not checksum_ok(frame, message_class.crc_extra):
-        return None
-    builder = _BUILDERS.get(msg_id)
-    if builder is None:
-        builder = _BUILDERS[msg_id] = _message_builder(message_class)
-    message = builder(frame[_HEADER_LEN : end - _CRC.size])
-    message._header = mavlink.MAVLink_header(msg_id, incompat, compat, length, seq, system_id, component_id)
+    decoder, (_, length, incompat, compat, seq, system_id, component_id, id_low, id_high) = checked
+    message = decoder.message_class(*decoder.unpack_fields(frame[_HEADER_LEN : -_CRC.size]))
+    message._header = mavlink.MAVLink_header(
+        id_low | id_high << 16, incompat, compat, length, seq, system_id, component_id
+    )
     message._msgbuf = frame
-    message._crc = _CRC.unpack_from(frame, end - _CRC.size)[0]
+    message._crc = frame[-2] | frame[-1] << 8  # little-endian, as the checksum went on the wire
     message._signed = False
     return message
+
+
+def decode_frame_values(frame: bytes) -> tuple[type, tuple[Any, ...]] | None:
+    """The message class and field values of a frame :func:`decode_frame` accepts, or None.
+
+    For a receiver that only reads a message's fields (the SITL's setpoint handler, once per
+    vehicle per control period): no message or header object is made. The values are a named
+    tuple in the constructor's order whose names are the message's attribute names, holding what
+    :func:`decode_frame` passes to the constructor (char arrays as raw bytes, arrays as lists).
+    """
+    checked = _checked_frame(frame)
+    if checked is None:
+        return None
+    decoder = checked[0]
+    return decoder.message_class, decoder.values_type._make(
+        decoder.unpack_fields(frame[_HEADER_LEN : -_CRC.size])
+    )
+
+
+def _decode_whole_frames(
+    data: bytes, message_ids: frozenset[int], decode: Callable[[bytes], _T | None]
+) -> list[_T] | None:
+    """``decode`` of every frame of a chunk of whole frames with ids in ``message_ids``, else None."""
+    decoded = []
+    offset, end = 0, len(data)
+    while offset < end:
+        if end - offset < _HEADER_LEN + _CRC.size:
+            return None
+        frame_end = offset + _HEADER_LEN + data[offset + 1] + _CRC.size
+        msg_id = data[offset + 7] | data[offset + 8] << 8 | data[offset + 9] << 16
+        if msg_id not in message_ids or frame_end > end:
+            return None
+        one = decode(data[offset:frame_end])
+        if one is None:
+            return None
+        decoded.append(one)
+        offset = frame_end
+    return decoded
 
 
 def decode_whole_frames(data: bytes, message_ids: frozenset[int]) -> list[Any] | None:
@@ -177,21 +247,19 @@ def decode_whole_frames(data: bytes, message_ids: frozenset[int]) -> list[Any] |
         The decoded messages in order (as :func:`decode_frame` makes them), or None when the chunk
         holds anything else: the caller then gives it to pymavlink's parser.
     """
-    messages = []
-    offset, end = 0, len(data)
-    while offset < end:
-        if end - offset < _HEADER_LEN + _CRC.size:
-            return None
-        frame_end = offset + _HEADER_LEN + data[offset + 1] + _CRC.size
-        msg_id = data[offset + 7] | data[offset + 8] << 8 | data[offset + 9] << 16
-        if msg_id not in message_ids or frame_end > end:
-            return None
-        message = decode_frame(data[offset:frame_end])
-        if message is None:
-            return None
-        messages.append(message)
-        offset = frame_end
-    return messages
+    return _decode_whole_frames(data, message_ids, decode_frame)
+
+
+def decode_whole_frame_values(
+    data: bytes, message_ids: frozenset[int]
+) -> list[tuple[type, tuple[Any, ...]]] | None:
+    """:func:`decode_whole_frames` as :func:`decode_frame_values` gives each frame: classes and values.
+
+    Returns:
+        ``(message class, field values)`` per frame in order, or None when the chunk holds
+        anything else (the caller then gives it to pymavlink's parser).
+    """
+    return _decode_whole_frames(data, message_ids, decode_frame_values)
 
 
 class Framer:

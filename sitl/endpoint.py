@@ -2,11 +2,12 @@
 
 Incoming bytes are decoded with pymavlink's ``parse_buffer`` on whole chunks, one parser per peer
 (:mod:`sitl.transport` says which peer sent them); a chunk that is only whole setpoint frames
-(the lockstep case) takes :func:`protocols.mavlink_framing.decode_whole_frames` instead. Each message goes to
-the handler of its type in :attr:`VehicleEndpoint.handlers`. Handlers talk to the vehicle only
-through the ``Fleet`` contract (ARCHITECTURE.md) and queue replies as pymavlink message objects,
-which are framed into bytes at the network edge (:meth:`VehicleEndpoint.send`,
-:mod:`protocols.mavlink_framing`).
+(the lockstep case) takes :func:`protocols.mavlink_framing.decode_whole_frame_values` instead, and
+its handler gets the setpoint's field values (named as the message's attributes) rather than a
+message object. Each message goes to the handler of its type in :attr:`VehicleEndpoint.handlers`.
+Handlers talk to the vehicle only through the ``Fleet`` contract (ARCHITECTURE.md) and queue
+replies as pymavlink message objects, which are framed into bytes at the network edge
+(:meth:`VehicleEndpoint.send`, :mod:`protocols.mavlink_framing`).
 
 Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
 system, malformed setpoints and unknown commands are dropped or refused, and counted in
@@ -22,7 +23,7 @@ from typing import Any
 
 from protocols import frames
 from protocols.mavlink_dialect import mavlink
-from protocols.mavlink_framing import Framer, decode_whole_frames
+from protocols.mavlink_framing import Framer, decode_whole_frame_values
 from protocols.mavlink_profile import (
     AUTOPILOT_COMPONENT_ID,
     DEFAULT_MESSAGE_RATES_HZ,
@@ -132,10 +133,10 @@ class VehicleEndpoint:
         """Decode a chunk received from ``peer`` and dispatch every complete message in it."""
         parser = self._parsers.get(peer)
         if parser is None or parser.buf_len() == 0:
-            decoded = decode_whole_frames(data, _FAST_DECODED)
+            decoded = decode_whole_frame_values(data, _FAST_DECODED)
             if decoded is not None:
-                for message in decoded:
-                    self._dispatch(message)
+                for message_class, values in decoded:
+                    self._deliver(message_class.msgname, values)
                 return
         if parser is None:
             parser = mavlink.MAVLink(None, self.system_id, AUTOPILOT_COMPONENT_ID)
@@ -197,6 +198,10 @@ class VehicleEndpoint:
         if isinstance(message, mavlink.MAVLink_unknown):
             self.counters.unknown_messages += 1
             return
+        self._deliver(name, message)
+
+    def _deliver(self, name: str, message: Any) -> None:
+        """Hand a well-formed message (an object, or field values by name) to its handler."""
         self.counters.messages += 1
         target = getattr(message, "target_system", 0)
         if target not in (0, self.system_id):
@@ -232,7 +237,8 @@ class VehicleEndpoint:
         Honours type_mask: bit 7 ignores the attitude, bit 6 the thrust (the vehicle keeps the
         previous value), bits 0–2 the body rates. The onboard attitude loop takes setpoint
         derivatives as zero, so body rates may only be ignored or zero: a rate command is refused.
-        A refused setpoint is counted and changes nothing, not even the lockstep echo.
+        A refused setpoint is counted and changes nothing, not even the lockstep echo. ``message``
+        is a pymavlink message or, on the whole-frames path, its field values by the same names.
         """
         mask = int(message.type_mask)
         euler: tuple[float, float, float] | None = None

@@ -1,5 +1,6 @@
 """The lean framer gives byte-for-byte pymavlink's frames, for every message the SITL sends, and the
-lean deframer pymavlink's messages for the chunks it accepts (and refuses every other chunk)."""
+lean deframers pymavlink's messages (or their fields) for the chunks they accept, and refuse every
+other chunk."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 
 from protocols.frames import GeoPoint
 from protocols.mavlink_dialect import mavlink
-from protocols.mavlink_framing import Framer, decode_whole_frames
+from protocols.mavlink_framing import Framer, decode_whole_frame_values, decode_whole_frames
 from protocols.world import World
 from sitl import messages
 from sitl.factory import build_fleet
@@ -105,23 +106,37 @@ def _signed(data: bytes) -> bytes:
     return data[:2] + bytes((data[2] | mavlink.MAVLINK_IFLAG_SIGNED,)) + data[3:] + bytes(13)
 
 
-@pytest.mark.parametrize(
-    "mangle",
-    [
-        lambda d: d[:-1],  # the last frame is cut short
-        lambda d: d[:5],  # only part of a header
-        lambda d: d[:-3] + bytes((d[-3] ^ 1,)) + d[-2:],  # a payload bit flipped: bad CRC
-        _signed,
-        lambda d: b"\x00" + d,  # a stray byte first
-        lambda d: (
-            d + Framer(255, 190).frame(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
-        ),  # another type
-        lambda d: _mavlink1_setpoint() + d,  # a MAVLink 1 frame first
-    ],
-)
+_MANGLES = [
+    lambda d: d[:-1],  # the last frame is cut short
+    lambda d: d[:5],  # only part of a header
+    lambda d: d[:-3] + bytes((d[-3] ^ 1,)) + d[-2:],  # a payload bit flipped: bad CRC
+    _signed,
+    lambda d: b"\x00" + d,  # a stray byte first
+    lambda d: d + Framer(255, 190).frame(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)),  # another type
+    lambda d: _mavlink1_setpoint() + d,  # a MAVLink 1 frame first
+]
+
+
+@pytest.mark.parametrize("mangle", _MANGLES)
 def test_deframer_refuses_every_other_chunk(mangle) -> None:
     data, _ = _setpoints(3, seed=2)
     assert decode_whole_frames(mangle(data), _SETPOINT_IDS) is None
+
+
+def test_values_deframer_gives_pymavlinks_fields_for_whole_setpoint_frames() -> None:
+    data, expected = _setpoints(6, seed=3)
+    decoded = decode_whole_frame_values(data, _SETPOINT_IDS)
+    assert decoded is not None
+    assert len(decoded) == len(expected) == 6
+    for (message_class, values), theirs in zip(decoded, expected, strict=True):
+        assert message_class is type(theirs)
+        assert {"mavpackettype": theirs.get_type(), **values._asdict()} == theirs.to_dict()
+
+
+@pytest.mark.parametrize("mangle", _MANGLES)
+def test_values_deframer_refuses_every_other_chunk(mangle) -> None:
+    data, _ = _setpoints(3, seed=2)
+    assert decode_whole_frame_values(mangle(data), _SETPOINT_IDS) is None
 
 
 def _mavlink1_setpoint() -> bytes:

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import inspect
+
 import pytest
 
 from protocols.mavlink_dialect import mavlink
-from protocols.mavlink_framing import Framer, decode_frame
+from protocols.mavlink_framing import Framer, decode_frame, decode_frame_values
 
 GCS_SENDS = [
     mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3),
@@ -63,3 +65,34 @@ def test_decode_frame_leaves_to_pymavlink_what_it_cannot_judge() -> None:
     v1 = bytes(VEHICLE_SENDS[1].pack(mav1, force_mavlink1=True))
     for frame in (bad_crc, signed, cut, unknown, v1, b""):
         assert decode_frame(frame) is None
+
+
+def _constructor_values(message: mavlink.MAVLink_message) -> dict[str, object]:
+    """What ``message`` was made from, by constructor name (char arrays as raw bytes)."""
+    names = list(inspect.signature(type(message).__init__).parameters)[1:]
+    return {name: getattr(message, f"_{name}_raw", getattr(message, name)) for name in names}
+
+
+@pytest.mark.parametrize("message", VEHICLE_SENDS + GCS_SENDS, ids=lambda m: m.get_type())
+def test_decode_frame_values_gives_the_fields_decode_frame_builds_its_message_from(
+    message: mavlink.MAVLink_message,
+) -> None:
+    frame = _pymavlink_frames([message], 2, 1)[0]
+    decoded = decode_frame_values(frame)
+    assert decoded is not None
+    message_class, values = decoded
+    assert message_class is type(message)
+    expected = decode_frame(frame)
+    assert values._asdict() == _constructor_values(expected)
+    assert message_class(*values).to_dict() == expected.to_dict()
+
+
+def test_decode_frame_values_refuses_what_decode_frame_refuses() -> None:
+    good = _pymavlink_frames([GCS_SENDS[3]], 255, 190)[0]
+    bad_crc = good[:-1] + bytes([good[-1] ^ 0xFF])
+    signed = bytes([good[0], good[1], 0x01]) + good[3:]
+    long_header = bytes([good[0], good[1] + 1]) + good[2:]
+    unknown = good[:7] + bytes([0xFF, 0xFF, 0xFF]) + good[10:]
+    for frame in (bad_crc, signed, long_header, unknown, good[:-1], good[:11], b""):
+        assert decode_frame(frame) is None
+        assert decode_frame_values(frame) is None
