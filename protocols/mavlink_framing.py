@@ -8,14 +8,14 @@ format, CRC extra) and pymavlink's CRC function, about three times faster. The i
 check that both give identical frames for every message the simulator sends.
 
 Incoming, pymavlink's byte-by-byte parser costs about 25 µs per SET_ATTITUDE_TARGET, the one
-message every offboard vehicle receives every control period. :func:`decode_whole_frames` decodes
-a chunk that is nothing but whole, unsigned MAVLink 2 frames of a few known message types with a
-good CRC into the same message objects; anything else (a partial frame, a bad CRC, a signed or
-MAVLink 1 frame, another message type) makes it return None, and the caller hands the chunk to
-pymavlink as before, so every edge case keeps pymavlink's handling. The tests check that both
-give equal messages. A receiver that only reads the fields takes :func:`decode_whole_frame_values`
-instead: the same frames and checks, the field values without the message objects (about a third
-of the cost of a decode is making those objects).
+message every offboard vehicle receives every control period. :func:`decode_frame` decodes one
+whole, unsigned MAVLink 2 frame with a good CRC into the message object pymavlink makes (the GCS
+link's handled messages); anything else (a partial frame, a bad CRC, a signed or MAVLink 1 frame)
+makes it return None, and the caller hands the bytes to pymavlink, so every edge case keeps
+pymavlink's handling. A receiver that only reads the fields (the SITL's setpoints) takes
+:func:`decode_frame_values` / :func:`decode_whole_frame_values` instead: the same checks, the field
+values without the message objects (about a third of the cost of a decode is making those
+objects). The tests check that both give what pymavlink gives.
 
 Unsigned MAVLink 2 only: the SITL does not sign its frames.
 """
@@ -27,7 +27,7 @@ import inspect
 import operator
 import struct
 from collections.abc import Callable, Sequence
-from typing import Any, TypeVar
+from typing import Any
 
 from protocols.mavlink_dialect import frame_checksum, mavlink
 from protocols.mavlink_frames import MAGIC_V2, checksum_ok
@@ -40,7 +40,6 @@ _ZERO = b"\x00"
 PayloadPacker = Callable[[Any], bytes]
 FieldsPacker = Callable[[Sequence[Any]], bytes]
 FieldsUnpacker = Callable[[bytes], list[Any]]
-_T = TypeVar("_T")
 
 
 def _payload_packer(message_class: type) -> PayloadPacker:
@@ -219,10 +218,17 @@ def decode_frame_values(frame: bytes) -> tuple[type, tuple[Any, ...]] | None:
     )
 
 
-def _decode_whole_frames(
-    data: bytes, message_ids: frozenset[int], decode: Callable[[bytes], _T | None]
-) -> list[_T] | None:
-    """``decode`` of every frame of a chunk of whole frames with ids in ``message_ids``, else None."""
+def decode_whole_frame_values(
+    data: bytes, message_ids: frozenset[int]
+) -> list[tuple[type, tuple[Any, ...]]] | None:
+    """The frames of a chunk of whole unsigned MAVLink 2 frames with ids in ``message_ids``, as
+    :func:`decode_frame_values` gives each: ``(message class, field values)`` in order.
+
+    Returns:
+        The frames' classes and values, or None when the chunk holds anything else (a partial
+        frame, another id, a frame :func:`decode_frame_values` refuses): the caller then gives it
+        to pymavlink's parser.
+    """
     decoded = []
     offset, end = 0, len(data)
     while offset < end:
@@ -232,34 +238,12 @@ def _decode_whole_frames(
         msg_id = data[offset + 7] | data[offset + 8] << 8 | data[offset + 9] << 16
         if msg_id not in message_ids or frame_end > end:
             return None
-        one = decode(data[offset:frame_end])
+        one = decode_frame_values(data[offset:frame_end])
         if one is None:
             return None
         decoded.append(one)
         offset = frame_end
     return decoded
-
-
-def decode_whole_frames(data: bytes, message_ids: frozenset[int]) -> list[Any] | None:
-    """The messages of a chunk of whole unsigned MAVLink 2 frames with ids in ``message_ids``.
-
-    Returns:
-        The decoded messages in order (as :func:`decode_frame` makes them), or None when the chunk
-        holds anything else: the caller then gives it to pymavlink's parser.
-    """
-    return _decode_whole_frames(data, message_ids, decode_frame)
-
-
-def decode_whole_frame_values(
-    data: bytes, message_ids: frozenset[int]
-) -> list[tuple[type, tuple[Any, ...]]] | None:
-    """:func:`decode_whole_frames` as :func:`decode_frame_values` gives each frame: classes and values.
-
-    Returns:
-        ``(message class, field values)`` per frame in order, or None when the chunk holds
-        anything else (the caller then gives it to pymavlink's parser).
-    """
-    return _decode_whole_frames(data, message_ids, decode_frame_values)
 
 
 class Framer:

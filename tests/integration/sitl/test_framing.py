@@ -9,7 +9,7 @@ import pytest
 
 from protocols.frames import GeoPoint
 from protocols.mavlink_dialect import mavlink
-from protocols.mavlink_framing import Framer, decode_whole_frame_values, decode_whole_frames
+from protocols.mavlink_framing import Framer, decode_whole_frame_values
 from protocols.world import World
 from sitl import messages
 from sitl.factory import build_fleet
@@ -88,20 +88,6 @@ def _setpoints(count: int, seed: int) -> tuple[bytes, list[mavlink.MAVLink_messa
     return b"".join(frames), mavlink.MAVLink(None).parse_buffer(b"".join(frames))
 
 
-def test_deframer_gives_pymavlink_messages_for_whole_setpoint_frames() -> None:
-    data, expected = _setpoints(6, seed=1)
-    decoded = decode_whole_frames(data, _SETPOINT_IDS)
-    assert decoded is not None
-    assert len(decoded) == len(expected) == 6
-    for mine, theirs in zip(decoded, expected, strict=True):
-        assert mine.to_dict() == theirs.to_dict()
-        assert (mine.get_srcSystem(), mine.get_srcComponent(), mine.get_seq()) == (
-            theirs.get_srcSystem(),
-            theirs.get_srcComponent(),
-            theirs.get_seq(),
-        )
-
-
 def _signed(data: bytes) -> bytes:
     return data[:2] + bytes((data[2] | mavlink.MAVLINK_IFLAG_SIGNED,)) + data[3:] + bytes(13)
 
@@ -115,12 +101,6 @@ _MANGLES = [
     lambda d: d + Framer(255, 190).frame(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)),  # another type
     lambda d: _mavlink1_setpoint() + d,  # a MAVLink 1 frame first
 ]
-
-
-@pytest.mark.parametrize("mangle", _MANGLES)
-def test_deframer_refuses_every_other_chunk(mangle) -> None:
-    data, _ = _setpoints(3, seed=2)
-    assert decode_whole_frames(mangle(data), _SETPOINT_IDS) is None
 
 
 def test_values_deframer_gives_pymavlinks_fields_for_whole_setpoint_frames() -> None:
