@@ -14,7 +14,9 @@ agent thread hands its loop over with :meth:`StepDriver.run`, which blocks until
 and raises, on the agent's thread, whatever ended it. A call of the loop that blocks (a command
 waiting for its acknowledgement, an epoch announcement not yet received) holds up the other
 agents of the process for that long; it does not deadlock them, as what it waits for comes from
-outside the process's steps.
+outside the process's steps. A wait for the links polls briefly before it sleeps while waits are
+short (:meth:`StepDriver._select`): in lockstep the simulator's answer comes sooner than a sleeping
+thread wakes.
 """
 
 from __future__ import annotations
@@ -33,6 +35,10 @@ from gcs.neighbours import NeighbourChannel
 
 # How often every loop's housekeeping runs (stop requests, link loss, heartbeats, step deadlines).
 _HOUSEKEEPING_PERIOD_S = 0.05
+# A wait for the links first polls for this long before it sleeps, as long as waits have been
+# shorter than _SHORT_WAIT_S (see StepDriver._select).
+_SPIN_S = 0.0005
+_SHORT_WAIT_S = 0.002
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,7 @@ class StepDriver:
         os.set_blocking(self._wake_write, False)
         # A byte is in the pipe and not yet drained (a plain flag: its reads and writes are atomic).
         self._poked = False
+        self._spinning = True  # the last waits were short: poll before sleeping (see _select)
 
     def run(self, loop: StepLoop) -> None:
         """Run ``loop`` until it is over; raises what ended it otherwise (on the calling thread)."""
@@ -156,7 +163,7 @@ class StepDriver:
                     selector.register(run.loop.fileno(), selectors.EVENT_READ, run)
                     self._call(run, active, selector, self._advance)
                 timeout_s = 0.0 if self._woken else _HOUSEKEEPING_PERIOD_S
-                for key, _ in selector.select(timeout_s):
+                for key, _ in self._select(selector, timeout_s):
                     if key.data is None:  # drained before the flag is cleared: no wake-up is lost
                         with contextlib.suppress(BlockingIOError):
                             os.read(self._wake_read, 4096)
@@ -174,6 +181,30 @@ class StepDriver:
                         self._call(run, active, selector, self._housekept)
         finally:
             selector.close()
+
+    def _select(
+        self, selector: selectors.BaseSelector, timeout_s: float
+    ) -> list[tuple[selectors.SelectorKey, int]]:
+        """``selector.select(timeout_s)``, polling for up to :data:`_SPIN_S` first while waits are short.
+
+        In lockstep the simulator answers a step in a few hundred microseconds, and a thread put to
+        sleep for that long costs about as much again to wake (S1: 17.0-20.1x real time sleeping at
+        once, 20.5-22.0x polling first, six alternated runs each; grids of 16 and 64 unchanged).
+        A wait that took longer than :data:`_SHORT_WAIT_S` (telemetry paced in real time) turns
+        the polling off until waits are short again, so a real-time run polls for at most one
+        :data:`_SPIN_S` per control period.
+        """
+        start_s = time.perf_counter()
+        if timeout_s > 0.0 and self._spinning:
+            end_s = start_s + _SPIN_S
+            while not (events := selector.select(0.0)) and time.perf_counter() < end_s:
+                pass
+            if events:
+                return events
+        events = selector.select(timeout_s)
+        if timeout_s > 0.0:
+            self._spinning = time.perf_counter() - start_s < _SHORT_WAIT_S
+        return events
 
     def _call(self, run: _Run, active: set[_Run], selector: selectors.BaseSelector, step: object) -> None:
         """Call ``step(run)``; end the run when it raises or its loop is over."""
