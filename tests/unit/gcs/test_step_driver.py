@@ -6,6 +6,7 @@ neighbour channel); the real loops run in every mission test.
 
 from __future__ import annotations
 
+import selectors
 import socket
 import threading
 from collections.abc import Callable
@@ -186,3 +187,21 @@ def test_the_driver_serves_again_after_its_last_loop_ended(neighbours: Neighbour
         thread.join(WAIT_S)
         assert ended == [None]
         loop.close()
+
+
+def test_waits_poll_before_sleeping_only_while_they_are_short() -> None:
+    driver = StepDriver()
+    link, vehicle = socket.socketpair()
+    selector = selectors.DefaultSelector()
+    selector.register(link, selectors.EVENT_READ)
+    try:
+        assert driver._spinning
+        assert driver._select(selector, 0.01) == []  # nothing came for 10 ms: a long wait
+        assert not driver._spinning
+        vehicle.send(b"k")
+        assert len(driver._select(selector, 1.0)) == 1  # answered at once: short again
+        assert driver._spinning
+    finally:
+        selector.close()
+        link.close()
+        vehicle.close()
