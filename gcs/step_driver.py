@@ -160,8 +160,7 @@ class StepDriver:
                         return
                 for run in incoming:
                     active.add(run)
-                    selector.register(run.loop.fileno(), selectors.EVENT_READ, run)
-                    self._call(run, active, selector, self._advance)
+                    self._call(run, active, selector, functools.partial(self._started, selector))
                 timeout_s = 0.0 if self._woken else _HOUSEKEEPING_PERIOD_S
                 for key, _ in self._select(selector, timeout_s):
                     if key.data is None:  # drained before the flag is cleared: no wake-up is lost
@@ -179,6 +178,14 @@ class StepDriver:
                     next_housekeeping_s = now_s + _HOUSEKEEPING_PERIOD_S
                     for run in list(active):
                         self._call(run, active, selector, self._housekept)
+        except BaseException as error:  # a fault of the driver itself: no agent may wait forever
+            with self._lock:
+                stranded, self._incoming = active | set(self._incoming), []
+                self._thread = None
+            for run in stranded:
+                run.error = RuntimeError(f"the step driver failed: {error!r}")
+                run.done.set()
+            raise
         finally:
             selector.close()
 
@@ -215,8 +222,13 @@ class StepDriver:
         except BaseException as error:  # delivered to the agent's thread, never lost
             run.error = error
         active.discard(run)
-        selector.unregister(run.loop.fileno())
+        with contextlib.suppress(KeyError, ValueError):  # it ended before it was registered
+            selector.unregister(run.loop.fileno())
         run.done.set()
+
+    def _started(self, selector: selectors.BaseSelector, run: _Run) -> None:
+        selector.register(run.loop.fileno(), selectors.EVENT_READ, run)
+        self._advance(run)
 
     def _pumped(self, run: _Run) -> None:
         run.loop.pump()

@@ -205,3 +205,21 @@ def test_waits_poll_before_sleeping_only_while_they_are_short() -> None:
         selector.close()
         link.close()
         vehicle.close()
+
+
+def test_a_loop_whose_link_cannot_be_waited_on_ends_with_that_error_and_others_fly(
+    neighbours: Neighbours,
+) -> None:
+    driver = StepDriver()
+    broken, flying = ScriptedLoop(neighbours, 1), ScriptedLoop(neighbours, 1)
+    broken.link.close()  # fileno() is now -1: the selector refuses it
+    thread, ended = _run_in_thread(driver, broken)
+    thread.join(WAIT_S)
+    assert len(ended) == 1 and isinstance(ended[0], ValueError)
+    thread, ended = _run_in_thread(driver, flying)
+    flying.vehicle.send(b"k")
+    neighbours.fire(1000)
+    thread.join(WAIT_S)
+    assert ended == [None]
+    broken.close()
+    flying.close()
