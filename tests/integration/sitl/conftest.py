@@ -167,6 +167,16 @@ def arm_guided(connection: Any, target: int) -> None:
 
 def take_off(connection: Any, target: int, altitude_m: float) -> Any:
     """Command a takeoff and wait until LOCAL_POSITION_NED is within 0.3 m of the altitude."""
+    command_take_off(connection, target, altitude_m)
+    return wait_for_altitude(connection, altitude_m)
+
+
+def command_take_off(connection: Any, target: int, altitude_m: float) -> None:
+    """Command a takeoff to ``altitude_m``; the ACK must be ACCEPTED."""
     ack = command(connection, target, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude_m)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED, ack
+
+
+def wait_for_altitude(connection: Any, altitude_m: float) -> Any:
+    """The first LOCAL_POSITION_NED within 0.3 m of ``altitude_m``."""
     return wait_for(connection, "LOCAL_POSITION_NED", lambda m: abs(-m.z - altitude_m) < 0.3, timeout_s=60)

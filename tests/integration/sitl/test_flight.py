@@ -14,12 +14,14 @@ from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterM
 from protocols.world import World
 from tests.integration.sitl.conftest import (
     arm_guided,
+    command_take_off,
     newest,
     read_param,
     take_off,
     tcp_client,
     udp_listener,
     wait_for,
+    wait_for_altitude,
 )
 
 pytestmark = pytest.mark.integration
@@ -58,8 +60,12 @@ def test_two_vehicles_over_tcp_and_udp_take_off_and_pitch_north(sitl_factory: An
         arm_guided(link, sysid)
         heartbeat = wait_for(link, "HEARTBEAT", lambda m: m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         assert heartbeat.custom_mode == CopterMode.GUIDED
+    # Both take-offs are commanded before either climb is waited for: a link left unread for a
+    # whole climb (at 20x real time) fills its UDP receive buffer, and the kernel drops the ACK.
     for sysid, link in links.items():
-        take_off(link, sysid, 5.0)
+        command_take_off(link, sysid, 5.0)
+    for link in links.values():
+        wait_for_altitude(link, 5.0)
 
     pitch_rad = math.radians(-5.0)
     thrust = {sysid: _hover_thrust(link, sysid, pitch_rad) for sysid, link in links.items()}
