@@ -606,7 +606,7 @@ class _Steps:
             agent._check_neighbours_reached(self.channel, t_ms * 1000)
         agent._send_ground_setpoint(self.router, t_ms)
         if self._arming is None and not self._armed:
-            self._arming = self.router.start_command(*arm_command())
+            self._arming = PendingCommand(self.router, *arm_command())
         self._poll_arming()
 
     def _poll_arming(self) -> None:

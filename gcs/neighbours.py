@@ -532,29 +532,30 @@ class NeighbourChannel:
                 return
         wake()
 
-    def _lacking(self, t_us: int, exact: bool) -> frozenset[int]:
-        """Current neighbours without a state of step ``t_us`` (``exact``) or of it or later (lock held)."""
+    def _lacks(self, t_us: int, exact: bool) -> Callable[[int], bool]:
+        """Whether a vehicle has no state of step ``t_us`` (``exact``), or none of it or later (lock held)."""
         if exact:
             by_step = self._store.by_step
-            return frozenset(n for n in self._neighbours if t_us not in by_step.get(n, ()))
+            return lambda n: t_us not in by_step.get(n, ())
         latest = self._store.latest
-        return frozenset(n for n in self._neighbours if n not in latest or latest[n][0].t_us < t_us)
+        return lambda n: n not in latest or latest[n][0].t_us < t_us
+
+    def _lacking(self, t_us: int, exact: bool) -> frozenset[int]:
+        """Current neighbours without the state a wait for step ``t_us`` needs (lock held)."""
+        lacks = self._lacks(t_us, exact)
+        return frozenset(n for n in self._neighbours if lacks(n))
 
     def _step_ready(self, t_us: int, exact: bool) -> Callable[[], bool]:
         """The condition (lock held) that ends a wait for step ``t_us``: complete, or one missing left.
 
         It is evaluated at every state a waiting channel receives, so it builds nothing.
         """
-        gone, by_step, latest = self._store.gone, self._store.by_step, self._store.latest
+        gone, lacks = self._store.gone, self._lacks(t_us, exact)
 
         def ready() -> bool:
             complete = True
             for n in self._neighbours:
-                if (
-                    (t_us not in by_step.get(n, ()))
-                    if exact
-                    else (n not in latest or latest[n][0].t_us < t_us)
-                ):
+                if lacks(n):
                     if n in gone:
                         return True
                     complete = False

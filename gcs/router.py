@@ -242,26 +242,10 @@ class Router:
             LinkTimeoutError: no ACK after all retries.
             CommandError: the vehicle refused (with ``check``).
         """
-        pending = self.start_command(command, params, retries=retries, timeout_s=timeout_s, check=check)
+        pending = PendingCommand(self, command, params, retries=retries, timeout_s=timeout_s, check=check)
         while (result := pending.poll()) is None:
             self.pump(pending.remaining_s())
         return result
-
-    def start_command(
-        self,
-        command: int,
-        params: tuple[float, ...] = (),
-        *,
-        retries: int = 3,
-        timeout_s: float = 1.0,
-        check: bool = True,
-    ) -> PendingCommand:
-        """Send COMMAND_LONG now and return its wait, for a caller that must not block on it.
-
-        The caller keeps pumping the link (the ACK is dispatched like any message) and polls the
-        returned :class:`PendingCommand`; the arguments are those of :meth:`command_long`.
-        """
-        return PendingCommand(self, command, params, retries=retries, timeout_s=timeout_s, check=check)
 
     def arm(self, *, force: bool = False, timeout_s: float = 1.0) -> None:
         """Arm the motors (raises :class:`CommandError` when the vehicle refuses)."""
@@ -316,19 +300,21 @@ def arm_command(*, force: bool = False) -> tuple[int, tuple[float, ...]]:
 
 
 class PendingCommand:
-    """A COMMAND_LONG sent and its COMMAND_ACK awaited, resent after each timeout (see
-    :meth:`Router.command_long`). It advances only when polled; the router's pump delivers the ACK.
+    """A COMMAND_LONG sent at once and its COMMAND_ACK awaited, resent after each timeout, for a
+    caller that must not block on it (the arguments are those of :meth:`Router.command_long`,
+    which is this and a pump loop). It advances only when polled; the router's pump delivers the
+    ACK like any message.
     """
 
     def __init__(
         self,
         router: Router,
         command: int,
-        params: tuple[float, ...],
+        params: tuple[float, ...] = (),
         *,
-        retries: int,
-        timeout_s: float,
-        check: bool,
+        retries: int = 3,
+        timeout_s: float = 1.0,
+        check: bool = True,
     ) -> None:
         self._router = router
         self._command = command

@@ -28,6 +28,7 @@ import os
 import selectors
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -213,10 +214,12 @@ class StepDriver:
             self._spinning = time.perf_counter() - start_s < _SHORT_WAIT_S
         return events
 
-    def _call(self, run: _Run, active: set[_Run], selector: selectors.BaseSelector, step: object) -> None:
+    def _call(
+        self, run: _Run, active: set[_Run], selector: selectors.BaseSelector, step: Callable[[_Run], None]
+    ) -> None:
         """Call ``step(run)``; end the run when it raises or its loop is over."""
         try:
-            step(run)  # type: ignore[operator]
+            step(run)
             if not run.loop.over:
                 return
         except BaseException as error:  # delivered to the agent's thread, never lost

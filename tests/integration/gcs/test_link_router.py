@@ -8,7 +8,7 @@ from collections.abc import Iterator
 import pytest
 
 from gcs.link import LinkClosedError, VehicleLink
-from gcs.router import CommandError, LinkTimeoutError, Router, arm_command
+from gcs.router import CommandError, LinkTimeoutError, PendingCommand, Router, arm_command
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MASS_KG, CopterMode
@@ -110,7 +110,7 @@ def test_a_started_command_is_polled_without_blocking_and_in_progress_waits_for_
     router, sink = logged
     answers = iter([mavlink.MAV_RESULT_IN_PROGRESS])
     vehicle.command_result = lambda _cmd: next(answers)
-    pending = router.start_command(*arm_command(), timeout_s=5.0)
+    pending = PendingCommand(router, *arm_command(), timeout_s=5.0)
     assert pending.poll() is None  # nothing has been read yet: no wait, no answer
     while not any(m.get_type() == "COMMAND_ACK" for m in sink):
         router.pump(1.0)

@@ -107,6 +107,17 @@ def _run_in_thread(
     return thread, ended
 
 
+def _fly_one_step(
+    driver: StepDriver, loop: ScriptedLoop, neighbours: Neighbours
+) -> list[BaseException | None]:
+    """Run a one-step ``loop``: its telemetry, its neighbours' wake-up; how it ended."""
+    thread, ended = _run_in_thread(driver, loop)
+    loop.vehicle.send(b"k")
+    neighbours.fire(1000)
+    thread.join(WAIT_S)
+    return ended
+
+
 @pytest.fixture
 def neighbours() -> Neighbours:
     return Neighbours()
@@ -181,11 +192,7 @@ def test_the_driver_serves_again_after_its_last_loop_ended(neighbours: Neighbour
     driver = StepDriver()
     for _ in range(2):
         loop = ScriptedLoop(neighbours, 1)
-        thread, ended = _run_in_thread(driver, loop)
-        loop.vehicle.send(b"k")
-        neighbours.fire(1000)
-        thread.join(WAIT_S)
-        assert ended == [None]
+        assert _fly_one_step(driver, loop, neighbours) == [None]
         loop.close()
 
 
@@ -216,10 +223,6 @@ def test_a_loop_whose_link_cannot_be_waited_on_ends_with_that_error_and_others_f
     thread, ended = _run_in_thread(driver, broken)
     thread.join(WAIT_S)
     assert len(ended) == 1 and isinstance(ended[0], ValueError)
-    thread, ended = _run_in_thread(driver, flying)
-    flying.vehicle.send(b"k")
-    neighbours.fire(1000)
-    thread.join(WAIT_S)
-    assert ended == [None]
+    assert _fly_one_step(driver, flying, neighbours) == [None]
     broken.close()
     flying.close()
