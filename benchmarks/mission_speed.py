@@ -28,8 +28,8 @@ from pathlib import Path
 
 import yaml
 
-from gcs.agent_runner import AgentsMode
-from gcs.supervisor import RunResult, Supervisor
+from gcs.agents.runner import AgentsMode
+from gcs.run.supervisor import RunResult, Supervisor
 from protocols.errors import UserError
 
 S1 = Path(__file__).resolve().parents[1] / "missions" / "paper-s1-diamond.yaml"

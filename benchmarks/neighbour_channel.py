@@ -29,7 +29,7 @@ import time
 
 import zenoh
 
-from gcs.neighbours import ChannelConfig, NeighbourChannel
+from gcs.agents.neighbours import ChannelConfig, NeighbourChannel
 from protocols.codec import (
     FormationEpoch,
     NeighbourState,

@@ -1,5 +1,5 @@
 """How fast the tlogs of a run are read: pymavlink's reader (the old path, kept here as the reference)
-and ``gcs.telemetry.read_tlog`` side by side, on the same files, with a check that both give
+and ``gcs.results.telemetry.read_tlog`` side by side, on the same files, with a check that both give
 identical telemetry.
 
 Run by hand:
@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.logs import TlogWriter, sysid_of_tlog, tlog_path
-from gcs.telemetry import (
+from gcs.results.logs import TlogWriter, sysid_of_tlog, tlog_path
+from gcs.results.telemetry import (
     PWM_MIN_US,
     PWM_SPAN_US,
     ROTOR_COUNT,
@@ -163,7 +163,7 @@ class _Reader:
 
 
 def read_tlog_pymavlink(path: str | Path, sysid: int | None = None) -> VehicleTelemetry:
-    """The old ``gcs.telemetry.read_tlog``: every message through pymavlink's tlog reader.
+    """The old ``gcs.results.telemetry.read_tlog``: every message through pymavlink's tlog reader.
 
     The reference the new reader must equal bit for bit (same arguments, results and UserErrors).
     """

@@ -7,7 +7,7 @@ bytes themselves with :func:`frame_size`, judge a frame with :func:`checksum_ok`
 what they use (:func:`wire_dtype`, :meth:`TlogFrames.fields`).
 
 A tlog is a sequence of records: an 8-byte big-endian timestamp in microseconds, then one MAVLink
-frame (see :mod:`gcs.logs`). :func:`read_tlog_frames` returns the good frames of chosen message
+frame (see :mod:`gcs.results.logs`). :func:`read_tlog_frames` returns the good frames of chosen message
 types in the order, and with the contents, that ``mavutil.mavlink_connection(path).recv_msg()``
 (pymavlink 2.4's ``mavmmaplog``) returns them, damaged logs included. pymavlink reads a record's
 stamp, then as many bytes as its parser asks for; garbage becomes BAD_DATA up to the next start

@@ -33,8 +33,10 @@ from protocols.mission_file import Document, describe, format_path, read_mission
 from protocols.mission_models import (
     NAME_PATTERN,
     SITL,
+    AutopilotSettings,
     CompleteTopology,
     Formation,
+    FrameSettings,
     Gains,
     Outputs,
     Planner,
@@ -90,6 +92,8 @@ class Mission(Section):
         faults: faults the built-in SITL injects (a vehicle that goes silent in flight), to test
             how the swarm copes.
         vehicle_model: mass and thrust of every vehicle, where its own ``model`` leaves a field out.
+        frame: where the mission frame sits on the Earth, and the start-position tolerance.
+        autopilot: how the autopilots are treated (profile, parameters, readiness).
     """
 
     swarm: Annotated[str, Field(pattern=NAME_PATTERN, max_length=64)]
@@ -111,6 +115,8 @@ class Mission(Section):
     zenoh: Zenoh = Zenoh()
     faults: list[SilenceFault] = Field(default_factory=list)
     vehicle_model: VehicleModel = VehicleModel()
+    frame: FrameSettings = FrameSettings()
+    autopilot: AutopilotSettings = AutopilotSettings()
 
     @model_validator(mode="before")
     @classmethod

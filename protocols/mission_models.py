@@ -24,6 +24,9 @@ NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_-]*$"
 # pymavlink connection strings the GCS accepts for an attached vehicle (see mavutil.mavlink_connection).
 CONNECTION_PREFIXES = ("tcp:", "tcpin:", "udp:", "udpin:", "udpout:", "udpbcast:", "/dev/", "COM")
 SITL = "sitl"
+# What flies a vehicle: ``auto`` reads it from HEARTBEAT (and AUTOPILOT_VERSION, which tells the
+# built-in SITL from ArduPilot); the others force a profile (gcs/vehicle/profiles.py).
+AutopilotKind = Literal["auto", "ardupilot", "px4", "builtin_sitl"]
 
 
 class Section(BaseModel):
@@ -56,6 +59,7 @@ class Vehicle(Section):
         initial_position_m: ENU start position; for SITL vehicles where the simulator puts them.
         initial_yaw_deg: start heading in the paper's convention (0 faces east, counter-clockwise).
         model: overrides the mission's ``vehicle_model`` for this vehicle.
+        autopilot: overrides ``autopilot.kind`` for this vehicle.
     """
 
     system_id: Annotated[int, Field(ge=1, le=254)]
@@ -65,6 +69,7 @@ class Vehicle(Section):
     initial_position_m: Vec3
     initial_yaw_deg: float = 0.0
     model: VehicleModel | None = None
+    autopilot: AutopilotKind | None = None
 
     @field_validator("connection")
     @classmethod
@@ -232,6 +237,8 @@ class Safety(Section):
         geofence: optional box the swarm must stay in.
         link_loss_timeout_s: silence after which a vehicle's MAVLink link counts as lost.
         neighbour_max_age_s: oldest neighbour state a real-time agent still uses.
+        max_touchdown_speed_mps: an autopilot's report of hitting the ground faster than this
+            (ArduPilot SITL's "SIM Hit ground at X m/s") counts as a collision.
         hold_s: how long the swarm holds in the air, once an unmapped obstacle blocks its flight,
             before it lands where it is (time for an operator to see the report).
     """
@@ -244,6 +251,7 @@ class Safety(Section):
     link_loss_timeout_s: PositiveFloat = 2.0
     neighbour_max_age_s: PositiveFloat = 0.5
     hold_s: PositiveFloat = 5.0
+    max_touchdown_speed_mps: PositiveFloat = 1.5
 
 
 class Timing(Section):
@@ -311,7 +319,7 @@ class Planner(Section):
 
 
 class Zenoh(Section):
-    """The neighbour channel's session (see ChannelConfig in gcs/neighbours.py).
+    """The neighbour channel's session (see ChannelConfig in gcs/agents/neighbours.py).
 
     Attributes:
         mode: ``peer`` (no router needed on one machine) or ``client`` (through a router).
@@ -332,3 +340,50 @@ class Zenoh(Section):
         if self.mode == "client" and not self.connect:
             raise ValueError("mode 'client' needs at least one endpoint in connect (the router)")
         return self
+
+
+class GeodeticPoint(Section):
+    """A WGS84 point: latitude and longitude in degrees, altitude in metres above mean sea level."""
+
+    lat_deg: Annotated[float, Field(ge=-90.0, le=90.0)]
+    lon_deg: Annotated[float, Field(ge=-180.0, le=180.0)]
+    alt_m: Annotated[float, Field(ge=-1000.0, le=10000.0)]
+
+
+class FrameSettings(Section):
+    """Where the mission frame sits on the Earth, and how far a vehicle may stand from its start.
+
+    Attributes:
+        origin: the WGS84 point of the mission frame's (0, 0, 0) (x east, y north, z up). None:
+            the first leader's home (where it stands at preflight) minus its
+            ``initial_position_m``, so the leader stands exactly on its start.
+        start_tolerance_m: preflight refuses a vehicle standing farther than this from its
+            ``initial_position_m`` (horizontal and vertical together), naming the distances.
+        adopt_start_positions: instead of refusing, take where each vehicle stands as its start
+            (the plan is computed from there).
+    """
+
+    origin: GeodeticPoint | None = None
+    start_tolerance_m: PositiveFloat = 1.0
+    adopt_start_positions: bool = False
+
+
+class AutopilotSettings(Section):
+    """How the GCS treats the vehicles' autopilots (gcs/vehicle/profiles.py).
+
+    Attributes:
+        kind: the profile of every vehicle without its own ``autopilot``; ``auto`` detects it.
+        configure: the GCS may set the autopilot parameters its profile needs (ArduPilot:
+            ``GUID_OPTIONS`` bit 3 so that thrust is thrust, and the GCS failsafe); without it
+            a vehicle whose parameters differ is refused in preflight, naming them.
+        gcs_failsafe: what a vehicle does when the GCS stops talking to it, where the profile
+            can set it (ArduPilot ``FS_GCS_ENABLE``; PX4 ``COM_OF_LOSS_T``/``COM_OBL_RC_ACT``):
+            ``land`` or ``rtl``; ``keep`` leaves the autopilot's own setting.
+        readiness_timeout_s: how long preflight waits for a position estimate, the EKF origin
+            and the pre-arm checks (a freshly booted ArduPilot needs about 45 s).
+    """
+
+    kind: AutopilotKind = "auto"
+    configure: bool = False
+    gcs_failsafe: Literal["land", "rtl", "keep"] = "land"
+    readiness_timeout_s: PositiveFloat = 120.0

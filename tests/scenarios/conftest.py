@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gcs.supervisor import RunResult, Supervisor
+from gcs.run.supervisor import RunResult, Supervisor
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 

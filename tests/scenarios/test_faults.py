@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from gcs.cli import main
-from gcs.supervisor import Supervisor
-from gcs.telemetry import read_tlog
+from gcs.cli.main import main
+from gcs.results.telemetry import read_tlog
+from gcs.run.supervisor import Supervisor
 from protocols.errors import UserError
 from tests.scenarios.conftest import MISSIONS, edited_mission, refused_endpoint, s1_with_f3_unreachable
 

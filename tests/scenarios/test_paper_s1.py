@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from gcs.supervisor import RunResult
+from gcs.run.supervisor import RunResult
 from tests.scenarios.conftest import Flight
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]

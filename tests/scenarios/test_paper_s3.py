@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.supervisor import RunResult
-from gcs.telemetry import read_tlog
+from gcs.results.telemetry import read_tlog
+from gcs.run.supervisor import RunResult
 from tests.scenarios.conftest import Flight, assert_passed_safely
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]

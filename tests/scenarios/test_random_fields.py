@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.supervisor import RunResult, Supervisor
+from gcs.run.supervisor import RunResult, Supervisor
 from protocols.errors import UserError
 from protocols.world import Segment
 from tests.scenarios.conftest import Flight, assert_passed_safely

@@ -1,7 +1,7 @@
 """A NeighbourChannel in its own process, driven by JSON lines on stdin, answering on stdout.
 
 Run as ``python peer_driver.py '<json options>'``; options are ``swarm``, ``sysid``, ``neighbours``
-and the :class:`gcs.neighbours.ChannelConfig` fields. It prints ``{"ready": ...}`` once the
+and the :class:`gcs.agents.neighbours.ChannelConfig` fields. It prints ``{"ready": ...}`` once the
 channel is open, then one JSON answer per command:
 
 * ``{"op": "publish", "t_us": T}``: publish a state of step T (position encodes sysid and T);
@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import sys
 
-from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
+from gcs.agents.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
 from protocols.codec import NeighbourState, Role
 
 

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
-from gcs.neighbours import ChannelConfig, NeighbourChannel, PresenceKind, StepTimeoutError
+from gcs.agents.neighbours import ChannelConfig, NeighbourChannel, PresenceKind, StepTimeoutError
 from protocols import keys
 from protocols.codec import FormationEpoch, encode_epoch, encode_state
 from tests.integration.channel.conftest import loopback_endpoint

@@ -10,7 +10,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
+from gcs.agents.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
 from protocols.codec import FormationEpoch
 from protocols.mavlink_profile import GCS_SYSTEM_ID
 from tests.integration.channel.conftest import loopback_endpoint

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from gcs.neighbours import ChannelConfig, NeighbourChannel
+from gcs.agents.neighbours import ChannelConfig, NeighbourChannel
 from protocols.errors import UserError
 from tests.integration.channel.conftest import loopback_endpoint
 

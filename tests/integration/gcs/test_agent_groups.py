@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs.agent_runner import AgentsMode
-from gcs.supervisor import Supervisor
+from gcs.agents.runner import AgentsMode
+from gcs.run.supervisor import Supervisor
 from protocols.errors import UserError
 from tests.scenarios.conftest import MISSIONS, refused_endpoint, s1_with_f3_unreachable
 

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from gcs.link import RawFrame, Received, VehicleLink
+from gcs.vehicle.link import RawFrame, Received, VehicleLink
 from protocols.mavlink_dialect import mavlink
 
 pytestmark = pytest.mark.integration

@@ -7,8 +7,8 @@ from collections.abc import Iterator
 
 import pytest
 
-from gcs.link import LinkClosedError, VehicleLink
-from gcs.router import CommandError, LinkTimeoutError, PendingCommand, Router, arm_command
+from gcs.vehicle.link import LinkClosedError, VehicleLink
+from gcs.vehicle.router import CommandError, LinkTimeoutError, PendingCommand, Router, arm_command
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MASS_KG, CopterMode

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.flight_plan import NOMINAL_START_T_US, flight_plan
-from gcs.flight_program import start_epoch
-from gcs.results import read_timeline
-from gcs.timeline import epoch_record
+from gcs.flight.plan import NOMINAL_START_T_US, flight_plan
+from gcs.flight.program import start_epoch
+from gcs.results.report import read_timeline
+from gcs.run.timeline import epoch_record
 from protocols.codec import decode_epoch, encode_epoch
 from protocols.mission import load_mission
 

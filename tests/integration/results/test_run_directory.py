@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from gcs.cli import main
-from gcs.link import VehicleLink
-from gcs.logs import TlogWriter, tlog_path
-from gcs.results import METRICS_FILENAME, RunSpec, compute_metrics, load_run, metrics_json
-from gcs.telemetry import read_tlog
+from gcs.cli.main import main
+from gcs.results.logs import TlogWriter, tlog_path
+from gcs.results.report import METRICS_FILENAME, RunSpec, compute_metrics, load_run, metrics_json
+from gcs.results.telemetry import read_tlog
+from gcs.vehicle.link import VehicleLink
 from protocols.mavlink_dialect import mavlink, mavutil
 from tests.unit.gcs import results_synthetic as synthetic
 

@@ -2,7 +2,7 @@
 
 The swarm: leader 1 at ``(0, t·SPEED, ALT)``; followers 2..4 on diamond offsets with an error along
 x that decays as ``E0 exp(−t/TAU)``, so the convergence time is ``TAU ln(E0 / 0.1)``. Messages are
-packed with pymavlink and written through :class:`gcs.logs.TlogWriter` at 50 Hz, like the SITL.
+packed with pymavlink and written through :class:`gcs.results.logs.TlogWriter` at 50 Hz, like the SITL.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.logs import TlogWriter, tlog_path
+from gcs.results.logs import TlogWriter, tlog_path
 from protocols.frames import enu_to_ned, euler_ned_from_paper
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MAX_THRUST_N, CopterMode

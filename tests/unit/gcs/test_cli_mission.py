@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.cli import main
+from gcs.cli.main import main
 from tests.unit.protocols.test_mission import PAPER_MISSIONS
 from tests.unit.protocols.test_mission_bad import BAD_MISSIONS, MISSING, expectations
 

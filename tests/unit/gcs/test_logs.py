@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.logs import TlogWriter, sysid_of_tlog, tlog_path
+from gcs.results.logs import TlogWriter, sysid_of_tlog, tlog_path
 from protocols.mavlink_dialect import mavlink, mavutil
 
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gcs.flight_plan import NOMINAL_START_T_US
-from gcs.flight_program import FlightProgram
-from gcs.obstacle_watch import ObstacleWatch
+from gcs.flight.obstacle_watch import ObstacleWatch
+from gcs.flight.plan import NOMINAL_START_T_US
+from gcs.flight.program import FlightProgram
 from protocols.mission import Mission
 
 S1 = Path(__file__).resolve().parents[3] / "missions" / "paper-s1-diamond.yaml"

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from gcs.plots import DPI, render_figures
-from gcs.results import RunSpec, load_run
+from gcs.results.plots import DPI, render_figures
+from gcs.results.report import RunSpec, load_run
 from protocols.world import Circle, Polygon, Segment
 from tests.unit.gcs import results_synthetic as synthetic
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs.flight_plan import NOMINAL_START_T_US
-from gcs.flight_program import FlightProgram
-from gcs.hold import Hold
-from gcs.replan import hold_epoch, replan
+from gcs.flight.hold import Hold
+from gcs.flight.plan import NOMINAL_START_T_US
+from gcs.flight.program import FlightProgram
+from gcs.flight.replan import hold_epoch, replan
 from protocols.mission import Mission
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from gcs.core.metrics import merged_windows
-from gcs.results import read_timeline, spec_from_mission
+from gcs.results.report import read_timeline, spec_from_mission
 from protocols.errors import UserError
 from protocols.mission import load_mission
 

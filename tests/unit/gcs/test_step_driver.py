@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import pytest
 
-from gcs.step_driver import StepDriver, StepNeed
+from gcs.agents.step_driver import StepDriver, StepNeed
 
 WAIT_S = 10.0
 

@@ -1,4 +1,5 @@
-"""The I/O-free execution of a plan's phases (gcs.switching) and `swarm-gcs check` running the planner."""
+"""The I/O-free execution of a plan's phases (gcs.flight.switching), and `swarm-gcs check` running
+the planner."""
 
 from __future__ import annotations
 
@@ -9,12 +10,12 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs.cli import main
+from gcs.cli.main import main
 from gcs.core.metrics import Epoch
 from gcs.core.plan_epochs import formation_epoch
 from gcs.core.polyline import Polyline
-from gcs.flight_plan import flight_plan
-from gcs.switching import PhaseSchedule, check_epoch_topology, mission_plan
+from gcs.flight.plan import flight_plan
+from gcs.flight.switching import PhaseSchedule, check_epoch_topology, mission_plan
 from protocols.errors import UserError
 from protocols.mission import Mission, load_mission
 

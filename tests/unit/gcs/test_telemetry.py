@@ -14,8 +14,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from benchmarks.tlog_read import differences, read_tlog_pymavlink
-from gcs.logs import TlogWriter
-from gcs.telemetry import VehicleTelemetry, read_tlog, wind_enu_from_wind_message
+from gcs.results.logs import TlogWriter
+from gcs.results.telemetry import VehicleTelemetry, read_tlog, wind_enu_from_wind_message
 from protocols import mavlink_frames
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink, mavutil

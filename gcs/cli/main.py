@@ -14,9 +14,9 @@ from protocols.errors import UserError
 # drive, lets every part own its CLI without this file knowing their options.
 COMMAND_MODULES = (
     "sitl.cli",
-    "gcs.cli_mission",
-    "gcs.cli_run",
-    "gcs.cli_plot",
+    "gcs.cli.mission",
+    "gcs.cli.run",
+    "gcs.cli.plot",
 )
 
 
@@ -43,7 +43,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"swarm-gcs {args.command}: interrupted", file=sys.stderr)
         return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -7,13 +7,13 @@ we clear the timestamp's two low bits (pymavlink reads them back as a link id).
 
 Why our own writer rather than ``mavfile.setup_logfile``: pymavlink logs only inside
 ``recv_msg``, which parses byte by byte (about 23k msg/s here); our link frames whole reads itself
-(``gcs.link``: it decodes only the messages the GCS handles) and never passes through it, so
+(``gcs.vehicle.link``: it decodes only the messages the GCS handles) and never passes through it, so
 nothing would be logged. The writer takes each valid frame from the link instead, decoded or not,
 and keeps its bytes as received (``get_msgbuf()``), so the log is what the vehicle sent.
 
 Time: the record timestamp comes from an injected clock (wall clock by default, as tlogs
 conventionally carry; the supervisor may pass the simulated clock). Nothing downstream depends on
-it: :mod:`gcs.telemetry` and the metrics use the messages' own ``time_boot_ms``.
+it: :mod:`gcs.results.telemetry` and the metrics use the messages' own ``time_boot_ms``.
 """
 
 from __future__ import annotations

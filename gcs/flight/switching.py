@@ -5,7 +5,7 @@ so every agent recomputes the same plan from the mission file). :class:`PhaseSch
 from the plan and the start step alone:
 
 - the swarm leader's reference: the climb, then the plan's collision-free path
-  (:func:`gcs.flight_plan.flight_plan` with the plan);
+  (:func:`gcs.flight.plan.flight_plan` with the plan);
 - the leader's progress ``s(t)`` along that path, metres: the arc its reference has covered at
   time ``t`` (the reference stops at every corner, so ``s`` lags ``cruise_speed × t``; measuring
   progress on the reference itself keeps every phase where the planner put it along the path);
@@ -49,7 +49,7 @@ from gcs.core.plan_epochs import formation_epoch
 from gcs.core.planner import plan_mission
 from gcs.core.planner_mission import planner_config_from_mission
 from gcs.core.reference import ReferenceSample
-from gcs.flight_plan import HOLD_AT_GOAL_S, FlightPlan, flight_plan, whole_step
+from gcs.flight.plan import HOLD_AT_GOAL_S, FlightPlan, flight_plan, whole_step
 from protocols.codec import FormationEpoch
 from protocols.errors import UserError
 from protocols.graph import check_leader_paths
@@ -188,7 +188,7 @@ class PhaseSchedule:
         return MovingOffsets(offsets, rates, curvatures)
 
     def offsets_track(self, index: int, sample_us: int = 200_000) -> dict | None:
-        """The moving slots of epoch ``index`` once formed, for ``epochs.jsonl`` (``gcs.results``).
+        """The moving slots of epoch ``index`` once formed, for ``epochs.jsonl`` (``gcs.results.report``).
 
         From the end of its transition to the next switch (or the landing), every ``sample_us``;
         None when every team of the phase flies fixed ("enu") offsets.

@@ -9,7 +9,7 @@ reports. Every vehicle watches, not only the leader: a follower passing closer s
 
 A detected obstacle blocks the flight when the rest of the planned flight (every vehicle's slot,
 from this step to the landing, as every agent computes it from the mission) passes within the
-obstacle margin of it. The agent then holds (``gcs.agent``); one that does not block is only
+obstacle margin of it. The agent then holds (``gcs.agents.agent``); one that does not block is only
 noted.
 
 The index of a sighting is the obstacle's index in the program's mission: after a re-plan the
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.flight_program import FlightProgram
+from gcs.flight.program import FlightProgram
 from protocols.geometry import obstacle_clearance
 from protocols.world import Obstacle
 

@@ -1,5 +1,5 @@
 """The run's epoch and phase timeline as the supervisor writes it (``epochs.jsonl``, schema in
-:mod:`gcs.results`).
+:mod:`gcs.results.report`).
 
 Kept in memory and rewritten whole at every change (a few dozen lines), because a hold changes the
 past of the file: epochs announced for switches the holding swarm never made are dropped, and the
@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from gcs.results import HOLD_PHASE, LAND_PHASE
+from gcs.results.report import HOLD_PHASE, LAND_PHASE
 from protocols.codec import FormationEpoch
 
 

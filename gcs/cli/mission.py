@@ -13,7 +13,7 @@ def _check(args: argparse.Namespace) -> int:
     """Validate each mission and plan its obstacles; print ``ok``, its summary and the plan's phases,
     or every problem (a mission the planner cannot solve says "no feasible path: ..."). 1 if any failed.
     """
-    from gcs.switching import mission_plan
+    from gcs.flight.switching import mission_plan
     from protocols.mission import load_mission
 
     failed = False

@@ -23,7 +23,7 @@ NOMINAL_START_T_US = 5_000_000
 A fixed start makes two runs of a mission identical to the microsecond whatever the wall-clock
 time preflight took (agents as threads or as processes alike); the simulator idles at real time
 before it, so this leaves a few seconds of wall time for connecting and preflight. A swarm that
-takes longer starts later (see ``gcs.supervisor``).
+takes longer starts later (see ``gcs.run.supervisor``).
 """
 HOLD_AT_GOAL_S = 2.0
 """How long the leader's reference rests at the goal before the descent (the goal is judged there)."""

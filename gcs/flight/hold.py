@@ -1,6 +1,6 @@
 """A vehicle's hold: what it flies once an unmapped obstacle has blocked the swarm's flight.
 
-Every agent holds from the hold epoch's step (:mod:`gcs.replan`): it switches no more formations
+Every agent holds from the hold epoch's step (:mod:`gcs.flight.replan`): it switches no more formations
 and keeps the epoch's offsets; a team leader brakes its reference to rest
 (:class:`gcs.core.braking.BrakingReference`). After ``safety.hold_s`` in the air the flight goes on
 with the re-planned program when there is one. Otherwise the swarm descends in formation, the
@@ -18,8 +18,8 @@ import numpy as np
 
 from gcs.core.braking import BrakingReference
 from gcs.core.reference import LeaderReference, ReferenceSample
-from gcs.flight_plan import SETTLE_ON_GROUND_S, reference_profile, whole_step
-from gcs.flight_program import FlightProgram
+from gcs.flight.plan import SETTLE_ON_GROUND_S, reference_profile, whole_step
+from gcs.flight.program import FlightProgram
 from protocols.mission import Mission
 
 Offsets = dict[int, tuple[float, float, float]]
@@ -72,7 +72,7 @@ class Hold:
             pos_enu_m: the vehicle's measured position: a follower times its own descent from it.
             offsets_m: the offsets in force at ``t_us``.
             reference: this vehicle's reference at ``t_us`` if it leads a team, else None.
-            replanned: the program after the hold (:func:`gcs.replan.replan`), or why there is none.
+            replanned: the program after the hold (:func:`gcs.flight.replan.replan`), or why there is none.
             cause: what made it hold, for the report.
             detected: this vehicle's own sighting caused the hold.
         """

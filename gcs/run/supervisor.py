@@ -8,7 +8,7 @@ channel as an observer (system id 255) to see the agents' published states. When
 has done its preflight it announces formation epoch 0 with the start step; it
 writes the epoch and phase timeline (``epochs.jsonl``) and a copy of the mission beside the tlogs
 the agents write, shows a progress line, lands everyone on Ctrl-C or at the time limit, and at the
-end has :mod:`gcs.results` compute ``metrics.json`` and the figures from the logs. The run fails
+end has :mod:`gcs.results.report` compute ``metrics.json`` and the figures from the logs. The run fails
 (with the reason) on a preflight problem, a lost vehicle, a collision, a missed goal or the time
 limit.
 """
@@ -28,17 +28,18 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.agent import AgentOutcome, AgentSettings
-from gcs.agent_runner import AgentRunner, AgentsMode
-from gcs.flight_plan import NOMINAL_START_T_US
-from gcs.flight_program import FlightProgram
-from gcs.hold import Hold
-from gcs.neighbours import ChannelConfig, NeighbourChannel
-from gcs.replan import replan
-from gcs.results import CRUISE_PHASE, EPOCHS_FILENAME, LAND_PHASE, TAKEOFF_PHASE, process_run
-from gcs.sitl_process import SitlProcess
-from gcs.switching import mission_plan
-from gcs.timeline import Timeline
+from gcs.agents.agent import AgentOutcome, AgentSettings
+from gcs.agents.neighbours import ChannelConfig, NeighbourChannel
+from gcs.agents.runner import AgentRunner, AgentsMode
+from gcs.flight.hold import Hold
+from gcs.flight.plan import NOMINAL_START_T_US
+from gcs.flight.program import FlightProgram
+from gcs.flight.replan import replan
+from gcs.flight.switching import mission_plan
+from gcs.results.process import process_run
+from gcs.results.report import CRUISE_PHASE, EPOCHS_FILENAME, LAND_PHASE, TAKEOFF_PHASE
+from gcs.run.sitl_process import SitlProcess
+from gcs.run.timeline import Timeline
 from protocols.codec import FormationEpoch
 from protocols.errors import UserError
 from protocols.mavlink_profile import GCS_SYSTEM_ID
@@ -104,7 +105,7 @@ class Supervisor:
         out_dir: the run directory; default the mission's ``outputs.directory``.
         agents: ``"threads"`` (one process), ``"processes"`` (one ``swarm-gcs agent`` each) or
             ``"groups[:K]"`` (K ``swarm-gcs agent`` processes of contiguous system ids); see
-            :class:`gcs.agent_runner.AgentsMode`.
+            :class:`gcs.agents.runner.AgentsMode`.
         progress: where to write the live progress line (None: nowhere).
         on_progress: called with the simulated time (s) at every progress tick (tests inject faults).
     """
@@ -295,7 +296,7 @@ class Supervisor:
     def _wait_ready(self, channel: NeighbourChannel, sysids: tuple[int, ...]) -> int:
         """Wait until every agent has done its preflight (it then publishes states); the start step.
 
-        The start is :data:`gcs.agent.NOMINAL_START_T_US` when the swarm is ready well before it
+        The start is :data:`gcs.agents.agent.NOMINAL_START_T_US` when the swarm is ready well before it
         (so runs replay exactly), else a little after the newest step seen.
 
         Raises:

@@ -2,7 +2,7 @@
 
 A run directory holds what the supervisor wrote during the mission:
 
-* ``vehicle-<sysid>.tlog``: every message received from each vehicle (see :mod:`gcs.logs`);
+* ``vehicle-<sysid>.tlog``: every message received from each vehicle (see :mod:`gcs.results.logs`);
 * ``mission.yaml``: a copy of the mission file (goal, obstacles, margins, gusts, formation rules);
 * ``epochs.jsonl``: the epoch and phase timeline, one JSON object per line, in time order:
 
@@ -79,8 +79,8 @@ from pathlib import Path
 import numpy as np
 
 from gcs.core import metrics
-from gcs.logs import TLOG_SUFFIX, sysid_of_tlog
-from gcs.telemetry import VehicleTelemetry, read_tlog
+from gcs.results.logs import TLOG_SUFFIX, sysid_of_tlog
+from gcs.results.telemetry import VehicleTelemetry, read_tlog
 from protocols.errors import UserError
 from protocols.mavlink_profile import PARAM_MAX_THRUST_N
 from protocols.mission import Mission, load_mission
@@ -530,18 +530,3 @@ def write_metrics(run: Run) -> Path:
     path = run.directory / METRICS_FILENAME
     path.write_text(metrics_json(compute_metrics(run)), encoding="utf-8")
     return path
-
-
-def process_run(run_dir: str | Path, figures: bool = True, spec: RunSpec | None = None) -> list[Path]:
-    """Write ``metrics.json`` and (optionally) the figures of a run directory; returns the files written.
-
-    This is the one call the supervisor makes at the end of a mission, and what
-    ``swarm-gcs plot DIR`` runs.
-    """
-    run = load_run(run_dir, spec)
-    written = [write_metrics(run)]
-    if figures:
-        from gcs.plots import render_figures  # matplotlib costs ~0.5 s to import
-
-        written += render_figures(run)
-    return written

@@ -1,6 +1,6 @@
 """``swarm-gcs run MISSION`` (fly a mission, judge it from the logs) and ``swarm-gcs agent`` (the
 agents of one or more vehicles as threads of their own process, as the run starts them with
-``--agents processes`` or ``--agents groups[:K]``; see :mod:`gcs.agent_runner`)."""
+``--agents processes`` or ``--agents groups[:K]``; see :mod:`gcs.agents.runner`)."""
 
 from __future__ import annotations
 
@@ -82,7 +82,7 @@ def register(subparsers: Any) -> None:
 
 def run_command(args: argparse.Namespace) -> int:
     """Fly the mission; 0 on success, 1 with the reasons on failure."""
-    from gcs.supervisor import Supervisor, print_progress
+    from gcs.run.supervisor import Supervisor, print_progress
 
     supervisor = Supervisor(
         args.mission,
@@ -110,9 +110,9 @@ def agent_command(args: argparse.Namespace) -> int:
     come): its outcome, or ``{"sysid": S, "error": "..."}`` when it failed preflight (also written
     to stderr).
     """
-    from gcs.agent import AgentSettings
-    from gcs.agent_runner import ThreadAgents
-    from gcs.neighbours import ChannelConfig
+    from gcs.agents.agent import AgentSettings
+    from gcs.agents.neighbours import ChannelConfig
+    from gcs.agents.runner import ThreadAgents
     from protocols.mission import load_mission
     from protocols.mission_models import SITL
 

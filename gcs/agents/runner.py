@@ -12,7 +12,7 @@ modes (``--agents``):
   session, so that the agents use every core without one session per vehicle.
 
 An agent process prints one JSON line on stdout per vehicle as soon as that vehicle's agent ends:
-its outcome (the fields of :class:`gcs.agent.AgentOutcome`), or ``{"sysid": S, "error": "..."}``
+its outcome (the fields of :class:`gcs.agents.agent.AgentOutcome`), or ``{"sysid": S, "error": "..."}``
 when it failed without one (preflight). Its stderr goes to ``agent-<first sysid>.log`` in the run
 directory. A process that dies leaves its remaining vehicles without an outcome: the supervisor
 reports each of them lost.
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Protocol
 
-from gcs.agent import Agent, AgentOutcome, AgentSettings
+from gcs.agents.agent import Agent, AgentOutcome, AgentSettings
 from protocols.errors import UserError
 from protocols.mission import Mission
 

@@ -11,7 +11,7 @@ the GCS process (a thread) or as its own process (``swarm-gcs agent``). Its life
    telemetry stamp k, read own state(k) → publish it → wait for the neighbours' state(k)
    (lockstep) or take their latest with the age limit (real time) → ``control_step`` → send
    SET_ATTITUDE_TARGET echoing ``time_boot_ms``; adopt a new epoch at its switch step;
-4. at the end of the leader's reference (the schedule of :mod:`gcs.flight_plan`, which every agent
+4. at the end of the leader's reference (the schedule of :mod:`gcs.flight.plan`, which every agent
    computes identically from the mission) switch to LAND and wait for the vehicle to disarm.
 
 A neighbour that stops publishing within the link-loss timeout, a lost own link, or a stop request
@@ -28,23 +28,23 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs.agents.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
+from gcs.agents.step_driver import StepNeed, step_driver
 from gcs.core.gains import ControlConfig
 from gcs.core.reference import ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
-from gcs.flight_plan import (
+from gcs.flight.hold import Hold
+from gcs.flight.obstacle_watch import ObstacleWatch
+from gcs.flight.plan import (
     control_config,
     leader_hops_of,
 )
-from gcs.flight_program import FlightProgram
-from gcs.hold import Hold
-from gcs.link import LinkClosedError, VehicleLink
-from gcs.logs import TlogWriter, tlog_path
-from gcs.neighbours import ChannelConfig, NeighbourChannel, StepTimeoutError
-from gcs.obstacle_watch import ObstacleWatch
-from gcs.replan import hold_epoch, replan
-from gcs.router import CommandError, LinkTimeoutError, PendingCommand, Router, arm_command
-from gcs.step_driver import StepNeed, step_driver
-from gcs.switching import MovingOffsets, check_epoch_topology, mission_plan
+from gcs.flight.program import FlightProgram
+from gcs.flight.replan import hold_epoch, replan
+from gcs.flight.switching import MovingOffsets, check_epoch_topology, mission_plan
+from gcs.results.logs import TlogWriter, tlog_path
+from gcs.vehicle.link import LinkClosedError, VehicleLink
+from gcs.vehicle.router import CommandError, LinkTimeoutError, PendingCommand, Router, arm_command
 from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
 from protocols.errors import UserError
 from protocols.frames import (
@@ -623,7 +623,7 @@ class _Flight:
     leader's tracks that team's planned path), look for unmapped obstacles, publish the state
     (:meth:`begin`); then, with the neighbours' states of the step, control and answer the vehicle
     (:meth:`finish`). An unmapped obstacle across the flight brings a hold epoch
-    (:mod:`gcs.replan`): the swarm holds, then flies on with the re-planned program, or descends
+    (:mod:`gcs.flight.replan`): the swarm holds, then flies on with the re-planned program, or descends
     and lands (``_FlightEnded`` with status ``held``).
     """
 

@@ -1,9 +1,9 @@
 """What the swarm flies from a start step: one program, the same in every agent and the supervisor.
 
-A program is the swarm leader's flight plan (:mod:`gcs.flight_plan`) and, for a mission with
-obstacles, the phase schedule of its obstacle plan (:mod:`gcs.switching`), with its formation
+A program is the swarm leader's flight plan (:mod:`gcs.flight.plan`) and, for a mission with
+obstacles, the phase schedule of its obstacle plan (:mod:`gcs.flight.switching`), with its formation
 epochs numbered from ``first_epoch``. The flight begins with the program of the mission file
-(epochs from 0); a re-plan in flight (:mod:`gcs.replan`) starts another one whose epochs follow
+(epochs from 0); a re-plan in flight (:mod:`gcs.flight.replan`) starts another one whose epochs follow
 the hold's, so that epoch numbers keep increasing over the whole run as the channel requires.
 Pure: every agent derives the same program from the same inputs.
 """
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 from gcs.core.plan import Plan
 from gcs.core.reference import ReferenceSample
-from gcs.flight_plan import FlightPlan, flight_plan
-from gcs.switching import MovingOffsets, PhaseSchedule
+from gcs.flight.plan import FlightPlan, flight_plan
+from gcs.flight.switching import MovingOffsets, PhaseSchedule
 from protocols.codec import FormationEpoch
 from protocols.mission import Mission
 

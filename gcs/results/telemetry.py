@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gcs.logs import sysid_of_tlog
+from gcs.results.logs import sysid_of_tlog
 from protocols.errors import UserError
 from protocols.frames import euler_paper_from_ned, ned_to_enu
 from protocols.mavlink_dialect import mavlink

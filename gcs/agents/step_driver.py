@@ -6,7 +6,7 @@ in a hand-over of the GIL. With 64 agents in one process those hand-overs were m
 of a step: a 64-vehicle grid spent a third of its CPU in the kernel (about 110 futex calls per
 vehicle per step, measured with ``strace -c``) and ran at 0.5-0.6x real time. The driver waits on
 everything at once instead: one selector over every vehicle link, and the channels'
-:meth:`~gcs.neighbours.NeighbourChannel.notify_when_step` wake-ups, which in-process arrive on
+:meth:`~gcs.agents.neighbours.NeighbourChannel.notify_when_step` wake-ups, which in-process arrive on
 the driver's own thread (a state published by one agent is delivered inside its ``put``).
 
 The agent keeps its step logic (:class:`StepLoop`); the driver only decides when to call it. An
@@ -32,7 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
-from gcs.neighbours import NeighbourChannel
+from gcs.agents.neighbours import NeighbourChannel
 
 # How often every loop's housekeeping runs (stop requests, link loss, heartbeats, step deadlines).
 _HOUSEKEEPING_PERIOD_S = 0.05

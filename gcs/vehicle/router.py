@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from gcs.link import Received, VehicleLink
+from gcs.vehicle.link import Received, VehicleLink
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import AUTOPILOT_COMPONENT_ID, CopterMode
 

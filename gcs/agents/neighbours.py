@@ -520,7 +520,7 @@ class NeighbourChannel:
         """Call ``wake()`` once, when :meth:`wait_for_step` (``exact``) or :meth:`wait_for_step_reached`
         of ``t_us`` would return or end early (a missing neighbour left).
 
-        For a caller that waits on many things at once (:mod:`gcs.step_driver`) instead of
+        For a caller that waits on many things at once (:mod:`gcs.agents.step_driver`) instead of
         blocking a thread: it then asks with a timeout of 0. ``wake`` runs at once on this thread
         when the step is already complete, else later on the thread that completes it (zenoh's,
         or a publisher's of this process), outside the channel's lock; it must not block.

@@ -31,7 +31,7 @@ from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Polygon as PolygonPatch
 
 from gcs.core import metrics
-from gcs.results import LAND_PHASE, Run
+from gcs.results.report import LAND_PHASE, Run
 from protocols.geometry import distance_to_obstacles
 from protocols.world import Circle, Obstacle, Polygon, Segment
 

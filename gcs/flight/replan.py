@@ -23,9 +23,9 @@ import numpy as np
 from pydantic import ValidationError
 
 from gcs.core.braking import BrakingReference
-from gcs.flight_plan import reference_profile
-from gcs.flight_program import FlightProgram
-from gcs.switching import mission_plan
+from gcs.flight.plan import reference_profile
+from gcs.flight.program import FlightProgram
+from gcs.flight.switching import mission_plan
 from protocols.codec import FormationEpoch
 from protocols.errors import UserError
 from protocols.geometry import obstacle_clearance

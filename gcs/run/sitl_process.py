@@ -27,7 +27,7 @@ _STOP_TIMEOUT_S = 10.0
 LOCKSTEP_IDLE_SPEEDUP = 1.0
 """Lockstep pace while no vehicle is under offboard control (before the start, while landing).
 
-Real time keeps the preflight wall-clock budget of ``gcs.agent.NOMINAL_START_T_US`` meaningful."""
+Real time keeps the preflight wall-clock budget of ``gcs.agents.agent.NOMINAL_START_T_US`` meaningful."""
 
 
 @dataclass

@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Process the run directory and list what was written."""
-    from gcs.results import process_run
+    from gcs.results.process import process_run
 
     for path in process_run(args.directory, figures=not args.no_figures):
         print(path)

@@ -1,0 +1,1 @@
+"""The ``swarm-gcs`` command line."""

@@ -1,0 +1,1 @@
+"""A run's records and results: tlogs, telemetry read back, metrics and figures."""

@@ -1,0 +1,2 @@
+"""The vehicle-facing boundary: one MAVLink link per vehicle, its router, and what differs
+between autopilots."""
