@@ -2,13 +2,17 @@
 
 Each check returns ``(field path, sentence)`` problems; :func:`mission_problems` runs them all,
 so that a person fixing a file sees every problem in one go rather than one per attempt.
+
+The checks read a mission through :class:`MissionFields`, the sections they need typed with the
+models of protocols/mission_models.py and protocols/world.py, so this module does not import
+protocols/mission.py (whose ``Mission`` validator runs these checks): the import goes one way.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -23,15 +27,56 @@ from protocols.mission_derive import (
     topology_edges,
     vehicle_index,
 )
-from protocols.mission_models import SITL
-
-if TYPE_CHECKING:
-    from protocols.mission import Mission
+from protocols.mission_models import (
+    SITL,
+    Formation,
+    Reference,
+    Safety,
+    SilenceFault,
+    Timing,
+    Topology,
+    Vehicle,
+    VehicleModel,
+)
+from protocols.world import Obstacle
 
 # A rate's period may differ from a whole number of control periods by this fraction (rates
 # such as 0.2 Hz are not exact in binary).
 _RATE_TOLERANCE = 1e-6
 _GRAVITY_MPS2 = 9.81
+
+
+class MissionFields(Protocol):
+    """The sections of a mission the checks read; ``protocols.mission.Mission`` has them all."""
+
+    @property
+    def vehicles(self) -> list[Vehicle]: ...
+    @property
+    def vehicle_model(self) -> VehicleModel: ...
+    @property
+    def formations(self) -> dict[str, Formation]: ...
+    @property
+    def default_formation(self) -> str: ...
+    @property
+    def rotate_with_heading(self) -> bool: ...
+    @property
+    def topology(self) -> Topology: ...
+    @property
+    def reference(self) -> Reference: ...
+    @property
+    def obstacles(self) -> list[Obstacle]: ...
+    @property
+    def unmapped_obstacles(self) -> list[Obstacle]: ...
+    @property
+    def safety(self) -> Safety: ...
+    @property
+    def timing(self) -> Timing: ...
+    @property
+    def faults(self) -> list[SilenceFault]: ...
+
+    def model_dump(self) -> dict[str, Any]:
+        """Every field as plain data (pydantic's ``model_dump``), the embedded models included."""
+        ...
 
 
 def _non_finite(value: object, path: Path) -> Iterator[Path]:
@@ -45,12 +90,12 @@ def _non_finite(value: object, path: Path) -> Iterator[Path]:
             yield from _non_finite(item, (*path, index))
 
 
-def check_finite(mission: Mission) -> list[Problem]:
+def check_finite(mission: MissionFields) -> list[Problem]:
     """Every number in the mission, the embedded world models included, is finite."""
     return [(path, "expected a finite number") for path in _non_finite(mission.model_dump(), ())]
 
 
-def check_vehicles(mission: Mission) -> list[Problem]:
+def check_vehicles(mission: MissionFields) -> list[Problem]:
     """Unique system ids and names, a leader, SITL numbering, and a known mass and thrust."""
     problems: list[Problem] = []
     vehicles = mission.vehicles
@@ -80,7 +125,7 @@ def check_vehicles(mission: Mission) -> list[Problem]:
     return problems
 
 
-def check_vehicle_models(mission: Mission) -> list[Problem]:
+def check_vehicle_models(mission: MissionFields) -> list[Problem]:
     """Attached vehicles have a mass and a maximum thrust; every given thrust lifts its mass."""
     problems: list[Problem] = []
     vehicles = mission.vehicles
@@ -113,7 +158,7 @@ def check_vehicle_models(mission: Mission) -> list[Problem]:
     return problems
 
 
-def check_formations(mission: Mission) -> list[Problem]:
+def check_formations(mission: MissionFields) -> list[Problem]:
     """Every formation places every vehicle, the first leader at the origin; the default exists."""
     problems: list[Problem] = []
     if mission.default_formation not in mission.formations:
@@ -142,7 +187,7 @@ def check_formations(mission: Mission) -> list[Problem]:
     return problems
 
 
-def check_topology(mission: Mission) -> list[Problem]:
+def check_topology(mission: MissionFields) -> list[Problem]:
     """The neighbour graph's references resolve and every vehicle has a path to some leader."""
     vehicles = mission.vehicles
     default = mission.formations.get(mission.default_formation)
@@ -169,7 +214,7 @@ def check_topology(mission: Mission) -> list[Problem]:
 
 
 def _obstacle_problems(
-    mission: Mission, points: list[tuple[Path, str, tuple[float, ...]]], *, unmapped: bool = False
+    mission: MissionFields, points: list[tuple[Path, str, tuple[float, ...]]], *, unmapped: bool = False
 ) -> list[Problem]:
     margin = mission.safety.obstacle_margin_m
     problems: list[Problem] = []
@@ -192,7 +237,7 @@ def _obstacle_problems(
     return problems
 
 
-def check_geometry(mission: Mission) -> list[Problem]:
+def check_geometry(mission: MissionFields) -> list[Problem]:
     """Starts apart, starts (and goals, of mapped ones) clear of inflated obstacles, inside the geofence."""
     problems: list[Problem] = []
     vehicles = mission.vehicles
@@ -239,7 +284,7 @@ def check_geometry(mission: Mission) -> list[Problem]:
     return problems
 
 
-def check_timing(mission: Mission) -> list[Problem]:
+def check_timing(mission: MissionFields) -> list[Problem]:
     """Control period a whole number of physics steps; every rate a whole number of control periods."""
     timing = mission.timing
     problems: list[Problem] = []
@@ -267,7 +312,7 @@ def check_timing(mission: Mission) -> list[Problem]:
     return problems
 
 
-def check_faults(mission: Mission) -> list[Problem]:
+def check_faults(mission: MissionFields) -> list[Problem]:
     """Each fault names a simulated vehicle, at most once."""
     problems: list[Problem] = []
     seen: set[int] = set()
@@ -302,6 +347,6 @@ CHECKS = (
 )
 
 
-def mission_problems(mission: Mission) -> list[Problem]:
+def mission_problems(mission: MissionFields) -> list[Problem]:
     """Every cross-field problem of a mission whose fields are individually valid."""
     return [problem for check in CHECKS for problem in check(mission)]
