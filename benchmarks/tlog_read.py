@@ -34,6 +34,7 @@ import numpy as np
 
 from gcs.results.logs import TlogWriter, sysid_of_tlog, tlog_path
 from gcs.results.telemetry import (
+    GLOBAL_POSITION_SCALE,
     PWM_MIN_US,
     PWM_SPAN_US,
     ROTOR_COUNT,
@@ -83,6 +84,9 @@ class _Reader:
         self._servo_last_us = -1
         self.position = _Series(6)
         self.attitude = _Series(3)
+        self.global_position = _Series(6)
+        self.clock_stamps_us: list[int] = []
+        self.clock_records_us: list[int] = []
         self.motors = _Series(ROTOR_COUNT)
         self.wind = _Series(3)
         self.status = _Series(2)
@@ -92,6 +96,7 @@ class _Reader:
         self.handlers: dict[str, Callable[[mavlink.MAVLink_message], None]] = {
             "LOCAL_POSITION_NED": self.on_local_position_ned,
             "ATTITUDE": self.on_attitude,
+            "GLOBAL_POSITION_INT": self.on_global_position_int,
             "SERVO_OUTPUT_RAW": self.on_servo_output_raw,
             "WIND": self.on_wind,
             "HEARTBEAT": self.on_heartbeat,
@@ -100,15 +105,21 @@ class _Reader:
             "PARAM_VALUE": self.on_param_value,
         }
 
-    def _boot_time(self, time_boot_ms: int) -> float:
-        self.stream_s = max(self.stream_s, time_boot_ms / 1000.0)
-        return time_boot_ms / 1000.0
+    def _boot_time(self, msg: mavlink.MAVLink_message) -> float:
+        """The message's ``time_boot_ms`` in seconds; the stream time and the clock pair follow it."""
+        self.stream_s = max(self.stream_s, msg.time_boot_ms / 1000.0)
+        self.clock_stamps_us.append(msg.time_boot_ms * 1000)
+        self.clock_records_us.append(round(msg._timestamp * 1e6))  # the stamp's unsigned 64 bits
+        return msg.time_boot_ms / 1000.0
 
     def on_local_position_ned(self, msg: mavlink.MAVLink_message) -> None:
-        self.position.add(self._boot_time(msg.time_boot_ms), (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
+        self.position.add(self._boot_time(msg), (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
 
     def on_attitude(self, msg: mavlink.MAVLink_message) -> None:
-        self.attitude.add(self._boot_time(msg.time_boot_ms), (msg.roll, msg.pitch, msg.yaw))
+        self.attitude.add(self._boot_time(msg), (msg.roll, msg.pitch, msg.yaw))
+
+    def on_global_position_int(self, msg: mavlink.MAVLink_message) -> None:
+        self.global_position.add(self._boot_time(msg), (msg.lat, msg.lon, msg.alt, msg.vx, msg.vy, msg.vz))
 
     def on_servo_output_raw(self, msg: mavlink.MAVLink_message) -> None:
         if msg.time_usec < self._servo_last_us:
@@ -141,6 +152,7 @@ class _Reader:
         wind_t, wind = self.wind.arrays()
         status_t, status = self.status.arrays()
         landed_t, landed = self.landed.arrays()
+        global_t, wgs84 = self.global_position.arrays()
         return VehicleTelemetry(
             sysid=self.sysid,
             t_s=t,
@@ -157,6 +169,11 @@ class _Reader:
             mode=status[:, 1].astype(np.int64),
             landed_t_s=landed_t,
             landed_state=landed[:, 0].astype(np.int64),
+            global_t_s=global_t,
+            geodetic=wgs84[:, :3] / GLOBAL_POSITION_SCALE,
+            global_vel_enu_mps=ned_to_enu(wgs84[:, 3:] / 100.0),
+            clock_stamp_us=np.asarray(self.clock_stamps_us, dtype=np.int64),
+            clock_record_us=np.asarray(self.clock_records_us, dtype=np.uint64).view(np.int64),
             events=tuple(self.events),
             params=dict(self.params),
         )
@@ -190,11 +207,22 @@ def read_tlog_pymavlink(path: str | Path, sysid: int | None = None) -> VehicleTe
     return reader.result()
 
 
+_CLOCK_PAIRS = ("clock_stamp_us", "clock_record_us")
+
+
 def differences(a: VehicleTelemetry, b: VehicleTelemetry) -> list[str]:
-    """The fields in which two telemetries are not identical (arrays: dtype, shape and every bit)."""
+    """The fields in which two telemetries are not identical (arrays: dtype, shape and every bit).
+
+    The clock pairs are compared unless one side has none: ``read_tlog`` gives a damaged log none
+    (the record stamps pymavlink gives the frames it assembled are not in what it reads; see
+    :mod:`gcs.results.telemetry`).
+    """
     different = []
+    pairs_known = a.clock_stamp_us.size > 0 and b.clock_stamp_us.size > 0
     for item in dataclasses.fields(VehicleTelemetry):
         x, y = getattr(a, item.name), getattr(b, item.name)
+        if item.name in _CLOCK_PAIRS and not pairs_known:
+            continue
         if isinstance(x, np.ndarray):
             same = x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes()
         elif isinstance(x, dict):

@@ -58,6 +58,44 @@ def test_ned_messages_become_enu_arrays(tmp_path: Path) -> None:
     assert v.t_s.tolist() == [0.04]
 
 
+def test_global_position_reads_as_degrees_metres_and_enu_velocity(tmp_path: Path) -> None:
+    writer, mav = _writer(tmp_path)
+    with writer:
+        # 43.5453° N, 1.3675° E, 160.5 m AMSL; moving 1 m/s north, 2 m/s east, 0.5 m/s down.
+        fields = (40, 435453000, 13675000, 160500, 500, 100, 200, 50, 9000)
+        writer.write_frame(0, mavlink.MAVLink_global_position_int_message(*fields).pack(mav))
+    v = read_tlog(tmp_path / "vehicle-2.tlog")
+    assert v.global_t_s.tolist() == [0.04]
+    np.testing.assert_allclose(v.geodetic, [[43.5453, 1.3675, 160.5]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v.global_vel_enu_mps, [[2.0, 1.0, -0.5]])
+    assert v.t_s.size == 0  # not LOCAL_POSITION_NED
+
+
+def test_record_stamps_come_beside_the_vehicle_stamps_of_timed_samples(tmp_path: Path) -> None:
+    writer, mav = _writer(tmp_path)
+    with writer:
+        for k, ms in enumerate((20, 40, 40)):  # a repeated step is still a clock sample
+            stamp_us = _WALL_CLOCK_US + 1000 * k
+            writer.write_frame(stamp_us, mavlink.MAVLink_attitude_message(ms, 0, 0, 0, 0, 0, 0).pack(mav))
+            writer.write_frame(stamp_us + 4, mavlink.MAVLink_wind_message(0.0, 1.0, 0.0).pack(mav))
+        writer.write_frame(
+            _WALL_CLOCK_US + 8000, mavlink.MAVLink_local_position_ned_message(60, 0, 0, 0, 0, 0, 0).pack(mav)
+        )
+    v = read_tlog(tmp_path / "vehicle-2.tlog")
+    assert v.clock_stamp_us.tolist() == [20_000, 40_000, 40_000, 60_000]
+    assert (v.clock_record_us - _WALL_CLOCK_US).tolist() == [0, 1000, 2000, 8000]
+    assert v.att_t_s.tolist() == [0.02, 0.04]
+
+
+def test_a_damaged_log_has_no_record_stamps(tmp_path: Path) -> None:
+    """pymavlink assembles its frames from the bytes; which stamp it gave them is not kept."""
+    data = b"".join(_records(wall_clock=True))
+    (tmp_path / "vehicle-2.tlog").write_bytes(data[:200] + b"\x00\x17" + data[200:])
+    v = read_tlog(tmp_path / "vehicle-2.tlog")
+    assert v.t_s.size > 10
+    assert v.clock_stamp_us.size == v.clock_record_us.size == 0
+
+
 @pytest.mark.parametrize(
     ("direction_deg", "speed", "speed_z", "expected_enu"),
     [
@@ -151,6 +189,10 @@ def _vehicle_messages(step: int) -> list[mavlink.MAVLink_message]:
     ]
     if step % 5 == 0:
         messages.append(mavlink.MAVLink_wind_message(90.0, 1.5, 0.0 if step % 2 else -0.2))
+        # heading last and zero: truncated too
+        messages.append(
+            mavlink.MAVLink_global_position_int_message(ms, 435453000, 13675000, 160500, 500, 30, 0, -12, 0)
+        )
     if step % 10 == 0:
         armed = 0 if step == 0 else mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         messages.append(mavlink.MAVLink_heartbeat_message(2, 3, armed, 4 * (step // 10 % 2), 4, 3))
