@@ -96,3 +96,17 @@ DATA_STREAM_MESSAGES: dict[int, tuple[str, ...]] = {
 
 # MAV_CMD_COMPONENT_ARM_DISARM param2 value that forces arming or disarming (ArduPilot's magic).
 FORCE_ARM_MAGIC = 21196
+
+# ---- Added by sitl-io: how the built-in SITL identifies itself, and ArduPilot names it offers ----
+# HEARTBEAT cannot tell our SITL from ArduCopter (both say MAV_AUTOPILOT_ARDUPILOTMEGA), so the
+# SITL's AUTOPILOT_VERSION carries this vendor/product pair; a GCS checks both fields. The fields
+# hold a board's USB vendor and product ids (flight controllers report their USB ids, e.g. vendors
+# 0x1209 pid.codes, 0x2DAE CubePilot, 0x3162 Holybro; simulators commonly 0). USB-IF never assigns
+# vendor id 0xFFFF, so no certified board reports it, and the product id spells "SG" (swarm-gcs),
+# which makes the pair doubly unlikely on a real autopilot.
+SITL_VENDOR_ID = 0xFFFF
+SITL_PRODUCT_ID = 0x5347
+
+PARAM_HOVER_THRUST = "MOT_THST_HOVER"
+"""ArduPilot's hover throttle; the SITL offers it read-only as the normalised collective thrust
+that carries the vehicle's weight (m·g / max thrust, SET_ATTITUDE_TARGET's thrust scale)."""

@@ -2,7 +2,13 @@
 
 Every command gets exactly one COMMAND_ACK: ACCEPTED, or UNSUPPORTED for a command id we do not
 implement, or DENIED/FAILED/TEMPORARILY_REJECTED with the reason also sent as a STATUSTEXT (the
-ACK has no text field). The table :data:`CommandHandler.handlers` maps MAV_CMD ids to methods.
+ACK has no text field). The table :data:`CommandHandler.handlers` maps MAV_CMD ids to methods;
+before a handler runs, its parameters are checked against :data:`sitl.command_params.COMMAND_PARAMS`
+(which take NaN for "default", which must be numbers).
+
+A reply never carries a received value the reply's field cannot hold: a message id or interval
+is range-checked (and refused, naming the parameter) before it reaches MESSAGE_INTERVAL or the
+stream schedule, so a well-formed command cannot make the framer's ``struct.pack`` fail.
 """
 
 from __future__ import annotations
@@ -10,21 +16,27 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import FORCE_ARM_MAGIC, CopterMode
 from sitl import messages
-from sitl.fleet_adapter import outcome_result
-
-if TYPE_CHECKING:
-    from sitl.endpoint import VehicleEndpoint
+from sitl.command_params import (
+    COMMAND_PARAMS,
+    MAX_MESSAGE_ID,
+    SET_MODE_MESSAGE_ID,
+    refusal,
+    whole_number_in,
+)
+from sitl.fleet_adapter import FleetLike, outcome_result
+from sitl.streams import DISABLED, MAX_INTERVAL_US
+from sitl.vehicle_context import VehicleContext
 
 Result = tuple[int, str]
 """A MAV_RESULT and, when refused, the reason for the operator."""
 
 _ACCEPTED: Result = (mavlink.MAV_RESULT_ACCEPTED, "")
-_SET_MODE_MESSAGE_ID = 11  # ArduPilot ACKs the SET_MODE message with this "command" number
+_MAX_REPORTED_MESSAGE_ID = 65_535  # MESSAGE_INTERVAL's message_id is a uint16
 
 
 @dataclass(frozen=True)
@@ -50,7 +62,8 @@ class CommandRequest:
     def from_set_mode(cls, message: Any) -> CommandRequest:
         """From a SET_MODE message, as a DO_SET_MODE with its base and custom mode."""
         return cls(
-            _SET_MODE_MESSAGE_ID, (float(message.base_mode), float(message.custom_mode), 0, 0, 0, 0, 0)
+            SET_MODE_MESSAGE_ID,
+            (float(message.base_mode), float(message.custom_mode), 0.0, 0.0, 0.0, 0.0, 0.0),
         )
 
 
@@ -61,12 +74,12 @@ class CommandHandler:
         endpoint: the vehicle's endpoint (its fleet, index, telemetry and send queue).
     """
 
-    def __init__(self, endpoint: VehicleEndpoint) -> None:
+    def __init__(self, endpoint: VehicleContext) -> None:
         self._endpoint = endpoint
         self.handlers: dict[int, Callable[[CommandRequest], Result]] = {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             mavlink.MAV_CMD_DO_SET_MODE: self._set_mode,
-            _SET_MODE_MESSAGE_ID: self._set_mode,
+            SET_MODE_MESSAGE_ID: self._set_mode,
             mavlink.MAV_CMD_NAV_TAKEOFF: self._takeoff,
             mavlink.MAV_CMD_NAV_LAND: self._land,
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._return_to_launch,
@@ -81,21 +94,19 @@ class CommandHandler:
     def run(self, request: CommandRequest, source_system: int, source_component: int) -> None:
         """Run ``request`` and queue its COMMAND_ACK (then any message it asked for)."""
         endpoint = self._endpoint
+        self._replies.clear()  # none left over from a handler that raised (the endpoint logs it)
         handler = self.handlers.get(request.command)
         if handler is None:
             result, reason = mavlink.MAV_RESULT_UNSUPPORTED, ""
-        elif not all(math.isfinite(p) for p in request.params[:4]):
-            result, reason = (
-                mavlink.MAV_RESULT_DENIED,
-                f"command {request.command}: parameter is not a number",
-            )
+        elif reason := refusal(COMMAND_PARAMS[request.command], request.params):
+            result = mavlink.MAV_RESULT_DENIED
         else:
             result, reason = handler(request)
         if result == mavlink.MAV_RESULT_ACCEPTED:
             endpoint.counters.accepted_commands += 1
         else:
             endpoint.counters.rejected_commands += 1
-            self._replies.clear()
+            self._replies.clear()  # a refused command sends nothing but its ACK
         endpoint.send(
             mavlink.MAVLink_command_ack_message(
                 request.command, result, 0, 0, source_system, source_component
@@ -105,18 +116,18 @@ class CommandHandler:
             endpoint.announce(mavlink.MAV_SEVERITY_WARNING, reason)
         for reply in self._replies:
             endpoint.send(reply)
-        self._replies.clear()
 
-    def _vehicle(self) -> tuple[Any, int]:
+    def _vehicle(self) -> tuple[FleetLike, int]:
         return self._endpoint.fleet, self._endpoint.index
 
     def _arm_disarm(self, request: CommandRequest) -> Result:
         fleet, i = self._vehicle()
-        arm, force = request.params[0], round(request.params[1]) == FORCE_ARM_MAGIC
+        arm, force = request.params[0], request.params[1]
+        forced = math.isfinite(force) and round(force) == FORCE_ARM_MAGIC  # NaN force: not forced
         if arm == 1.0:
             return outcome_result(fleet.arm(i))
         if arm == 0.0:
-            return outcome_result(fleet.disarm(i, force=force))
+            return outcome_result(fleet.disarm(i, force=forced))
         return mavlink.MAV_RESULT_DENIED, f"arm/disarm: param1 must be 0 or 1, got {arm:g}"
 
     def _set_mode(self, request: CommandRequest) -> Result:
@@ -133,7 +144,7 @@ class CommandHandler:
 
     def _takeoff(self, request: CommandRequest) -> Result:
         altitude_m = request.params[6]
-        if not (math.isfinite(altitude_m) and altitude_m > 0.0):
+        if not altitude_m > 0.0:
             return mavlink.MAV_RESULT_DENIED, f"takeoff: altitude must be > 0 m, got {altitude_m:g}"
         fleet, i = self._vehicle()
         return outcome_result(fleet.takeoff(i, altitude_m))
@@ -146,36 +157,36 @@ class CommandHandler:
         fleet, i = self._vehicle()
         return outcome_result(fleet.set_mode(i, CopterMode.RTL))
 
-    def _message_name(self, message_id: float) -> str | None:
-        return messages.MESSAGE_NAMES_BY_ID.get(round(message_id))
-
     def _request_message(self, request: CommandRequest) -> Result:
-        message_id = round(request.params[0])
+        message_id = whole_number_in(request.params[0], 0, MAX_MESSAGE_ID)
+        if message_id is None:
+            return _out_of_range("request message", 1, request.params[0])
         if message_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self._replies.append(messages.autopilot_version(self._endpoint.system_id))
             return _ACCEPTED
-        name = self._message_name(message_id)
+        name = messages.MESSAGE_NAMES_BY_ID.get(message_id)
         if name is None:
             return mavlink.MAV_RESULT_DENIED, f"request message: message {message_id} is not available"
-        wire = self._endpoint.wire
-        if wire is None:
-            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "request message: no telemetry yet"
-        self._replies.append(self._endpoint.build(name, wire, self._endpoint.index))
-        return _ACCEPTED
+        return self._reply_with(name, "request message")
 
     def _set_message_interval(self, request: CommandRequest) -> Result:
-        name = self._message_name(request.params[0])
+        message_id = whole_number_in(request.params[0], 0, MAX_MESSAGE_ID)
+        if message_id is None:
+            return _out_of_range("set interval", 1, request.params[0])
+        name = messages.MESSAGE_NAMES_BY_ID.get(message_id)
         if name is None:
-            return (
-                mavlink.MAV_RESULT_DENIED,
-                f"message interval: message {request.params[0]:g} is not streamed",
-            )
-        self._endpoint.schedule.set_interval_us(name, request.params[1])
+            return mavlink.MAV_RESULT_DENIED, f"set interval: message {message_id} is not streamed"
+        interval_us = _interval_us(request.params[1])
+        if interval_us is None:
+            return _out_of_range("set interval", 2, request.params[1])
+        self._endpoint.schedule.set_interval_us(name, interval_us)
         return _ACCEPTED
 
     def _get_message_interval(self, request: CommandRequest) -> Result:
-        message_id = round(request.params[0])
-        name = self._message_name(message_id)
+        message_id = whole_number_in(request.params[0], 0, _MAX_REPORTED_MESSAGE_ID)
+        if message_id is None:
+            return _out_of_range("get interval", 1, request.params[0])
+        name = messages.MESSAGE_NAMES_BY_ID.get(message_id)
         interval_us = self._endpoint.schedule.interval_us(name) if name is not None else 0
         self._replies.append(mavlink.MAVLink_message_interval_message(message_id, interval_us))
         return _ACCEPTED
@@ -185,8 +196,30 @@ class CommandHandler:
         return _ACCEPTED
 
     def _get_home_position(self, _request: CommandRequest) -> Result:
+        return self._reply_with("HOME_POSITION", "home position")
+
+    def _reply_with(self, name: str, command: str) -> Result:
+        """Queue streamed message ``name`` built from the latest telemetry (none before the first)."""
         wire = self._endpoint.wire
         if wire is None:
-            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "home position: no telemetry yet"
-        self._replies.append(messages.build("HOME_POSITION", wire, self._endpoint.index))
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, f"{command}: no telemetry yet"
+        self._replies.append(self._endpoint.build(name, wire, self._endpoint.index))
         return _ACCEPTED
+
+
+def _interval_us(value: float) -> int | None:
+    """SET_MESSAGE_INTERVAL's param2 as µs (−1 off, 0 default, else rounded, at least 1), or None.
+
+    None for anything else: other negative values, NaN, infinities, and intervals above what
+    MESSAGE_INTERVAL's int32 ``interval_us`` can report.
+    """
+    if value in (DISABLED, 0.0):
+        return int(value)
+    if 0.0 < value <= MAX_INTERVAL_US:
+        return max(round(value), 1)
+    return None
+
+
+def _out_of_range(command: str, number: int, value: float) -> Result:
+    """DENIED, naming the command and parameter (short: STATUSTEXT holds 50 characters)."""
+    return mavlink.MAV_RESULT_DENIED, f"{command}: param{number} {value:g} out of range"

@@ -11,14 +11,17 @@ replies as pymavlink message objects, which are framed into bytes at the network
 
 Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
 system, malformed setpoints and unknown commands are dropped or refused, and counted in
-:class:`EndpointCounters` (which tests read).
+:class:`~sitl.vehicle_context.EndpointCounters` (which tests read). Should handling one message
+raise all the same (a bug), the message is dropped, the fault logged with its traceback and
+counted in ``handler_faults``, and the vehicle (and every other) keeps serving; the integration
+tests fail on any such fault.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable, Hashable, Mapping
-from dataclasses import dataclass
 from typing import Any
 
 from protocols import frames
@@ -34,9 +37,12 @@ from sitl.commands import CommandHandler, CommandRequest
 from sitl.fleet_adapter import FleetLike, outcome_result
 from sitl.param_protocol import ParamProtocol
 from sitl.streams import StreamSchedule
+from sitl.vehicle_context import EndpointCounters
 from sitl.wire import WireState
 
 Handler = Callable[[Any], None]
+
+_log = logging.getLogger(__name__)
 
 # SET_ATTITUDE_TARGET type_mask bits (ATTITUDE_TARGET_TYPEMASK).
 _IGNORE_BODY_RATES = 0b0000_0111
@@ -45,45 +51,14 @@ _IGNORE_ATTITUDE = 1 << 7
 _FAST_DECODED = frozenset({mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET})
 
 
-@dataclass
-class EndpointCounters:
-    """What one vehicle's endpoint has received and refused; tests read these.
-
-    Attributes:
-        messages: well-formed messages decoded (any type, any target).
-        bad_frames: frames pymavlink could not decode (bad CRC, prefix, length, flags).
-        unknown_messages: well-formed frames with a message id outside the dialect.
-        wrong_target: messages addressed to another system id (ignored).
-        unhandled: known messages this vehicle does not act on (ignored).
-        rejected_setpoints: SET_ATTITUDE_TARGETs refused (NaN, non-unit quaternion, thrust
-            outside [0, 1], a rate command, or refused by the vehicle).
-        accepted_commands: COMMAND_LONG/COMMAND_INT/SET_MODE answered ACCEPTED (the simulator
-            rechecks who gates the lockstep clock when this changes).
-        rejected_commands: COMMAND_LONG/COMMAND_INT/SET_MODE answered DENIED, FAILED,
-            TEMPORARILY_REJECTED or UNSUPPORTED.
-        rejected_params: PARAM_* requests for unknown names/indices or refused values.
-        sent: messages queued for the network.
-    """
-
-    messages: int = 0
-    bad_frames: int = 0
-    unknown_messages: int = 0
-    wrong_target: int = 0
-    unhandled: int = 0
-    rejected_setpoints: int = 0
-    accepted_commands: int = 0
-    rejected_commands: int = 0
-    rejected_params: int = 0
-    sent: int = 0
-
-
 class VehicleEndpoint:
     """The MAVLink 2 face of vehicle ``index`` (system id ``index + 1``, component 1).
 
     Args:
         index: the vehicle's 0-based index in the fleet.
         fleet: the simulated fleet (the ARCHITECTURE.md ``Fleet`` contract).
-        rates_hz: default stream rates by message name.
+        rates_hz: default stream rates by message name; the other messages of
+            :data:`sitl.messages.TELEMETRY` stream only once a GCS sets an interval for them.
     """
 
     def __init__(
@@ -92,7 +67,9 @@ class VehicleEndpoint:
         self.index = index
         self.system_id = system_id_for_index(index)
         self.counters = EndpointCounters()
-        self.schedule = StreamSchedule(rates_hz)
+        self.schedule = StreamSchedule(
+            {**rates_hz, **{name: 0.0 for name in messages.TELEMETRY if name not in rates_hz}}
+        )
         self.last_setpoint_time_boot_ms: int | None = None
         """The ``time_boot_ms`` echoed by the last accepted SET_ATTITUDE_TARGET (lockstep)."""
         self.failsafe_active = False
@@ -103,7 +80,7 @@ class VehicleEndpoint:
         self._outgoing: list[bytes] = []
         self._wire: WireState | None = None
         self._commands = CommandHandler(self)
-        self._params = ParamProtocol(fleet, self)
+        self._params = ParamProtocol(self)
         self.handlers: dict[str, Handler] = {
             "HEARTBEAT": _ignore,
             "COMMAND_LONG": self.on_command_long,
@@ -130,7 +107,19 @@ class VehicleEndpoint:
     # ---- network edge -------------------------------------------------------------------------
 
     def receive(self, peer: Hashable, data: bytes) -> None:
-        """Decode a chunk received from ``peer`` and dispatch every complete message in it."""
+        """Decode a chunk received from ``peer`` and dispatch every complete message in it.
+
+        A decoder fault (a bug, ours or pymavlink's) drops the rest of the chunk and the peer's
+        parser, so its stream restarts clean; it is logged and counted, never raised.
+        """
+        try:
+            self._receive(peer, data)
+        except Exception:
+            self.counters.handler_faults += 1
+            self._parsers.pop(peer, None)
+            _log.exception("vehicle %d: decoding a chunk from %s failed; dropped", self.system_id, peer)
+
+    def _receive(self, peer: Hashable, data: bytes) -> None:
         parser = self._parsers.get(peer)
         if parser is None or parser.buf_len() == 0:
             decoded = decode_whole_frame_values(data, _FAST_DECODED)
@@ -164,10 +153,15 @@ class VehicleEndpoint:
     def publish(self, wire: WireState) -> None:
         """Queue the telemetry due at ``wire.t_us`` according to the stream schedule.
 
-        Streamed messages are framed from their fields, without pymavlink message objects.
+        The first telemetry also carries GPS_GLOBAL_ORIGIN and HOME_POSITION, as ArduPilot sends
+        them once its origin and home are set. Streamed messages are framed from their fields,
+        without pymavlink message objects.
         """
+        first = self._wire is None
         self._wire = wire
         due = self.schedule.due(wire.t_us)
+        if first:
+            due += [name for name in messages.ANNOUNCED_AT_START if name not in due]
         outgoing, frame, i = self._outgoing, self._framer.frame_fields, self.index
         for name in due:
             outgoing.append(frame(*self._fields(name, wire, i)))
@@ -211,7 +205,11 @@ class VehicleEndpoint:
         if handler is None:
             self.counters.unhandled += 1
             return
-        handler(message)
+        try:
+            handler(message)
+        except Exception:
+            self.counters.handler_faults += 1
+            _log.exception("vehicle %d: handling %s failed; message dropped", self.system_id, name)
 
     def on_command_long(self, message: Any) -> None:
         """COMMAND_LONG: run the command and answer with COMMAND_ACK."""

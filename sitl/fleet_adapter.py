@@ -20,6 +20,11 @@ class FleetLike(Protocol):
     time_us: int
     count: int
 
+    @property
+    def start_pos_enu_m(self) -> Any:
+        """(N, 3) where each vehicle started, ENU metres (its home)."""
+        ...
+
     def step(self, duration_us: int) -> list[FleetEvent]:
         """Advance by whole physics steps; returns the events that happened."""
         ...

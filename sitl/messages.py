@@ -7,6 +7,9 @@ streamed message names of ``protocols.mavlink_profile.DEFAULT_MESSAGE_RATES_HZ``
 and builder, so a stream rate, a REQUEST_MESSAGE (:func:`build`, a message object) and a
 REQUEST_DATA_STREAM all go through the same table. The other messages (STATUSTEXT,
 AUTOPILOT_VERSION) are built as message objects.
+
+Every field here comes from the simulator's own state, never from a received packet, so no
+value a peer sends can overflow a field's packing.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_profile import SITL_PRODUCT_ID, SITL_VENDOR_ID
 from sitl.wire import WireState
 
 Fields = tuple[Any, ...]
@@ -147,10 +151,13 @@ def sys_status(w: WireState, i: int) -> Fields:
     """SYS_STATUS: sensors present/enabled/healthy; controllers enabled only while armed.
 
     A crashed vehicle reports its rate and attitude control, motor outputs and AHRS unhealthy.
-    There is no battery model, so battery fields say "unknown".
+    The pre-arm check bit is present and enabled, and healthy when the vehicle could be armed: as
+    in ArduPilot, whose pre-arm checks pass while armed and leave the flight mode to the arming
+    command itself, that is every vehicle but a crashed one. There is no battery model, so battery
+    fields say "unknown".
     """
-    present = _SENSORS | _CONTROL
-    enabled = _SENSORS | (_CONTROL if w.armed[i] else 0)
+    present = _SENSORS | _CONTROL | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    enabled = _SENSORS | mavlink.MAV_SYS_STATUS_PREARM_CHECK | (_CONTROL if w.armed[i] else 0)
     # No geofence is present, so none is breached: its health bit is set, as ArduPilot does
     # (tools such as MAVProxy read a clear bit as "fence breach").
     health = (present & ~_BROKEN_BY_CRASH if w.crashed[i] else present) | mavlink.MAV_SYS_STATUS_GEOFENCE
@@ -162,21 +169,20 @@ def extended_sys_state(w: WireState, i: int) -> Fields:
     return (mavlink.MAV_VTOL_STATE_UNDEFINED, w.landed_state[i])
 
 
-def home_position(w: WireState, _i: int) -> Fields:
-    """HOME_POSITION: the world's home, the origin of the local NED frame."""
-    return (
-        w.home_lat_e7,
-        w.home_lon_e7,
-        w.home_alt_mm,
-        0.0,
-        0.0,
-        0.0,
-        (1.0, 0.0, 0.0, 0.0),
-        0.0,
-        0.0,
-        0.0,
-        w.t_us,
-    )
+def home_position(w: WireState, i: int) -> Fields:
+    """HOME_POSITION: where the vehicle started (RTL's target), in WGS84 and in the local NED frame.
+
+    The orientation is level and north-facing and there is no approach vector, as ArduPilot sends.
+    """
+    homes = w.homes
+    x, y, z = homes.pos_ned_m[i]
+    return (homes.lat_e7[i], homes.lon_e7[i], homes.alt_mm[i], x, y, z, _IDENTITY_Q, 0.0, 0.0, 0.0, w.t_us)
+
+
+def gps_global_origin(w: WireState, _i: int) -> Fields:
+    """GPS_GLOBAL_ORIGIN: the EKF origin, the WGS84 point where LOCAL_POSITION_NED is zero."""
+    homes = w.homes
+    return (homes.origin_lat_e7, homes.origin_lon_e7, homes.origin_alt_mm, w.t_us)
 
 
 def servo_output_raw(w: WireState, i: int) -> Fields:
@@ -191,9 +197,23 @@ def wind(w: WireState, i: int) -> Fields:
 
 
 def autopilot_version(system_id: int) -> mavlink.MAVLink_message:
-    """AUTOPILOT_VERSION: what the simulated autopilot supports (no MAVFTP, no mission protocol)."""
+    """AUTOPILOT_VERSION: what the simulated autopilot supports (no MAVFTP, no mission protocol).
+
+    Its vendor and product ids are the SITL's own (``mavlink_profile.SITL_VENDOR_ID`` and
+    ``SITL_PRODUCT_ID``): HEARTBEAT says ArduPilot for both, this is how a GCS tells them apart.
+    """
     return mavlink.MAVLink_autopilot_version_message(
-        _VEHICLE_CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, bytes(8), bytes(8), bytes(8), 0, 0, system_id
+        _VEHICLE_CAPABILITIES,
+        FLIGHT_SW_VERSION,
+        0,
+        0,
+        0,
+        bytes(8),
+        bytes(8),
+        bytes(8),
+        SITL_VENDOR_ID,
+        SITL_PRODUCT_ID,
+        system_id,
     )
 
 
@@ -212,11 +232,16 @@ TELEMETRY: dict[str, tuple[type, FieldsBuilder]] = {
     "SYS_STATUS": (mavlink.MAVLink_sys_status_message, sys_status),
     "EXTENDED_SYS_STATE": (mavlink.MAVLink_extended_sys_state_message, extended_sys_state),
     "HOME_POSITION": (mavlink.MAVLink_home_position_message, home_position),
+    "GPS_GLOBAL_ORIGIN": (mavlink.MAVLink_gps_global_origin_message, gps_global_origin),
     "SERVO_OUTPUT_RAW": (mavlink.MAVLink_servo_output_raw_message, servo_output_raw),
     "WIND": (mavlink.MAVLink_wind_message, wind),
 }
 """Streamed messages by name: pymavlink class and fields builder; every name in
-``DEFAULT_MESSAGE_RATES_HZ`` has one."""
+``DEFAULT_MESSAGE_RATES_HZ`` has one. The others (GPS_GLOBAL_ORIGIN) are sent once at start-up
+and on request, and stream only when a GCS sets an interval for them."""
+
+ANNOUNCED_AT_START = ("GPS_GLOBAL_ORIGIN", "HOME_POSITION")
+"""What ArduPilot sends once when its EKF origin and home are set: here, with the first telemetry."""
 
 
 def build(name: str, w: WireState, i: int) -> mavlink.MAVLink_message:

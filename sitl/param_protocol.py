@@ -9,25 +9,22 @@ a STATUSTEXT saying why. Both are counted in ``EndpointCounters.rejected_params`
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from protocols.mavlink_dialect import mavlink
-from sitl.fleet_adapter import FleetLike
-
-if TYPE_CHECKING:
-    from sitl.endpoint import VehicleEndpoint
+from sitl.vehicle_context import VehicleContext
 
 
 class ParamProtocol:
     """Answers one vehicle's parameter requests.
 
     Args:
-        fleet: the fleet holding the parameters.
-        endpoint: the vehicle's endpoint (counters and send queue).
+        endpoint: the vehicle's endpoint (its fleet, which holds the parameters, counters and
+            send queue).
     """
 
-    def __init__(self, fleet: FleetLike, endpoint: VehicleEndpoint) -> None:
-        self._fleet = fleet
+    def __init__(self, endpoint: VehicleContext) -> None:
+        self._fleet = endpoint.fleet
         self._endpoint = endpoint
 
     def on_request_list(self, _message: Any) -> None:

@@ -48,7 +48,7 @@ from sitl.core.events import EventKind, FleetEvent
 from sitl.endpoint import VehicleEndpoint
 from sitl.fleet_adapter import FleetLike
 from sitl.transport import VehicleTransport, dispatch
-from sitl.wire import WireState, wire_state
+from sitl.wire import WireState, homes_at, wire_state
 
 PARAM_OMEGA_MAX = "VEH_OMEGA_MAX"
 """The Fleet parameter giving the rotor speed limit (the PWM full scale of SERVO_OUTPUT_RAW)."""
@@ -93,7 +93,8 @@ class Simulator:
         ports: one entry per vehicle.
         pacer: when the next control period may run (lockstep or real time).
         control_period_us: simulated time per step, µs; a whole number of physics steps.
-        home: the origin of the local NED frame (the world's home).
+        home: the origin of the local NED frame (the world's home); each vehicle's own home is
+            its start point (``fleet.start_pos_enu_m``).
         rates_hz: default stream rates by message name.
         silence: system id → simulated time (µs) from which that vehicle is silent.
 
@@ -127,7 +128,7 @@ class Simulator:
         self.fleet = fleet
         self.control_period_us = control_period_us
         self._pacer = pacer
-        self._home = home
+        self._homes = homes_at(home, fleet.start_pos_enu_m)
         self._selector = selectors.DefaultSelector()
         self.endpoints = [VehicleEndpoint(i, fleet, rates_hz) for i in range(fleet.count)]
         self.transports: list[VehicleTransport] = []
@@ -295,7 +296,7 @@ class Simulator:
             if offboard and e.index not in self._lagging and e.index not in self._silent
         ]
         self._gating = bool(self._unanswered)
-        wire = self.wire = wire_state(telemetry, self._home, self.fleet.get_param(PARAM_OMEGA_MAX))
+        wire = self.wire = wire_state(telemetry, self._homes, self.fleet.get_param(PARAM_OMEGA_MAX))
         silent = self._silent
         for endpoint, transport in zip(self.endpoints, self.transports, strict=True):
             if endpoint.index in silent:

@@ -14,6 +14,10 @@ from protocols.mavlink_profile import DATA_STREAM_MESSAGES
 _US_PER_S = 1_000_000
 DISABLED = -1
 """The interval of a message that is not sent (SET_MESSAGE_INTERVAL's −1)."""
+DEFAULT = 0
+"""SET_MESSAGE_INTERVAL's "back to the default rate"."""
+MAX_INTERVAL_US = 2**31 - 1
+"""The longest interval MESSAGE_INTERVAL can report (its ``interval_us`` is an int32)."""
 
 MAV_DATA_STREAM_ALL = 0
 
@@ -22,7 +26,8 @@ class StreamSchedule:
     """Per-message send intervals and next due times of one vehicle.
 
     Args:
-        default_rates_hz: message name → default rate in Hz (``DEFAULT_MESSAGE_RATES_HZ``).
+        default_rates_hz: message name → default rate in Hz (``DEFAULT_MESSAGE_RATES_HZ``); a
+            rate of 0 is a message that streams only once a GCS sets an interval for it.
     """
 
     def __init__(self, default_rates_hz: Mapping[str, float]) -> None:
@@ -30,22 +35,20 @@ class StreamSchedule:
         self._interval_us = dict(self._default_us)
         self._next_due_us = dict.fromkeys(self._interval_us, 0)
 
-    def knows(self, name: str) -> bool:
-        """True for a message this schedule can stream."""
-        return name in self._interval_us
-
     def interval_us(self, name: str) -> int:
         """The current interval of ``name`` in µs, or :data:`DISABLED`."""
         return self._interval_us[name]
 
-    def set_interval_us(self, name: str, interval_us: float) -> None:
-        """SET_MESSAGE_INTERVAL semantics: −1 disables, 0 restores the default, > 0 sets µs."""
-        if interval_us < 0:
-            self._interval_us[name] = DISABLED
-        elif interval_us == 0:
-            self._interval_us[name] = self._default_us[name]
-        else:
-            self._interval_us[name] = max(round(interval_us), 1)
+    def set_interval_us(self, name: str, interval_us: int) -> None:
+        """SET_MESSAGE_INTERVAL semantics: −1 disables, 0 restores the default, > 0 sets µs.
+
+        Raises:
+            ValueError: ``interval_us`` is not −1..:data:`MAX_INTERVAL_US` (an interval that
+                MESSAGE_INTERVAL could not report back; the command handler refuses those first).
+        """
+        if not DISABLED <= interval_us <= MAX_INTERVAL_US:
+            raise ValueError(f"{name}: interval {interval_us} µs is outside -1..{MAX_INTERVAL_US}")
+        self._interval_us[name] = self._default_us[name] if interval_us == DEFAULT else int(interval_us)
 
     def set_stream_rate(self, stream_id: int, rate_hz: float, start: bool) -> list[str]:
         """REQUEST_DATA_STREAM semantics: set every message of a group to ``rate_hz`` or stop it.

@@ -11,6 +11,7 @@ vehicle, ready to be packed.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
@@ -23,6 +24,49 @@ _PWM_MIN = 1000
 _PWM_SPAN = 1000
 
 
+@dataclass(frozen=True)
+class Homes:
+    """The EKF origin and each vehicle's home in wire units, fixed at start-up.
+
+    ArduPilot keeps two points a GCS reads: the EKF origin (GPS_GLOBAL_ORIGIN), the WGS84 point
+    where LOCAL_POSITION_NED is zero, and the home (HOME_POSITION), where the vehicle started and
+    where RTL takes it. Every simulated vehicle shares one local frame whose origin is the world's
+    home, and starts at its own point of that frame; RTL flies back above that point.
+
+    Attributes:
+        origin: the world's home, the origin of the local NED frame.
+        origin_lat_e7, origin_lon_e7: the origin in 1e-7 degrees.
+        origin_alt_mm: the origin's altitude, millimetres.
+        lat_e7, lon_e7, alt_mm: each vehicle's start point in WGS84, as the origin's fields.
+        pos_ned_m: each vehicle's start point in the local NED frame, metres.
+    """
+
+    origin: frames.GeoPoint
+    origin_lat_e7: int
+    origin_lon_e7: int
+    origin_alt_mm: int
+    lat_e7: list[int]
+    lon_e7: list[int]
+    alt_mm: list[int]
+    pos_ned_m: list[list[float]]
+
+
+def homes_at(origin: frames.GeoPoint, start_pos_enu_m: ArrayLike) -> Homes:
+    """The :class:`Homes` of vehicles starting at ``start_pos_enu_m`` ((N, 3) ENU metres)."""
+    pos_ned = frames.enu_to_ned(np.asarray(start_pos_enu_m, dtype=float).reshape(-1, 3))
+    geodetic = frames.geodetic_from_local_ned(pos_ned, origin)
+    return Homes(
+        origin=origin,
+        origin_lat_e7=round(origin.lat_deg * 1e7),
+        origin_lon_e7=round(origin.lon_deg * 1e7),
+        origin_alt_mm=round(origin.alt_m * 1000.0),
+        lat_e7=np.rint(geodetic[:, 0] * 1e7).astype(np.int64).tolist(),
+        lon_e7=np.rint(geodetic[:, 1] * 1e7).astype(np.int64).tolist(),
+        alt_mm=np.rint(geodetic[:, 2] * 1000.0).astype(np.int64).tolist(),
+        pos_ned_m=pos_ned.tolist(),
+    )
+
+
 class WireState:
     """One control period's telemetry for N vehicles in MAVLink units; row i is vehicle index i.
 
@@ -32,7 +76,7 @@ class WireState:
 
     Args:
         telemetry: the fleet's ``FleetTelemetry`` (paper frame, SI units), N rows.
-        home: the world's home, the origin of the local NED frame.
+        homes: the origin of the local NED frame (the world's home) and every vehicle's home.
         omega_max_rad_s: each vehicle's rotor speed limit in rad/s (scalar or N values), the PWM
             full scale of SERVO_OUTPUT_RAW.
 
@@ -59,18 +103,16 @@ class WireState:
         custom_mode: each vehicle's ``CopterMode`` number.
         landed_state: MAV_LANDED_STATE numbers.
         crashed: whether each vehicle has crashed.
-        home_lat_e7, home_lon_e7, home_alt_mm: the home position (HOME_POSITION).
+        homes: the EKF origin and the vehicles' homes (GPS_GLOBAL_ORIGIN, HOME_POSITION).
     """
 
-    def __init__(self, telemetry: Any, home: frames.GeoPoint, omega_max_rad_s: ArrayLike) -> None:
+    def __init__(self, telemetry: Any, homes: Homes, omega_max_rad_s: ArrayLike) -> None:
         self._telemetry = telemetry
-        self._home = home
+        self._home = homes.origin
         self._omega_max_rad_s = omega_max_rad_s
+        self.homes = homes
         self.t_us = int(telemetry.t_us)
         self.time_boot_ms = self.t_us // 1000
-        self.home_lat_e7 = round(home.lat_deg * 1e7)
-        self.home_lon_e7 = round(home.lon_deg * 1e7)
-        self.home_alt_mm = round(home.alt_m * 1000.0)
 
     # ---- attitude ------------------------------------------------------------------------------
 
@@ -201,6 +243,6 @@ def _centidegrees(angle_rad: np.ndarray) -> np.ndarray:
     return np.rint(np.rad2deg(angle_rad) * 100.0).astype(np.int64) % 36000
 
 
-def wire_state(telemetry: Any, home: frames.GeoPoint, omega_max_rad_s: ArrayLike) -> WireState:
+def wire_state(telemetry: Any, homes: Homes, omega_max_rad_s: ArrayLike) -> WireState:
     """The :class:`WireState` of a ``FleetTelemetry`` (ARCHITECTURE.md), converted as it is read."""
-    return WireState(telemetry, home, omega_max_rad_s)
+    return WireState(telemetry, homes, omega_max_rad_s)

@@ -155,6 +155,7 @@ class Fleet:
         self.world = world
         self.time_us = 0
         pos, yaw = _start_poses(count, world, initial_pos_enu_m, initial_yaw_rad)
+        self._start_pos = pos.copy()
         self._state = np.zeros((STATE_SIZE, count))
         self._state[POSITION] = pos.T
         self._state[YAW] = yaw
@@ -367,6 +368,11 @@ class Fleet:
         return self.get_param(name)
 
     # ----- observation ----------------------------------------------------------------------
+
+    @property
+    def start_pos_enu_m(self) -> FloatArray:
+        """(N, 3) start positions, ENU metres: each vehicle's home (HOME_POSITION, RTL's target)."""
+        return self._start_pos.copy()
 
     def offboard_active(self) -> NDArray[np.bool_]:
         """(N,) armed, in GUIDED and following setpoints now (what lockstep waits for).

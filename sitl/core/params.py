@@ -19,7 +19,8 @@ from dataclasses import dataclass
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N
+from protocols.frames import normalised_thrust
+from protocols.mavlink_profile import PARAM_HOVER_THRUST, PARAM_MASS_KG, PARAM_MAX_THRUST_N
 
 Vec3 = tuple[float, float, float]
 
@@ -78,6 +79,15 @@ class VehicleParams(_Frozen):
     def max_thrust_n(self) -> float:
         """Collective thrust with every rotor at ω_max, N (read-only, derived)."""
         return 4.0 * self.k_thrust * self.omega_max_rad_s**2
+
+    @property
+    def hover_thrust_normalised(self) -> float:
+        """The normalised collective thrust that carries the weight, m·g / max thrust (derived).
+
+        The same 0..1 scale as SET_ATTITUDE_TARGET's thrust (``protocols.frames`` maps both), so
+        a GCS can start its thrust from ArduPilot's ``MOT_THST_HOVER``.
+        """
+        return float(normalised_thrust(self.mass_kg * self.gravity_mps2, self.max_thrust_n))
 
     @property
     def hover_omega_rad_s(self) -> float:
@@ -244,6 +254,9 @@ PARAM_TABLE: dict[str, ParamSpec] = {
     "NOISE_EULER_RAD": ParamSpec("noise", "euler_rad"),
     "NOISE_RATE_RAD": ParamSpec("noise", "rate_rad_s"),
     "SIM_STEP_US": ParamSpec("", "physics_step_us", read_only=True),
+    # ArduPilot's name, so that tools which read it from ArduCopter read it here too. Last, so the
+    # indices of the parameters before it stay as they were.
+    PARAM_HOVER_THRUST: ParamSpec("vehicle", "hover_thrust_normalised", read_only=True),
 }
 
 

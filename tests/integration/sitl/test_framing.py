@@ -13,7 +13,7 @@ from protocols.mavlink_framing import Framer, decode_whole_frame_values
 from protocols.world import World
 from sitl import messages
 from sitl.factory import build_fleet
-from sitl.wire import wire_state
+from sitl.wire import homes_at, wire_state
 
 pytestmark = pytest.mark.integration
 
@@ -24,7 +24,9 @@ def _all_outgoing_messages() -> list[mavlink.MAVLink_message]:
     fleet = build_fleet(2, World())
     fleet.arm(0)
     fleet.step(200_000)
-    wire = wire_state(fleet.telemetry(), _HOME, fleet.get_param("VEH_OMEGA_MAX"))
+    wire = wire_state(
+        fleet.telemetry(), homes_at(_HOME, fleet.start_pos_enu_m), fleet.get_param("VEH_OMEGA_MAX")
+    )
     streamed = [messages.build(name, wire, i) for name in messages.TELEMETRY for i in range(2)]
     return [
         *streamed,
@@ -56,7 +58,9 @@ def test_framing_from_fields_matches_pymavlink_pack() -> None:
     fleet = build_fleet(2, World())
     fleet.arm(0)
     fleet.step(200_000)
-    wire = wire_state(fleet.telemetry(), _HOME, fleet.get_param("VEH_OMEGA_MAX"))
+    wire = wire_state(
+        fleet.telemetry(), homes_at(_HOME, fleet.start_pos_enu_m), fleet.get_param("VEH_OMEGA_MAX")
+    )
     reference = mavlink.MAVLink(None, 7, 1)
     framer = Framer(7, 1)
     extra = [
