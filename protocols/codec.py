@@ -36,6 +36,7 @@ _U16 = struct.Struct("<H")
 _PAIR_U8 = struct.Struct("<BB")
 _OFFSET = struct.Struct("<B3d")
 _POINT = struct.Struct("<3d")
+_STAND_BODY = struct.Struct("<B3d")  # sysid u8, lat_deg, lon_deg, alt_m f64
 
 MAX_U8 = 0xFF
 MAX_U16 = 0xFFFF
@@ -54,6 +55,7 @@ class MessageType(IntEnum):
 
     STATE = 1
     EPOCH = 2
+    STAND = 3
 
 
 class Role(IntEnum):
@@ -489,3 +491,49 @@ def decode_epoch(payload: bytes) -> FormationEpoch:
         team_waypoints_enu_m=waypoints,
         cause=cause,
     )
+
+
+@dataclass(frozen=True)
+class StandingPosition:
+    """Where a vehicle stands before the flight, as its autopilot reports it (WGS84).
+
+    The first leader's is the default anchor of the mission frame: its home minus its start
+    position is the frame's origin, so every agent computes the same origin from it.
+
+    Attributes:
+        sysid: the vehicle.
+        lat_deg, lon_deg: degrees.
+        alt_m: metres above mean sea level.
+    """
+
+    sysid: int
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+    def __post_init__(self) -> None:
+        _sysid("sysid", self.sysid)
+        for name in ("lat_deg", "lon_deg", "alt_m"):
+            _real(name, getattr(self, name))
+        if not (-90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0):
+            raise CodecError(
+                f"standing position ({self.lat_deg}, {self.lon_deg}) is not a latitude and longitude"
+            )
+
+
+def encode_stand(stand: StandingPosition) -> bytes:
+    """The payload of a standing position."""
+    return _HEADER.pack(VERSION, MessageType.STAND) + _STAND_BODY.pack(
+        stand.sysid, stand.lat_deg, stand.lon_deg, stand.alt_m
+    )
+
+
+def decode_stand(payload: bytes) -> StandingPosition:
+    """Decode a standing position (raises :class:`CodecError` on anything malformed)."""
+    _check_header(payload, MessageType.STAND)
+    body = payload[_HEADER.size :]
+    if len(body) != _STAND_BODY.size:
+        raise CodecError(
+            f"a standing position has {_STAND_BODY.size} bytes after the header, not {len(body)}"
+        )
+    return StandingPosition(*_STAND_BODY.unpack(body))

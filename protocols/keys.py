@@ -65,6 +65,11 @@ def formation_key(swarm: str) -> str:
     return f"{ROOT}/{validate_swarm_id(swarm)}/formation"
 
 
+def stand_key(swarm: str) -> str:
+    """Key on which agents announce where their vehicles stand before the flight (geodetic)."""
+    return f"{ROOT}/{validate_swarm_id(swarm)}/stand"
+
+
 def liveliness_key(swarm: str, sysid: int) -> str:
     """Liveliness token key of vehicle ``sysid``'s agent."""
     return f"{ROOT}/{validate_swarm_id(swarm)}/alive/{validate_sysid(sysid)}"

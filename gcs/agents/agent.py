@@ -3,19 +3,29 @@
 An agent shares no memory with the other agents and has no global view, so it runs the same in
 the GCS process (a thread) or as its own process (``swarm-gcs agent``). Its life:
 
-1. connect, wait for a heartbeat, read the vehicle's mass and maximum thrust (preflight);
-2. GUIDED, arm, and stream "stay on the ground" setpoints (zero thrust), publishing its state
-   flagged ARMED | OFFBOARD so that the supervisor sees the swarm is ready; every vehicle streams,
-   so the lockstep clock is held by all of them before anything moves;
-3. at the start step of formation epoch 0 (announced by the supervisor) fly: per control-rate
-   telemetry stamp k, read own state(k) → publish it → wait for the neighbours' state(k)
-   (lockstep) or take their latest with the age limit (real time) → ``control_step`` → send
-   SET_ATTITUDE_TARGET echoing ``time_boot_ms``; adopt a new epoch at its switch step;
+1. preflight (:mod:`gcs.vehicle.preflight`): connect, wait for a heartbeat, tell which autopilot
+   it is (its profile), ask for the streams and check each answer, wait until the vehicle is ready
+   (position, EKF origin, pre-arm checks), check its parameters and model, anchor its local frame
+   in the mission frame and check it stands at its start, and switch to the offboard mode;
+2. arm, and stream "stay on the ground" setpoints (zero thrust), publishing its state flagged
+   ARMED | OFFBOARD so that the supervisor sees the swarm is ready; every vehicle streams, so the
+   lockstep clock is held by all of them before anything moves;
+3. from the first step at or after the start of formation epoch 0 (announced by the supervisor)
+   fly: per step k, take own state(k) → publish it → wait for the neighbours' state(k) (lockstep)
+   or take their latest, extrapolated to step k (real time) → ``control_step`` → send
+   SET_ATTITUDE_TARGET; adopt a new epoch at its switch step;
 4. at the end of the leader's reference (the schedule of :mod:`gcs.flight.plan`, which every agent
    computes identically from the mission) switch to LAND and wait for the vehicle to disarm.
 
-A neighbour that stops publishing within the link-loss timeout, a lost own link, or a stop request
-(Ctrl-C) ends the flight with LAND, and the outcome says why.
+Steps are times of the *swarm clock*. In lockstep that is the built-in SITL's clock (a step is a
+telemetry stamp); in real time it is the GCS's monotonic clock (a step is a tick of it, every
+control period), and each vehicle's telemetry is mapped onto it (:mod:`gcs.vehicle.view`).
+
+A neighbour that stops publishing within the link-loss timeout or leaves the formation, a lost
+own link, or a stop request (Ctrl-C) ends the flight with LAND, and the outcome says why. A vehicle
+that leaves the offboard mode (a pilot, the autopilot's failsafe), disarms, or reports a failsafe
+is out of the formation at the next step: the agent stops streaming to it (it is no longer ours
+to land) and tells its neighbours with a state without the OFFBOARD flag.
 """
 
 from __future__ import annotations
@@ -44,17 +54,28 @@ from gcs.flight.replan import hold_epoch, replan
 from gcs.flight.switching import MovingOffsets, check_epoch_topology, mission_plan
 from gcs.results.logs import TlogWriter, tlog_path
 from gcs.vehicle.link import LinkClosedError, VehicleLink
+from gcs.vehicle.preflight import (
+    PreflightError,
+    Prepared,
+    check_parameters,
+    enter_offboard,
+    request_streams,
+    resolve_profile,
+    wait_until_ready,
+)
+from gcs.vehicle.profiles import AutopilotProfile
 from gcs.vehicle.router import CommandError, LinkTimeoutError, PendingCommand, Router, arm_command
-from protocols.codec import FormationEpoch, NeighbourState, Role, StateFlags
+from gcs.vehicle.view import MAX_EXTRAPOLATION_US, VehicleView, swarm_clock_us
+from protocols.codec import FormationEpoch, NeighbourState, Role, StandingPosition, StateFlags
 from protocols.errors import UserError
 from protocols.frames import (
-    enu_from_ned_floats,
-    euler_paper_from_ned_floats,
+    GeoPoint,
+    geodetic_from_local_ned,
     normalised_thrust,
     quaternion_ned_from_paper_floats,
 )
 from protocols.mavlink_dialect import mavlink
-from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
+from protocols.mavlink_profile import CopterMode
 from protocols.mission import Mission
 
 # SET_ATTITUDE_TARGET type_mask: attitude and thrust given, body rates ignored (bits 0-2).
@@ -63,7 +84,11 @@ _ATTITUDE_AND_THRUST = 0b0000_0111
 # own heading, so no motor spins to turn the vehicle towards a heading we guessed.
 _THRUST_ONLY = _ATTITUDE_AND_THRUST | 0b1000_0000
 _UNUSED_Q = (1.0, 0.0, 0.0, 0.0)
-_HOLDING_BIT = int(StateFlags.HOLDING)  # tested as a plain int: an IntFlag operation costs ~1 us
+_HOLDING_BIT = int(StateFlags.HOLDING)
+_OFFBOARD_BIT = int(StateFlags.OFFBOARD)
+_FAILSAFE_STATES = frozenset(
+    (mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_EMERGENCY)
+)  # tested as a plain int: an IntFlag operation costs ~1 us
 _HEARTBEAT_PERIOD_S = 1.0
 _PRESENCE_PERIOD_MS = 1000  # simulated time between "preflight done" states before the start
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
@@ -76,9 +101,10 @@ class AgentOutcome:
     Attributes:
         sysid: the vehicle.
         status: ``landed`` (mission flown), ``aborted`` (stop requested, landed), ``neighbour_lost``
-            (landed because a neighbour went silent), ``link_lost`` (own vehicle silent), ``held``
-            (an unmapped obstacle blocked the flight: held, then landed where it was) or
-            ``failed`` (preflight or a command refused).
+            (landed because a neighbour went silent or left the formation), ``link_lost`` (own
+            vehicle silent), ``out`` (the vehicle left the offboard mode, disarmed or reported a
+            failsafe: no longer ours to land), ``held`` (an unmapped obstacle blocked the flight:
+            held, then landed where it was) or ``failed`` (preflight, a command refused, a fault).
         reason: one sentence for the report.
         lost: system ids of vehicles this agent found silent.
         landed: the vehicle was seen disarmed at the end (on the ground).
@@ -103,13 +129,16 @@ class AgentSettings:
         connection: pymavlink connection string of the vehicle.
         channel: how to join the zenoh network.
         run_dir: where to write ``vehicle-<sysid>.tlog`` (None: no log).
-        preflight_timeout_s: wall-clock wait for the first heartbeat and for the start epoch.
+        preflight_timeout_s: wall-clock wait for the first heartbeat and for the start epoch (the
+            wait for a real autopilot's readiness is the mission's ``autopilot.readiness_timeout_s``).
+        say: where preflight progress goes (a line each; None: nowhere).
     """
 
     connection: str
     channel: ChannelConfig
     run_dir: Path | None = None
     preflight_timeout_s: float = 20.0
+    say: Callable[[str], None] | None = None
 
 
 class _FlightEnded(Exception):  # noqa: N818 (control flow, not an error)
@@ -150,7 +179,10 @@ class Agent:
         self.name = f"vehicle {sysid} ({mission.vehicle(sysid).name})"
         self.lockstep = mission.timing.clock == "lockstep"
         self.period_us = mission.timing.control_period_us
-        self._step_ms: int | None = None  # newest LOCAL_POSITION_NED stamp not yet answered
+        # The swarm clock: the simulator's (telemetry stamps) in lockstep, else the GCS's own.
+        self.swarm_clock_us = None if self.lockstep else swarm_clock_us(mission.timing.speed_up)
+        self.view: VehicleView | None = None
+        self.prepared: Prepared | None = None
         self._answered_ms = -1
         self._published_ms = -1
         self._pos_enu = np.zeros(3)
@@ -177,8 +209,7 @@ class Agent:
             link = VehicleLink(self.settings.connection, name=self.name, sink=self._log_message)
             try:
                 router = Router(link, self.sysid, link_loss_timeout_s=self.mission.safety.link_loss_timeout_s)
-                router.on("LOCAL_POSITION_NED", self._on_local_position)
-                router.on("ATTITUDE", self._on_attitude)
+                self.view = VehicleView(router, self.swarm_clock_us)
                 neighbours = self.mission.neighbours()[self.sysid]
                 with NeighbourChannel(
                     self.mission.swarm, self.sysid, neighbours, self.settings.channel
@@ -203,11 +234,10 @@ class Agent:
                 f"{self.settings.preflight_timeout_s:g} s: is the vehicle powered and the connection right?"
             ) from None
         try:
-            config = control_config(self.mission, *self._vehicle_model(router))
-            self._request_streams(router)
-            router.set_mode(CopterMode.GUIDED)
+            self.prepared = self._preflight(router, channel)
+            config = control_config(self.mission, self.prepared.mass_kg, self.prepared.max_thrust_n)
             epoch = self._wait_for_start(router, channel)
-        except (CommandError, LinkTimeoutError, LinkClosedError) as error:
+        except (CommandError, LinkTimeoutError, LinkClosedError, PreflightError) as error:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {error}")
         except _FlightEnded as ended:
             return AgentOutcome(self.sysid, "failed", f"preflight of {self.name} failed: {ended.reason}")
@@ -215,7 +245,7 @@ class Agent:
             program = FlightProgram.build(self.mission, self._plan, epoch.switch_t_us)
             step_driver().run(_Steps(self, router, channel, config=config, program=program, start=epoch))
         except _FlightEnded as ended:
-            landed = self._land(router)
+            landed = self._land(router) if ended.status != "out" else not router.status.armed
             hold = ended.hold
             return AgentOutcome(
                 self.sysid,
@@ -228,47 +258,133 @@ class Agent:
             )
         except (CommandError, LinkTimeoutError, LinkClosedError, UserError) as error:
             landed = self._land(router)
-            return AgentOutcome(self.sysid, "failed", f"{self.name}: {error}", (), landed)
+            return AgentOutcome(
+                self.sysid, "failed", f"{self.name}: {error}{self._autopilot_words()}", (), landed
+            )
+        except Exception as error:  # a fault of ours in flight: the vehicle is landed, never abandoned
+            landed = self._land(router)
+            return AgentOutcome(
+                self.sysid, "failed", f"{self.name}: agent fault in flight: {error!r}", (), landed
+            )
         if not self._land(router):
             return AgentOutcome(self.sysid, "failed", f"{self.name} did not disarm after landing")
         return AgentOutcome(self.sysid, "landed", f"{self.name} flew the mission and landed", landed=True)
 
-    def _vehicle_model(self, router: Router) -> tuple[float, float]:
-        """Mass (kg) and maximum thrust (N): from the mission, else the vehicle's parameters."""
-        model = self.mission.model_of(self.sysid)
-        mass = model.mass_kg if model.mass_kg is not None else router.read_param(PARAM_MASS_KG)
-        thrust = (
-            model.max_thrust_n if model.max_thrust_n is not None else router.read_param(PARAM_MAX_THRUST_N)
-        )
-        return mass, thrust
+    def _say(self, text: str) -> None:
+        if self.settings.say is not None:
+            self.settings.say(text)
 
-    def _request_streams(self, router: Router) -> None:
-        """Ask for the mission's telemetry rates, position and attitude at the control rate.
+    def _autopilot_words(self) -> str:
+        """The autopilot's latest arming or pre-arm reasons, quoted for an error message."""
+        view = self.view
+        texts = view.reasons("Arm", "PreArm", "Disarm") if view is not None else []
+        return f' (the autopilot said: "{"; ".join(texts[-3:])}")' if texts else ""
 
-        Autopilots that refuse an interval keep their own rate; the control loop needs only
-        LOCAL_POSITION_NED (and ATTITUDE for the published state) once per control period.
+    def _preflight(self, router: Router, channel: NeighbourChannel) -> Prepared:
+        """Profile, streams, readiness, parameters, frame and start check, offboard mode.
+
+        Raises:
+            PreflightError: the vehicle is not fit to fly the mission (the message says why).
         """
-        rates_hz = dict(self.mission.timing.telemetry_rates_hz)
-        control_hz = 1e6 / self.period_us
-        rates_hz["LOCAL_POSITION_NED"] = rates_hz["ATTITUDE"] = control_hz
-        for name, rate_hz in sorted(rates_hz.items()):
-            message_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}", None)
-            if message_id is None:
-                raise UserError(f"timing.telemetry_rates_hz names {name}, which is not a MAVLink message.")
-            router.command_long(
-                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(message_id), 1e6 / rate_hz), check=False
+        view, mission, name = self.view, self.mission, self.name
+        assert view is not None
+        profile = resolve_profile(router, mission, self.sysid, name)
+        real = profile.kind != "builtin_sitl" or not self.lockstep
+        request_streams(router, view, profile, mission, name, wait=real)
+        wait_until_ready(
+            router, view, profile, mission.autopilot.readiness_timeout_s, name=name, say=self._say
+        )
+        prepared = check_parameters(router, profile, mission, self.sysid, name=name, say=self._say)
+        self._anchor(router, channel, profile)
+        if profile.stream_before_offboard_s == 0.0:  # PX4 switches once setpoints stream (ground steps)
+            enter_offboard(router, view, profile, name, watch=real)
+        return prepared
+
+    def _anchor(self, router: Router, channel: NeighbourChannel, profile: AutopilotProfile) -> None:
+        """Place the vehicle's local frame in the mission frame and check it stands at its start.
+
+        The mission frame's origin is the mission's ``frame.origin``, else the first leader's home
+        minus its start position (announced by the leader's agent on the channel: every agent
+        derives the same origin from it). The built-in SITL's local frame is the mission frame.
+
+        Raises:
+            PreflightError: no origin within the preflight timeout, or the vehicle stands farther
+                than ``frame.start_tolerance_m`` from its ``initial_position_m``.
+        """
+        view, mission = self.view, self.mission
+        assert view is not None
+        if profile.local_frame_is_mission_frame:
+            view.anchor((0.0, 0.0, 0.0))
+        else:
+            origin = self._mission_origin(router, channel)
+            offset = view.anchor_on(origin)
+            self._say(
+                f"{self.name}: EKF origin at ({offset[0]:.2f}, {offset[1]:.2f}, {offset[2]:.2f}) m "
+                "in the mission frame"
             )
+            router.pump(0.2)  # a position sample taken with the anchor in place
+        start = mission.vehicle(self.sysid).initial_position_m
+        error_m = view.distance_to(start)
+        tolerance = mission.frame.start_tolerance_m
+        if not error_m <= tolerance:
+            x, y, z = view.pos_enu
+            raise PreflightError(
+                f"{self.name} stands {error_m:.2f} m from its initial_position_m {list(start)} (it is at "
+                f"({x:.2f}, {y:.2f}, {z:.2f}) m in the mission frame; frame.start_tolerance_m is "
+                f"{tolerance:g} m): move it there, or correct the mission"
+            )
+
+    def _mission_origin(self, router: Router, channel: NeighbourChannel) -> GeoPoint:
+        """The mission frame's geodetic origin (see :meth:`_anchor`)."""
+        mission, view = self.mission, self.view
+        assert view is not None
+        if mission.frame.origin is not None:
+            o = mission.frame.origin
+            return GeoPoint(o.lat_deg, o.lon_deg, o.alt_m)
+        leader = mission.leader_ids()[0]
+        deadline_s = self.clock_s() + self.settings.preflight_timeout_s
+        while (stand := channel.stand_of(leader)) is None:
+            self._publish_stand(channel)
+            if self.clock_s() > deadline_s:
+                raise PreflightError(
+                    f"{self.name}: the leader (vehicle {leader}) did not announce where it stands within "
+                    f"{self.settings.preflight_timeout_s:g} s, so the mission frame has no origin "
+                    "(or give frame.origin in the mission)"
+                )
+            self._pump(router)
+        x, y, z = mission.vehicle(leader).initial_position_m
+        home = GeoPoint(stand.lat_deg, stand.lon_deg, stand.alt_m)
+        lat, lon, alt = geodetic_from_local_ned([-y, -x, z], home).tolist()
+        return GeoPoint(lat, lon, alt)
+
+    def _publish_stand(self, channel: NeighbourChannel) -> None:
+        """Announce where the vehicle stands (its global position), if it has reported one."""
+        view = self.view
+        if view is not None and view.global_position is not None:
+            g = view.global_position
+            channel.publish_stand(StandingPosition(self.sysid, g.lat_deg, g.lon_deg, g.alt_m))
 
     # --- telemetry ----------------------------------------------------------------------------
 
-    def _on_local_position(self, message: mavlink.MAVLink_message) -> None:
-        # Tuples of floats: what the control step and the state codec take without conversion.
-        self._pos_enu = enu_from_ned_floats(message.x, message.y, message.z)
-        self._vel_enu = enu_from_ned_floats(message.vx, message.vy, message.vz)
-        self._step_ms = message.time_boot_ms
+    def take_sample(self, t_us: int) -> None:
+        """Fix the vehicle's state for step ``t_us``: its newest sample, extrapolated to the step.
 
-    def _on_attitude(self, message: mavlink.MAVLink_message) -> None:
-        self._euler = euler_paper_from_ned_floats(message.roll, message.pitch, message.yaw)
+        In lockstep the step *is* the sample's stamp, so nothing moves; in real time the sample is
+        up to a control period older than the tick (at most 0.25 s is extrapolated).
+        """
+        view = self.view
+        assert view is not None
+        self._pos_enu = view.position_at(t_us)
+        self._vel_enu = view.vel_enu
+        self._euler = view.euler
+
+    def now_ms(self) -> int | None:
+        """The swarm clock's current step in milliseconds (None in lockstep before any telemetry)."""
+        if self.swarm_clock_us is None:
+            assert self.view is not None
+            return self.view.stamp_ms
+        now_us = self.swarm_clock_us()
+        return (now_us - now_us % self.period_us) // 1000
 
     def _read(self, router: Router, timeout_s: float) -> None:
         """Read and dispatch what the vehicle sent, waiting up to ``timeout_s`` for it.
@@ -306,9 +422,22 @@ class Agent:
         self._housekeep(router)
 
     def _due_step(self) -> int | None:
-        """The newest telemetry stamp not answered yet, or None."""
-        t_ms = self._step_ms
-        return t_ms if t_ms is not None and t_ms > self._answered_ms else None
+        """The step to begin now, or None: the newest telemetry stamp not answered yet (lockstep),
+        the current tick of the swarm clock once a position sample has come (real time)."""
+        t_ms = self.now_ms()
+        if t_ms is None or t_ms <= self._answered_ms:
+            return None
+        assert self.view is not None
+        return t_ms if self.view.stamp_ms is not None else None
+
+    def next_due_s(self) -> float | None:
+        """In real time, the monotonic second at which the next tick is due (None in lockstep)."""
+        if self.swarm_clock_us is None:
+            return None
+        next_us = (
+            self._answered_ms * 1000 if self._answered_ms >= 0 else self.swarm_clock_us()
+        ) + self.period_us
+        return time.monotonic() + (next_us - self.swarm_clock_us()) / 1e6 / self.mission.timing.speed_up
 
     def _step_need(self, channel: NeighbourChannel, t_us: int, *, exact: bool) -> StepNeed | None:
         """What step ``t_us`` waits for: the neighbours' states in lockstep, nothing in real time."""
@@ -355,10 +484,23 @@ class Agent:
         thrust: float,
         mask: int = _ATTITUDE_AND_THRUST,
     ) -> None:
-        """SET_ATTITUDE_TARGET answering stamp ``t_ms`` (NED quaternion, normalised thrust)."""
+        """SET_ATTITUDE_TARGET answering step ``t_ms`` (NED quaternion, normalised thrust).
+
+        Its ``time_boot_ms`` is the vehicle's own newest stamp: the step itself in lockstep (which
+        is how the simulator knows what a setpoint answers), the vehicle's clock in real time.
+        """
+        stamp_ms = t_ms if self.swarm_clock_us is None else (self.view.stamp_ms if self.view else 0) or 0
         router.link.send(
             mavlink.MAVLink_set_attitude_target_message(
-                t_ms, self.sysid, router.target_component, mask, q_wxyz, 0.0, 0.0, 0.0, thrust
+                stamp_ms & 0xFFFF_FFFF,
+                self.sysid,
+                router.target_component,
+                mask,
+                q_wxyz,
+                0.0,
+                0.0,
+                0.0,
+                thrust,
             )
         )
         self._answered_ms = t_ms
@@ -381,15 +523,18 @@ class Agent:
         while True:
             epoch = channel.wait_for_epoch(0, 0.0)
             if epoch is not None:
-                if self._step_ms is None or self._step_ms * 1000 >= epoch.switch_t_us:
+                now_ms = self.now_ms()
+                if now_ms is None or now_ms * 1000 >= epoch.switch_t_us:
                     raise _FlightEnded("failed", f"{self.name} learnt of the start step too late")
                 return epoch
             self._pump(router)
-            t_ms = self._step_ms
+            t_ms = self.now_ms()
             if t_ms is not None and (
                 self._published_ms < 0 or t_ms - self._published_ms >= _PRESENCE_PERIOD_MS
             ):
+                self.take_sample(t_ms * 1000)
                 self._publish(channel, t_ms, None, StateFlags.NONE)
+                self._publish_stand(channel)
             if self.clock_s() > deadline_s:
                 raise _FlightEnded("failed", f"{self.name}: the supervisor never announced the start")
 
@@ -491,19 +636,26 @@ class Agent:
                     f"t={t_us / 1e6:.2f} s within {timeout_s:g} s; landing",
                     tuple(sorted(error.missing)),
                 ) from None
-        fresh: dict[int, NeighbourState] = {}
+        # Real time: every neighbour's newest state, its age judged on the swarm clock (states carry
+        # swarm time); one older than the age limit is still used (extrapolated at most 0.25 s by
+        # _neighbour_input) until the link-loss timeout, so a late neighbour slows nobody down and
+        # a follower never finds itself with no neighbour at all.
+        usable: dict[int, NeighbourState] = {}
         silent = []
+        timeout_us = timeout_s * 1e6
         for sysid in sorted(channel.neighbours):
             entry = channel.latest(sysid)
-            if entry is not None and entry[1] <= self.mission.safety.neighbour_max_age_s:
-                fresh[sysid] = entry[0]
-            elif entry is None or entry[1] > timeout_s:
+            if entry is None or t_us - entry[0].t_us > timeout_us:
                 silent.append(sysid)
+            else:
+                usable[sysid] = entry[0]
         if silent:
             raise _FlightEnded(
-                "neighbour_lost", f"{self.name}: neighbours {silent} silent; landing", tuple(silent)
+                "neighbour_lost",
+                f"{self.name}: neighbours {silent} sent no state for {timeout_s:g} s; landing",
+                tuple(silent),
             )
-        return fresh
+        return usable
 
     def _check_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None:
         """Check that every neighbour has published a state of step ``t_us`` or later.
@@ -526,7 +678,10 @@ class Agent:
     def _land(self, router: Router) -> bool:
         """Switch to LAND and wait (wall clock) for the vehicle to disarm; True once it has."""
         try:
-            router.set_mode(CopterMode.LAND)
+            profile = self.prepared.profile if self.prepared is not None else None
+            land_mode = profile.land_mode if profile is not None else int(CopterMode.LAND)
+            params = profile.set_mode_params(land_mode) if profile is not None else (1.0, float(land_mode))
+            router.command_long(mavlink.MAV_CMD_DO_SET_MODE, params)
             deadline_s = self.clock_s() + _DISARM_WAIT_S
             while router.status.armed and self.clock_s() < deadline_s and not router.link_lost():
                 router.pump(0.1)
@@ -564,10 +719,21 @@ class _Steps:
         # driver must not wait on it, or every other vehicle of the process would miss setpoints.
         self._arming: PendingCommand | None = None
         self._flight: _Flight | None = None
+        prepared = agent.prepared
+        assert prepared is not None
+        self.profile = prepared.profile
+        # PX4 enters OFFBOARD only once setpoints stream: the ground steps switch it after that long.
+        self._mode_pending: PendingCommand | None = None
+        self._streaming_since_ms: int | None = None
+        self._in_offboard = self.profile.stream_before_offboard_s == 0.0
+        self.heartbeats_at_arm = 0
 
     @property
     def over(self) -> bool:
         return self._flight is not None and self._flight.over
+
+    def next_due_s(self) -> float | None:
+        return self.agent.next_due_s()
 
     def fileno(self) -> int:
         return self.router.link.fileno()
@@ -585,15 +751,19 @@ class _Steps:
     def begin(self, t_ms: int) -> StepNeed | None:
         agent, t_us = self.agent, t_ms * 1000
         if self._flight is None:
+            agent.take_sample(t_us)
             start_t_us = self.start.switch_t_us
             if t_us < start_t_us:
                 flags = StateFlags.ARMED | StateFlags.OFFBOARD if self._armed else StateFlags.NONE
                 agent._publish(self.channel, t_ms, None, flags)
                 return agent._step_need(self.channel, t_us, exact=False)
-            if t_us > start_t_us:
-                raise _FlightEnded("failed", f"{agent.name} missed the start step {start_t_us} us")
+            # The first step at or after the start (in real time a tick rarely falls on it exactly).
             if not self._armed:
-                raise _FlightEnded("failed", f"{agent.name} was not armed by the start step {start_t_us} us")
+                raise _FlightEnded(
+                    "failed",
+                    f"{agent.name} was not armed by the start at t={start_t_us / 1e6:.2f} s"
+                    f"{agent._autopilot_words()}",
+                )
             self._flight = _Flight(self)
         return self._flight.begin(t_ms)
 
@@ -605,14 +775,44 @@ class _Steps:
         if agent.lockstep:
             agent._check_neighbours_reached(self.channel, t_ms * 1000)
         agent._send_ground_setpoint(self.router, t_ms)
+        if self._streaming_since_ms is None:
+            self._streaming_since_ms = t_ms
+        if not self._in_offboard:
+            self._switch_to_offboard(t_ms)
+            return
         if self._arming is None and not self._armed:
             self._arming = PendingCommand(self.router, *arm_command())
         self._poll_arming()
 
+    def _switch_to_offboard(self, t_ms: int) -> None:
+        """PX4: once setpoints have streamed long enough, ask for OFFBOARD (polled, never waited on)."""
+        assert self._streaming_since_ms is not None
+        streamed_s = (t_ms - self._streaming_since_ms) / 1e3 / self.agent.mission.timing.speed_up
+        if self._mode_pending is None and streamed_s >= self.profile.stream_before_offboard_s:
+            self._mode_pending = PendingCommand(
+                self.router,
+                mavlink.MAV_CMD_DO_SET_MODE,
+                self.profile.set_mode_params(self.profile.offboard_mode),
+            )
+        if self._mode_pending is not None:
+            try:
+                done = self._mode_pending.poll() is not None
+            except CommandError as error:
+                raise _FlightEnded("failed", f"{error}{self.agent._autopilot_words()}") from None
+            if done:
+                self._mode_pending, self._in_offboard = None, True
+
     def _poll_arming(self) -> None:
-        """Armed once the vehicle has acknowledged (raises the router's error when it refuses)."""
-        if self._arming is not None and self._arming.poll() is not None:
+        """Armed once the vehicle has acknowledged; a refusal ends the loop with the autopilot's words."""
+        if self._arming is None:
+            return
+        try:
+            done = self._arming.poll() is not None
+        except CommandError as error:
+            raise _FlightEnded("failed", f"{error}{self.agent._autopilot_words()}") from None
+        if done:
             self._arming, self._armed = None, True
+            self.heartbeats_at_arm = self.router.status.heartbeats
 
 
 class _Flight:
@@ -643,10 +843,44 @@ class _Flight:
         self._moving: MovingOffsets | None = None
         self._offsets: dict[int, tuple[float, float, float]] = {}
         self._reference: ReferenceSample | None = None
+        self._profile = steps.profile
+        self._angle_boost = agent.prepared is not None and agent.prepared.angle_boost
+        self._heartbeats_at_arm = steps.heartbeats_at_arm
         self.over = False
+
+    def _out_of_formation(self) -> tuple[str, StateFlags] | None:
+        """Why the vehicle is no longer flying our setpoints, and the flags saying so, or None.
+
+        Only heartbeats that came after the arm command's ACK count: one sent before it still
+        shows the vehicle disarmed.
+        """
+        status, profile, name = self._router.status, self._profile, self._agent.name
+        if status.heartbeats <= self._heartbeats_at_arm:
+            return None
+        words = self._agent._autopilot_words()
+        if status.system_status in _FAILSAFE_STATES:
+            state = mavlink.enums["MAV_STATE"][status.system_status].name
+            return f"{name} reports a failsafe ({state}), out of the formation{words}", StateFlags.FAILSAFE
+        if status.mode != profile.offboard_mode:
+            return (
+                f"{name} left {profile.mode_name(profile.offboard_mode)}: it is in "
+                f"{profile.mode_name(status.mode)} (a pilot or the autopilot changed it), out of the "
+                f"formation; it is not ours to land{words}",
+                StateFlags.ARMED if status.armed else StateFlags.NONE,
+            )
+        if not status.armed:
+            return f"{name} disarmed in flight, out of the formation{words}", StateFlags.NONE
+        return None
 
     def begin(self, t_ms: int) -> StepNeed | None:
         agent, channel, t_us = self._agent, self._channel, t_ms * 1000
+        agent.take_sample(t_us)
+        out = self._out_of_formation()
+        if out is not None:
+            reason, flags = out
+            # Tell the neighbours at once (a state without OFFBOARD), then stop streaming.
+            agent._publish(channel, t_ms, self._epoch, flags)
+            raise _FlightEnded("out", reason, (agent.sysid,))
         hold = self._hold
         if hold is not None and hold.replanned is not None and t_us >= hold.resume_t_us:
             self._program, self._hold = hold.replanned, None
@@ -698,6 +932,15 @@ class _Flight:
         agent, t_us, hops = self._agent, t_ms * 1000, self._hops
         own = agent.sysid
         states = agent._neighbour_states(self._channel, t_us)
+        left = sorted(
+            j
+            for j, s in states.items()
+            if not int(s.flags) & _OFFBOARD_BIT and s.t_us >= self._program.flight.start_t_us
+        )
+        if left:
+            raise _FlightEnded(
+                "neighbour_lost", f"{agent.name}: neighbours {left} left the formation; landing", tuple(left)
+            )
         if (
             self._hold is None
             and self._coming is None
@@ -712,7 +955,7 @@ class _Flight:
             agent._vel_enu,
             self._offsets[own],
             [
-                _neighbour_input(s, self._offsets, self._moving, own, hops[s.sysid] < hops[own])
+                _neighbour_input(s, self._offsets, self._moving, own, hops[s.sysid] < hops[own], t_us=t_us)
                 for _, s in sorted(states.items())
             ],
             self._reference,
@@ -722,8 +965,11 @@ class _Flight:
         )
         agent._acc_feed = output.feed_forward_enu_mps2
         agent._thrust_n = output.thrust_n
-        q = quaternion_ned_from_paper_floats(*output.euler_rad.tolist())
+        euler = output.euler_rad.tolist()
+        q = quaternion_ned_from_paper_floats(*euler)
         thrust = float(normalised_thrust(output.thrust_n, self._max_thrust_n))
+        if self._angle_boost:
+            thrust *= self._profile.thrust_factor(True, euler[0], euler[1])
         agent._send_setpoint(self._router, t_ms, q, thrust)
 
 
@@ -733,6 +979,8 @@ def _neighbour_input(
     moving: MovingOffsets | None,
     own: int,
     upstream: bool,
+    *,
+    t_us: int,
 ) -> NeighbourInput:
     """What the control step takes of a neighbour's state, with the offsets of this step.
 
@@ -741,9 +989,15 @@ def _neighbour_input(
     ``avg(aⱼ + d̈ᵢⱼ)``. Adding the relative offset rates to the neighbour's velocity and
     acceleration gives the control step exactly that, so a vehicle tracks a moving slot without
     lagging it.
+
+    A state of an earlier step (real time: the neighbour's newest) is extrapolated by its velocity
+    to step ``t_us``, at most 0.25 s; in lockstep every state is of the step itself.
     """
-    vel, acc = state.vel_enu_mps, state.acc_enu_mps2
+    pos, vel, acc = state.pos_enu_m, state.vel_enu_mps, state.acc_enu_mps2
+    if state.t_us != t_us:
+        dt_s = min(max(t_us - state.t_us, 0), MAX_EXTRAPOLATION_US) * 1e-6
+        pos = (pos[0] + vel[0] * dt_s, pos[1] + vel[1] * dt_s, pos[2] + vel[2] * dt_s)
     if moving is not None:
         vel = np.add(vel, np.subtract(moving.rates_mps[own], moving.rates_mps[state.sysid]))
         acc = np.add(acc, np.subtract(moving.curvatures_mps2[own], moving.curvatures_mps2[state.sysid]))
-    return NeighbourInput(state.pos_enu_m, vel, acc, offsets[state.sysid], upstream)
+    return NeighbourInput(pos, vel, acc, offsets[state.sysid], upstream)

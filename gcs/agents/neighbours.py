@@ -65,9 +65,12 @@ from protocols.codec import (
     CodecError,
     FormationEpoch,
     NeighbourState,
+    StandingPosition,
     decode_epoch,
+    decode_stand,
     decode_state,
     encode_epoch,
+    encode_stand,
     encode_state,
 )
 from protocols.errors import UserError
@@ -190,6 +193,7 @@ class _Store:
     latest: dict[int, tuple[NeighbourState, float]] = field(default_factory=dict)
     by_step: dict[int, OrderedDict[int, NeighbourState]] = field(default_factory=dict)
     epochs: dict[int, FormationEpoch] = field(default_factory=dict)
+    stands: dict[int, StandingPosition] = field(default_factory=dict)
     alive: set[int] = field(default_factory=set)
     gone: set[int] = field(default_factory=set)
     events: list[PresenceEvent] = field(default_factory=list)
@@ -358,6 +362,7 @@ class NeighbourChannel:
             else:
                 self.watch(self._neighbours)
             self._declared.append(self._session.declare_subscriber(keys.formation_key(swarm), self._on_epoch))
+            self._declared.append(self._session.declare_subscriber(keys.stand_key(swarm), self._on_stand))
             self._declared.append(
                 self._session.liveliness().declare_subscriber(
                     keys.liveliness_selector(swarm), self._on_presence, history=True
@@ -373,6 +378,10 @@ class NeighbourChannel:
                 keys.formation_key(swarm), congestion_control=zenoh.CongestionControl.BLOCK, express=True
             )
             self._declared.append(self._epoch_pub)
+            self._stand_pub = self._session.declare_publisher(
+                keys.stand_key(swarm), congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            self._declared.append(self._stand_pub)
             self._declared.append(
                 self._session.liveliness().declare_token(keys.liveliness_key(swarm, own_sysid))
             )
@@ -661,6 +670,26 @@ class NeighbourChannel:
             self._store.epochs_received += 1
             waiters = self._take_waiters()
         _release(waiters)
+
+    # -- standing positions ----------------------------------------------------------------------
+
+    def publish_stand(self, stand: StandingPosition) -> None:
+        """Say where our vehicle stands (agents repeat it during preflight: late joiners hear it)."""
+        self._stand_pub.put(encode_stand(stand))
+
+    def stand_of(self, sysid: int) -> StandingPosition | None:
+        """The newest standing position vehicle ``sysid``'s agent announced, or None."""
+        with self._lock:
+            return self._store.stands.get(sysid)
+
+    def _on_stand(self, sample: zenoh.Sample) -> None:
+        try:
+            stand = decode_stand(sample.payload.to_bytes())
+        except CodecError as error:
+            self._count_malformed(f"{sample.key_expr}: {error}")
+            return
+        with self._lock:
+            self._store.stands[stand.sysid] = stand
 
     # -- presence --------------------------------------------------------------------------------
 

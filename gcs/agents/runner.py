@@ -58,6 +58,10 @@ class AgentRunner(Protocol):
     def failures(self) -> list[str]:
         """Preflight or crash messages of agents that ended without an outcome."""
 
+    def failure_of(self, sysid: int) -> str | None:
+        """Why the agent of ``sysid`` ended without an outcome (its error, or its process's last
+        words), or None when it has not (yet)."""
+
     def pids(self) -> dict[int, int]:
         """Process id hosting each agent, by system id (processes and groups only; empty for threads)."""
 
@@ -171,6 +175,9 @@ class ThreadAgents:
         failed = self.failed()
         return [failed[s] for s in sorted(failed)]
 
+    def failure_of(self, sysid: int) -> str | None:
+        return self.failed().get(sysid)
+
     def pids(self) -> dict[int, int]:
         return {}
 
@@ -230,10 +237,22 @@ class _AgentProcess:
             messages = [self.errors[s] for s in sorted(self.errors)]
             silent = [s for s in self.sysids if s not in self.outcomes and s not in self.errors]
         if silent and self.ended():
-            lines = self.log_path.read_text(errors="replace").strip().splitlines()
-            last = lines[-1].removeprefix(_ERROR_PREFIX) if lines else f"exit status {self.popen.returncode}"
+            last = self._last_words()
             messages.append(last if len(self.sysids) == 1 else f"vehicles {silent}: {last}")
         return messages
+
+    def failure_of(self, sysid: int) -> str | None:
+        """The vehicle's error line, else (once the process has ended) its last stderr line."""
+        with self.lock:
+            if sysid in self.errors:
+                return self.errors[sysid]
+            if sysid in self.outcomes:
+                return None
+        return f"vehicle {sysid}: its agent process ended: {self._last_words()}" if self.ended() else None
+
+    def _last_words(self) -> str:
+        lines = self.log_path.read_text(errors="replace").strip().splitlines()
+        return lines[-1].removeprefix(_ERROR_PREFIX) if lines else f"exit status {self.popen.returncode}"
 
     def close(self) -> None:
         if self.popen.poll() is None:
@@ -313,6 +332,12 @@ class ProcessAgents:
 
     def failures(self) -> list[str]:
         return [message for process in self._processes for message in process.failures()]
+
+    def failure_of(self, sysid: int) -> str | None:
+        for process in self._processes:
+            if sysid in process.sysids:
+                return process.failure_of(sysid)
+        return None
 
     def pids(self) -> dict[int, int]:
         return {sysid: process.popen.pid for process in self._processes for sysid in process.sysids}

@@ -76,7 +76,11 @@ class StepLoop(Protocol):
         """Read and dispatch what the vehicle has sent, without waiting."""
 
     def due(self) -> int | None:
-        """The stamp (``time_boot_ms``) of a step to begin now, or None."""
+        """The step (swarm clock, ms) to begin now, or None."""
+
+    def next_due_s(self) -> float | None:
+        """When (``time.monotonic`` seconds) a step falls due with no input from outside: the next
+        tick of a real-time loop. None for a loop whose steps come with its telemetry (lockstep)."""
 
     def begin(self, t_ms: int) -> StepNeed | None:
         """Begin step ``t_ms`` (publish the state); what it waits for, or None to finish at once."""
@@ -151,6 +155,7 @@ class StepDriver:
         selector = selectors.DefaultSelector()
         selector.register(self._wake_read, selectors.EVENT_READ, None)
         active: set[_Run] = set()
+        timed: set[_Run] = set()  # loops on a clock of their own (real time): woken at their ticks
         next_housekeeping_s = 0.0
         try:
             while True:
@@ -161,8 +166,11 @@ class StepDriver:
                         return
                 for run in incoming:
                     active.add(run)
+                    if run.loop.next_due_s() is not None:
+                        timed.add(run)
                     self._call(run, active, selector, functools.partial(self._started, selector))
-                timeout_s = 0.0 if self._woken else _HOUSEKEEPING_PERIOD_S
+                timed &= active
+                timeout_s = 0.0 if self._woken else self._timeout(timed)
                 for key, _ in self._select(selector, timeout_s):
                     if key.data is None:  # drained before the flag is cleared: no wake-up is lost
                         with contextlib.suppress(BlockingIOError):
@@ -175,6 +183,10 @@ class StepDriver:
                     if run in active and run.waiting is token:
                         self._call(run, active, selector, self._finished)
                 now_s = time.monotonic()
+                for run in list(timed):
+                    due_s = run.loop.next_due_s()
+                    if run.waiting is None and due_s is not None and now_s >= due_s:
+                        self._call(run, active, selector, self._pumped)
                 if now_s >= next_housekeeping_s:
                     next_housekeeping_s = now_s + _HOUSEKEEPING_PERIOD_S
                     for run in list(active):
@@ -189,6 +201,18 @@ class StepDriver:
             raise
         finally:
             selector.close()
+
+    @staticmethod
+    def _timeout(timed: set[_Run]) -> float:
+        """How long to wait for the links: the housekeeping period, or less when a tick is due sooner."""
+        timeout_s = _HOUSEKEEPING_PERIOD_S
+        if timed:
+            now_s = time.monotonic()
+            for run in timed:
+                due_s = run.loop.next_due_s()
+                if due_s is not None:
+                    timeout_s = min(timeout_s, max(due_s - now_s, 0.0))
+        return timeout_s
 
     def _select(
         self, selector: selectors.BaseSelector, timeout_s: float

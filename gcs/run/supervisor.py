@@ -47,6 +47,10 @@ from protocols.mission import load_mission
 from protocols.mission_models import SITL
 
 _START_MARGIN_US = 1_000_000  # simulated time left for arming between the announcement and the start
+# In real time, arming is a command to a real autopilot (an ACK can take a second, PX4 first needs a
+# second of setpoints), and the motors must spool up: a few seconds, well inside ArduPilot's 10 s
+# DISARM_DELAY for a vehicle armed on the ground.
+_REALTIME_START_MARGIN_S = 4.0
 _PROGRESS_PERIOD_S = 0.5
 _PREFLIGHT_TIMEOUT_S = 30.0
 _PREFLIGHT_PER_VEHICLE_S = 0.5  # connecting, parameters and zenoh declarations grow with the swarm
@@ -131,6 +135,9 @@ class Supervisor:
         self.preflight_timeout_s = _PREFLIGHT_TIMEOUT_S + _PREFLIGHT_PER_VEHICLE_S * len(
             self.mission.vehicles
         )
+        if any(v.connection != SITL for v in self.mission.vehicles):
+            # A real autopilot may need its whole readiness timeout (EKF, GPS, pre-arm checks) first.
+            self.preflight_timeout_s += self.mission.autopilot.readiness_timeout_s
         # Planned before anything starts: no feasible path fails the run before anyone arms.
         self.plan = mission_plan(self.mission, str(self.mission_path))
 
@@ -166,7 +173,13 @@ class Supervisor:
                         {s: c for s, c in sitl.connections.items() if connections.get(s) == SITL}
                     )
                 settings = {
-                    sysid: AgentSettings(connection, agent_channel, self.out_dir, self.preflight_timeout_s)
+                    sysid: AgentSettings(
+                        connection,
+                        agent_channel,
+                        self.out_dir,
+                        self.preflight_timeout_s,
+                        say=_say if self.progress is not None else None,
+                    )
                     for sysid, connection in connections.items()
                 }
                 self.runner = self.agents_mode.runner(self.mission_path, mission, settings, self.stop)
@@ -258,7 +271,8 @@ class Supervisor:
         for sysid in sysids:
             outcome = outcomes.get(sysid)
             if outcome is None:
-                reasons.append(f"vehicle {sysid}: its agent ended without an outcome (lost)")
+                failure = self.runner.failure_of(sysid)
+                reasons.append(failure or f"vehicle {sysid}: its agent ended without a word (process died)")
             elif outcome.status != "landed" and not (outcome.status == "held" and not outcome.detected):
                 reasons.append(outcome.reason)
         return RunResult(
@@ -305,6 +319,12 @@ class Supervisor:
         assert self.runner is not None
         deadline = time.monotonic() + self.preflight_timeout_s
         period = self.mission.timing.control_period_us
+        timing = self.mission.timing
+        margin_us = (
+            _START_MARGIN_US
+            if timing.clock == "lockstep"
+            else round(_REALTIME_START_MARGIN_S * timing.speed_up * 1e6)
+        )
         while True:
             failures = self.runner.failures() + [o.reason for o in self.runner.outcomes().values()]
             if failures:
@@ -312,7 +332,7 @@ class Supervisor:
             states = self._latest_states(channel)
             if len(states) == len(sysids):
                 latest = max(s.t_us for s in states.values())
-                earliest = -(-(latest + _START_MARGIN_US) // period) * period
+                earliest = -(-(latest + margin_us) // period) * period
                 return max(NOMINAL_START_T_US, earliest)
             if time.monotonic() > deadline:
                 missing = sorted(set(sysids) - set(states))
@@ -366,6 +386,11 @@ class Supervisor:
                 f"(acceptance {radius:g} m)"
             )
         result.ok = not result.reasons
+
+
+def _say(text: str) -> None:
+    """A preflight line of an agent, on its own line of stderr."""
+    sys.stderr.write(text + "\n")
 
 
 def print_progress(text: str) -> None:

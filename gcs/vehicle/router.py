@@ -55,6 +55,8 @@ class VehicleStatus:
         last_heartbeat_s: clock time of the last heartbeat, None if never received.
         last_message_s: clock time of the last message of any kind from the vehicle.
         time_boot_ms: the newest ``time_boot_ms`` seen in the vehicle's telemetry.
+        autopilot: MAV_AUTOPILOT of the last heartbeat, None before the first.
+        heartbeats: how many heartbeats have arrived.
     """
 
     mode: int | None = None
@@ -64,6 +66,8 @@ class VehicleStatus:
     last_heartbeat_s: float | None = None
     last_message_s: float | None = None
     time_boot_ms: int = 0
+    autopilot: int | None = None
+    heartbeats: int = 0
 
 
 class Expectation:
@@ -189,6 +193,8 @@ class Router:
         status.mode = message.custom_mode
         status.armed = bool(message.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         status.system_status = message.system_status
+        status.autopilot = message.autopilot
+        status.heartbeats += 1
         status.last_heartbeat_s = status.last_message_s
 
     def _on_extended_sys_state(self, message: Message) -> None:
@@ -281,6 +287,30 @@ class Router:
             )
             try:
                 return float(self.wait(reply, timeout_s, f"PARAM_VALUE {name}").param_value)
+            except LinkTimeoutError:
+                if attempt == retries:
+                    raise
+        raise AssertionError("unreachable")
+
+    def set_param(self, name: str, value: float, *, retries: int = 3, timeout_s: float = 1.0) -> float:
+        """Set one parameter with PARAM_SET; returns the value the vehicle echoes (now in effect).
+
+        Raises:
+            LinkTimeoutError: no PARAM_VALUE echo after all retries.
+        """
+        for attempt in range(retries + 1):
+            reply = self.expect("PARAM_VALUE", lambda m: m.param_id == name)
+            self.link.send(
+                mavlink.MAVLink_param_set_message(
+                    self.target_system,
+                    self.target_component,
+                    name.encode("ascii"),
+                    float(value),
+                    mavlink.MAV_PARAM_TYPE_REAL32,
+                )
+            )
+            try:
+                return float(self.wait(reply, timeout_s, f"PARAM_VALUE {name} after PARAM_SET").param_value)
             except LinkTimeoutError:
                 if attempt == retries:
                     raise

@@ -70,6 +70,9 @@ class ScriptedLoop:
         next_step = len(self.answered) + 1
         return next_step if self.received >= next_step else None
 
+    def next_due_s(self) -> float | None:
+        return None  # steps come with the link's data, as in lockstep
+
     def begin(self, t_ms: int) -> StepNeed | None:
         self.log.append(f"begin {t_ms}")
         if self.fail_in_begin == t_ms:

@@ -1,0 +1,194 @@
+"""What the GCS knows of one vehicle, in the mission frame and on the swarm clock.
+
+The vehicle's router hands its telemetry here; the agent reads a vehicle state that no longer
+depends on which autopilot sent it:
+
+- **frame**: LOCAL_POSITION_NED is relative to the vehicle's own EKF origin (GPS_GLOBAL_ORIGIN);
+  the view adds that origin's position in the mission frame (:meth:`VehicleView.anchor`), so
+  every vehicle's position is in the one Earth-anchored mission frame. The built-in SITL's local
+  frame is the mission frame already (offset zero, exactly).
+- **clock**: each sample's ``time_boot_ms`` is mapped onto the swarm clock by the vehicle's
+  :class:`~gcs.core.clock_sync.ClockSync`, fed with the samples' arrival times; with a shared
+  clock (the built-in SITL in lockstep) the stamp *is* swarm time.
+- **readiness and reasons**: the pre-arm health bit of SYS_STATUS, the EKF origin, the home, the
+  global position, and the autopilot's recent STATUSTEXTs, which error messages quote.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.core.clock_sync import ClockSync
+from gcs.vehicle.router import Router
+from protocols.frames import (
+    GeoPoint,
+    enu_from_ned_floats,
+    euler_paper_from_ned_floats,
+    local_ned_from_geodetic,
+)
+from protocols.mavlink_dialect import mavlink
+
+Vector3 = tuple[float, float, float]
+_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+_TEXTS_KEPT = 32
+# A sample older than this is not extrapolated further: a quarter second at 1 m/s is 0.25 m.
+MAX_EXTRAPOLATION_US = 250_000
+
+
+def swarm_clock_us(speed_up: float = 1.0) -> Callable[[], int]:
+    """The GCS's swarm clock in real time: monotonic microseconds, scaled by the mission's speed-up.
+
+    A monotonic clock is shared by every process of one machine (agents in processes agree on it);
+    the speed-up lets a simulator that runs faster than real time (its own ``--speedup``) be flown
+    at its pace.
+    """
+    if speed_up == 1.0:
+        return lambda: time.monotonic_ns() // 1000
+    return lambda: int(time.monotonic_ns() * speed_up) // 1000
+
+
+@dataclass(frozen=True)
+class StatusText:
+    """One STATUSTEXT the vehicle sent: its number in arrival order, MAV_SEVERITY and its text."""
+
+    seq: int
+    severity: int
+    text: str
+
+
+class VehicleView:
+    """One vehicle's state in the mission frame on the swarm clock (see the module docstring).
+
+    Args:
+        router: the vehicle's router; the view registers its handlers there.
+        clock_us: the swarm clock, read when a sample arrives; None when the vehicle's stamps are
+            swarm time (the built-in SITL in lockstep).
+    """
+
+    def __init__(self, router: Router, clock_us: Callable[[], int] | None) -> None:
+        self._clock_us = clock_us
+        self.clock = ClockSync() if clock_us is not None else None
+        self.pos_enu: Vector3 = (0.0, 0.0, 0.0)  # mission frame, at sample_t_us
+        self.vel_enu: Vector3 = (0.0, 0.0, 0.0)
+        self.euler: Vector3 = (0.0, 0.0, 0.0)  # paper Euler angles
+        self.stamp_ms: int | None = None  # newest LOCAL_POSITION_NED stamp (the vehicle's clock)
+        self.sample_t_us: int | None = None  # its swarm time
+        self._offset: Vector3 | None = None  # the vehicle's local frame origin in the mission frame
+        self.ekf_origin: GeoPoint | None = None
+        self.home: GeoPoint | None = None
+        self.global_position: GeoPoint | None = None
+        self.prearm_ok: bool | None = None  # None: the autopilot does not report the bit
+        self.texts: collections.deque[StatusText] = collections.deque(maxlen=_TEXTS_KEPT)
+        self._texts_seen = 0
+        router.on("LOCAL_POSITION_NED", self._on_local_position)
+        router.on("ATTITUDE", self._on_attitude)
+        router.on("GLOBAL_POSITION_INT", self._on_global_position)
+        router.on("GPS_GLOBAL_ORIGIN", self._on_origin)
+        router.on("HOME_POSITION", self._on_home)
+        router.on("SYS_STATUS", self._on_sys_status)
+        router.on("STATUSTEXT", self._on_statustext)
+
+    # --- the frame ------------------------------------------------------------------------------
+
+    def anchor(self, offset_enu_m: Vector3) -> None:
+        """Fix where the vehicle's local frame origin is in the mission frame (ENU metres)."""
+        self._offset = offset_enu_m
+
+    @property
+    def anchored(self) -> bool:
+        """True once the local frame's place in the mission frame is known."""
+        return self._offset is not None
+
+    def anchor_on(self, mission_origin: GeoPoint) -> Vector3:
+        """Anchor the local frame by the EKF origin's position around the mission origin; returns it.
+
+        Raises:
+            ValueError: the vehicle has not sent its EKF origin yet.
+        """
+        if self.ekf_origin is None:
+            raise ValueError("no EKF origin (GPS_GLOBAL_ORIGIN) yet")
+        north, east, down = local_ned_from_geodetic(
+            [self.ekf_origin.lat_deg, self.ekf_origin.lon_deg, self.ekf_origin.alt_m], mission_origin
+        ).tolist()
+        offset = (east, north, -down)
+        self.anchor(offset)
+        return offset
+
+    # --- telemetry ------------------------------------------------------------------------------
+
+    def _on_local_position(self, message: mavlink.MAVLink_message) -> None:
+        pos = enu_from_ned_floats(message.x, message.y, message.z)
+        offset = self._offset
+        if offset is not None and offset != (0.0, 0.0, 0.0):
+            pos = (pos[0] + offset[0], pos[1] + offset[1], pos[2] + offset[2])
+        self.pos_enu = pos
+        self.vel_enu = enu_from_ned_floats(message.vx, message.vy, message.vz)
+        stamp_ms = message.time_boot_ms
+        self.stamp_ms = stamp_ms
+        clock = self.clock
+        if clock is None:
+            self.sample_t_us = stamp_ms * 1000
+        else:
+            assert self._clock_us is not None
+            clock.update(stamp_ms * 1000, self._clock_us())
+            self.sample_t_us = clock.to_swarm_us(stamp_ms * 1000)
+
+    def _on_attitude(self, message: mavlink.MAVLink_message) -> None:
+        self.euler = euler_paper_from_ned_floats(message.roll, message.pitch, message.yaw)
+
+    def _on_global_position(self, message: mavlink.MAVLink_message) -> None:
+        self.global_position = GeoPoint(message.lat * 1e-7, message.lon * 1e-7, message.alt * 1e-3)
+
+    def _on_origin(self, message: mavlink.MAVLink_message) -> None:
+        self.ekf_origin = GeoPoint(message.latitude * 1e-7, message.longitude * 1e-7, message.altitude * 1e-3)
+
+    def _on_home(self, message: mavlink.MAVLink_message) -> None:
+        self.home = GeoPoint(message.latitude * 1e-7, message.longitude * 1e-7, message.altitude * 1e-3)
+
+    def _on_sys_status(self, message: mavlink.MAVLink_message) -> None:
+        if message.onboard_control_sensors_present & _PREARM:
+            self.prearm_ok = bool(message.onboard_control_sensors_health & _PREARM)
+
+    def _on_statustext(self, message: mavlink.MAVLink_message) -> None:
+        text = message.text
+        if isinstance(text, bytes):
+            text = text.decode("utf-8", errors="replace")
+        self.texts.append(StatusText(self._texts_seen, int(message.severity), text.rstrip("\0").strip()))
+        self._texts_seen += 1
+
+    # --- reading --------------------------------------------------------------------------------
+
+    def position_at(self, t_us: int) -> Vector3:
+        """The position extrapolated by the velocity to swarm time ``t_us`` (at most 0.25 s ahead)."""
+        sample_t_us = self.sample_t_us
+        if sample_t_us is None or t_us == sample_t_us:
+            return self.pos_enu
+        dt_s = min(max(t_us - sample_t_us, 0), MAX_EXTRAPOLATION_US) * 1e-6
+        p, v = self.pos_enu, self.vel_enu
+        return (p[0] + v[0] * dt_s, p[1] + v[1] * dt_s, p[2] + v[2] * dt_s)
+
+    def sample_age_us(self, t_us: int) -> int | None:
+        """How old the newest position sample is at swarm time ``t_us`` (None: no sample yet)."""
+        return None if self.sample_t_us is None else t_us - self.sample_t_us
+
+    def reasons(self, *prefixes: str, since: int = 0) -> list[str]:
+        """The recent STATUSTEXTs numbered ``since`` or later that start with one of ``prefixes``
+        (any, when none is given), oldest first, each once."""
+        seen: list[str] = []
+        for t in self.texts:
+            if t.seq >= since and (not prefixes or t.text.startswith(prefixes)) and t.text not in seen:
+                seen.append(t.text)
+        return seen
+
+    def text_mark(self) -> int:
+        """The number the next STATUSTEXT will get (a mark for :meth:`reasons`' ``since``)."""
+        return self._texts_seen
+
+    def distance_to(self, point_enu_m: Vector3) -> float:
+        """Distance (m) of the newest position from a mission-frame point."""
+        return float(np.linalg.norm(np.subtract(self.pos_enu, point_enu_m)))
