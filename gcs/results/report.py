@@ -71,7 +71,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -79,7 +78,11 @@ from pathlib import Path
 import numpy as np
 
 from gcs.core import metrics
+from gcs.results.clock_fit import ClockMap
+from gcs.results.collisions import is_collision
 from gcs.results.logs import TLOG_SUFFIX, sysid_of_tlog
+from gcs.results.placement import common_grid_s, placed
+from gcs.results.run_info import BUILTIN_LOCKSTEP, AgentResult, RunInfo, read_outcomes, read_run_info
 from gcs.results.telemetry import VehicleTelemetry, read_tlog
 from protocols.errors import UserError
 from protocols.mavlink_profile import PARAM_MAX_THRUST_N
@@ -96,9 +99,7 @@ HOLD_PHASE = "hold"
 CRUISE_PHASE = "cruise"
 LIFTOFF_HEIGHT_M = 0.2
 _DECIMALS = 6
-# "Crash: hit an obstacle", "Crash: collided with vehicle 3" (our SITL), "Crash: Disarming"
-# (ArduPilot); not "crashed: no mode change", the refusal of a command to a crashed vehicle.
-_COLLISION_TEXT = re.compile(r"\b(crash|collision|collided)\b", re.IGNORECASE)
+DEFAULT_MAX_TOUCHDOWN_SPEED_MPS = 1.5  # the mission schema's default, for runs without a mission copy
 
 Vec3 = tuple[float, float, float]
 
@@ -119,6 +120,8 @@ class RunSpec:
             when its log lacks the VEH_THR_MAX_N parameter.
         leader_path_enu_m: the first leader's planned path: its start, the top of the climb, then
             the mission's waypoints (ENU metres).
+        max_touchdown_speed_mps: an autopilot's "SIM Hit ground at X m/s" faster than this is a
+            collision (:mod:`gcs.results.collisions`).
     """
 
     goal_enu_m: Vec3 | None = None
@@ -130,17 +133,33 @@ class RunSpec:
     rotate_with_heading: bool = False
     max_thrust_n: Mapping[int, float | None] = field(default_factory=dict)
     leader_path_enu_m: tuple[Vec3, ...] = ()
+    max_touchdown_speed_mps: float = DEFAULT_MAX_TOUCHDOWN_SPEED_MPS
 
 
 @dataclass(frozen=True)
 class Run:
-    """Everything read back from a run directory."""
+    """Everything read back from a run directory.
+
+    Attributes:
+        directory: the run directory.
+        vehicles: each vehicle's telemetry on the run's clock and in the mission frame
+            (:func:`gcs.results.placement.placed`).
+        epochs: the formation epochs, in time order.
+        phases: ``(t_s, name)`` of the phase records, in time order.
+        spec: what the metrics need of the mission.
+        info: the run's ``run.json`` (:data:`gcs.results.run_info.BUILTIN_LOCKSTEP` without one).
+        clocks: the map of each vehicle's clock onto the swarm clock (``clock="gcs"`` only).
+        agents: how each agent ended (``outcomes.json``), None without the file.
+    """
 
     directory: Path
     vehicles: Mapping[int, VehicleTelemetry]
     epochs: tuple[metrics.Epoch, ...]
     phases: tuple[tuple[float, str], ...]
     spec: RunSpec
+    info: RunInfo = BUILTIN_LOCKSTEP
+    clocks: Mapping[int, ClockMap] = field(default_factory=dict)
+    agents: Mapping[int, AgentResult] | None = None
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -148,10 +167,10 @@ class Run:
         return tuple(sorted(self.vehicles))
 
     def track(self) -> metrics.SwarmTrack:
-        """Every vehicle's position and yaw on the union of their LOCAL_POSITION_NED times."""
+        """Every vehicle's position and yaw on one grid (:func:`gcs.results.placement.common_grid_s`)."""
         ids = self.sysids
         telemetry = [self.vehicles[s] for s in ids]
-        grid = np.unique(np.concatenate([v.t_s for v in telemetry]))
+        grid = common_grid_s([v.t_s for v in telemetry], shared_clock=self.info.clock == "vehicle")
         return metrics.interpolate_track(
             grid,
             ids,
@@ -229,10 +248,11 @@ def read_timeline(path: Path) -> tuple[tuple[metrics.Epoch, ...], tuple[tuple[fl
 
 
 def load_run(run_dir: str | Path, spec: RunSpec | None = None) -> Run:
-    """Read a run directory's tlogs and timeline; ``spec`` defaults to the one of its mission copy.
+    """Read a run directory's tlogs, timeline, ``run.json`` and ``outcomes.json``; ``spec`` defaults to
+    the one of its mission copy.
 
     Raises:
-        UserError: the directory is missing or holds no vehicle tlog.
+        UserError: the directory is missing or holds no vehicle tlog, or a file in it is malformed.
     """
     directory = Path(run_dir)
     if not directory.is_dir():
@@ -240,11 +260,18 @@ def load_run(run_dir: str | Path, spec: RunSpec | None = None) -> Run:
     logs = sorted(p for p in directory.glob(f"*{TLOG_SUFFIX}") if sysid_of_tlog(p) is not None)
     if not logs:
         raise UserError(f"{directory}: no vehicle-<sysid>{TLOG_SUFFIX} telemetry logs in this directory.")
-    vehicles = {v.sysid: v for v in (read_tlog(p) for p in logs)}
+    info = read_run_info(directory)
+    vehicles: dict[int, VehicleTelemetry] = {}
+    clocks: dict[int, ClockMap] = {}
+    for path in logs:
+        telemetry, clock = placed(read_tlog(path), info, path)
+        vehicles[telemetry.sysid] = telemetry
+        if clock is not None:
+            clocks[telemetry.sysid] = clock
     epochs, phases = read_timeline(directory / EPOCHS_FILENAME)
     if spec is None:
         spec = spec_from_mission_file(directory / MISSION_FILENAME)
-    return Run(directory, vehicles, epochs, phases, spec)
+    return Run(directory, vehicles, epochs, phases, spec, info, clocks, read_outcomes(directory))
 
 
 def spec_from_mission_file(path: Path) -> RunSpec:
@@ -273,6 +300,7 @@ def spec_from_mission(mission: Mission) -> RunSpec:
         disturbances_s=metrics.merged_windows([(g.start_s, g.end_s) for g in mission.wind.gusts]),
         rotate_with_heading=mission.rotate_with_heading,
         max_thrust_n={s: mission.model_of(s).max_thrust_n for s in mission.system_ids()},
+        max_touchdown_speed_mps=mission.safety.max_touchdown_speed_mps,
     )
 
 
@@ -377,7 +405,9 @@ def _goal(run: Run, track: metrics.SwarmTrack, flight_end_s: float) -> dict[str,
     }
 
 
-def _energy(run: Run) -> dict[str, object]:
+def _energy(run: Run) -> dict[str, object] | None:
+    if run.info.energy is None:
+        return None
     per_vehicle: dict[int, float | None] = {}
     max_thrust: dict[int, float | None] = {}
     for sysid, v in sorted(run.vehicles.items()):
@@ -453,7 +483,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
         {"t_s": e.t_s, "sysid": sysid, "severity": e.severity, "text": e.text}
         for sysid, v in sorted(run.vehicles.items())
         for e in v.events
-        if _COLLISION_TEXT.search(e.text)
+        if is_collision(e.text, run.spec.max_touchdown_speed_mps)
     ]
     return {
         "schema": SCHEMA_VERSION,
@@ -490,6 +520,40 @@ def compute_metrics(run: Run) -> dict[str, object]:
             "max_deviation_m": metrics.max_between(track.t_s, deviation, liftoff or 0.0, flight_end),
         },
         "energy": _energy(run),
+        "unavailable": _unavailable(run),
+        "sources": _sources(run),
+        "agents": None if run.agents is None else {s: asdict(a) for s, a in run.agents.items()},
+    }
+
+
+def _unavailable(run: Run) -> dict[str, str]:
+    """Why a metric is null for the whole run, by metric name (see the module docstring)."""
+    reasons = {}
+    if run.info.energy is None:
+        kinds = sorted(set(run.info.autopilots.values())) or ["unknown"]
+        reasons["energy"] = (
+            f"run.json gives no PWM-to-thrust mapping for these autopilots ({', '.join(kinds)}): "
+            "SERVO_OUTPUT_RAW does not tell their rotor thrust"
+        )
+    return reasons
+
+
+def _sources(run: Run) -> dict[str, object]:
+    """Which clock, frame and energy mapping the metrics were computed on, and each vehicle's clock map."""
+    return {
+        "clock": run.info.clock,
+        "positions": run.info.positions,
+        "energy": run.info.energy,
+        "autopilots": dict(sorted(run.info.autopilots.items())),
+        "vehicle_clocks": None
+        if run.info.clock == "vehicle"
+        else {
+            sysid: {
+                "swarm_minus_vehicle_s": clock.swarm_us(0.0) / 1e6,
+                "drift_ppm": clock.drift * 1e6,
+            }
+            for sysid, clock in sorted(run.clocks.items())
+        },
     }
 
 
