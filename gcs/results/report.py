@@ -549,7 +549,7 @@ def _sources(run: Run) -> dict[str, object]:
         if run.info.clock == "vehicle"
         else {
             sysid: {
-                "swarm_minus_vehicle_s": clock.swarm_us(0.0) / 1e6,
+                "boot_at_swarm_s": clock.swarm_us(0.0) / 1e6,
                 "drift_ppm": clock.drift * 1e6,
             }
             for sysid, clock in sorted(run.clocks.items())
