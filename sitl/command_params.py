@@ -118,9 +118,9 @@ def refusal(command: CommandParams, values: Sequence[float]) -> str:
     """Why ``values`` are not acceptable parameters of ``command``, or ``""`` when they are."""
     for number, (param, value) in enumerate(zip(command.params, values, strict=True), start=1):
         if param.use is Use.REQUIRED and not math.isfinite(value):
-            return f"{command.name}: param{number} {param.label} is {value:g}, need a number"
+            return f"{command.name}: param{number} {param.label} must be a number"
         if param.use is Use.OPTIONAL and math.isinf(value):
-            return f"{command.name}: param{number} {param.label} is {value:g}, need number/NaN"
+            return f"{command.name}: param{number} {param.label} must be finite or NaN"
     return ""
 
 

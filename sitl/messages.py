@@ -41,10 +41,11 @@ _CONTROL = (
     | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
     | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
 )
-# What a crash breaks: the vehicle can no longer stabilise or drive its motors, and its attitude
-# estimate is not to be trusted.
+# What a crash breaks: the vehicle can no longer stabilise or drive its motors, its attitude
+# estimate is not to be trusted, and it cannot be armed again (its pre-arm check fails).
 _BROKEN_BY_CRASH = (
-    mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
     | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
     | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     | mavlink.MAV_SYS_STATUS_AHRS

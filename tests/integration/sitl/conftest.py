@@ -48,14 +48,26 @@ class RunningSimulator:
         """Vehicle ``index``'s endpoint counters."""
         return self.sim.endpoints[index].counters
 
+    def serving(self) -> bool:
+        """True while the simulator's loop runs (a crash of the loop ends it)."""
+        return self._thread.is_alive() and self._error is None
+
     def stop(self) -> None:
-        """Stop the loop, join the thread, close the sockets; re-raise a crash of the loop."""
+        """Stop the loop, join the thread, close the sockets; re-raise a crash of the loop.
+
+        A message whose handling raised is logged and dropped by the endpoint so that the
+        simulator serves on; here it is a bug, and fails the test.
+        """
         self._stop.set()
         self._thread.join(TIMEOUT_S)
         assert not self._thread.is_alive(), "the simulator thread did not stop"
         self.sim.close()
         if self._error is not None:
             raise self._error
+        faults = {
+            e.system_id: e.counters.handler_faults for e in self.sim.endpoints if e.counters.handler_faults
+        }
+        assert not faults, f"handling a message raised (logged above), by vehicle: {faults}"
 
 
 @contextmanager

@@ -34,6 +34,9 @@ def test_a_crash_is_announced_and_reported_unhealthy(sitl_factory: Any) -> None:
     assert status.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     assert not status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     assert not status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_AHRS
+    # A crashed vehicle cannot be armed again: its pre-arm check fails.
+    assert status.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    assert not status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
     link.close()
 
 

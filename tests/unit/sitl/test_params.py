@@ -7,10 +7,10 @@ import re
 import numpy as np
 import pytest
 
-from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
+from protocols.mavlink_profile import PARAM_HOVER_THRUST, PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
 from sitl.core import ParamError, SimParams
 from sitl.core.params import PARAM_TABLE, get_param, param_names
-from tests.unit.sitl.conftest import fly, make_fleet
+from tests.unit.sitl.conftest import fly, hover_fraction, make_fleet
 
 
 def test_every_parameter_has_a_mavlink_name_and_reads_back() -> None:
@@ -44,6 +44,22 @@ def test_setting_the_mass_changes_the_vehicle_and_it_still_hovers() -> None:
     assert fleet.telemetry().thrust_n[0] == pytest.approx(0.35 * 9.81, rel=0.01)
 
 
+def test_hover_thrust_is_ardupilots_mot_thst_hover_and_follows_the_mass() -> None:
+    fleet = make_fleet(positions=[(0.0, 0.0, 5.0)])
+    assert param_names()[-1] == PARAM_HOVER_THRUST  # appended: earlier indices unchanged
+    assert fleet.get_param(PARAM_HOVER_THRUST) == pytest.approx(0.26 * 9.81 / (4 * 0.001 * 44.0**2))
+    fleet.set_param(PARAM_MASS_KG, 0.35)
+    hover = fleet.get_param(PARAM_HOVER_THRUST)
+    assert hover == pytest.approx(0.35 * 9.81 / fleet.get_param(PARAM_MAX_THRUST_N))
+    assert hover == pytest.approx(hover_fraction(fleet.params))
+    # It is the SET_ATTITUDE_TARGET thrust that holds the vehicle where it is.
+    fleet.set_mode(0, CopterMode.GUIDED)
+    fleet.arm(0)
+    events = fly(fleet, 2.0, lambda _fleet: (np.zeros(3), hover))
+    assert not events
+    assert fleet.telemetry().pos_enu_m[0, 2] == pytest.approx(5.0, abs=0.02)
+
+
 def test_tuple_fields_are_set_per_component() -> None:
     fleet = make_fleet()
     assert fleet.set_param("VEH_DRAG_Y", 0.3) == 0.3
@@ -54,6 +70,7 @@ def test_tuple_fields_are_set_per_component() -> None:
     ("name", "value", "why"),
     [
         (PARAM_MAX_THRUST_N, 10.0, "read-only"),
+        (PARAM_HOVER_THRUST, 0.5, "read-only"),
         ("SIM_STEP_US", 1000.0, "read-only"),
         (PARAM_MASS_KG, 1.0, "cannot fly"),
         (PARAM_MASS_KG, -0.1, "greater than 0"),
