@@ -61,6 +61,7 @@ from gcs.vehicle.preflight import (
     enter_offboard,
     request_streams,
     resolve_profile,
+    wait_for_control_rate,
     wait_until_ready,
 )
 from gcs.vehicle.profiles import AutopilotProfile
@@ -290,10 +291,12 @@ class Agent:
         assert view is not None
         profile = resolve_profile(router, mission, self.sysid, name)
         real = profile.kind != "builtin_sitl" or not self.lockstep
-        request_streams(router, view, profile, mission, name, wait=real)
+        request_streams(router, view, profile, mission, name)
         wait_until_ready(
             router, view, profile, mission.autopilot.readiness_timeout_s, name=name, say=self._say
         )
+        if real:
+            wait_for_control_rate(router, view, profile, mission, name)
         prepared = check_parameters(router, profile, mission, self.sysid, name=name, say=self._say)
         self._anchor(router, channel, profile)
         if profile.stream_before_offboard_s == 0.0:  # PX4 switches once setpoints stream (ground steps)

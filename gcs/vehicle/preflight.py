@@ -130,13 +130,12 @@ def stream_rates_hz(mission: Mission, profile: AutopilotProfile) -> dict[str, fl
 
 
 def request_streams(
-    router: Router, view: VehicleView, profile: AutopilotProfile, mission: Mission, name: str, *, wait: bool
+    router: Router, view: VehicleView, profile: AutopilotProfile, mission: Mission, name: str
 ) -> None:
-    """Ask for every stream and check each answer; with ``wait``, until the control rate is in effect.
+    """Ask for every stream and check each answer.
 
     Raises:
-        PreflightError: a rate was refused (with the autopilot's reason), or LOCAL_POSITION_NED
-            does not arrive at the rate asked for.
+        PreflightError: a rate was refused (with the autopilot's reason).
     """
     refused = []
     mark = view.text_mark()
@@ -154,21 +153,27 @@ def request_streams(
             refused.append(f"{message_name} at {rate_hz:g} Hz ({mavlink.enums['MAV_RESULT'][result].name})")
     if refused:
         raise PreflightError(f"{name} refused the stream rates {', '.join(refused)}{_quote(view, mark)}")
-    if wait:
-        _wait_for_rate(router, view, rates["LOCAL_POSITION_NED"], name)
 
 
-def _wait_for_rate(router: Router, view: VehicleView, rate_hz: float, name: str) -> None:
-    """Wait until LOCAL_POSITION_NED arrives at ``rate_hz`` over a one-second window."""
+def wait_for_control_rate(
+    router: Router, view: VehicleView, profile: AutopilotProfile, mission: Mission, name: str
+) -> None:
+    """Wait until LOCAL_POSITION_NED arrives at the rate asked for, over a one-second window.
+
+    A real autopilot applies a new rate up to a second later, and streams positions only once its
+    estimator has one: call this after :func:`wait_until_ready`.
+
+    Raises:
+        PreflightError: it does not, within a few seconds (the measured rate is named).
+    """
+    rate_hz = stream_rates_hz(mission, profile)["LOCAL_POSITION_NED"]
     deadline_s = router.clock_s() + _RATE_WAIT_S
     measured = 0.0
     while router.clock_s() < deadline_s:
-        start_s, start_stamp, count = router.clock_s(), view.stamp_ms, 0
+        start_s, first = router.clock_s(), view.samples
         while router.clock_s() - start_s < _RATE_WINDOW_S:
             router.pump(0.05)
-            if view.stamp_ms != start_stamp:
-                count, start_stamp = count + 1, view.stamp_ms
-        measured = count / _RATE_WINDOW_S
+        measured = (view.samples - first) / (router.clock_s() - start_s)
         if measured >= _RATE_FRACTION * rate_hz:
             return
     raise PreflightError(

@@ -78,6 +78,7 @@ class VehicleView:
         self.euler: Vector3 = (0.0, 0.0, 0.0)  # paper Euler angles
         self.stamp_ms: int | None = None  # newest LOCAL_POSITION_NED stamp (the vehicle's clock)
         self.sample_t_us: int | None = None  # its swarm time
+        self.samples = 0  # LOCAL_POSITION_NED messages taken
         self._offset: Vector3 | None = None  # the vehicle's local frame origin in the mission frame
         self.ekf_origin: GeoPoint | None = None
         self.home: GeoPoint | None = None
@@ -130,6 +131,7 @@ class VehicleView:
         self.vel_enu = enu_from_ned_floats(message.vx, message.vy, message.vz)
         stamp_ms = message.time_boot_ms
         self.stamp_ms = stamp_ms
+        self.samples += 1
         clock = self.clock
         if clock is None:
             self.sample_t_us = stamp_ms * 1000

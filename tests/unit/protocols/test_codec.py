@@ -19,10 +19,13 @@ from protocols.codec import (
     MessageType,
     NeighbourState,
     Role,
+    StandingPosition,
     StateFlags,
     decode_epoch,
+    decode_stand,
     decode_state,
     encode_epoch,
+    encode_stand,
     encode_state,
 )
 
@@ -265,3 +268,16 @@ def test_epoch_with_invalid_utf8_is_rejected() -> None:
 def test_state_decoded_as_epoch_is_rejected() -> None:
     with pytest.raises(CodecError, match="STATE where EPOCH"):
         decode_epoch(encode_state(a_state()))
+
+
+def test_standing_positions_round_trip_and_refuse_nonsense() -> None:
+    stand = StandingPosition(3, -35.363261, 149.16523, 584.25)
+    assert decode_stand(encode_stand(stand)) == stand
+    with pytest.raises(CodecError, match="latitude"):
+        StandingPosition(3, 91.0, 0.0, 0.0)
+    with pytest.raises(CodecError, match="finite"):
+        StandingPosition(3, float("nan"), 0.0, 0.0)
+    with pytest.raises(CodecError, match="bytes after the header"):
+        decode_stand(encode_stand(stand)[:-1])
+    with pytest.raises(CodecError, match="STATE where STAND"):
+        decode_stand(encode_stand(stand)[:1] + bytes([1]) + encode_stand(stand)[2:])
