@@ -2,8 +2,9 @@
 
 Everything here takes what the vehicles reported (positions, yaw, motor outputs) resampled on one
 time grid, and the formation epochs the supervisor announced; nothing takes a controller's belief.
-Times are seconds of the vehicles' clock (``time_boot_ms / 1000``), positions ENU metres, angles
-the paper's (ψ = 0 faces east), radians.
+Times are seconds of the run's one clock (the vehicles' shared ``time_boot_ms / 1000`` in lockstep,
+else the GCS's swarm clock: ``gcs.results.placement``), positions ENU metres in the mission frame,
+angles the paper's (ψ = 0 faces east), radians.
 
 Definitions:
 
@@ -43,7 +44,7 @@ class Epoch:
     """A formation epoch as announced: from ``t_s`` on, every vehicle flies these slots.
 
     Attributes:
-        t_s: time the epoch takes effect, seconds since boot.
+        t_s: time the epoch takes effect, seconds of the run's clock.
         epoch: its number (increasing).
         formation: the formation's name.
         offsets_enu_m: slot offset of each vehicle from its team leader, formation frame, metres.

@@ -12,8 +12,12 @@ nothing would be logged. The writer takes each valid frame from the link instead
 and keeps its bytes as received (``get_msgbuf()``), so the log is what the vehicle sent.
 
 Time: the record timestamp comes from an injected clock (wall clock by default, as tlogs
-conventionally carry; the supervisor may pass the simulated clock). Nothing downstream depends on
-it: :mod:`gcs.results.telemetry` and the metrics use the messages' own ``time_boot_ms``.
+conventionally carry; the supervisor may pass the simulated clock). On the built-in SITL's shared
+clock nothing downstream depends on it: the metrics use the messages' own ``time_boot_ms``. With
+real autopilots (``run.json`` clock ``gcs``) it is when the GCS received each record, on the clock
+``tlog_minus_swarm_us`` relates to the swarm clock, and each vehicle's clock is fitted onto it
+(:mod:`gcs.results.clock_fit`): the stamp must then be taken on arrival, by a clock that does not
+step.
 """
 
 from __future__ import annotations

@@ -4,6 +4,11 @@ A run directory holds what the supervisor wrote during the mission:
 
 * ``vehicle-<sysid>.tlog``: every message received from each vehicle (see :mod:`gcs.results.logs`);
 * ``mission.yaml``: a copy of the mission file (goal, obstacles, margins, gusts, formation rules);
+* ``run.json`` (written at the start): which clock the times are on, where mission-frame positions
+  come from, whether energy can be computed (:mod:`gcs.results.run_info`; without it, the built-in
+  SITL in lockstep). The vehicles' telemetry is placed on the run's clock and in the mission frame
+  accordingly before anything is computed (:mod:`gcs.results.placement`);
+* ``outcomes.json`` (written at the end): how each agent's flight ended;
 * ``epochs.jsonl``: the epoch and phase timeline, one JSON object per line, in time order:
 
   - a formation epoch: ``{"time_us": int, "epoch": int, "formation": str, "offsets_enu_m":
@@ -19,8 +24,10 @@ A run directory holds what the supervisor wrote during the mission:
     phase ends the judged flight: formation metrics and the goal error stop there.
 
 ``metrics.json`` (schema 1; keys sorted, floats rounded to 6 decimals, ``null`` for what is
-undefined, no wall-clock values, so the same logs always give the same bytes). Times in seconds
-of the vehicles' clock, distances in metres, energy in newton-seconds:
+undefined, no wall-clock values, so the same logs always give the same bytes). Times in seconds of
+the run's clock (``sources.clock``: the vehicles' shared clock, or the GCS's swarm clock, the clock
+of ``epochs.jsonl``), positions in the mission frame (ENU metres about the mission origin),
+distances in metres, energy in newton-seconds:
 
 * ``schema``: 1; ``vehicles``: system ids; ``duration_s``: when the last vehicle was seen
   disarmed after its flight (its first disarmed HEARTBEAT after the last armed one), or the last
@@ -56,7 +63,9 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
   ``margin_m``.
 * ``collisions``: ``count`` and ``events`` [{``t_s``, ``sysid``, ``severity``, ``text``}]: the
   vehicles' STATUSTEXT reports of a crash or collision (the word "crash", "collision" or
-  "collided"; "crashed: ..." refusals of commands are not new collisions).
+  "collided"; "crashed: ..." refusals of commands are not new collisions), and ArduPilot SITL's
+  "SIM Hit ground at X m/s" when X exceeds the mission's ``safety.max_touchdown_speed_mps``
+  (:mod:`gcs.results.collisions`).
 * ``goal``: null without a goal, else ``target_enu_m``, ``leader`` (leader of the lowest team in
   the last epoch), ``at_s`` (``flight_end_s``), ``error_m``, ``horizontal_error_m``,
   ``min_error_m`` (closest the leader came).
@@ -64,7 +73,22 @@ of the vehicles' clock, distances in metres, energy in newton-seconds:
   re-plans then), else ``leader`` and ``max_deviation_m``: the largest distance of the first
   leader from the mission's path (start, top of climb, waypoints) between lift-off and landing.
 * ``energy``: ``per_vehicle_n_s`` {sysid: ∫ u1 dt}, ``total_n_s``, ``max_thrust_n`` {sysid: the
-  T_max used, from the vehicle's VEH_THR_MAX_N parameter in the log, else the mission's}.
+  T_max used, from the vehicle's VEH_THR_MAX_N parameter in the log, else the mission's}; null when
+  ``run.json`` gives no PWM-to-thrust mapping (``"energy": null``, e.g. ArduPilot's PWM), with the
+  reason in ``unavailable``.
+* ``unavailable``: {metric: reason} for every metric left null for the whole run because the logs
+  cannot give it (today only ``energy``); ``{}`` when every metric could be computed.
+* ``sources``: what the metrics were computed on, from ``run.json``: ``clock`` (``vehicle`` |
+  ``gcs``), ``positions`` (``local``: LOCAL_POSITION_NED | ``global``: GLOBAL_POSITION_INT through
+  the mission origin), ``energy`` (``rotor_pwm`` | null), ``autopilots`` {sysid: kind}, and
+  ``vehicle_clocks``: null on a shared clock, else {sysid: {``boot_at_swarm_s`` (the swarm time
+  at which the vehicle's clock read 0, its fixed link latency included), ``drift_ppm`` (its
+  clock's rate against the swarm clock's; resolved only once the log is long enough for the drift
+  to exceed the stamps' millisecond)}} from :mod:`gcs.results.clock_fit` (a vehicle whose log has
+  no timed sample is left out).
+* ``agents``: ``outcomes.json`` as it is, {sysid: {``status``, ``reason``, ``landed``}}, so that
+  every agent's failure and its reason is in the metrics; null when the run left no
+  ``outcomes.json``.
 """
 
 from __future__ import annotations

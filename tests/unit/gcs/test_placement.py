@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from gcs.core import metrics
+from gcs.results.collisions import is_collision
 from gcs.results.logs import tlog_path
 from gcs.results.placement import common_grid_s
 from gcs.results.report import RunSpec, compute_metrics, load_run, metrics_json
@@ -175,3 +176,20 @@ def test_the_lockstep_grid_is_the_union_and_the_swarm_grid_is_regular() -> None:
     np.testing.assert_allclose(grid, 0.02 * np.arange(4))
     assert math.isclose(grid[-1], 0.06) and grid[-1] <= 0.067
     assert common_grid_s([np.zeros(0), np.array([1.0])], shared_clock=False).tolist() == [1.0]
+
+
+@pytest.mark.parametrize(
+    ("text", "collision"),
+    [
+        ("SIM Hit ground at 2.4 m/s", True),
+        ("SIM Hit ground at 0.3 m/s", False),
+        ("SIM Hit ground at 0.479665 m/s", False),
+        ("SIM Hit ground at 1.5 m/s", False),  # at the limit is not above it
+        ("Crash: Disarming", True),
+        ("Crash: collided with vehicle 3", True),
+        ("crashed: no mode change", False),
+        ("Disarming motors", False),
+    ],
+)
+def test_collision_texts(text: str, collision: bool) -> None:
+    assert is_collision(text, max_touchdown_speed_mps=1.5) is collision
