@@ -8,8 +8,9 @@ and builder, so a stream rate, a REQUEST_MESSAGE (:func:`build`, a message objec
 REQUEST_DATA_STREAM all go through the same table. The other messages (STATUSTEXT,
 AUTOPILOT_VERSION) are built as message objects.
 
-Every field here comes from the simulator's own state, never from a received packet, so no
-value a peer sends can overflow a field's packing.
+No field here is copied from a received packet (a STATUSTEXT may quote one, cut to 50 ASCII
+characters), so no value a peer sends can overflow a field's packing; the command handlers
+range-check the one value a reply echoes (MESSAGE_INTERVAL's message id).
 """
 
 from __future__ import annotations
