@@ -342,14 +342,15 @@ class ArduPilotSwarm:
             candidate += 1
         for _spec, instance, _home, (process, workdir) in spawned:
             self._wait_listening(process, workdir, SERIAL0_BASE_PORT + PORT_STRIDE * instance)
-        for index, (spec, instance, home, (process, workdir)) in enumerate(spawned):
+        next_kick_s = time.monotonic()
+        for spec, instance, home, (process, workdir) in spawned:
+            kicked_at_s = time.monotonic()
             if self.kick:
-                if index and self.stagger_s > 0:
-                    time.sleep(self.stagger_s)
+                time.sleep(max(0.0, next_kick_s - kicked_at_s))
+                kicked_at_s = time.monotonic()  # its clock starts now (the kick takes about 1 s)
+                next_kick_s = kicked_at_s + self.stagger_s
                 _kick(SERIAL0_BASE_PORT + PORT_STRIDE * instance)
-            self.instances.append(
-                ArduPilotInstance(spec, instance, home, workdir, process.pid, time.monotonic())
-            )
+            self.instances.append(ArduPilotInstance(spec, instance, home, workdir, process.pid, kicked_at_s))
         return self.instances
 
     def stop(self) -> None:
@@ -479,14 +480,19 @@ class ArduPilotSwarm:
 def _kick(port: int, timeout_s: float = 15.0) -> None:
     """Start the simulation (and the vehicle's clock): connect to SERIAL0, stay until it talks, let go.
 
-    Letting go at once is not enough: the firmware reopens SERIAL0 during its start-up and waits
-    for a client again (measured: stuck at "Waiting for connection" with nobody on SERIAL0). Once
-    its main loop sends (the first HEARTBEAT, about 1 s after the connection) it no longer waits,
-    and a client may come and go.
+    Letting go early is not enough: the firmware sends a few bytes at once, then reopens SERIAL0
+    during its start-up and waits for a client again (measured: stuck at "Waiting for
+    connection" with nobody on SERIAL0). Once its main loop sends a HEARTBEAT (about 1 s after
+    the connection) it no longer waits, and clients may come and go.
     """
-    with socket.create_connection((LOCALHOST, port), timeout=timeout_s) as client:
-        if not client.recv(1):
-            raise ConnectionError(f"arducopter closed SERIAL0 (TCP {port}) before sending anything")
+    link = mavutil.mavlink_connection(
+        f"tcp:{LOCALHOST}:{port}", source_system=254, source_component=195, retries=0
+    )
+    try:
+        if link.wait_heartbeat(timeout=timeout_s) is None:
+            raise TimeoutError(f"no HEARTBEAT on SERIAL0 (TCP {port}) within {timeout_s} s of connecting")
+    finally:
+        link.close()
 
 
 class _ReadinessWatch:
