@@ -66,12 +66,11 @@ from gcs.vehicle.preflight import (
 )
 from gcs.vehicle.profiles import AutopilotProfile
 from gcs.vehicle.router import CommandError, LinkTimeoutError, PendingCommand, Router, arm_command
-from gcs.vehicle.view import MAX_EXTRAPOLATION_US, VehicleView, swarm_clock_us
+from gcs.vehicle.view import MAX_EXTRAPOLATION_US, VehicleView, frame_origin, swarm_clock_us
 from protocols.codec import FormationEpoch, NeighbourState, Role, StandingPosition, StateFlags
 from protocols.errors import UserError
 from protocols.frames import (
     GeoPoint,
-    geodetic_from_local_ned,
     normalised_thrust,
     quaternion_ned_from_paper_floats,
 )
@@ -226,16 +225,43 @@ class Agent:
         if self._log is not None and message.get_srcSystem() == self.sysid:
             self._log.write(message)
 
+    def _connected(self, router: Router, channel: NeighbourChannel) -> Prepared:
+        """Wait for the first heartbeat, then preflight; a TCP connection the vehicle closes meanwhile
+        (ArduPilot's SITL does so once while it boots) is opened again and preflight starts over.
+
+        Raises:
+            UserError: no heartbeat within the preflight timeout.
+            PreflightError: see :meth:`_preflight`.
+        """
+        link, timeout_s = router.link, self.settings.preflight_timeout_s
+        deadline_s = self.clock_s() + timeout_s
+        while True:
+            try:
+                router.wait_heartbeat(max(deadline_s - self.clock_s(), 0.0))
+                return self._preflight(router, channel)
+            except LinkTimeoutError:
+                if router.status.heartbeats:
+                    raise
+                raise UserError(
+                    f"{self.name} at {self.settings.connection} sent no heartbeat within {timeout_s:g} s: "
+                    "is the vehicle powered and the connection right?"
+                ) from None
+            except LinkClosedError:
+                if not link.tcp or self.clock_s() > deadline_s:
+                    raise
+                self._say(f"{self.name}: the vehicle closed the connection; connecting again")
+                while True:
+                    try:
+                        link.reopen()
+                        break
+                    except UserError:
+                        if self.clock_s() > deadline_s:
+                            raise
+                        time.sleep(0.2)  # nobody listens yet: the autopilot is restarting its port
+
     def _run(self, router: Router, channel: NeighbourChannel) -> AgentOutcome:
         try:
-            router.wait_heartbeat(self.settings.preflight_timeout_s)
-        except (LinkTimeoutError, LinkClosedError):
-            raise UserError(
-                f"{self.name} at {self.settings.connection} sent no heartbeat within "
-                f"{self.settings.preflight_timeout_s:g} s: is the vehicle powered and the connection right?"
-            ) from None
-        try:
-            self.prepared = self._preflight(router, channel)
+            self.prepared = self._connected(router, channel)
             config = control_config(self.mission, self.prepared.mass_kg, self.prepared.max_thrust_n)
             epoch = self._wait_for_start(router, channel)
         except (CommandError, LinkTimeoutError, LinkClosedError, PreflightError) as error:
@@ -339,11 +365,10 @@ class Agent:
 
     def _mission_origin(self, router: Router, channel: NeighbourChannel) -> GeoPoint:
         """The mission frame's geodetic origin (see :meth:`_anchor`)."""
-        mission, view = self.mission, self.view
-        assert view is not None
-        if mission.frame.origin is not None:
-            o = mission.frame.origin
-            return GeoPoint(o.lat_deg, o.lon_deg, o.alt_m)
+        mission = self.mission
+        setting = mission.frame.origin
+        if setting is not None:
+            return GeoPoint(setting.lat_deg, setting.lon_deg, setting.alt_m)
         leader = mission.leader_ids()[0]
         deadline_s = self.clock_s() + self.settings.preflight_timeout_s
         while (stand := channel.stand_of(leader)) is None:
@@ -355,10 +380,11 @@ class Agent:
                     "(or give frame.origin in the mission)"
                 )
             self._pump(router)
-        x, y, z = mission.vehicle(leader).initial_position_m
-        home = GeoPoint(stand.lat_deg, stand.lon_deg, stand.alt_m)
-        lat, lon, alt = geodetic_from_local_ned([-y, -x, z], home).tolist()
-        return GeoPoint(lat, lon, alt)
+        return frame_origin(
+            None,
+            mission.vehicle(leader).initial_position_m,
+            GeoPoint(stand.lat_deg, stand.lon_deg, stand.alt_m),
+        )
 
     def _publish_stand(self, channel: NeighbourChannel) -> None:
         """Announce where the vehicle stands (its global position), if it has reported one."""

@@ -34,7 +34,9 @@ from protocols.errors import UserError
 from protocols.frames import GeoPoint, local_ned_from_geodetic, ned_to_enu
 
 
-def fit_vehicle_clock(telemetry: VehicleTelemetry, tlog_minus_swarm_us: int, source: Path) -> ClockMap | None:
+def fit_vehicle_clock(
+    telemetry: VehicleTelemetry, tlog_minus_swarm_us: int, source: Path, swarm_rate: float = 1.0
+) -> ClockMap | None:
     """The map from the vehicle's clock to the swarm clock; None when the log has no timed sample.
 
     Raises:
@@ -47,7 +49,10 @@ def fit_vehicle_clock(telemetry: VehicleTelemetry, tlog_minus_swarm_us: int, sou
                 f"{telemetry.sysid}'s clock cannot be placed on the GCS's (run.json clock: gcs)."
             )
         return None
-    return fit_clock_map(telemetry.clock_stamp_us, telemetry.clock_record_us - tlog_minus_swarm_us)
+    record_swarm_us = telemetry.clock_record_us - tlog_minus_swarm_us
+    if swarm_rate != 1.0:
+        record_swarm_us = np.round(record_swarm_us * swarm_rate).astype(record_swarm_us.dtype)
+    return fit_clock_map(telemetry.clock_stamp_us, record_swarm_us)
 
 
 def on_swarm_clock(telemetry: VehicleTelemetry, clock: ClockMap) -> VehicleTelemetry:
@@ -99,7 +104,7 @@ def placed(
     clock = None
     if info.clock == "gcs":
         assert info.tlog_minus_swarm_us is not None  # RunInfo guarantees it
-        clock = fit_vehicle_clock(telemetry, info.tlog_minus_swarm_us, source)
+        clock = fit_vehicle_clock(telemetry, info.tlog_minus_swarm_us, source, info.swarm_rate)
         if clock is not None:
             telemetry = on_swarm_clock(telemetry, clock)
     if info.positions == "global":

@@ -10,6 +10,7 @@ run to say which, and :mod:`gcs.results.report` reads the logs accordingly:
 {"schema": 1,
  "clock": "vehicle" | "gcs",
  "tlog_minus_swarm_us": int | null,
+ "swarm_rate": float,
  "positions": "local" | "global",
  "origin": {"lat_deg": float, "lon_deg": float, "alt_m": float} | null,
  "energy": "rotor_pwm" | null,
@@ -18,8 +19,10 @@ run to say which, and :mod:`gcs.results.report` reads the logs accordingly:
 
 * ``clock``: ``vehicle``, every vehicle stamps with one shared clock and ``epochs.jsonl``'s
   ``time_us`` are that clock (the built-in SITL); ``gcs``, ``epochs.jsonl``'s ``time_us`` are the
-  GCS's swarm clock, and a tlog record's stamp minus ``tlog_minus_swarm_us`` (required then) is
-  swarm time, from which each vehicle's own clock is placed on it (:mod:`gcs.results.clock_fit`).
+  GCS's swarm clock, and a tlog record's stamp minus ``tlog_minus_swarm_us`` (required then),
+  times ``swarm_rate`` (the mission's real-time speed-up: the swarm clock runs that much faster
+  than the wall clock; 1 when absent), is swarm time, from which each vehicle's own clock is
+  placed on it (:mod:`gcs.results.clock_fit`).
 * ``positions``: ``local``, LOCAL_POSITION_NED is in the mission frame; ``global``, positions come
   from GLOBAL_POSITION_INT through ``origin`` (required then), the WGS84 point of the mission
   frame's (0, 0, 0) with its altitude on the same datum as GLOBAL_POSITION_INT's ``alt`` (AMSL).
@@ -67,7 +70,9 @@ class RunInfo:
 
     Attributes:
         clock: which clock stamps the vehicles' times and ``epochs.jsonl``.
-        tlog_minus_swarm_us: tlog record stamp minus swarm time, microseconds (``clock="gcs"`` only).
+        tlog_minus_swarm_us: tlog record stamp minus swarm time, microseconds (``clock="gcs"`` only),
+            at ``swarm_rate`` 1; in general swarm = (stamp - tlog_minus_swarm_us) * swarm_rate.
+        swarm_rate: swarm-clock seconds per wall-clock second.
         positions: where the mission-frame positions come from.
         origin: the mission frame's WGS84 origin (``positions="global"`` only).
         energy: the PWM-to-thrust mapping of SERVO_OUTPUT_RAW, or None where it is unknown.
@@ -76,6 +81,7 @@ class RunInfo:
 
     clock: Clock = "vehicle"
     tlog_minus_swarm_us: int | None = None
+    swarm_rate: float = 1.0
     positions: Positions = "local"
     origin: GeoPoint | None = None
     energy: Energy | None = "rotor_pwm"
@@ -89,6 +95,8 @@ class RunInfo:
             _one_of(f"autopilots.{sysid}", kind, get_args(Autopilot))
         if (self.clock == "gcs") != (self.tlog_minus_swarm_us is not None):
             raise ValueError('tlog_minus_swarm_us must be an integer when clock is "gcs", and null otherwise')
+        if not self.swarm_rate > 0.0:
+            raise ValueError(f"swarm_rate is {self.swarm_rate!r}, not a positive number")
         if (self.positions == "global") != (self.origin is not None):
             raise ValueError('origin must be given when positions is "global", and null otherwise')
 
@@ -146,6 +154,7 @@ def write_run_info(run_dir: str | Path, info: RunInfo) -> Path:
             "schema": RUN_INFO_SCHEMA,
             "clock": info.clock,
             "tlog_minus_swarm_us": info.tlog_minus_swarm_us,
+            "swarm_rate": info.swarm_rate,
             "positions": info.positions,
             "origin": None
             if origin is None
@@ -208,6 +217,8 @@ def _origin(value: object) -> GeoPoint | None:
 
 def _run_info(document: object) -> RunInfo:
     keys = {"schema", "clock", "tlog_minus_swarm_us", "positions", "origin", "energy", "autopilots"}
+    if isinstance(document, dict) and "swarm_rate" in document:
+        keys.add("swarm_rate")
     values = _exact_keys(document, "the document", keys)
     if values["schema"] != RUN_INFO_SCHEMA:
         raise ValueError(f"schema is {values['schema']!r}; this GCS reads schema {RUN_INFO_SCHEMA}")
@@ -216,6 +227,7 @@ def _run_info(document: object) -> RunInfo:
     return RunInfo(
         clock=values["clock"],
         tlog_minus_swarm_us=None if offset is None else int(_checked(offset, int, "tlog_minus_swarm_us")),
+        swarm_rate=_number(values.get("swarm_rate", 1.0), "swarm_rate"),
         positions=values["positions"],
         origin=_origin(values["origin"]),
         energy=values["energy"],

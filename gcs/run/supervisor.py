@@ -38,10 +38,13 @@ from gcs.flight.replan import replan
 from gcs.flight.switching import mission_plan
 from gcs.results.process import process_run
 from gcs.results.report import CRUISE_PHASE, EPOCHS_FILENAME, LAND_PHASE, TAKEOFF_PHASE
+from gcs.results.run_info import RunInfo, write_outcomes, write_run_info
 from gcs.run.sitl_process import SitlProcess
 from gcs.run.timeline import Timeline
+from gcs.vehicle.view import frame_origin, wall_minus_monotonic_us
 from protocols.codec import FormationEpoch
 from protocols.errors import UserError
+from protocols.frames import GeoPoint
 from protocols.mavlink_profile import GCS_SYSTEM_ID
 from protocols.mission import load_mission
 from protocols.mission_models import SITL
@@ -207,6 +210,7 @@ class Supervisor:
         sysids = mission.system_ids()
         self.runner.start()
         start_t_us = self._wait_ready(channel, sysids)
+        write_run_info(self.out_dir, self._run_info(channel))
         program = FlightProgram.build(mission, self.plan, start_t_us)
         epoch, *pending = program.epochs()
         timeline = Timeline(self.out_dir / EPOCHS_FILENAME)
@@ -266,6 +270,7 @@ class Supervisor:
             self.progress("\n")
         wall_s = time.monotonic() - wall_start
         outcomes = self.runner.outcomes()
+        write_outcomes(self.out_dir, outcomes)
         if any(o.status == "held" for o in outcomes.values()):
             reasons.append("the swarm held and landed where it was: the mission was not flown to its goal")
         for sysid in sysids:
@@ -298,6 +303,54 @@ class Supervisor:
         """
         channel.publish_epoch(epoch)
         timeline.add_epoch(epoch, program.offsets_track(epoch.epoch))
+
+    def _run_info(self, channel: NeighbourChannel) -> RunInfo:
+        """What the logs' clock and frame are, for the metrics (``run.json``).
+
+        The built-in SITL's vehicles share its clock in lockstep and have the mission frame as
+        their local frame; anything else is placed on the GCS's swarm clock and in the mission
+        frame from its GLOBAL_POSITION_INT, whatever the agents believed in flight.
+        """
+        mission = self.mission
+        builtin = {
+            v.system_id
+            for v in mission.vehicles
+            if (v.autopilot or mission.autopilot.kind) == "builtin_sitl"
+            or (v.connection == SITL and (v.autopilot or mission.autopilot.kind) == "auto")
+        }
+        everything_builtin = builtin == set(self.sysids)
+        lockstep = mission.timing.clock == "lockstep"
+        origin = None
+        if not everything_builtin:
+            leader = mission.leader_ids()[0]
+            stand = channel.stand_of(leader)
+            setting = mission.frame.origin
+            if setting is not None:
+                origin = GeoPoint(setting.lat_deg, setting.lon_deg, setting.alt_m)
+            elif stand is not None:
+                origin = frame_origin(
+                    None,
+                    mission.vehicle(leader).initial_position_m,
+                    GeoPoint(stand.lat_deg, stand.lon_deg, stand.alt_m),
+                )
+            else:
+                raise UserError(
+                    f"the leader (vehicle {leader}) never said where it stands: the mission frame has no origin"
+                )
+        kinds = {v.system_id: v.autopilot or mission.autopilot.kind for v in mission.vehicles}
+        return RunInfo(
+            clock="vehicle" if lockstep else "gcs",
+            tlog_minus_swarm_us=None if lockstep else wall_minus_monotonic_us(),
+            swarm_rate=1.0 if lockstep else mission.timing.speed_up,
+            positions="local" if everything_builtin else "global",
+            origin=origin,
+            energy="rotor_pwm" if everything_builtin else None,
+            autopilots={
+                sysid: "builtin_sitl" if sysid in builtin else kind
+                for sysid, kind in kinds.items()
+                if sysid in builtin or kind != "auto"
+            },
+        )
 
     def _latest_states(self, channel: NeighbourChannel) -> dict:
         states = {}

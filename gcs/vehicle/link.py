@@ -118,6 +118,15 @@ class VehicleLink:
         self.connection = connection
         self.name = name
         self._sink = sink
+        self._ids = (source_system, source_component, baud)
+        self._open()
+        self.bad_frames = 0
+        self.messages_received = 0
+        self.closed = False
+
+    def _open(self) -> None:
+        source_system, source_component, baud = self._ids
+        connection, name = self.connection, self.name
         try:
             self._conn = mavutil.mavlink_connection(
                 connection,
@@ -143,9 +152,25 @@ class VehicleLink:
             # (MSG_DONTWAIT), as pymavlink's were.
             assert self._socket is not None
             self._socket.setblocking(True)
-        self.bad_frames = 0
-        self.messages_received = 0
+
+    def reopen(self) -> None:
+        """Open the connection again after the vehicle closed it (a new socket: a new file descriptor).
+
+        ArduPilot's SITL closes its SERIAL0 TCP port once during start-up and listens again; any
+        GCS that talks to a booting autopilot over TCP must connect again then.
+
+        Raises:
+            UserError: it cannot be opened (nobody listening yet).
+        """
+        with contextlib.suppress(OSError):
+            self._conn.close()
+        self._open()
         self.closed = False
+
+    @property
+    def tcp(self) -> bool:
+        """True for a TCP connection (the one kind a vehicle can close and we can open again)."""
+        return self._tcp
 
     @property
     def mav(self) -> mavlink.MAVLink:

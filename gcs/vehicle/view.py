@@ -29,6 +29,7 @@ from protocols.frames import (
     GeoPoint,
     enu_from_ned_floats,
     euler_paper_from_ned_floats,
+    geodetic_from_local_ned,
     local_ned_from_geodetic,
 )
 from protocols.mavlink_dialect import mavlink
@@ -38,6 +39,23 @@ _PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 _TEXTS_KEPT = 32
 # A sample older than this is not extrapolated further: a quarter second at 1 m/s is 0.25 m.
 MAX_EXTRAPOLATION_US = 250_000
+
+
+def wall_minus_monotonic_us() -> int:
+    """Wall clock minus the monotonic clock, microseconds: how tlog stamps (wall clock) and the
+    real-time swarm clock (monotonic, scaled) relate for the metrics."""
+    return (time.time_ns() - time.monotonic_ns()) // 1000
+
+
+def frame_origin(origin: GeoPoint | None, leader_start_enu_m: Vector3, leader_stand: GeoPoint) -> GeoPoint:
+    """The mission frame's WGS84 origin: the mission's, else the leader's standing point minus its
+    start position, so that the leader stands exactly on its start (one rule for every agent and
+    the supervisor)."""
+    if origin is not None:
+        return origin
+    x, y, z = leader_start_enu_m
+    lat, lon, alt = geodetic_from_local_ned([-y, -x, z], leader_stand).tolist()
+    return GeoPoint(lat, lon, alt)
 
 
 def swarm_clock_us(speed_up: float = 1.0) -> Callable[[], int]:
