@@ -358,14 +358,12 @@ class FrameSettings(Section):
             the first leader's home (where it stands at preflight) minus its
             ``initial_position_m``, so the leader stands exactly on its start.
         start_tolerance_m: preflight refuses a vehicle standing farther than this from its
-            ``initial_position_m`` (horizontal and vertical together), naming the distances.
-        adopt_start_positions: instead of refusing, take where each vehicle stands as its start
-            (the plan is computed from there).
+            ``initial_position_m`` (horizontal and vertical together), naming the distances: the
+            plan and the formation's first slots are computed from the starts the file gives.
     """
 
     origin: GeodeticPoint | None = None
     start_tolerance_m: PositiveFloat = 1.0
-    adopt_start_positions: bool = False
 
 
 class AutopilotSettings(Section):
