@@ -335,7 +335,8 @@ class Supervisor:
                 )
             else:
                 raise UserError(
-                    f"the leader (vehicle {leader}) never said where it stands: the mission frame has no origin"
+                    f"the leader (vehicle {leader}) never said where it stands: "
+                    "the mission frame has no origin"
                 )
         kinds = {v.system_id: v.autopilot or mission.autopilot.kind for v in mission.vehicles}
         return RunInfo(
@@ -415,7 +416,8 @@ class Supervisor:
         phase = "takeoff/formation" if sim_t_us < view.land_t_us else "land"
         rtf = (sim_t_us - view.start_t_us) / 1e6 / wall_s if wall_s > 0 else 0.0
         self.progress(
-            f"\rt={sim_t_us / 1e6:7.2f} s  {phase:<17}  worst formation error {worst:6.3f} m  "
+            f"\rt={(sim_t_us - view.start_t_us) / 1e6:+7.2f} s  {phase:<17}  "
+            f"worst formation error {worst:6.3f} m  "
             f"{rtf:5.1f}x real time"
         )
 
