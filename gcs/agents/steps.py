@@ -1,0 +1,437 @@
+"""An agent's control steps, from arming to the touchdown step, as the step driver runs them.
+
+:class:`GroundSteps` streams "stay on the ground" setpoints, arms the vehicle (PX4: first switches
+it to OFFBOARD) and waits for the start; :class:`FlightSteps` flies the formation from the first
+step at or after the start. Both run on the process's step driver (:mod:`gcs.agents.step_driver`)
+and reach the vehicle and the neighbour channel only through the agent's step interface,
+:class:`StepHost` (what :class:`gcs.agents.agent.Agent` offers them), so that the agent's life
+(preflight, landing) and its steps are two parts with a contract between them.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from gcs.agents.neighbours import NeighbourChannel
+from gcs.agents.step_driver import StepNeed
+from gcs.core.gains import ControlConfig
+from gcs.core.reference import ReferenceSample
+from gcs.core.vehicle_control import NeighbourInput, control_step
+from gcs.flight.hold import Hold
+from gcs.flight.obstacle_watch import ObstacleWatch
+from gcs.flight.plan import leader_hops_of
+from gcs.flight.program import FlightProgram
+from gcs.flight.replan import hold_epoch
+from gcs.flight.switching import MovingOffsets
+from gcs.vehicle.preflight import Prepared
+from gcs.vehicle.router import CommandError, PendingCommand, Router, arm_command
+from gcs.vehicle.view import MAX_EXTRAPOLATION_US
+from protocols.codec import FormationEpoch, NeighbourState, StateFlags
+from protocols.frames import normalised_thrust, quaternion_ned_from_paper_floats
+from protocols.mavlink_dialect import mavlink
+from protocols.mission import Mission
+
+Vector3 = tuple[float, float, float]
+_HOLDING_BIT = int(StateFlags.HOLDING)  # tested as a plain int: an IntFlag operation costs ~1 us
+_OFFBOARD_BIT = int(StateFlags.OFFBOARD)
+_FAILSAFE_STATES = frozenset((mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_EMERGENCY))
+_ARM_ATTEMPTS = 3  # an arm refused this often (a second apart, before the start) is final
+_ARM_RETRY_S = 1.0
+
+
+class StepHost(Protocol):
+    """What the steps need of their agent: the vehicle's state for the step, and its actions.
+
+    ``pos_enu``, ``vel_enu`` and ``euler`` are the vehicle's state fixed for the current step by
+    :meth:`take_sample` (mission frame, paper Euler angles); ``acc_feed`` and ``thrust_n`` are what
+    the agent publishes with its next state (its feed-forward for the neighbours, its thrust).
+    """
+
+    sysid: int
+    name: str
+    mission: Mission
+    lockstep: bool
+    prepared: Prepared | None
+    pos_enu: Vector3
+    vel_enu: Vector3
+    euler: Vector3
+    acc_feed: Vector3
+    thrust_n: float
+
+    def take_sample(self, t_us: int) -> None: ...
+    def now_ms(self) -> int | None: ...
+    def next_due_s(self) -> float | None: ...
+    def due_step(self) -> int | None: ...
+    def read_vehicle(self, router: Router, timeout_s: float) -> None: ...
+    def housekeep(self, router: Router) -> None: ...
+    def publish_state(
+        self, channel: NeighbourChannel, t_ms: int, epoch: FormationEpoch | None, flags: StateFlags
+    ) -> None: ...
+    def step_need(self, channel: NeighbourChannel, t_us: int, *, exact: bool) -> StepNeed | None: ...
+    def check_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None: ...
+    def neighbour_states(self, channel: NeighbourChannel, t_us: int) -> dict[int, NeighbourState]: ...
+    def send_ground_setpoint(self, router: Router, t_ms: int) -> None: ...
+    def send_setpoint(self, router: Router, t_ms: int, q_wxyz: tuple[float, ...], thrust: float) -> None: ...
+    def epoch_due(
+        self, channel: NeighbourChannel, program: FlightProgram, epoch: FormationEpoch, t_us: int
+    ) -> FormationEpoch | None: ...
+    def begin_hold(
+        self, program: FlightProgram, hold: FormationEpoch, t_us: int, *, detected: bool
+    ) -> Hold: ...
+    def hold_epoch_announced(
+        self, channel: NeighbourChannel, program: FlightProgram, t_us: int
+    ) -> FormationEpoch: ...
+    def autopilot_words(self) -> str: ...
+
+
+class FlightEnded(Exception):  # noqa: N818 (control flow, not an error)
+    """Leaves the flight loop; carries the outcome to report after landing."""
+
+    def __init__(
+        self, status: str, reason: str, lost: tuple[int, ...] = (), hold: Hold | None = None
+    ) -> None:
+        super().__init__(reason)
+        self.status, self.reason, self.lost, self.hold = status, reason, lost, hold
+
+
+class GroundSteps:
+    """The agent's control steps from arming to the touchdown step, as the step driver runs them.
+
+    On the ground (before the start step of epoch 0): every step publishes the state, waits in
+    lockstep until the neighbours have reached it, and answers with zero thrust. The first answer
+    goes out before the arm command (whose ACK is polled, not waited for), so that the vehicle
+    follows our zero thrust from the step it arms instead of idling its motors for however long
+    the command takes in wall time (which would make the energy metric differ between runs).
+    Waiting for the neighbours keeps the clock no faster than the slowest agent, so nobody who
+    arms late finds the start step past. From the start step: :class:`FlightSteps`.
+    """
+
+    def __init__(
+        self,
+        agent: StepHost,
+        router: Router,
+        channel: NeighbourChannel,
+        *,
+        config: ControlConfig,
+        program: FlightProgram,
+        start: FormationEpoch,
+    ) -> None:
+        self.agent, self.router, self.channel = agent, router, channel
+        self.config, self.program, self.start = config, program, start
+        self._armed = False
+        # The arm command, sent with the first answer and acknowledged some steps later: the
+        # driver must not wait on it, or every other vehicle of the process would miss setpoints.
+        self._arming: PendingCommand | None = None
+        self._flight: FlightSteps | None = None
+        prepared = agent.prepared
+        assert prepared is not None
+        self.profile = prepared.profile
+        # PX4 enters OFFBOARD only once setpoints stream: the ground steps switch it after that long.
+        self._mode_pending: PendingCommand | None = None
+        self._streaming_since_ms: int | None = None
+        self._in_offboard = self.profile.stream_before_offboard_s == 0.0
+        self.heartbeats_at_arm = 0
+        self._arm_refusals = 0
+        self._rearm_at_ms = -1
+
+    @property
+    def over(self) -> bool:
+        return self._flight is not None and self._flight.over
+
+    def next_due_s(self) -> float | None:
+        return self.agent.next_due_s()
+
+    def fileno(self) -> int:
+        return self.router.link.fileno()
+
+    def pump(self) -> None:
+        self.agent.read_vehicle(self.router, 0.0)
+
+    def due(self) -> int | None:
+        return self.agent.due_step()
+
+    def housekeep(self) -> None:
+        self.agent.housekeep(self.router)
+        self._poll_arming()  # resends the arm command after a timeout even if no step comes
+
+    def begin(self, t_ms: int) -> StepNeed | None:
+        agent, t_us = self.agent, t_ms * 1000
+        if self._flight is None:
+            agent.take_sample(t_us)
+            start_t_us = self.start.switch_t_us
+            if t_us < start_t_us:
+                self._check_still_armed()
+                flags = StateFlags.ARMED | StateFlags.OFFBOARD if self._armed else StateFlags.NONE
+                agent.publish_state(self.channel, t_ms, None, flags)
+                return agent.step_need(self.channel, t_us, exact=False)
+            # The first step at or after the start (in real time a tick rarely falls on it exactly).
+            if not self._armed:
+                raise FlightEnded(
+                    "failed",
+                    f"{agent.name} was not armed by the start at t={start_t_us / 1e6:.2f} s"
+                    f"{agent.autopilot_words()}",
+                )
+            self._flight = FlightSteps(self)
+        return self._flight.begin(t_ms)
+
+    def finish(self, t_ms: int) -> None:
+        if self._flight is not None:
+            self._flight.finish(t_ms)
+            return
+        agent = self.agent
+        if agent.lockstep:
+            agent.check_neighbours_reached(self.channel, t_ms * 1000)
+        agent.send_ground_setpoint(self.router, t_ms)
+        if self._streaming_since_ms is None:
+            self._streaming_since_ms = t_ms
+        if not self._in_offboard:
+            self._switch_to_offboard(t_ms)
+            return
+        if self._arming is None and not self._armed and t_ms >= self._rearm_at_ms:
+            self._arming = PendingCommand(self.router, *arm_command())
+        self._poll_arming(t_ms)
+
+    def _switch_to_offboard(self, t_ms: int) -> None:
+        """PX4: once setpoints have streamed long enough, ask for OFFBOARD (polled, never waited on)."""
+        assert self._streaming_since_ms is not None
+        streamed_s = (t_ms - self._streaming_since_ms) / 1e3 / self.agent.mission.timing.speed_up
+        if self._mode_pending is None and streamed_s >= self.profile.stream_before_offboard_s:
+            self._mode_pending = PendingCommand(
+                self.router,
+                mavlink.MAV_CMD_DO_SET_MODE,
+                self.profile.set_mode_params(self.profile.offboard_mode),
+            )
+        if self._mode_pending is not None:
+            try:
+                done = self._mode_pending.poll() is not None
+            except CommandError as error:
+                raise FlightEnded("failed", f"{error}{self.agent.autopilot_words()}") from None
+            if done:
+                self._mode_pending, self._in_offboard = None, True
+
+    def _poll_arming(self, t_ms: int | None = None) -> None:
+        """Armed once the vehicle has acknowledged.
+
+        A refusal is tried again a second later while the start is at least that far away (an
+        autopilot's check can fail for a moment, e.g. "Gyros inconsistent" while it settles); the
+        last refusal ends the loop with the autopilot's words.
+        """
+        if self._arming is None:
+            return
+        try:
+            done = self._arming.poll() is not None
+        except CommandError as error:
+            self._arming = None
+            now_ms = t_ms if t_ms is not None else self.agent.now_ms() or 0
+            retry_ms = now_ms + round(_ARM_RETRY_S * 1000 * self.agent.mission.timing.speed_up)
+            self._arm_refusals += 1
+            if self._arm_refusals >= _ARM_ATTEMPTS or retry_ms * 1000 >= self.start.switch_t_us:
+                raise FlightEnded(
+                    "failed", f"{error} ({self._arm_refusals} attempts){self.agent.autopilot_words()}"
+                ) from None
+            self._rearm_at_ms = retry_ms
+            return
+        if done:
+            self._arming, self._armed = None, True
+            self.heartbeats_at_arm = self.router.status.heartbeats
+
+    def _check_still_armed(self) -> None:
+        """An armed vehicle waiting for the start must stay armed (ArduPilot disarms one left idle on
+        the ground after DISARM_DELAY); heartbeats from before the arm ACK do not count."""
+        status = self.router.status
+        if self._armed and status.heartbeats > self.heartbeats_at_arm and not status.armed:
+            raise FlightEnded(
+                "out",
+                f"{self.agent.name} disarmed itself on the ground before the start"
+                f"{self.agent.autopilot_words()}",
+            )
+
+
+class FlightSteps:
+    """The formation flight's steps, from the start step to the touchdown step.
+
+    Each step: adopt the epoch due (with an obstacle plan the epochs come at the steps the
+    program fixes, offsets follow the phase, and a vehicle leading a team other than the swarm
+    leader's tracks that team's planned path), look for unmapped obstacles, publish the state
+    (:meth:`begin`); then, with the neighbours' states of the step, control and answer the vehicle
+    (:meth:`finish`). An unmapped obstacle across the flight brings a hold epoch
+    (:mod:`gcs.flight.replan`): the swarm holds, then flies on with the re-planned program, or descends
+    and lands (``FlightEnded`` with status ``held``).
+    """
+
+    def __init__(self, steps: GroundSteps) -> None:
+        agent, config, program, epoch = steps.agent, steps.config, steps.program, steps.start
+        self._agent, self._router, self._channel, self._config = agent, steps.router, steps.channel, config
+        self._program, self._epoch = program, epoch
+        self._yaw_rad = float(agent.euler[2])
+        self._flags = StateFlags.ARMED | StateFlags.OFFBOARD
+        self._max_thrust_n = config.thrust.max_thrust_n / agent.mission.safety.max_thrust_fraction
+        self._hops = leader_hops_of(epoch)
+        self._watch = ObstacleWatch(program)
+        self._coming: tuple[FormationEpoch, bool] | None = None  # the hold epoch announced, and by us?
+        self._hold: Hold | None = None
+        self._linked: FormationEpoch | None = None
+        # What begin() fixed for its step, for finish().
+        self._moving: MovingOffsets | None = None
+        self._offsets: dict[int, tuple[float, float, float]] = {}
+        self._reference: ReferenceSample | None = None
+        self._profile = steps.profile
+        self._angle_boost = agent.prepared is not None and agent.prepared.angle_boost
+        self._heartbeats_at_arm = steps.heartbeats_at_arm
+        self.over = False
+
+    def _out_of_formation(self) -> tuple[str, StateFlags] | None:
+        """Why the vehicle is no longer flying our setpoints, and the flags saying so, or None.
+
+        Only heartbeats that came after the arm command's ACK count: one sent before it still
+        shows the vehicle disarmed.
+        """
+        status, profile, name = self._router.status, self._profile, self._agent.name
+        if status.heartbeats <= self._heartbeats_at_arm:
+            return None
+        words = self._agent.autopilot_words()
+        if status.system_status in _FAILSAFE_STATES:
+            state = mavlink.enums["MAV_STATE"][status.system_status].name
+            return f"{name} reports a failsafe ({state}), out of the formation{words}", StateFlags.FAILSAFE
+        if status.mode != profile.offboard_mode:
+            return (
+                f"{name} left {profile.mode_name(profile.offboard_mode)}: it is in "
+                f"{profile.mode_name(status.mode)} (a pilot or the autopilot changed it), out of the "
+                f"formation; it is not ours to land{words}",
+                StateFlags.ARMED if status.armed else StateFlags.NONE,
+            )
+        if not status.armed:
+            return f"{name} disarmed in flight, out of the formation{words}", StateFlags.NONE
+        return None
+
+    def begin(self, t_ms: int) -> StepNeed | None:
+        agent, channel, t_us = self._agent, self._channel, t_ms * 1000
+        agent.take_sample(t_us)
+        out = self._out_of_formation()
+        if out is not None:
+            reason, flags = out
+            # Tell the neighbours at once (a state without OFFBOARD), then stop streaming.
+            agent.publish_state(channel, t_ms, self._epoch, flags)
+            raise FlightEnded("out", reason, (agent.sysid,))
+        hold = self._hold
+        if hold is not None and hold.replanned is not None and t_us >= hold.resume_t_us:
+            self._program, self._hold = hold.replanned, None
+            self._adopt(self._program.epoch(self._program.first_epoch))
+            self._watch = ObstacleWatch(self._program)
+        if self._hold is None and self._coming is not None and t_us >= self._coming[0].switch_t_us:
+            announced, detected = self._coming
+            self._adopt(announced)
+            self._hold = agent.begin_hold(self._program, announced, t_us, detected=detected)
+            self._coming = None
+        hold, program = self._hold, self._program
+        if hold is None:
+            newer = agent.epoch_due(channel, program, self._epoch, t_us)
+            if newer is not None:
+                self._adopt(newer)
+            if t_us >= program.flight.touchdown_t_us:
+                self.over = True
+                return None
+        elif t_us >= hold.land_t_us:
+            raise FlightEnded("held", hold.reason, hold=hold)
+        epoch = self._epoch
+        if epoch is not self._linked:  # a new epoch: its neighbours (the edge list is the swarm's)
+            self._linked = epoch
+            neighbours_of = {j for i, j in epoch.edges if i == agent.sysid}
+            if neighbours_of != channel.neighbours:
+                channel.set_neighbours(neighbours_of)
+        if hold is None:
+            is_leader = epoch.leader_of_team.get(epoch.team_of[agent.sysid]) == agent.sysid
+            self._moving = program.offsets_at(epoch.epoch, t_us)
+            self._offsets = epoch.offsets_enu_m if self._moving is None else self._moving.offsets_m
+            self._reference = program.reference_of(agent.sysid, is_leader, t_us)
+            if self._coming is None:
+                sighting = self._watch.look(agent.pos_enu, t_us, self._offsets)
+                if sighting is not None and sighting.blocks:
+                    cause = f"hold: {agent.name}: {sighting.describe(self._watch.margin_m)}"
+                    self._coming = (hold_epoch(program, t_us, cause), True)
+                    channel.publish_epoch(self._coming[0])
+        else:
+            self._moving, self._offsets, self._reference = None, hold.offsets_m, hold.reference_at(t_us)
+        airborne = StateFlags.AIRBORNE if agent.pos_enu[2] > 0.2 else StateFlags.NONE
+        holding = StateFlags.HOLDING if hold is not None or self._coming is not None else StateFlags.NONE
+        agent.publish_state(channel, t_ms, epoch, self._flags | airborne | holding)
+        return agent.step_need(channel, t_us, exact=True)
+
+    def _adopt(self, epoch: FormationEpoch) -> None:
+        self._epoch, self._hops = epoch, leader_hops_of(epoch)
+
+    def finish(self, t_ms: int) -> None:
+        agent, t_us, hops = self._agent, t_ms * 1000, self._hops
+        own = agent.sysid
+        states = agent.neighbour_states(self._channel, t_us)
+        left = sorted(
+            j
+            for j, s in states.items()
+            if not int(s.flags) & _OFFBOARD_BIT and s.t_us >= self._program.flight.start_t_us
+        )
+        if left:
+            raise FlightEnded(
+                "neighbour_lost", f"{agent.name}: neighbours {left} left the formation; landing", tuple(left)
+            )
+        if (
+            self._hold is None
+            and self._coming is None
+            and any(
+                int(s.flags) & _HOLDING_BIT and s.t_us >= self._program.flight.start_t_us
+                for s in states.values()
+            )
+        ):
+            self._coming = (agent.hold_epoch_announced(self._channel, self._program, t_us), False)
+        output = control_step(
+            agent.pos_enu,
+            agent.vel_enu,
+            self._offsets[own],
+            [
+                _neighbour_input(s, self._offsets, self._moving, own, hops[s.sysid] < hops[own], t_us=t_us)
+                for _, s in sorted(states.items())
+            ],
+            self._reference,
+            config=self._config,
+            yaw_setpoint_rad=self._yaw_rad,
+            hops_to_leader=hops[own],
+        )
+        agent.acc_feed = output.feed_forward_enu_mps2
+        agent.thrust_n = output.thrust_n
+        euler = output.euler_rad.tolist()
+        q = quaternion_ned_from_paper_floats(*euler)
+        thrust = float(normalised_thrust(output.thrust_n, self._max_thrust_n))
+        if self._angle_boost:
+            thrust *= self._profile.thrust_factor(True, euler[0], euler[1])
+        agent.send_setpoint(self._router, t_ms, q, thrust)
+
+
+def _neighbour_input(
+    state: NeighbourState,
+    offsets: dict[int, tuple[float, float, float]],
+    moving: MovingOffsets | None,
+    own: int,
+    upstream: bool,
+    *,
+    t_us: int,
+) -> NeighbourInput:
+    """What the control step takes of a neighbour's state, with the offsets of this step.
+
+    The consensus reference is ``x̄ᵢ = avg(xⱼ + dᵢⱼ)``, ``dᵢⱼ = dᵢ − dⱼ``; when the offsets move (a
+    transition, a path or trail team) its velocity is ``avg(vⱼ + ḋᵢⱼ)`` and its acceleration
+    ``avg(aⱼ + d̈ᵢⱼ)``. Adding the relative offset rates to the neighbour's velocity and
+    acceleration gives the control step exactly that, so a vehicle tracks a moving slot without
+    lagging it.
+
+    A state of an earlier step (real time: the neighbour's newest) is extrapolated by its velocity
+    to step ``t_us``, at most 0.25 s; in lockstep every state is of the step itself.
+    """
+    pos, vel, acc = state.pos_enu_m, state.vel_enu_mps, state.acc_enu_mps2
+    if state.t_us != t_us:
+        dt_s = min(max(t_us - state.t_us, 0), MAX_EXTRAPOLATION_US) * 1e-6
+        pos = (pos[0] + vel[0] * dt_s, pos[1] + vel[1] * dt_s, pos[2] + vel[2] * dt_s)
+    if moving is not None:
+        vel = np.add(vel, np.subtract(moving.rates_mps[own], moving.rates_mps[state.sysid]))
+        acc = np.add(acc, np.subtract(moving.curvatures_mps2[own], moving.curvatures_mps2[state.sysid]))
+    return NeighbourInput(pos, vel, acc, offsets[state.sysid], upstream)
