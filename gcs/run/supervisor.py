@@ -135,6 +135,8 @@ class Supervisor:
         self.on_progress = on_progress
         self.stop = threading.Event()
         self.runner: AgentRunner | None = None
+        # Each vehicle's pymavlink connection (the built-in SITL's ports once it has started).
+        self.connections = {v.system_id: v.connection for v in self.mission.vehicles}
         self.preflight_timeout_s = _PREFLIGHT_TIMEOUT_S + _PREFLIGHT_PER_VEHICLE_S * len(
             self.mission.vehicles
         )
@@ -169,7 +171,7 @@ class Supervisor:
         interrupted = False
         with NeighbourChannel(mission.swarm, GCS_SYSTEM_ID, (), observer) as channel:
             try:
-                connections = {v.system_id: v.connection for v in mission.vehicles}
+                connections = self.connections
                 if any(c == SITL for c in connections.values()):
                     sitl = SitlProcess.start(mission, self.out_dir)
                     connections.update(

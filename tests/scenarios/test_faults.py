@@ -12,6 +12,8 @@ from gcs.cli.main import main
 from gcs.results.telemetry import read_tlog
 from gcs.run.supervisor import Supervisor
 from protocols.errors import UserError
+from protocols.mavlink_dialect import mavlink, mavutil
+from protocols.mavlink_profile import CopterMode
 from tests.scenarios.conftest import MISSIONS, edited_mission, refused_endpoint, s1_with_f3_unreachable
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]
@@ -77,9 +79,51 @@ def test_agent_killed_in_flight_is_reported_and_the_rest_land(tmp_path: Path) ->
     result = supervisor.run()
     assert killed
     assert not result.ok
-    assert any("vehicle 3" in reason and "lost" in reason for reason in result.reasons), result.reasons
+    # Its process died without a word: the reason says so (and what its log last said), never "lost".
+    assert any("vehicle 3: its agent process ended" in reason for reason in result.reasons), result.reasons
     survivors = {sysid: result.outcomes[sysid] for sysid in (1, 2, 4)}
     for outcome in survivors.values():
         assert outcome.status == "neighbour_lost", outcome
         assert 3 in outcome.lost
         assert outcome.landed, outcome
+
+
+def test_pilot_taking_a_vehicle_out_of_guided_is_reported_and_the_rest_land(tmp_path: Path) -> None:
+    """A second ground station switches F2 to LOITER in flight: F2 is out of the formation at its
+    next heartbeat (the GCS stops streaming to it and does not land it: it is the pilot's now), its
+    neighbours see its state without OFFBOARD and land, and the run fails naming the mode."""
+    pilot: list[mavutil.mavfile] = []
+    supervisor: Supervisor | None = None
+
+    def loiter_f2_once_airborne(sim_t_s: float) -> None:
+        assert supervisor is not None
+        if sim_t_s > 12.0 and not pilot:
+            link = mavutil.mavlink_connection(
+                supervisor.connections[3], source_system=254, source_component=190
+            )
+            link.mav.command_long_send(
+                3, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, float(CopterMode.LOITER), 0, 0, 0, 0, 0
+            )
+            pilot.append(link)
+
+    def no_plots(document: dict) -> None:
+        document["outputs"]["plots"] = False
+
+    mission = edited_mission("paper-s1-diamond", tmp_path / "pilot.yaml", no_plots)
+    supervisor = Supervisor(mission, tmp_path / "run", on_progress=loiter_f2_once_airborne)
+    try:
+        result = supervisor.run()
+    finally:
+        for link in pilot:
+            link.close()
+    assert pilot and not result.ok
+    out = result.outcomes[3]
+    assert out.status == "out", out
+    assert "vehicle 3 (F2) left GUIDED: it is in LOITER" in out.reason
+    assert any("left GUIDED: it is in LOITER" in reason for reason in result.reasons), result.reasons
+    for sysid in (1, 2, 4):
+        outcome = result.outcomes[sysid]
+        assert outcome.status == "neighbour_lost", outcome
+        assert 3 in outcome.lost and "left the formation" in outcome.reason
+        assert outcome.landed, outcome
+    assert result.metrics["agents"]["3"]["status"] == "out"
