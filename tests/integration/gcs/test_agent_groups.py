@@ -106,7 +106,7 @@ def test_killed_group_process_loses_all_its_vehicles_and_the_rest_land(tmp_path:
     assert not result.ok
     for sysid in (3, 4):
         assert sysid not in result.outcomes
-        assert f"vehicle {sysid}: its agent ended without an outcome (lost)" in result.reasons
+        assert f"vehicle {sysid}: its agent process ended: exit status -9" in result.reasons
     for sysid in (1, 2):
         outcome = result.outcomes[sysid]
         assert outcome.status == "neighbour_lost", outcome
