@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -42,6 +43,7 @@ def test_the_file_is_the_documented_object(tmp_path: Path) -> None:
         "schema": 1,
         "clock": "gcs",
         "tlog_minus_swarm_us": 1_765_000_000_000_000,
+        "swarm_rate": 1.0,
         "positions": "global",
         "origin": {"lat_deg": 43.5453, "lon_deg": 1.3675, "alt_m": 160.0},
         "energy": None,
@@ -112,3 +114,12 @@ def test_malformed_outcomes_are_a_user_error_naming_the_file(
     with pytest.raises(UserError, match=message) as raised:
         read_outcomes(tmp_path)
     assert str(tmp_path / "outcomes.json") in str(raised.value)
+
+
+def test_a_faster_swarm_clock_is_kept_and_a_missing_rate_reads_as_one(tmp_path: Path) -> None:
+    fast = dataclasses.replace(REAL, swarm_rate=2.0)
+    assert read_run_info(write_run_info(tmp_path, fast).parent) == fast
+    document = json.loads((tmp_path / "run.json").read_text(encoding="utf-8"))
+    del document["swarm_rate"]
+    (tmp_path / "run.json").write_text(json.dumps(document), encoding="utf-8")
+    assert read_run_info(tmp_path).swarm_rate == 1.0
