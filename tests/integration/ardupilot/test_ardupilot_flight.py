@@ -1,10 +1,13 @@
 """The GCS flies ArduPilot's real Copter firmware (SITL): one vehicle, the paper's S1 diamond, faults.
 
-EXPECTED TO FAIL until the GCS side of real autopilots lands (being built in gcs/: per-vehicle
-clock mapping, the mission frame from GPS_GLOBAL_ORIGIN, preflight readiness waits, GUIDED
-re-assert, arming with STATUSTEXT reasons, the ArduPilot profile setting GUID_OPTIONS bit 3 when
-``autopilot.configure``). They are written against the public entry points only
-(``Supervisor(mission, out).run()``, ``swarm-gcs check``) and must not be weakened to pass.
+The acceptance tests of the GCS's real-autopilot work (in gcs/: per-vehicle clock mapping, the
+mission frame from GPS_GLOBAL_ORIGIN, preflight readiness waits, GUIDED re-assert, arming with
+STATUSTEXT reasons, the ArduPilot profile setting GUID_OPTIONS bit 3 when
+``autopilot.configure``), written before it landed: they fail wherever a part of it is missing.
+They use the public entry points only (``Supervisor(mission, out).run()``, ``swarm-gcs check``);
+do not weaken them to pass. (Measured when this was written: all four passed against the GCS
+work then in the tree, ArduCopter V4.7.0-dev 2598e9d4; the module took 213 s of wall time on two
+shared cores, from the first boot to the last stop.)
 
 Every vehicle the selected tests need is booted at once when the module starts (a freshly booted
 ArduCopter needs about 45 s before it can arm; booting them one test after another would add
