@@ -17,6 +17,21 @@ For each speedup S and count N it boots N instances in parallel (the harness's
   two-core machine); with ``--hover``, measured again while every vehicle hovers at 5 m in GUIDED.
 
 The machine is shared: run it when the others are quiet, and read the figures with that in mind.
+
+Measured here (2 shared cores, load average 3.6 at start, ArduCopter V4.7.0-dev 2598e9d4,
+``--counts 1 4 --speedups 1 2 4 --hover``)::
+
+    speedup count          ready s   boot ms cpu %/inst cpu % sum hover %/inst hover sum
+          1     1      42.1 (42.1)     41966       5.2      5.2        6.4       6.4
+          1     4      42.0 (41.8)     41966       4.9     19.7        5.6      22.4
+          2     1      21.0 (21.0)     41966       9.3      9.3       10.0      10.0
+          2     4      21.0 (20.7)     41979       6.2     25.0        7.9      31.7
+          4     1      10.5 (10.5)     41966      10.3     10.3       12.1      12.1
+          4     4      10.5 (10.3)     41966      10.0     39.9       11.3      45.3
+
+Readiness is a fixed 42 s of the vehicle's own clock, so its wall time is 42 s / S; four boot in
+parallel as fast as one. Four at speedup 1 take about a fifth of one core, leaving the rest of
+two cores to a Python GCS.
 """
 
 from __future__ import annotations
