@@ -329,12 +329,21 @@ def spec_from_mission(mission: Mission) -> RunSpec:
 
 
 def _liftoff_s(run: Run) -> float | None:
+    """First time a vehicle is :data:`LIFTOFF_HEIGHT_M` above where it stood at the take-off.
+
+    Heights are judged from the ``takeoff`` phase on (from the first sample without one): a real
+    autopilot's altitude estimate wanders by tenths of a metre while its EKF settles on the
+    ground before the flight, which is no lift-off.
+    """
+    takeoff_s = run.phase_start_s(TAKEOFF_PHASE)
     times = []
     for v in run.vehicles.values():
-        if v.t_s.size:
-            up = np.flatnonzero(v.pos_enu_m[:, 2] > v.pos_enu_m[0, 2] + LIFTOFF_HEIGHT_M)
+        first = 0 if takeoff_s is None else int(np.searchsorted(v.t_s, takeoff_s))
+        if first < v.t_s.size:
+            z = v.pos_enu_m[first:, 2]
+            up = np.flatnonzero(z > z[0] + LIFTOFF_HEIGHT_M)
             if up.size:
-                times.append(float(v.t_s[up[0]]))
+                times.append(float(v.t_s[first + up[0]]))
     return min(times) if times else None
 
 

@@ -193,3 +193,19 @@ def test_the_lockstep_grid_is_the_union_and_the_swarm_grid_is_regular() -> None:
 )
 def test_collision_texts(text: str, collision: bool) -> None:
     assert is_collision(text, max_touchdown_speed_mps=1.5) is collision
+
+
+def test_a_height_that_wanders_on_the_ground_before_the_takeoff_is_no_liftoff(tmp_path: Path) -> None:
+    """A real EKF's altitude drifts by tenths of a metre while the vehicle waits on the ground:
+    lift-off is judged from the take-off phase, against the height the vehicle had then."""
+
+    def wander_then_climb(sysid: int, t_s: float) -> np.ndarray:
+        ground = 0.4 * min(t_s / 4.0, 1.0)  # 0.4 m of estimate drift in the first 4 s, then still
+        climb = max(t_s - 10.0, 0.0) * 1.0  # take-off at 10 s, 1 m/s
+        offset = synthetic.OFFSETS.get(sysid, (0.0, 0.0, 0.0))
+        return np.array([0.0, 0.0, ground + climb]) + np.asarray(offset)
+
+    takeoff = [{"time_us": 10_000_000, "phase": "takeoff"}]
+    run_dir = synthetic.write_run(tmp_path / "wander", wander_then_climb, phases=takeoff)
+    values = json.loads(metrics_json(compute_metrics(load_run(run_dir, RunSpec()))))
+    assert values["liftoff_s"] == pytest.approx(10.2, abs=0.03)
