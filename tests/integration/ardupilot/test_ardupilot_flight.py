@@ -237,6 +237,7 @@ class Pilot(threading.Thread):
     channel does not switch), switches to LOITER ``after_liftoff_s`` after the vehicle first
     climbs past 1 m, keeps it there ``hold_s``, then switches to LAND and lets go once disarmed.
     ``modes`` records (wall time, custom mode) of every HEARTBEAT mode change it saw.
+    The test stops it once the run is over (the module's teardown kills the autopilot anyway).
     """
 
     def __init__(
