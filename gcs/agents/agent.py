@@ -281,11 +281,22 @@ class Agent:
         if self.settings.say is not None:
             self.settings.say(text)
 
-    def autopilot_words(self) -> str:
-        """The autopilot's latest arming or pre-arm reasons, quoted for an error message."""
+    def autopilot_words(self, *, since: int | None = None) -> str:
+        """The autopilot's own words for an error message: its latest arming and pre-arm reasons
+        ("Arm: …", "PreArm: …"), or with ``since`` (a :meth:`text_mark`) every warning or worse
+        it sent from then on (a failsafe's "GCS Failsafe", "Battery failsafe", …)."""
         view = self.view
-        texts = view.reasons("Arm", "PreArm", "Disarm") if view is not None else []
+        if view is None:
+            return ""
+        if since is None:
+            texts = view.reasons("Arm:", "PreArm:")
+        else:
+            texts = view.reasons(since=since, max_severity=mavlink.MAV_SEVERITY_WARNING)
         return f' (the autopilot said: "{"; ".join(texts[-3:])}")' if texts else ""
+
+    def text_mark(self) -> int:
+        """A mark of the vehicle's STATUSTEXTs so far (for :meth:`autopilot_words`' ``since``)."""
+        return self.view.text_mark() if self.view is not None else 0
 
     def _preflight(self, router: Router, channel: NeighbourChannel) -> Prepared:
         """Profile, streams, readiness, parameters, frame and start check, offboard mode.

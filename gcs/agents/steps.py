@@ -83,7 +83,8 @@ class StepHost(Protocol):
     def hold_epoch_announced(
         self, channel: NeighbourChannel, program: FlightProgram, t_us: int
     ) -> FormationEpoch: ...
-    def autopilot_words(self) -> str: ...
+    def autopilot_words(self, *, since: int | None = None) -> str: ...
+    def text_mark(self) -> int: ...
 
 
 class FlightEnded(Exception):  # noqa: N818 (control flow, not an error)
@@ -280,6 +281,7 @@ class FlightSteps:
         self._profile = steps.profile
         self._angle_boost = agent.prepared is not None and agent.prepared.angle_boost
         self._heartbeats_at_arm = steps.heartbeats_at_arm
+        self._texts_at_start = agent.text_mark()  # the autopilot's words in flight explain a fault
         self.over = False
 
     def _out_of_formation(self) -> tuple[str, StateFlags] | None:
@@ -291,7 +293,7 @@ class FlightSteps:
         status, profile, name = self._router.status, self._profile, self._agent.name
         if status.heartbeats <= self._heartbeats_at_arm:
             return None
-        words = self._agent.autopilot_words()
+        words = self._agent.autopilot_words(since=self._texts_at_start)
         if status.system_status in _FAILSAFE_STATES:
             state = mavlink.enums["MAV_STATE"][status.system_status].name
             return f"{name} reports a failsafe ({state}), out of the formation{words}", StateFlags.FAILSAFE

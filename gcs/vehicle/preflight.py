@@ -126,6 +126,8 @@ def stream_rates_hz(mission: Mission, profile: AutopilotProfile) -> dict[str, fl
     rates_hz["LOCAL_POSITION_NED"] = rates_hz["ATTITUDE"] = control_hz
     if not profile.local_frame_is_mission_frame:
         rates_hz["GLOBAL_POSITION_INT"] = control_hz
+    if profile.estimator_message is not None:
+        rates_hz[profile.estimator_message] = 2.0
     return {name: min(rate, profile.max_message_rate_hz) for name, rate in sorted(rates_hz.items())}
 
 
@@ -224,6 +226,8 @@ def _readiness_missing(view: VehicleView, profile: AutopilotProfile) -> list[str
             missing.append("EKF origin (GPS_GLOBAL_ORIGIN)")
         if view.global_position is None:
             missing.append("global position (GLOBAL_POSITION_INT)")
+    if profile.estimator_message is not None and not view.absolute_position:
+        missing.append(f"absolute position from the estimator ({profile.estimator_message})")
     if view.prearm_ok is False:
         missing.append("pre-arm checks passed (SYS_STATUS)")
     return missing

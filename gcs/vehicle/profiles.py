@@ -92,6 +92,10 @@ class AutopilotProfile:
         energy: how the log's rotor outputs map to thrust (``rotor_pwm``), None when unknown.
         hover_param: the hover-thrust parameter checked against the vehicle model.
         failsafe_param: the parameter that says what a GCS loss does, None if none can be set.
+        estimator_message: the message whose flags say the estimator has an absolute horizontal
+            position (bit 16 in both ArduPilot's EKF_STATUS_REPORT and PX4's ESTIMATOR_STATUS);
+            readiness waits for it. ArduPilot passes its pre-arm checks in STABILIZE about 20 s
+            before GUIDED can arm ("Arm: Need Position Estimate" until its EKF uses GPS).
     """
 
     kind: str
@@ -103,6 +107,7 @@ class AutopilotProfile:
     energy: str | None = None
     hover_param: str | None = None
     failsafe_param: str | None = None
+    estimator_message: str | None = None
 
     def mode_name(self, custom_mode: int | None) -> str:
         """The name of a HEARTBEAT custom_mode in this autopilot's terms."""
@@ -164,6 +169,7 @@ ARDUPILOT = AutopilotProfile(
     max_message_rate_hz=50.0,
     hover_param="MOT_THST_HOVER",
     failsafe_param="FS_GCS_ENABLE",
+    estimator_message="EKF_STATUS_REPORT",
 )
 BUILTIN_SITL = AutopilotProfile(
     kind="builtin_sitl",
@@ -178,6 +184,7 @@ PX4 = AutopilotProfile(
     land_mode=px4_custom_mode(_PX4_MAIN_AUTO, _PX4_AUTO_LAND),
     stream_before_offboard_s=1.0,
     failsafe_param="COM_OF_LOSS_T",
+    estimator_message="ESTIMATOR_STATUS",
 )
 PROFILES = {profile.kind: profile for profile in (ARDUPILOT, BUILTIN_SITL, PX4)}
 

@@ -36,6 +36,7 @@ from protocols.mavlink_dialect import mavlink
 
 Vector3 = tuple[float, float, float]
 _PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+_POS_HORIZ_ABS = mavlink.EKF_POS_HORIZ_ABS  # == ESTIMATOR_POS_HORIZ_ABS
 _TEXTS_KEPT = 32
 # A sample older than this is not extrapolated further: a quarter second at 1 m/s is 0.25 m.
 MAX_EXTRAPOLATION_US = 250_000
@@ -102,6 +103,7 @@ class VehicleView:
         self.home: GeoPoint | None = None
         self.global_position: GeoPoint | None = None
         self.prearm_ok: bool | None = None  # None: the autopilot does not report the bit
+        self.estimator_flags: int | None = None  # EKF_STATUS_REPORT / ESTIMATOR_STATUS flags
         self.texts: collections.deque[StatusText] = collections.deque(maxlen=_TEXTS_KEPT)
         self._texts_seen = 0
         router.on("LOCAL_POSITION_NED", self._on_local_position)
@@ -111,6 +113,8 @@ class VehicleView:
         router.on("HOME_POSITION", self._on_home)
         router.on("SYS_STATUS", self._on_sys_status)
         router.on("STATUSTEXT", self._on_statustext)
+        router.on("EKF_STATUS_REPORT", self._on_estimator)
+        router.on("ESTIMATOR_STATUS", self._on_estimator)
 
     # --- the frame ------------------------------------------------------------------------------
 
@@ -174,6 +178,14 @@ class VehicleView:
         if message.onboard_control_sensors_present & _PREARM:
             self.prearm_ok = bool(message.onboard_control_sensors_health & _PREARM)
 
+    def _on_estimator(self, message: mavlink.MAVLink_message) -> None:
+        self.estimator_flags = int(message.flags)
+
+    @property
+    def absolute_position(self) -> bool:
+        """The estimator reports an absolute horizontal position (flag 16 of either message)."""
+        return self.estimator_flags is not None and bool(self.estimator_flags & _POS_HORIZ_ABS)
+
     def _on_statustext(self, message: mavlink.MAVLink_message) -> None:
         text = message.text
         if isinstance(text, bytes):
@@ -196,12 +208,15 @@ class VehicleView:
         """How old the newest position sample is at swarm time ``t_us`` (None: no sample yet)."""
         return None if self.sample_t_us is None else t_us - self.sample_t_us
 
-    def reasons(self, *prefixes: str, since: int = 0) -> list[str]:
+    def reasons(self, *prefixes: str, since: int = 0, max_severity: int | None = None) -> list[str]:
         """The recent STATUSTEXTs numbered ``since`` or later that start with one of ``prefixes``
-        (any, when none is given), oldest first, each once."""
+        (any, when none is given) and are at least as severe as ``max_severity`` (MAV_SEVERITY:
+        lower is worse), oldest first, each once."""
         seen: list[str] = []
         for t in self.texts:
-            if t.seq >= since and (not prefixes or t.text.startswith(prefixes)) and t.text not in seen:
+            if t.seq < since or (max_severity is not None and t.severity > max_severity):
+                continue
+            if (not prefixes or t.text.startswith(prefixes)) and t.text not in seen:
                 seen.append(t.text)
         return seen
 
