@@ -187,6 +187,35 @@ def check_formations(mission: MissionFields) -> list[Problem]:
     return problems
 
 
+def check_formation_separation(mission: MissionFields) -> list[Problem]:
+    """No two slots of any formation are closer than ``safety.min_separation_m``.
+
+    A formation flown as written keeps its slots' distances (a rotation with the heading does not
+    change them), so slots closer than the minimum are a separation breach on every step the
+    formation is held: a 4-vehicle line at 0.77 m spacing flew at 0.77 m against 1.5 m. Every
+    formation is checked, not only the default, since the planner may switch to any of them.
+    """
+    separation = mission.safety.min_separation_m
+    vehicles = mission.vehicles
+    problems: list[Problem] = []
+    for name, formation in mission.formations.items():
+        offsets, found = formation_offsets(vehicles, formation, ("formations", name))
+        if found:
+            continue  # reported by check_formations
+        gaps = np.linalg.norm(offsets[:, None, :] - offsets[None, :, :], axis=-1)
+        for i, j in zip(*np.triu_indices(len(vehicles), k=1), strict=True):
+            if gaps[i, j] < separation:
+                problems.append(
+                    (
+                        ("formations", name),
+                        f"the slots of {vehicles[i].name} and {vehicles[j].name} are {gaps[i, j]:.2f} m "
+                        f"apart; safety.min_separation_m is {separation} m (spread the slots, e.g. a "
+                        f"larger spacing_m, or lower min_separation_m)",
+                    )
+                )
+    return problems
+
+
 def check_topology(mission: MissionFields) -> list[Problem]:
     """The neighbour graph's references resolve and every vehicle has a path to some leader."""
     vehicles = mission.vehicles
@@ -340,6 +369,7 @@ CHECKS = (
     check_vehicles,
     check_vehicle_models,
     check_formations,
+    check_formation_separation,
     check_topology,
     check_geometry,
     check_timing,
