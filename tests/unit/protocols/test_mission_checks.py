@@ -25,8 +25,10 @@ def test_every_formation_is_checked_not_only_the_default() -> None:
     document = yaml.safe_load((MISSIONS / "tight-line-no-obstacles.yaml").read_text())
     document["formations"] = {
         "abreast": {"kind": "abreast", "spacing_m": 2.0},
-        "line": {"kind": "custom", "offsets_m": {"A": [0, 0, 0], "B": [-2, 0, 0], "C": [-4, 0, 0],
-                                                  "D": [-4, 0, 1.0]}},
+        "line": {
+            "kind": "custom",
+            "offsets_m": {"A": [0, 0, 0], "B": [-2, 0, 0], "C": [-4, 0, 0], "D": [-4, 0, 1.0]},
+        },
     }
     document["default_formation"] = "abreast"
     with pytest.raises(ValueError, match=r"formations\.line: the slots of C and D are 1\.00 m apart"):
