@@ -35,6 +35,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -49,7 +50,7 @@ from gcs.flight.program import FlightProgram
 from gcs.flight.replan import replan
 from gcs.flight.switching import check_epoch_topology, mission_plan
 from gcs.results.logs import TlogWriter, tlog_path
-from gcs.vehicle.link import LinkClosedError, VehicleLink
+from gcs.vehicle.link import LinkClosedError, Received, VehicleLink
 from gcs.vehicle.preflight import (
     PreflightError,
     Prepared,
@@ -121,6 +122,8 @@ class AgentSettings:
         preflight_timeout_s: wall-clock wait for the first heartbeat and for the start epoch (the
             wait for a real autopilot's readiness is the mission's ``autopilot.readiness_timeout_s``).
         say: where preflight progress goes (a line each; None: nowhere).
+        taps: who else sees the vehicle's link (MAVLink forwarding, the service's live view): each
+            is attached to the link once it is open and then handed every message the tlog gets.
     """
 
     connection: str
@@ -128,6 +131,20 @@ class AgentSettings:
     run_dir: Path | None = None
     preflight_timeout_s: float = 20.0
     say: Callable[[str], None] | None = None
+    taps: tuple[VehicleTap, ...] = ()
+
+
+class VehicleTap(Protocol):
+    """What an agent's link hands its messages to besides the tlog (see ``AgentSettings.taps``).
+
+    Both calls run on the thread that reads the link (the step driver's): they must not block.
+    """
+
+    def attach(self, sysid: int, link: VehicleLink) -> None:
+        """The vehicle's link is open (a tap that passes commands on sends them through it)."""
+
+    def received(self, sysid: int, message: Received) -> None:
+        """A message the vehicle sent, as the tlog writes it."""
 
 
 class Agent:
@@ -187,6 +204,8 @@ class Agent:
             self._log = TlogWriter(tlog_path(self.settings.run_dir, self.sysid))
         try:
             link = VehicleLink(self.settings.connection, name=self.name, sink=self._log_message)
+            for tap in self.settings.taps:
+                tap.attach(self.sysid, link)
             try:
                 router = Router(link, self.sysid, link_loss_timeout_s=self.mission.safety.link_loss_timeout_s)
                 self.view = VehicleView(router, self.swarm_clock_us)
@@ -202,8 +221,12 @@ class Agent:
                 self._log.close()
 
     def _log_message(self, message: mavlink.MAVLink_message) -> None:
-        if self._log is not None and message.get_srcSystem() == self.sysid:
+        if message.get_srcSystem() != self.sysid:
+            return
+        if self._log is not None:
             self._log.write(message)
+        for tap in self.settings.taps:
+            tap.received(self.sysid, message)
 
     def _connected(self, router: Router, channel: NeighbourChannel) -> Prepared:
         """Wait for the first heartbeat, then preflight; a TCP connection the vehicle closes meanwhile

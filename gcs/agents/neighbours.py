@@ -443,6 +443,17 @@ class NeighbourChannel:
                         _direct(functools.partial(self._on_state_of, sysid)),
                     )
 
+    def watch_announced(self) -> None:
+        """Subscribe now to every vehicle that a received epoch links to this one (either way).
+
+        Call it every step: an epoch is announced seconds before its switch, and a subscription
+        declared only at the switch step misses the new neighbour's state of that step (it was
+        published before the declaration reached the publisher), which stalled every switch that
+        links vehicles that were not neighbours before. Cheap when no epoch is new.
+        """
+        if len(self._store.epochs) != self._epochs_watched:
+            self._watch_epoch_links()
+
     def _watch_epoch_links(self) -> None:
         """Subscribe to every vehicle that a newly received epoch links to this one (either way)."""
         with self._lock:

@@ -310,6 +310,7 @@ class FlightSteps:
 
     def begin(self, t_ms: int) -> StepNeed | None:
         agent, channel, t_us = self._agent, self._channel, t_ms * 1000
+        channel.watch_announced()
         agent.take_sample(t_us)
         out = self._out_of_formation()
         if out is not None:
