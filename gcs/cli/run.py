@@ -38,6 +38,19 @@ def register(subparsers: Any) -> None:
         help="run the per-vehicle agents as threads of this process (default), as one process "
         "each, or in K processes of contiguous system ids (default K: the CPU count)",
     )
+    run.add_argument(
+        "--mavlink-out",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="forward every vehicle's telemetry to this pymavlink output, e.g. udpout:127.0.0.1:14550 "
+        "for QGroundControl (repeatable; needs --agents threads)",
+    )
+    run.add_argument(
+        "--mavlink-commands",
+        action="store_true",
+        help="pass what the forwarded tools send a vehicle on to it (default: refused, read-only)",
+    )
     run.set_defaults(func=run_command)
 
     agent = subparsers.add_parser(
@@ -82,15 +95,18 @@ def register(subparsers: Any) -> None:
 
 def run_command(args: argparse.Namespace) -> int:
     """Fly the mission; 0 on success, 1 with the reasons on failure."""
+    from gcs.run.forwarding import Forwarder
     from gcs.run.supervisor import Supervisor, print_progress
 
-    supervisor = Supervisor(
-        args.mission,
-        args.out,
-        agents=args.agents,
-        progress=print_progress if sys.stderr.isatty() else None,
-    )
-    result = supervisor.run()
+    with Forwarder(args.mavlink_out, allow_commands=args.mavlink_commands) as forwarder:
+        supervisor = Supervisor(
+            args.mission,
+            args.out,
+            agents=args.agents,
+            progress=print_progress if sys.stderr.isatty() else None,
+            taps=(forwarder,) if args.mavlink_out else (),
+        )
+        result = supervisor.run()
     formation = result.metrics.get("formation") or {}
     print(
         f"{'ok' if result.ok else 'FAILED'}: {args.mission} in {result.out_dir} "

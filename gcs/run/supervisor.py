@@ -22,13 +22,13 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from gcs.agents.agent import AgentOutcome, AgentSettings
+from gcs.agents.agent import AgentOutcome, AgentSettings, VehicleTap
 from gcs.agents.neighbours import ChannelConfig, NeighbourChannel
 from gcs.agents.runner import AgentRunner, AgentsMode
 from gcs.flight.hold import Hold
@@ -115,6 +115,11 @@ class Supervisor:
             :class:`gcs.agents.runner.AgentsMode`.
         progress: where to write the live progress line (None: nowhere).
         on_progress: called with the simulated time (s) at every progress tick (tests inject faults).
+        taps: handed every vehicle's link and messages (:class:`gcs.agents.agent.VehicleTap`: MAVLink
+            forwarding, the service's live view); only agents in this process have their links here.
+
+    While :meth:`run` flies, :attr:`channel` is its observer channel (every vehicle's state), for
+    whoever watches the run from another thread (the service's live view).
     """
 
     def __init__(
@@ -125,6 +130,7 @@ class Supervisor:
         agents: str = "threads",
         progress: Callable[[str], None] | None = None,
         on_progress: Callable[[float], None] | None = None,
+        taps: Sequence[VehicleTap] = (),
     ) -> None:
         self.mission_path = Path(mission_path)
         self.mission = load_mission(self.mission_path)
@@ -135,6 +141,13 @@ class Supervisor:
         self.on_progress = on_progress
         self.stop = threading.Event()
         self.runner: AgentRunner | None = None
+        self.channel: NeighbourChannel | None = None
+        self.taps = tuple(taps)
+        if self.taps and self.agents_mode.kind != "threads":
+            raise UserError(
+                f"MAVLink forwarding needs the agents in this process (--agents threads), not "
+                f"--agents {agents}: the vehicles' links would be in other processes."
+            )
         # Each vehicle's pymavlink connection (the built-in SITL's ports once it has started).
         self.connections = {v.system_id: v.connection for v in self.mission.vehicles}
         self.preflight_timeout_s = _PREFLIGHT_TIMEOUT_S + _PREFLIGHT_PER_VEHICLE_S * len(
@@ -170,6 +183,7 @@ class Supervisor:
         sitl = None
         interrupted = False
         with NeighbourChannel(mission.swarm, GCS_SYSTEM_ID, (), observer) as channel:
+            self.channel = channel
             try:
                 connections = self.connections
                 if any(c == SITL for c in connections.values()):
@@ -184,6 +198,7 @@ class Supervisor:
                         self.out_dir,
                         self.preflight_timeout_s,
                         say=_say if self.progress is not None else None,
+                        taps=self.taps,
                     )
                     for sysid, connection in connections.items()
                 }
