@@ -1,0 +1,129 @@
+"""The run's verdict (gcs/run/verdict.py) on metrics.json contents whose answer is known."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+
+from gcs.run.verdict import FORMATION_BOUND_M, judge
+from protocols.mission import Mission, load_mission
+
+MISSIONS = Path(__file__).resolve().parents[3] / "missions"
+
+
+@pytest.fixture(scope="module")
+def case2() -> Mission:
+    return load_mission(MISSIONS / "paper-s3-case2-gap.yaml")  # margin 1 m, separation 2 m, goal 0.5 m
+
+
+def _epoch(number: int, formation: str, start: float, end: float, **fields: object) -> dict:
+    base = {
+        "epoch": number,
+        "formation": formation,
+        "start_s": start,
+        "end_s": end,
+        "converged_at_s": start + 2.0,
+        "steady_peak_m": 0.05,
+        "steady_peak_t_s": start + 3.0,
+        "steady_peak_sysid": 2,
+    }
+    return {**base, **fields}
+
+
+GOOD = {
+    "formation": {"threshold_m": 0.1},
+    "epochs": [
+        _epoch(0, "diamond", 5.0, 12.0),
+        _epoch(1, "line", 12.0, 49.0),
+        _epoch(2, "diamond", 49.0, 61.0),
+    ],
+    "separation": {"min_m": 8.9, "t_s": 30.0, "pair": [2, 3], "required_m": 2.0, "below_minimum": []},
+    "obstacles": {
+        "min_clearance_m": 1.4,
+        "t_s": 30.0,
+        "sysid": 1,
+        "obstacle": 0,
+        "margin_m": 1.0,
+        "below_margin": [],
+    },
+    "collisions": {"count": 0, "events": []},
+    "goal": {"target_enu_m": [50, 30, 5], "leader": 1, "at_s": 61.0, "error_m": 0.1},
+}
+
+
+def _with(**changes: object) -> dict:
+    metrics = copy.deepcopy(GOOD)
+    for path, value in changes.items():
+        section, _, key = path.partition("__")
+        if key:
+            metrics[section][key] = value
+        else:
+            metrics[section] = value
+    return metrics
+
+
+def test_a_flight_within_every_limit_passes(case2: Mission) -> None:
+    assert judge(GOOD, case2) == []
+
+
+def test_every_clearance_breach_is_named_with_vehicle_obstacle_and_time(case2: Mission) -> None:
+    breaches = [
+        {"sysid": 3, "obstacle": 1, "from_s": 20.0, "to_s": 22.4, "min_m": 0.85, "t_s": 21.0},
+        {"sysid": 4, "obstacle": 0, "from_s": 30.0, "to_s": 30.5, "min_m": 0.94, "t_s": 30.2},
+    ]
+    reasons = judge(_with(obstacles__below_margin=breaches, obstacles__min_clearance_m=0.85), case2)
+    assert reasons == [
+        "clearance: F3 (system id 3) came 0.85 m from obstacle 1 (circle) at t=21.00 s (below the obstacle "
+        "margin 1 m from 20.00 to 22.40 s)",
+        "clearance: F4 (system id 4) came 0.94 m from obstacle 0 (circle) at t=30.20 s (below the obstacle "
+        "margin 1 m from 30.00 to 30.50 s)",
+    ]
+
+
+def test_a_separation_breach_names_the_pair_and_the_time(case2: Mission) -> None:
+    breach = {"pair": [2, 4], "from_s": 40.0, "to_s": 41.0, "min_m": 0.89, "t_s": 40.5}
+    (reason,) = judge(_with(separation__below_minimum=[breach], separation__min_m=0.89), case2)
+    assert reason.startswith(
+        "separation: F2 (system id 2) and F4 (system id 4) came 0.89 m apart at t=40.50 s"
+    )
+
+
+def test_older_metrics_without_breach_lists_are_judged_from_their_minima(case2: Mission) -> None:
+    metrics = _with(separation__min_m=1.2, obstacles__min_clearance_m=0.5)
+    del metrics["separation"]["below_minimum"], metrics["obstacles"]["below_margin"]
+    reasons = judge(metrics, case2)
+    assert [r.split(":")[0] for r in reasons] == ["clearance", "separation"]
+    assert "F1 (system id 1) came 0.50 m from obstacle 0" in reasons[0]
+
+
+def test_collisions_and_a_missed_goal_are_named(case2: Mission) -> None:
+    events = [{"t_s": 33.0, "sysid": 2, "severity": 2, "text": "crashed into obstacle"}]
+    metrics = _with(collisions={"count": 1, "events": events}, goal__error_m=8.0)
+    reasons = judge(metrics, case2)
+    assert reasons[0] == "collision: F2 (system id 2) reported 'crashed into obstacle' at t=33.00 s"
+    assert reasons[1].startswith("goal: the leader F1 (system id 1) ended 8.00 m from it at t=61.00 s")
+    assert "acceptance_radius_m 0.5 m" in reasons[1]
+
+
+def test_a_formation_that_never_converged_fails_naming_its_worst_vehicle(case2: Mission) -> None:
+    epochs = [_epoch(0, "v", 5.0, 60.0, converged_at_s=None, steady_peak_m=12.0, steady_peak_sysid=3)]
+    (reason,) = judge(_with(epochs=epochs), case2)
+    assert reason.startswith("formation: epoch 0 (v, 5.00 to 60.00 s) never converged to within 0.1 m")
+    assert "F3 (system id 3) was 12.00 m from its slot" in reason
+
+
+def test_a_formed_formation_beyond_the_bound_fails_and_stages_are_not_held_to_convergence(
+    case2: Mission,
+) -> None:
+    epochs = [
+        _epoch(0, "diamond", 5.0, 12.0),
+        _epoch(1, "line stage 1/2", 12.0, 17.0, converged_at_s=None, steady_peak_m=3.0),
+        _epoch(2, "line", 17.0, 49.0, steady_peak_m=FORMATION_BOUND_M + 0.2, steady_peak_t_s=40.0),
+    ]
+    (reason,) = judge(_with(epochs=epochs), case2)
+    assert reason == (
+        "formation: in epoch 2 (line, 17.00 to 49.00 s), once formed, F2 (system id 2) was 0.70 m from "
+        "its slot at t=40.00 s, beyond the formation bound 0.5 m"
+    )
