@@ -12,10 +12,14 @@ Definitions:
   with ``t_s <= t``): ``eᵢ = (pᵢ − p_L) − R(ψ_L) dᵢ``, with ``L`` the leader of ``i``'s team,
   ``dᵢ`` its slot offset in that epoch and ``R(ψ_L)`` the rotation about z by the leader's yaw when
   offsets rotate with heading (else the identity). Team leaders have no formation error.
-* Convergence: within an epoch segment, the first sample time after which the largest follower
-  error stays below the threshold (0.1 m) until the segment ends. The convergence time is that
-  time minus the epoch start. ``None`` when the errors end the segment above the threshold.
-* Steady-state RMS: over all followers and samples from convergence to the segment's end.
+* Convergence: within an epoch segment, the first sample time from which the largest follower
+  error stays below the threshold (0.1 m) for :data:`CONVERGENCE_HOLD_S` (or to the segment's end,
+  if sooner). The convergence time is that time minus the epoch start. ``None`` when the errors
+  never stay below the threshold that long. A later excursion (a gust, a corner) does not move the
+  convergence time (one late excursion used to put it at 87.9 s): it shows in the steady peak.
+* Steady-state RMS and peak: over all followers and samples from convergence to the segment's
+  end; for a segment that never converged, over its second half (:func:`steady_window`), so that
+  a formation that never met the threshold still gets its figures.
 * Disturbance window ``[t0, t1]``: the peak error from ``t0`` until recovery (or the window's end
   if it never recovers), and the recovery time: when, after ``t1``, the largest error is back
   below the threshold for good, minus ``t1`` (0 if it never left).
@@ -37,6 +41,9 @@ from protocols.world import Obstacle
 FloatArray = NDArray[np.float64]
 
 CONVERGENCE_THRESHOLD_M = 0.1
+CONVERGENCE_HOLD_S = 2.0
+"""How long the error must stay below the threshold to count as converged, seconds: long against a
+control loop's ringing (about 1 s at the default gains), short against an epoch."""
 
 
 @dataclass(frozen=True)
@@ -269,16 +276,31 @@ def formation_errors(
     return FormationErrors(track.t_s, track.sysids, error, index)
 
 
-def _settled_from(t_s: FloatArray, worst_m: FloatArray, threshold_m: float) -> float | None:
-    """First sample time after which ``worst_m`` stays below the threshold (NaN samples ignored)."""
-    defined = np.isfinite(worst_m)
-    if not defined.any():
+def _settled_from(
+    t_s: FloatArray, worst_m: FloatArray, threshold_m: float, hold_s: float = CONVERGENCE_HOLD_S
+) -> float | None:
+    """First defined sample from which ``worst_m`` stays below the threshold for ``hold_s`` (or to
+    the last sample, if sooner); NaN samples are ignored."""
+    defined = np.flatnonzero(np.isfinite(worst_m))
+    if defined.size == 0:
         return None
-    above = np.flatnonzero(defined & (worst_m >= threshold_m))
-    if above.size == 0:
-        return float(t_s[np.flatnonzero(defined)[0]])
-    later = np.flatnonzero(defined[above[-1] + 1 :])
-    return None if later.size == 0 else float(t_s[above[-1] + 1 + later[0]])
+    times, below = t_s[defined], worst_m[defined] < threshold_m
+    above = np.flatnonzero(~below)
+    following = np.searchsorted(above, np.arange(len(times)))  # into ``above``: the next one at or after
+    none_after = following == len(above)
+    until = np.where(
+        none_after, np.inf, times[above[np.minimum(following, len(above) - 1)]] if len(above) else 0.0
+    )
+    held = below & (none_after | (until - times >= hold_s - 1e-9))
+    first = np.flatnonzero(held)
+    return float(times[first[0]]) if first.size else None
+
+
+def steady_window(start_s: float, end_s: float, converged_at_s: float | None) -> tuple[float, float]:
+    """The ``[from, end)`` span whose errors are the steady figures: from convergence, or, for a
+    segment that never converged, its second half (long enough to be past a switch's transition
+    in a segment that lasts, and still a figure where the threshold was never met)."""
+    return (converged_at_s if converged_at_s is not None else 0.5 * (start_s + end_s), end_s)
 
 
 def steady_state(errors: FormationErrors, windows: Sequence[tuple[float, float]]) -> SteadyState | None:
@@ -299,14 +321,104 @@ def steady_state(errors: FormationErrors, windows: Sequence[tuple[float, float]]
 
 
 def convergence(
-    errors: FormationErrors, start_s: float, end_s: float, threshold_m: float = CONVERGENCE_THRESHOLD_M
+    errors: FormationErrors,
+    start_s: float,
+    end_s: float,
+    threshold_m: float = CONVERGENCE_THRESHOLD_M,
+    *,
+    search_from_s: float | None = None,
 ) -> Convergence:
-    """Convergence time and steady-state error of the followers over ``[start_s, end_s)``."""
-    window = (errors.t_s >= start_s) & (errors.t_s < end_s)
+    """Convergence time and steady-state error of the followers over ``[start_s, end_s)``.
+
+    Args:
+        search_from_s: settling is searched from here on (default ``start_s``): e.g. the lift-off,
+            since vehicles standing on their slots on the ground have not formed a flying formation.
+            The convergence time is still counted from ``start_s``.
+
+    ``steady`` is over :func:`steady_window`: from convergence, else the segment's second half.
+    """
+    lo = start_s if search_from_s is None else max(start_s, search_from_s)
+    window = (errors.t_s >= lo) & (errors.t_s < end_s)
     settled = _settled_from(errors.t_s[window], errors.worst_m()[window], threshold_m)
-    if settled is None:
-        return Convergence(None, None, None)
-    return Convergence(settled, settled - start_s, steady_state(errors, [(settled, end_s)]))
+    steady = steady_state(errors, [steady_window(start_s, end_s, settled)])
+    return Convergence(settled, None if settled is None else settled - start_s, steady)
+
+
+@dataclass(frozen=True)
+class Worst:
+    """The largest follower error over a span: how large, when, and whose."""
+
+    error_m: float
+    t_s: float
+    sysid: int
+
+
+def worst_between(errors: FormationErrors, start_s: float, end_s: float) -> Worst | None:
+    """The largest follower error with ``start_s <= t < end_s``, or None when none is defined."""
+    span = np.flatnonzero((errors.t_s >= start_s) & (errors.t_s < end_s))
+    norms = errors.norm_m[:, span]
+    if not np.isfinite(norms).any():
+        return None
+    row, col = np.unravel_index(np.nanargmax(norms), norms.shape)
+    return Worst(float(norms[row, col]), float(errors.t_s[span[col]]), errors.sysids[row])
+
+
+@dataclass(frozen=True)
+class Breach:
+    """A stretch of time over which a limit was broken: who, from when to when, and the worst of it.
+
+    Attributes:
+        a: the vehicle (the first of the pair for a separation).
+        b: the other vehicle of the pair, or the obstacle's index for a clearance.
+        start_s: first sample below the limit.
+        end_s: last sample below the limit.
+        least_m: the least distance (clearance) over the stretch, metres.
+        t_s: when it was least.
+    """
+
+    a: int
+    b: int
+    start_s: float
+    end_s: float
+    least_m: float
+    t_s: float
+
+
+def _breaches(t_s: FloatArray, values: FloatArray, limit: float, a: int, b: int) -> list[Breach]:
+    """Every stretch of consecutive defined samples with ``values < limit``."""
+    below = np.isfinite(values) & (values < limit)
+    if not below.any():
+        return []
+    edges = np.diff(np.concatenate([[0], below.astype(np.int8), [0]]))
+    result = []
+    for first, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        k = first + int(np.argmin(values[first:stop]))
+        result.append(Breach(a, b, float(t_s[first]), float(t_s[stop - 1]), float(values[k]), float(t_s[k])))
+    return result
+
+
+def separation_breaches(track: SwarmTrack, minimum_m: float) -> list[Breach]:
+    """Every stretch over which two vehicles were closer than ``minimum_m``, pair by pair, in time order."""
+    found: list[Breach] = []
+    for i in range(len(track.sysids) - 1):
+        gaps = np.linalg.norm(track.pos_enu_m[i + 1 :] - track.pos_enu_m[i], axis=-1)
+        for j in range(gaps.shape[0]):
+            found.extend(_breaches(track.t_s, gaps[j], minimum_m, track.sysids[i], track.sysids[i + 1 + j]))
+    return sorted(found, key=lambda b: (b.start_s, b.a, b.b))
+
+
+def clearance_breaches(track: SwarmTrack, obstacles: Sequence[Obstacle], margin_m: float) -> list[Breach]:
+    """Every stretch over which a vehicle centre came within ``margin_m`` of an obstacle (3-D), by time."""
+    found: list[Breach] = []
+    for row, sysid in enumerate(track.sysids):
+        points = track.pos_enu_m[row]
+        finite = np.isfinite(points).all(axis=-1)
+        for k, obstacle in enumerate(obstacles):
+            clearance = np.full(len(points), np.nan)
+            if finite.any():
+                clearance[finite] = distance_to_obstacles(points[finite], [obstacle])
+            found.extend(_breaches(track.t_s, clearance, margin_m, sysid, k))
+    return sorted(found, key=lambda b: (b.start_s, b.a, b.b))
 
 
 def disturbance_response(

@@ -36,17 +36,27 @@ distances in metres, energy in newton-seconds:
   ``liftoff_s``: first time a vehicle is 0.2 m above its first logged height;
   ``flight_end_s``: start of the ``land`` phase, or the last logged time; ``hold_s``: start of
   the ``hold`` phase (null when the swarm never held).
-* ``formation``: ``threshold_m`` (0.1); ``converged`` (every epoch settled);
-  ``convergence_after_liftoff_s`` (the first epoch's settling time minus ``liftoff_s``);
+* ``formation``: ``threshold_m`` (0.1) and ``hold_s`` (2): an epoch has settled (converged) at the
+  first time from which its largest follower error stays below the threshold for ``hold_s``
+  (:func:`gcs.core.metrics.convergence`; a later excursion shows in the peaks, not here);
+  ``converged`` (every epoch settled); ``convergence_after_liftoff_s`` (the first epoch's settling,
+  searched from ``liftoff_s`` on, minus ``liftoff_s``: never negative);
   ``steady_state_rms_m``, ``steady_state_rms_axis_m`` [x, y, z] and ``steady_state_peak_m`` pooled
-  over every epoch's steady part; ``peak_m`` the largest follower error after the first epoch
-  settled (what turbulence or a disturbance did to a formation that had formed), and
-  ``cruise_peak_m`` the largest from the ``cruise`` phase (the end of the climb) to landing
-  (null without a ``cruise`` phase record).
+  over the steady part of every epoch that settled (of every epoch, each from its second half,
+  when none did); ``peak_m`` the re-formed peak: the largest follower error over the same parts,
+  each epoch from its own settling, so the step to new slots at a switch is not in it, with
+  ``peak_t_s``, ``peak_sysid`` and ``peak_epoch``; and ``cruise_peak_m`` the largest from the
+  ``cruise`` phase (the end of the climb) to landing, switches included (null without a
+  ``cruise`` phase record).
 * ``epochs``: per epoch ``epoch``, ``formation``, ``cause``, ``start_s``, ``end_s``, ``teams``
   {team: [sysids]}, ``leaders`` {team: sysid}, ``converged_at_s``, ``convergence_time_s``,
-  ``steady_rms_m``, ``steady_rms_axis_m``, ``steady_peak_m``, ``min_separation_m`` (closest
-  approach of any two vehicles during the epoch, its transition included).
+  ``steady_from_s`` (its settling, or the middle of the epoch when it never settled),
+  ``steady_rms_m``, ``steady_rms_axis_m``, ``steady_peak_m`` (from ``steady_from_s`` to its end,
+  so reported whether or not it settled), ``steady_peak_t_s`` and ``steady_peak_sysid`` (when and
+  whose), ``min_separation_m`` (closest approach of any two vehicles during the epoch, its
+  transition included), ``slots_reassigned``: for an epoch flying one of the mission's formations,
+  {vehicle name: name of the vehicle whose slot of the file it flies} (``{}`` when every vehicle
+  holds its own; a switch back assigns slots without crossings, not by name), null otherwise.
 * ``switches``: every epoch after the first: ``t_s``, ``epoch``, ``from``, ``to`` (formation
   names), ``teams`` (count after), ``cause``, ``duration_s`` (its convergence time, null if the
   new formation never settled).
@@ -56,11 +66,14 @@ distances in metres, energy in newton-seconds:
   the end of the flight, whichever is first; null if not recovered by then) and
   ``leader_path_deviation_m``, the leader's largest distance from its path over the same span
   (null when ``leader_path`` is).
-* ``separation``: ``min_m``, ``t_s``, ``pair`` [sysid, sysid], ``required_m`` (mission minimum).
+* ``separation``: ``min_m``, ``t_s``, ``pair`` [sysid, sysid], ``required_m`` (mission minimum),
+  ``below_minimum``: every stretch over which a pair was closer than ``required_m``, [{``pair``,
+  ``from_s``, ``to_s``, ``min_m``, ``t_s``}] in time order (``[]`` when the minimum was kept).
 * ``obstacles``: null without obstacles, else ``min_clearance_m`` (signed, vehicle centre to the
   obstacle's surface, in 3-D: an obstacle with a height is a prism), ``t_s``, ``sysid``,
   ``obstacle`` (index in the mission's ``obstacles`` followed by its ``unmapped_obstacles``),
-  ``margin_m``.
+  ``margin_m``, ``below_margin``: every stretch over which a vehicle was nearer an obstacle than
+  ``margin_m``, [{``sysid``, ``obstacle``, ``from_s``, ``to_s``, ``min_m``, ``t_s``}] in time order.
 * ``collisions``: ``count`` and ``events`` [{``t_s``, ``sysid``, ``severity``, ``text``}]: the
   vehicles' STATUSTEXT reports of a crash or collision (the word "crash", "collision" or
   "collided"; "crashed: ..." refusals of commands are not new collisions), and ArduPilot SITL's
@@ -146,6 +159,9 @@ class RunSpec:
             the mission's waypoints (ENU metres).
         max_touchdown_speed_mps: an autopilot's "SIM Hit ground at X m/s" faster than this is a
             collision (:mod:`gcs.results.collisions`).
+        names: each vehicle's name by system id (slot reassignments are listed by name).
+        formations: the mission's formations: offsets (formation frame, metres) by system id, by
+            name, so that an epoch flying one of them can say who holds whose slot.
     """
 
     goal_enu_m: Vec3 | None = None
@@ -158,6 +174,8 @@ class RunSpec:
     max_thrust_n: Mapping[int, float | None] = field(default_factory=dict)
     leader_path_enu_m: tuple[Vec3, ...] = ()
     max_touchdown_speed_mps: float = DEFAULT_MAX_TOUCHDOWN_SPEED_MPS
+    names: Mapping[int, str] = field(default_factory=dict)
+    formations: Mapping[str, Mapping[int, Vec3]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -325,6 +343,14 @@ def spec_from_mission(mission: Mission) -> RunSpec:
         rotate_with_heading=mission.rotate_with_heading,
         max_thrust_n={s: mission.model_of(s).max_thrust_n for s in mission.system_ids()},
         max_touchdown_speed_mps=mission.safety.max_touchdown_speed_mps,
+        names={v.system_id: v.name for v in mission.vehicles},
+        formations={
+            name: {
+                sysid: tuple(float(c) for c in offset)
+                for sysid, offset in mission.formation_offsets(name).items()
+            }
+            for name in mission.formations
+        },
     )
 
 
@@ -348,13 +374,67 @@ def _liftoff_s(run: Run) -> float | None:
 
 
 def _epoch_entries(
-    run: Run, errors: metrics.FormationErrors, flight_end_s: float
+    run: Run, errors: metrics.FormationErrors, flight_end_s: float, liftoff_s: float | None
 ) -> list[tuple[metrics.Epoch, float, metrics.Convergence]]:
+    """Each epoch with its end and how it settled; the first is searched from the lift-off on, so
+    that vehicles standing on their slots before it do not count as a formed formation (that gave
+    a convergence "-1.12 s after lift-off")."""
     entries = []
     for k, epoch in enumerate(run.epochs):
         end = run.epochs[k + 1].t_s if k + 1 < len(run.epochs) else flight_end_s
         end = min(end, flight_end_s)
-        entries.append((epoch, end, metrics.convergence(errors, epoch.t_s, end)))
+        search_from = liftoff_s if k == 0 else None
+        entries.append((epoch, end, metrics.convergence(errors, epoch.t_s, end, search_from_s=search_from)))
+    return entries
+
+
+def _reformed(
+    entries: list[tuple[metrics.Epoch, float, metrics.Convergence]],
+) -> list[tuple[metrics.Epoch, float, metrics.Convergence]]:
+    """The epochs whose steady figures describe a formed formation: those that converged, or every
+    epoch when none did (then their second halves, :func:`gcs.core.metrics.steady_window`)."""
+    converged = [entry for entry in entries if entry[2].converged_at_s is not None]
+    return converged or entries
+
+
+def _reformed_peak(
+    errors: metrics.FormationErrors, entries: list[tuple[metrics.Epoch, float, metrics.Convergence]]
+) -> tuple[metrics.Worst | None, int | None]:
+    """The largest follower error once formed, over every epoch from its own convergence (the step
+    to new slots at a switch is no error of a formed formation: it put 3.5-22 m into ``peak_m``),
+    and the epoch it happened in."""
+    worst: tuple[metrics.Worst | None, int | None] = (None, None)
+    for epoch, end, c in _reformed(entries):
+        found = metrics.worst_between(errors, *metrics.steady_window(epoch.t_s, end, c.converged_at_s))
+        if found is not None and (worst[0] is None or found.error_m > worst[0].error_m):
+            worst = (found, epoch.epoch)
+    return worst
+
+
+def _reassigned(run: Run, epoch: metrics.Epoch) -> dict[str, str] | None:
+    """Who flies whose slot, by vehicle name, when the epoch flies one of the mission's formations
+    and a vehicle holds another's slot there (a switch back assigns slots without crossings, not
+    by name); None for the planner's own formations or without a mission copy."""
+    slots = run.spec.formations.get(epoch.formation)
+    if slots is None or len(epoch.leader_of_team) != 1:
+        return None
+    names = run.spec.names
+    moved = {}
+    for sysid, offset in sorted(epoch.offsets_enu_m.items()):
+        owner = min(slots, key=lambda s: float(np.linalg.norm(np.subtract(slots[s], offset))))
+        if owner != sysid and np.linalg.norm(np.subtract(slots[owner], offset)) < 1e-3:
+            moved[names.get(sysid, str(sysid))] = names.get(owner, str(owner))
+    return moved
+
+
+def _breach_entries(breaches: Sequence[metrics.Breach], what: str) -> list[dict[str, object]]:
+    """Breaches for metrics.json: ``pair`` (separation) or ``sysid`` and ``obstacle`` (clearance)."""
+    entries = []
+    for b in breaches:
+        who: dict[str, object] = (
+            {"pair": [b.a, b.b]} if what == "separation" else {"sysid": b.a, "obstacle": b.b}
+        )
+        entries.append({**who, "from_s": b.start_s, "to_s": b.end_s, "min_m": b.least_m, "t_s": b.t_s})
     return entries
 
 
@@ -416,6 +496,19 @@ def _steady_fields(prefix: str, steady: metrics.SteadyState | None) -> dict[str,
     }
 
 
+def _steady_peak(
+    errors: metrics.FormationErrors, epoch: metrics.Epoch, end_s: float, c: metrics.Convergence
+) -> dict[str, object]:
+    """Where an epoch's steady figures start, and when and whose its steady peak was."""
+    start, stop = metrics.steady_window(epoch.t_s, end_s, c.converged_at_s)
+    worst = metrics.worst_between(errors, start, stop)
+    return {
+        "steady_from_s": start,
+        "steady_peak_t_s": None if worst is None else worst.t_s,
+        "steady_peak_sysid": None if worst is None else worst.sysid,
+    }
+
+
 def _goal(run: Run, track: metrics.SwarmTrack, flight_end_s: float) -> dict[str, object] | None:
     if run.spec.goal_enu_m is None:
         return None
@@ -459,21 +552,26 @@ def compute_metrics(run: Run) -> dict[str, object]:
     track = run.track()
     flight_end = run.flight_end_s(track)
     errors = metrics.formation_errors(track, run.epochs, run.spec.rotate_with_heading)
-    entries = _epoch_entries(run, errors, flight_end)
     liftoff = _liftoff_s(run)
+    entries = _epoch_entries(run, errors, flight_end, liftoff)
     first = entries[0][2] if entries else None
-    settled = [(c.converged_at_s, end) for _, end, c in entries if c.converged_at_s is not None]
+    steady_windows = [metrics.steady_window(e.t_s, end, c.converged_at_s) for e, end, c in _reformed(entries)]
+    peak, peak_epoch = _reformed_peak(errors, entries)
     formation = {
         "threshold_m": metrics.CONVERGENCE_THRESHOLD_M,
+        "hold_s": metrics.CONVERGENCE_HOLD_S,
         "converged": bool(entries) and all(c.converged_at_s is not None for _, _, c in entries),
         "convergence_after_liftoff_s": (
             first.converged_at_s - liftoff
             if first is not None and first.converged_at_s is not None and liftoff is not None
             else None
         ),
-        "peak_m": _worst_from(errors, first.converged_at_s if first else None, flight_end),
+        "peak_m": None if peak is None else peak.error_m,
+        "peak_t_s": None if peak is None else peak.t_s,
+        "peak_sysid": None if peak is None else peak.sysid,
+        "peak_epoch": peak_epoch,
         "cruise_peak_m": _worst_from(errors, run.phase_start_s(CRUISE_PHASE), flight_end),
-        **_steady_fields("steady_state_", metrics.steady_state(errors, settled)),
+        **_steady_fields("steady_state_", metrics.steady_state(errors, steady_windows)),
     }
     epochs = [
         {
@@ -487,7 +585,9 @@ def compute_metrics(run: Run) -> dict[str, object]:
             "converged_at_s": c.converged_at_s,
             "convergence_time_s": c.convergence_time_s,
             **_steady_fields("steady_", c.steady),
+            **_steady_peak(errors, e, end, c),
             "min_separation_m": _distance(metrics.min_vehicle_distance(track.between(e.t_s, end))),
+            "slots_reassigned": _reassigned(run, e),
         }
         for e, end, c in entries
     ]
@@ -512,6 +612,16 @@ def compute_metrics(run: Run) -> dict[str, object]:
     flown = track.between(run.epochs[0].t_s, np.inf) if run.epochs else track
     closest = metrics.min_vehicle_distance(flown)
     clearance = metrics.min_obstacle_clearance(flown, run.spec.obstacles) if run.spec.obstacles else None
+    too_close = (
+        []
+        if run.spec.min_separation_m is None
+        else metrics.separation_breaches(flown, run.spec.min_separation_m)
+    )
+    too_near = (
+        []
+        if run.spec.obstacle_margin_m is None or not run.spec.obstacles
+        else metrics.clearance_breaches(flown, run.spec.obstacles, run.spec.obstacle_margin_m)
+    )
     collisions = [
         {"t_s": e.t_s, "sysid": sysid, "severity": e.severity, "text": e.text}
         for sysid, v in sorted(run.vehicles.items())
@@ -534,6 +644,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
             "t_s": None if closest is None else closest.t_s,
             "pair": None if closest is None else [closest.a, closest.b],
             "required_m": run.spec.min_separation_m,
+            "below_minimum": _breach_entries(too_close, "separation"),
         },
         "obstacles": None
         if clearance is None
@@ -543,6 +654,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
             "sysid": clearance.a,
             "obstacle": clearance.b,
             "margin_m": run.spec.obstacle_margin_m,
+            "below_margin": _breach_entries(too_near, "clearance"),
         },
         "collisions": {"count": len(collisions), "events": collisions},
         "goal": _goal(run, track, flight_end),

@@ -58,9 +58,78 @@ def test_exponentially_decaying_error_converges_when_it_crosses_the_threshold() 
     assert result.steady.peak_m < metrics.CONVERGENCE_THRESHOLD_M
 
 
-def test_error_that_never_settles_has_no_convergence() -> None:
+def test_error_that_never_settles_has_no_convergence_but_steady_figures_of_its_second_half() -> None:
     errors = metrics.formation_errors(_track(synthetic.diamond), [DIAMOND], rotate_with_heading=False)
-    assert metrics.convergence(errors, 0.0, 3.0) == metrics.Convergence(None, None, None)
+    result = metrics.convergence(errors, 0.0, 3.0)
+    assert (result.converged_at_s, result.convergence_time_s) == (None, None)
+    # Not converged, the figures are those of [1.5, 3.0) s: the error at 1.5 s is the peak.
+    assert result.steady.peak_m == pytest.approx(synthetic.E0_M * math.exp(-1.5 / synthetic.TAU_S))
+
+
+def _excursion(t0: float, t1: float, size_m: float = 0.3):
+    """Followers exactly on their slots, except for an error of ``size_m`` on x during [t0, t1)."""
+
+    def position(sysid: int, t: float) -> np.ndarray:
+        slot = synthetic.leader_position(t) + np.asarray(synthetic.OFFSETS.get(sysid, (0.0, 0.0, 0.0)))
+        return slot + (np.array([size_m, 0.0, 0.0]) if sysid != 1 and t0 <= t < t1 else 0.0)
+
+    return position
+
+
+def test_one_late_excursion_does_not_move_the_convergence_it_shows_in_the_steady_peak() -> None:
+    """Formed at 1 s, one 0.3 m excursion at 15 s: converged at 1 s (it used to read 15.5 s)."""
+    errors = metrics.formation_errors(_track(_excursion(0.0, 1.0)), [DIAMOND], False)
+    late = metrics.formation_errors(
+        _track(
+            lambda s, t: _excursion(0.0, 1.0)(s, t) + _excursion(15.0, 15.5)(s, t) - _excursion(0, 0)(s, t)
+        ),
+        [DIAMOND],
+        False,
+    )
+    assert metrics.convergence(errors, 0.0, 20.0).converged_at_s == pytest.approx(1.0)
+    result = metrics.convergence(late, 0.0, 20.0)
+    assert result.converged_at_s == pytest.approx(1.0)
+    assert result.steady.peak_m == pytest.approx(0.3)
+
+
+def test_a_dip_shorter_than_the_hold_is_no_convergence() -> None:
+    """Below the threshold from 1 s to 2 s only (less than the hold), then for good from 3 s."""
+    position = _excursion(0.0, 1.0)
+    again = _excursion(2.0, 3.0)
+    errors = metrics.formation_errors(
+        _track(lambda s, t: position(s, t) + again(s, t) - _excursion(0, 0)(s, t)), [DIAMOND], False
+    )
+    assert metrics.convergence(errors, 0.0, 20.0).converged_at_s == pytest.approx(3.0)
+
+
+def test_settling_searched_from_lift_off_is_never_before_it() -> None:
+    """Vehicles standing on their slots from the start: formed at lift-off (2 s), not at 0 s."""
+    errors = metrics.formation_errors(_track(_excursion(0.0, 0.0)), [DIAMOND], False)
+    result = metrics.convergence(errors, 0.0, 20.0, search_from_s=2.0)
+    assert result.converged_at_s == pytest.approx(2.0)
+    assert result.convergence_time_s == pytest.approx(2.0)
+
+
+def test_worst_between_names_the_vehicle_and_the_time() -> None:
+    errors = metrics.formation_errors(_track(_excursion(15.0, 15.5)), [DIAMOND], False)
+    worst = metrics.worst_between(errors, 10.0, 20.0)
+    assert (worst.error_m, worst.t_s, worst.sysid) == (pytest.approx(0.3), pytest.approx(15.0), 2)
+    assert metrics.worst_between(errors, 16.0, 20.0).error_m == pytest.approx(0.0)
+
+
+def test_separation_and_clearance_breaches_are_stretches_per_pair_and_vehicle() -> None:
+    def position(sysid: int, t: float) -> np.ndarray:
+        x = {1: 0.0, 2: 2.0 - (1.5 if 5.0 <= t < 7.0 else 0.0)}[sysid]
+        return np.array([x, 0.0, 5.0])
+
+    track = _track(position, 10.0, ids=(1, 2))
+    (breach,) = metrics.separation_breaches(track, 1.0)
+    assert (breach.a, breach.b, breach.least_m) == (1, 2, pytest.approx(0.5))
+    assert (breach.start_s, breach.end_s) == (pytest.approx(5.0), pytest.approx(7.0 - DT))
+    wall = Segment(start_m=(1.0, -5.0), end_m=(1.0, 5.0))  # 1 m from both, but 0.5 m from 2 at 5-7 s
+    (near,) = metrics.clearance_breaches(track, [wall], 0.9)
+    assert (near.a, near.b, near.least_m, near.start_s) == (2, 0, pytest.approx(0.5), pytest.approx(5.0))
+    assert metrics.separation_breaches(track, 0.4) == []
 
 
 def test_convergence_is_measured_from_each_epoch_start() -> None:
