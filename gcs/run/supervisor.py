@@ -43,7 +43,7 @@ from gcs.run.sitl_process import SitlProcess
 from gcs.run.timeline import Timeline
 from gcs.vehicle.view import frame_origin, wall_minus_monotonic_us
 from protocols.codec import FormationEpoch
-from protocols.errors import UserError
+from protocols.errors import MissionFailedError, UserError
 from protocols.frames import GeoPoint
 from protocols.mavlink_profile import GCS_SYSTEM_ID
 from protocols.mission import load_mission
@@ -399,7 +399,7 @@ class Supervisor:
         while True:
             failures = self.runner.failures() + [o.reason for o in self.runner.outcomes().values()]
             if failures:
-                raise UserError("preflight failed: " + "; ".join(failures))
+                raise MissionFailedError("preflight failed: " + "; ".join(failures))
             states = self._latest_states(channel)
             if len(states) == len(sysids):
                 latest = max(s.t_us for s in states.values())
@@ -407,7 +407,7 @@ class Supervisor:
                 return max(NOMINAL_START_T_US, earliest)
             if time.monotonic() > deadline:
                 missing = sorted(set(sysids) - set(states))
-                raise UserError(
+                raise MissionFailedError(
                     f"preflight failed: vehicles {missing} did not finish preflight within "
                     f"{self.preflight_timeout_s:g} s."
                 )

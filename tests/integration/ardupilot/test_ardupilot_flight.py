@@ -30,7 +30,9 @@ What ArduPilot does here (measured by hand on this firmware, pymavlink on the mo
 
 from __future__ import annotations
 
+import os
 import re
+import signal
 import subprocess
 import sys
 import threading
@@ -73,6 +75,7 @@ GROUPS: dict[str, Callable[[], dict[str, Any]]] = {
     "refused": lambda: {
         "specs": [InstanceSpec(1, "R1", (0.0, 0.0, 0.0), role="leader", params=REFUSAL_PARAMS)]
     },
+    "orphan": lambda: {"specs": [InstanceSpec(1, "O1", (0.0, 0.0, 0.0), role="leader")]},
     "diamond": lambda: {
         "specs": specs_from_mission(load_document(S1_MISSION)),
         "stagger_s": DIAMOND_STAGGER_S,
@@ -367,3 +370,63 @@ def test_a_refused_arm_fails_the_run_with_ardupilots_own_words(fleet, tmp_path):
     assert any(REFUSAL_WORDS in reason for reason in reasons), reasons
     assert any(_names_vehicle(reason, vehicle) for reason in reasons), reasons
     assert not _armed_now(vehicle)
+
+
+# --- when the GCS dies --------------------------------------------------------------------------
+
+
+@uses("orphan")
+def test_a_vehicle_whose_gcs_dies_in_flight_lands_by_itself(fleet, tmp_path):
+    """`autopilot.configure` with the default `gcs_failsafe: land` sets FS_GCS_ENABLE to Land: the
+    GCS process killed outright in flight (SIGKILL: no landing command, no goodbye), the vehicle
+    sees no GCS heartbeat for FS_GCS_TIMEOUT (5 s), enters LAND by itself and disarms on the ground."""
+    swarm = fleet.group("orphan")
+    (vehicle,) = swarm.instances
+    base = _one_leg_mission(vehicle, "ardupilot-orphan")
+    base["reference"]["goal_m"] = [0.0, 40.0, 6.0]  # long enough to be killed on the way
+    base["reference"]["climb_altitude_m"] = 6.0
+    base["safety"]["geofence"]["max_m"] = [20.0, 50.0, 15.0]
+    mission = _write(tmp_path, swarm, base)
+    gcs = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "run", str(mission), "--out", str(tmp_path / "run")],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    monitor = mavutil.mavlink_connection(vehicle.monitor_connection, source_system=254, source_component=193)
+    try:
+        monitor.mav.command_long_send(
+            vehicle.sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 200_000, 0, 0, 0, 0, 0,
+        )  # fmt: skip
+        killed_at = landing_at = None
+        altitude_m, deadline = 0.0, time.monotonic() + 240.0
+        while time.monotonic() < deadline:
+            message = monitor.recv_match(
+                type=["HEARTBEAT", "GLOBAL_POSITION_INT"], blocking=True, timeout=1.0
+            )
+            if message is None or message.get_srcSystem() != vehicle.sysid:
+                continue
+            if message.get_type() == "GLOBAL_POSITION_INT":
+                altitude_m = message.relative_alt / 1000.0
+                continue
+            if message.type == mavlink.MAV_TYPE_GCS:
+                continue
+            armed = bool(message.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            if killed_at is None and armed and message.custom_mode == GUIDED and altitude_m > 5.0:
+                os.killpg(gcs.pid, signal.SIGKILL)
+                killed_at = time.monotonic()
+            elif killed_at is not None and landing_at is None and message.custom_mode == LAND:
+                landing_at = time.monotonic()
+            elif landing_at is not None and not armed:
+                break
+        assert killed_at is not None, "the vehicle never climbed past 5 m in GUIDED"
+        assert landing_at is not None, "the vehicle did not enter LAND after its GCS died"
+        assert 4.0 <= landing_at - killed_at <= 10.0  # FS_GCS_TIMEOUT 5 s, heartbeats 1 Hz
+        assert not armed and altitude_m < 0.5, "it did not land and disarm"
+        print(f"\nGCS killed at 5+ m: LAND {landing_at - killed_at:.1f} s later, disarmed on the ground")
+    finally:
+        monitor.close()
+        if gcs.poll() is None:
+            os.killpg(gcs.pid, signal.SIGKILL)
+        gcs.wait()
