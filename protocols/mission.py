@@ -21,6 +21,7 @@ from pydantic_core import PydanticCustomError
 
 from protocols import graph
 from protocols.errors import UserError
+from protocols.mavlink_profile import MAX_VEHICLES
 from protocols.mission_checks import mission_problems
 from protocols.mission_derive import (
     effective_model,
@@ -31,6 +32,7 @@ from protocols.mission_derive import (
 )
 from protocols.mission_file import Document, describe, format_path, read_mission_document, resolve_location
 from protocols.mission_models import (
+    MAX_FORMATIONS,
     NAME_PATTERN,
     SITL,
     AutopilotSettings,
@@ -50,7 +52,7 @@ from protocols.mission_models import (
     VehicleModel,
     Zenoh,
 )
-from protocols.world import Home, Obstacle, Wind, World
+from protocols.world import MAX_OBSTACLES, Home, Obstacle, Wind, World
 
 FloatArray = NDArray[np.float64]
 
@@ -97,14 +99,17 @@ class Mission(Section):
     """
 
     swarm: Annotated[str, Field(pattern=NAME_PATTERN, max_length=64)]
-    vehicles: Annotated[list[Vehicle], Field(min_length=1)]
-    formations: Annotated[dict[Annotated[str, Field(pattern=NAME_PATTERN)], Formation], Field(min_length=1)]
-    default_formation: str = ""
+    vehicles: Annotated[list[Vehicle], Field(min_length=1, max_length=MAX_VEHICLES)]
+    formations: Annotated[
+        dict[Annotated[str, Field(pattern=NAME_PATTERN, max_length=64)], Formation],
+        Field(min_length=1, max_length=MAX_FORMATIONS),
+    ]
+    default_formation: Annotated[str, Field(max_length=64)] = ""
     rotate_with_heading: bool = False
     topology: Topology = CompleteTopology(kind="complete")
     reference: Reference
-    obstacles: list[Obstacle] = Field(default_factory=list)
-    unmapped_obstacles: list[Obstacle] = Field(default_factory=list)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
+    unmapped_obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     wind: Wind = Field(default_factory=Wind)
     home: Home = Field(default_factory=Home)
     gains: Gains = Gains()
@@ -113,7 +118,7 @@ class Mission(Section):
     outputs: Outputs = Outputs()
     planner: Planner = Planner()
     zenoh: Zenoh = Zenoh()
-    faults: list[SilenceFault] = Field(default_factory=list)
+    faults: list[SilenceFault] = Field(default_factory=list, max_length=MAX_VEHICLES)
     vehicle_model: VehicleModel = VehicleModel()
     frame: FrameSettings = FrameSettings()
     autopilot: AutopilotSettings = AutopilotSettings()

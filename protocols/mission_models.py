@@ -5,6 +5,12 @@ and rejects NaN and infinity. Positions are ENU metres in the mission frame (x e
 z up); angles are degrees in the file and radians inside the code; times carry their unit in
 the name (``_s``, ``_us``). Vehicles are referred to by name or by system id wherever a section
 names one (``VehicleRef``).
+
+Every number has a documented range a swarm can fly with (below, on each field; coordinates,
+lengths, winds and times as in protocols/world.py), and every list and text a length limit: a
+file once set speeds, offsets and timeouts to 1e308 and a 1 µs physics step, and ``run`` then
+ended in ``OverflowError`` or ran for ever. The ranges are wide (ten times what the shipped
+missions use, or more); a value outside one is a mistake, not a tuning.
 """
 
 from __future__ import annotations
@@ -14,11 +20,32 @@ from typing import Annotated, Literal, Self
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from protocols.formations import FormationKind
-from protocols.mavlink_profile import DEFAULT_MESSAGE_RATES_HZ
+from protocols.mavlink_profile import DEFAULT_MESSAGE_RATES_HZ, MAX_VEHICLES
+from protocols.world import MAX_TIME_S, Heading, Length, Time, Vec3
 
-Vec3 = tuple[float, float, float]
 VehicleRef = int | str
-PositiveFloat = Annotated[float, Field(gt=0.0)]
+
+
+Speed = Annotated[float, Field(gt=0.0, le=30.0)]
+"""A speed the GCS commands, m/s, in (0, 30] (a racing quadrotor's top speed)."""
+Gain = Annotated[float, Field(gt=0.0, le=100.0)]
+"""A controller gain, in (0, 100] of its unit (the defaults are 0.5 to 5)."""
+Timeout = Annotated[float, Field(gt=0.0, le=3600.0)]
+"""A wait, s, in (0, 3600]."""
+Mass = Annotated[float, Field(gt=0.0, le=1000.0)]
+"""A vehicle's mass, kg, in (0, 1000]."""
+Thrust = Annotated[float, Field(gt=0.0, le=100_000.0)]
+"""A vehicle's maximum collective thrust, N, in (0, 100 000]."""
+Rate = Annotated[float, Field(gt=0.0, le=1000.0)]
+"""A message rate, Hz, in (0, 1000]."""
+MAX_FORMATIONS = 64
+MAX_WAYPOINTS = 1000
+MAX_ENDPOINTS = 16
+MAX_TEXT = 256
+MAX_EDGES = MAX_VEHICLES * (MAX_VEHICLES - 1) // 2
+"""Every pair of 254 vehicles once."""
+Endpoint = Annotated[str, Field(pattern=r"^[a-z0-9]+/.+$", max_length=MAX_TEXT)]
+"""A zenoh endpoint, ``<protocol>/<address>``."""
 
 NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_-]*$"
 # pymavlink connection strings the GCS accepts for an attached vehicle (see mavutil.mavlink_connection).
@@ -42,8 +69,8 @@ class VehicleModel(Section):
     ``VEH_THR_MAX_N``), which only the built-in SITL has: an attached autopilot needs both here.
     """
 
-    mass_kg: PositiveFloat | None = None
-    max_thrust_n: PositiveFloat | None = None
+    mass_kg: Mass | None = None
+    max_thrust_n: Thrust | None = None
 
 
 class Vehicle(Section):
@@ -65,9 +92,9 @@ class Vehicle(Section):
     system_id: Annotated[int, Field(ge=1, le=254)]
     name: Annotated[str, Field(pattern=NAME_PATTERN, max_length=32)]
     role: Literal["leader", "follower"] = "follower"
-    connection: str = SITL
+    connection: Annotated[str, Field(max_length=MAX_TEXT)] = SITL
     initial_position_m: Vec3
-    initial_yaw_deg: float = 0.0
+    initial_yaw_deg: Heading = 0.0
     model: VehicleModel | None = None
     autopilot: AutopilotKind | None = None
 
@@ -96,17 +123,17 @@ class GeneratedFormation(Section):
     """
 
     kind: FormationKind
-    spacing_m: PositiveFloat
-    heading_deg: float = 0.0
-    columns: Annotated[int, Field(ge=1)] | None = None
-    slots: list[VehicleRef] | None = None
+    spacing_m: Length
+    heading_deg: Heading = 0.0
+    columns: Annotated[int, Field(ge=1, le=MAX_VEHICLES)] | None = None
+    slots: Annotated[list[VehicleRef], Field(max_length=MAX_VEHICLES)] | None = None
 
 
 class CustomFormation(Section):
     """Offsets given one by one, keyed by vehicle name or system id, in the formation frame (m)."""
 
     kind: Literal["custom"]
-    offsets_m: dict[VehicleRef, Vec3]
+    offsets_m: Annotated[dict[VehicleRef, Vec3], Field(max_length=MAX_VEHICLES)]
 
 
 Formation = Annotated[GeneratedFormation | CustomFormation, Field(discriminator="kind")]
@@ -116,7 +143,7 @@ class EdgesTopology(Section):
     """Explicit undirected neighbour pairs."""
 
     kind: Literal["edges"]
-    edges: Annotated[list[tuple[VehicleRef, VehicleRef]], Field(min_length=1)]
+    edges: Annotated[list[tuple[VehicleRef, VehicleRef]], Field(min_length=1, max_length=MAX_EDGES)]
 
 
 class CompleteTopology(Section):
@@ -132,10 +159,14 @@ class RingTopology(Section):
 
 
 class NearestTopology(Section):
-    """Each vehicle neighbours its k nearest in the default formation's offsets (union, undirected)."""
+    """Each vehicle neighbours its k nearest in the default formation's offsets (union, undirected).
+
+    ``k`` is at most 253 (a vehicle has at most 253 others); that it is below the swarm's size
+    is a cross-field check.
+    """
 
     kind: Literal["nearest_k"]
-    k: Annotated[int, Field(ge=1)] = 2
+    k: Annotated[int, Field(ge=1, le=MAX_VEHICLES - 1)] = 2
 
 
 Topology = Annotated[
@@ -148,20 +179,20 @@ class Reference(Section):
 
     Attributes:
         goal_m: the one point to fly to (ENU), or
-        waypoints_m: the points to fly through in order, the last being the goal.
-        cruise_speed_mps: speed along the path.
-        climb_speed_mps: vertical speed of the first climb.
+        waypoints_m: the points to fly through in order (at most 1000), the last being the goal.
+        cruise_speed_mps: speed along the path, in (0, 30] m/s.
+        climb_speed_mps: vertical speed of the first climb, in (0, 30] m/s.
         climb_altitude_m: altitude (z) reached by a vertical climb before the path starts; None
             flies the path from the start position directly.
         acceptance_radius_m: distance at which a waypoint, or the goal, counts as reached.
     """
 
     goal_m: Vec3 | None = None
-    waypoints_m: Annotated[list[Vec3], Field(min_length=1)] | None = None
-    cruise_speed_mps: PositiveFloat = 1.0
-    climb_speed_mps: PositiveFloat = 1.0
-    climb_altitude_m: PositiveFloat | None = None
-    acceptance_radius_m: PositiveFloat = 0.2
+    waypoints_m: Annotated[list[Vec3], Field(min_length=1, max_length=MAX_WAYPOINTS)] | None = None
+    cruise_speed_mps: Speed = 1.0
+    climb_speed_mps: Speed = 1.0
+    climb_altitude_m: Length | None = None
+    acceptance_radius_m: Length = 0.2
 
     @model_validator(mode="after")
     def _goal_or_waypoints(self) -> Self:
@@ -181,12 +212,12 @@ class PositionGains(Section):
     ``ė_even = −e_odd − k_even e_even``: larger is faster and stiffer.
     """
 
-    k7: PositiveFloat = 2.0  # x position error
-    k8: PositiveFloat = 4.5  # x velocity error
-    k9: PositiveFloat = 2.0  # y position error
-    k10: PositiveFloat = 4.5  # y velocity error
-    k11: PositiveFloat = 2.5  # z position error
-    k12: PositiveFloat = 5.0  # z velocity error
+    k7: Gain = 2.0  # x position error
+    k8: Gain = 4.5  # x velocity error
+    k9: Gain = 2.0  # y position error
+    k10: Gain = 4.5  # y velocity error
+    k11: Gain = 2.5  # z position error
+    k12: Gain = 5.0  # z velocity error
 
 
 class FormationGains(Section):
@@ -196,10 +227,10 @@ class FormationGains(Section):
     ``a = ẍ̄ᵈ + λ ė + η sat(s/Φ) + k s``.
     """
 
-    lambda_per_s: PositiveFloat = 2.5  # λ, slope of the sliding surface
-    eta_mps2: PositiveFloat = 0.5  # η, reaching gain
-    k_per_s: PositiveFloat = 3.0  # k, proportional reaching gain
-    phi_mps: PositiveFloat = 0.5  # Φ, boundary layer width against chattering
+    lambda_per_s: Gain = 2.5  # λ, slope of the sliding surface
+    eta_mps2: Gain = 0.5  # η, reaching gain
+    k_per_s: Gain = 3.0  # k, proportional reaching gain
+    phi_mps: Gain = 0.5  # Φ, boundary layer width against chattering
 
 
 class Gains(Section):
@@ -241,17 +272,20 @@ class Safety(Section):
             (ArduPilot SITL's "SIM Hit ground at X m/s") counts as a collision.
         hold_s: how long the swarm holds in the air, once an unmapped obstacle blocks its flight,
             before it lands where it is (time for an operator to see the report).
+
+    Ranges: separation and margin up to 100 m, timeouts and ages up to 60 s, the hold up to an
+    hour, the touchdown speed up to 30 m/s.
     """
 
-    min_separation_m: PositiveFloat = 1.0
-    obstacle_margin_m: Annotated[float, Field(ge=0.0)] = 1.0
+    min_separation_m: Annotated[float, Field(gt=0.0, le=100.0)] = 1.0
+    obstacle_margin_m: Annotated[float, Field(ge=0.0, le=100.0)] = 1.0
     max_tilt_deg: Annotated[float, Field(gt=0.0, lt=90.0)] = 30.0
     max_thrust_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.9
     geofence: Geofence | None = None
-    link_loss_timeout_s: PositiveFloat = 2.0
-    neighbour_max_age_s: PositiveFloat = 0.5
-    hold_s: PositiveFloat = 5.0
-    max_touchdown_speed_mps: PositiveFloat = 1.5
+    link_loss_timeout_s: Annotated[float, Field(gt=0.0, le=60.0)] = 2.0
+    neighbour_max_age_s: Annotated[float, Field(gt=0.0, le=60.0)] = 0.5
+    hold_s: Timeout = 5.0
+    max_touchdown_speed_mps: Speed = 1.5
 
 
 class Timing(Section):
@@ -266,17 +300,22 @@ class Timing(Section):
         speed_up: simulated seconds per wall second in ``realtime``.
         seed: seed of every random stream (turbulence, sensor noise), per vehicle by spawning.
         time_limit_s: simulated time after which the mission is failed.
+
+    Ranges: the physics step from 100 µs to 20 ms (a 1 µs step was accepted and made a run 2,000
+    times slower), the control period from 1 ms to 1 s, rates up to 1 kHz (at most 64 names),
+    the speed-up up to 1000, the seed an unsigned 64-bit number, the time limit up to a day.
     """
 
-    physics_step_us: Annotated[int, Field(gt=0)] = 2000
-    control_period_us: Annotated[int, Field(gt=0)] = 20000
-    telemetry_rates_hz: dict[Annotated[str, Field(pattern=r"^[A-Z][A-Z0-9_]*$")], PositiveFloat] = Field(
-        default_factory=lambda: dict(DEFAULT_MESSAGE_RATES_HZ)
-    )
+    physics_step_us: Annotated[int, Field(ge=100, le=20_000)] = 2000
+    control_period_us: Annotated[int, Field(ge=1000, le=1_000_000)] = 20000
+    telemetry_rates_hz: Annotated[
+        dict[Annotated[str, Field(pattern=r"^[A-Z][A-Z0-9_]*$", max_length=64)], Rate],
+        Field(max_length=64),
+    ] = Field(default_factory=lambda: dict(DEFAULT_MESSAGE_RATES_HZ))
     clock: Literal["lockstep", "realtime"] = "lockstep"
-    speed_up: PositiveFloat = 1.0
-    seed: Annotated[int, Field(ge=0)] = 0
-    time_limit_s: PositiveFloat = 120.0
+    speed_up: Annotated[float, Field(gt=0.0, le=1000.0)] = 1.0
+    seed: Annotated[int, Field(ge=0, le=2**64 - 1)] = 0
+    time_limit_s: Annotated[float, Field(gt=0.0, le=MAX_TIME_S)] = 120.0
 
     @field_validator("telemetry_rates_hz", mode="before")
     @classmethod
@@ -294,13 +333,13 @@ class SilenceFault(Section):
     """
 
     vehicle: VehicleRef
-    silent_at_s: Annotated[float, Field(ge=0.0)]
+    silent_at_s: Time
 
 
 class Outputs(Section):
     """Where a run writes its tlogs, metrics.json and figures."""
 
-    directory: Annotated[str, Field(min_length=1)] = "runs"
+    directory: Annotated[str, Field(min_length=1, max_length=4096)] = "runs"
     plots: bool = True
 
 
@@ -313,8 +352,8 @@ class Planner(Section):
         cost: what the planner minimises among feasible candidates.
     """
 
-    detection_range_m: PositiveFloat = 15.0
-    look_ahead_m: PositiveFloat = 10.0
+    detection_range_m: Annotated[float, Field(gt=0.0, le=1000.0)] = 15.0
+    look_ahead_m: Annotated[float, Field(gt=0.0, le=1000.0)] = 10.0
     cost: Literal["path_length", "energy"] = "path_length"
 
 
@@ -330,10 +369,10 @@ class Zenoh(Section):
     """
 
     mode: Literal["peer", "client"] = "peer"
-    listen: list[Annotated[str, Field(pattern=r"^[a-z0-9]+/.+$")]] = Field(default_factory=list)
-    connect: list[Annotated[str, Field(pattern=r"^[a-z0-9]+/.+$")]] = Field(default_factory=list)
+    listen: list[Endpoint] = Field(default_factory=list, max_length=MAX_ENDPOINTS)
+    connect: list[Endpoint] = Field(default_factory=list, max_length=MAX_ENDPOINTS)
     multicast_scouting: bool = False
-    presence_timeout_s: PositiveFloat = 2.0
+    presence_timeout_s: Annotated[float, Field(gt=0.0, le=60.0)] = 2.0
 
     @model_validator(mode="after")
     def _client_connects(self) -> Self:
@@ -363,7 +402,7 @@ class FrameSettings(Section):
     """
 
     origin: GeodeticPoint | None = None
-    start_tolerance_m: PositiveFloat = 1.0
+    start_tolerance_m: Annotated[float, Field(gt=0.0, le=1000.0)] = 1.0
 
 
 class AutopilotSettings(Section):
@@ -384,4 +423,4 @@ class AutopilotSettings(Section):
     kind: AutopilotKind = "auto"
     configure: bool = False
     gcs_failsafe: Literal["land", "rtl", "keep"] = "land"
-    readiness_timeout_s: PositiveFloat = 120.0
+    readiness_timeout_s: Timeout = 120.0

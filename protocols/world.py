@@ -7,6 +7,13 @@ degrees (``initial_yaw_deg``, the paper's ψ: 0 faces east, counter-clockwise po
 
 Obstacles are vertical prisms standing on the ground (z = 0): a footprint in the horizontal plane
 and an optional height (``None`` means taller than anything flies).
+
+Every number is finite and within a range a swarm can fly in, so that a file cannot hand the
+simulator or the planner a value that overflows later (1e308 m positions and 1e308 m/s winds
+were accepted and ended runs in ``OverflowError``): coordinates and lengths within
+:data:`MAX_EXTENT_M`, wind speeds within :data:`MAX_WIND_MPS`, times within :data:`MAX_TIME_S`;
+and lists are bounded (:data:`MAX_OBSTACLES`, :data:`MAX_POLYGON_VERTICES`, :data:`MAX_GUSTS`),
+which bounds the polygon checks (quadratic in the vertices) and the planner's work.
 """
 
 from __future__ import annotations
@@ -14,13 +21,32 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from protocols.errors import UserError
+from protocols.mission_file import read_bounded_document
 
-Vec2 = tuple[float, float]
-Vec3 = tuple[float, float, float]
+MAX_EXTENT_M = 10_000.0
+"""The largest coordinate or length, metres: 10 km, beyond any radio link of a swarm."""
+MAX_WIND_MPS = 100.0
+"""The largest wind, gust or turbulence speed, m/s (a hurricane is 33 m/s; a quadrotor flies in 15)."""
+MAX_TIME_S = 86_400.0
+"""The latest time in a file, seconds of simulated time (a day)."""
+MAX_OBSTACLES = 200
+MAX_POLYGON_VERTICES = 64
+MAX_GUSTS = 100
+MAX_START_POSES = 254
+"""Start poses of a world: one per vehicle, and the SITL serves at most 254 (system ids 1..254)."""
+
+Coordinate = Annotated[float, Field(ge=-MAX_EXTENT_M, le=MAX_EXTENT_M)]
+Length = Annotated[float, Field(gt=0.0, le=MAX_EXTENT_M)]
+WindSpeed = Annotated[float, Field(ge=-MAX_WIND_MPS, le=MAX_WIND_MPS)]
+Time = Annotated[float, Field(ge=0.0, le=MAX_TIME_S)]
+Heading = Annotated[float, Field(ge=-360.0, le=360.0)]
+"""An angle in degrees, one turn either way."""
+Vec2 = tuple[Coordinate, Coordinate]
+Vec3 = tuple[Coordinate, Coordinate, Coordinate]
+WindVec3 = tuple[WindSpeed, WindSpeed, WindSpeed]
 
 
 class _Frozen(BaseModel):
@@ -40,8 +66,8 @@ class Circle(_Frozen):
 
     kind: Literal["circle"] = "circle"
     center_m: Vec2
-    radius_m: float = Field(gt=0.0)
-    height_m: float | None = Field(default=None, gt=0.0)
+    radius_m: Length
+    height_m: Length | None = None
 
 
 class Segment(_Frozen):
@@ -58,8 +84,8 @@ class Segment(_Frozen):
     kind: Literal["segment"] = "segment"
     start_m: Vec2
     end_m: Vec2
-    thickness_m: float = Field(default=0.0, ge=0.0)
-    height_m: float | None = Field(default=None, gt=0.0)
+    thickness_m: float = Field(default=0.0, ge=0.0, le=MAX_EXTENT_M)
+    height_m: Length | None = None
 
     @model_validator(mode="after")
     def _has_length(self) -> Segment:
@@ -77,8 +103,8 @@ class Polygon(_Frozen):
     """
 
     kind: Literal["polygon"] = "polygon"
-    vertices_m: list[Vec2] = Field(min_length=3)
-    height_m: float | None = Field(default=None, gt=0.0)
+    vertices_m: list[Vec2] = Field(min_length=3, max_length=MAX_POLYGON_VERTICES)
+    height_m: Length | None = None
 
     @field_validator("vertices_m")
     @classmethod
@@ -135,9 +161,9 @@ class Gust(_Frozen):
             τ ∈ [0, 1] is the fraction of the gust's duration elapsed.
     """
 
-    start_s: float = Field(ge=0.0)
-    end_s: float
-    peak_mps: Vec3
+    start_s: Time
+    end_s: Time
+    peak_mps: WindVec3
     shape: Literal["half_sine", "one_minus_cosine", "step"] = "half_sine"
 
     @model_validator(mode="after")
@@ -164,9 +190,9 @@ class Turbulence(_Frozen):
     """
 
     model: Literal["dryden"] = "dryden"
-    intensity_mps: Vec3
-    length_scale_m: Vec3 = (200.0, 200.0, 50.0)
-    reference_speed_mps: float = Field(default=5.0, gt=0.0)
+    intensity_mps: WindVec3
+    length_scale_m: tuple[Length, Length, Length] = (200.0, 200.0, 50.0)
+    reference_speed_mps: float = Field(default=5.0, gt=0.0, le=MAX_WIND_MPS)
     per_vehicle: bool = True
 
     @field_validator("intensity_mps")
@@ -193,8 +219,8 @@ class Wind(_Frozen):
         turbulence: continuous turbulence, or ``None``.
     """
 
-    constant_mps: Vec3 = (0.0, 0.0, 0.0)
-    gusts: list[Gust] = Field(default_factory=list)
+    constant_mps: WindVec3 = (0.0, 0.0, 0.0)
+    gusts: list[Gust] = Field(default_factory=list, max_length=MAX_GUSTS)
     turbulence: Turbulence | None = None
 
 
@@ -202,19 +228,21 @@ class Home(_Frozen):
     """The WGS84 point the local ENU origin sits on (what GLOBAL_POSITION_INT is relative to).
 
     The default is a plausible flying field (Toulouse-Francazal, France), so that tools that draw a
-    map show something sensible.
+    map show something sensible. The altitude, metres above mean sea level, is within −1 km (the
+    Dead Sea is at −430 m) and 10 km.
     """
 
     lat_deg: float = Field(default=43.5453, ge=-90.0, le=90.0)
     lon_deg: float = Field(default=1.3675, ge=-180.0, le=180.0)
-    alt_m: float = 160.0
+    alt_m: float = Field(default=160.0, ge=-1000.0, le=10_000.0)
 
 
 class World(_Frozen):
     """Obstacles, wind, home and the vehicles' start poses.
 
     Attributes:
-        obstacles: vertical prisms on the ground.
+        obstacles: vertical prisms on the ground (a mission's mapped and unmapped ones together,
+            at most :data:`MAX_OBSTACLES` of each).
         wind: the wind field.
         home: the WGS84 origin of the local frame.
         initial_positions_m: ENU start position ``(x, y, z)`` of each vehicle in metres, in vehicle
@@ -223,11 +251,11 @@ class World(_Frozen):
             ``None`` is 0 for all.
     """
 
-    obstacles: list[Obstacle] = Field(default_factory=list)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=2 * MAX_OBSTACLES)
     wind: Wind = Field(default_factory=Wind)
     home: Home = Field(default_factory=Home)
-    initial_positions_m: list[Vec3] | None = None
-    initial_yaw_deg: list[float] | None = None
+    initial_positions_m: Annotated[list[Vec3], Field(max_length=MAX_START_POSES)] | None = None
+    initial_yaw_deg: Annotated[list[Heading], Field(max_length=MAX_START_POSES)] | None = None
 
     @field_validator("initial_positions_m")
     @classmethod
@@ -264,18 +292,13 @@ def describe_validation_error(error: ValidationError, source: str) -> str:
 
 
 def read_document(path: str | Path) -> object:
-    """Parse a YAML or JSON file (JSON is YAML) into plain data, as a UserError if unreadable."""
-    file_path = Path(path)
-    try:
-        text = file_path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise UserError(f"{file_path}: cannot read the file ({error.strerror}).") from error
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise UserError(f"{file_path}: not valid YAML or JSON{where}.") from error
+    """Parse a YAML or JSON file into plain data, as a UserError if unreadable.
+
+    Read within the limits of :mod:`protocols.mission_file` (size, nesting, alias expansion; a
+    regular file only), which a world file given to ``swarm-gcs sitl`` needs as much as a mission.
+    """
+    data, _node = read_bounded_document(path, "world file")
+    return data
 
 
 def load_world(path: str | Path) -> World:

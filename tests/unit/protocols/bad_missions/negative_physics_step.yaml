@@ -1,4 +1,4 @@
-# expect: timing.physics_step_us: Input should be greater than 0
+# expect: timing.physics_step_us: Input should be greater than or equal to 100
 swarm: test
 vehicles:
   - {system_id: 1, name: L, role: leader, initial_position_m: [0, 0, 0]}
