@@ -21,13 +21,19 @@ which :mod:`gcs.core.plan_check` models and verifies:
   one puts it within ``transition_m`` of leader travel (transition time × cruise speed), all with
   the same progress; the plan is checked under exactly that model.
 
-Vehicles are named by MAVLink system id. Positions are ENU metres at the mission altitude.
+Vehicles are named by MAVLink system id. Positions are ENU metres; arc lengths are horizontal, and
+the altitude along a path is linear in them between its points (:func:`path_altitude_m`), so that
+the legs between waypoints at different altitudes climb (3-D legs) while the planning stays planar.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 OffsetFrame = Literal["enu", "path", "trail"]
 Vec3 = tuple[float, float, float]
@@ -75,7 +81,8 @@ class Plan:
     Attributes:
         sysids: the vehicles, in the order of the mission.
         leader: sysid of the swarm leader (leader of team 0 in every phase).
-        altitude_m: flight altitude of every path, metres (ENU z).
+        altitude_m: altitude where the path begins (the top of the climb), metres (ENU z); along the
+            path it is ``leader_path_enu_m``'s z (:func:`path_altitude_m`).
         cruise_speed_mps: speed along the paths, m/s.
         transition_m: leader travel over which a phase change completes, metres.
         leader_path_enu_m: the swarm leader's smoothed, collision-free path.
@@ -115,3 +122,11 @@ class PlanResult:
     def feasible(self) -> bool:
         """True when a plan exists."""
         return self.plan is not None
+
+
+def path_altitude_m(path_enu_m: Sequence[Vec3], s_m: ArrayLike) -> NDArray[np.float64]:
+    """The altitude of a path at horizontal arc lengths ``s_m``, metres: linear in the arc between
+    its points, held before its start and past its end (a leader hovers at its goal's altitude)."""
+    points = np.asarray(path_enu_m, dtype=float).reshape(-1, 3)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1))])
+    return np.interp(np.asarray(s_m, dtype=float), arc, points[:, 2])

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gcs.core.obstacle_field import FloatArray, ObstacleField
-from gcs.core.plan import OffsetFrame, Phase, Plan, Vec3
+from gcs.core.plan import OffsetFrame, Phase, Plan, Vec3, path_altitude_m
 from gcs.core.plan_check import Roller, RolloutCheck, Violation
 from gcs.core.planner_config import PlannerConfig
 from gcs.core.polyline import Polyline
@@ -52,6 +52,7 @@ class PlanningContext:
     committed_points: tuple[tuple[Phase, ...], dict[float, FloatArray]] | None = None  # at single points
     unclear_count: tuple[np.ndarray, np.ndarray] | None = None  # (nominal_clear, running count of False)
     leader_paths_ok: dict[tuple[int, tuple[tuple[int, int], ...]], bool] = field(default_factory=dict)
+    altitudes_m: FloatArray | None = None  # at each point of ``path`` (None: the config's altitude)
     roller: Roller = field(init=False)
     leader_path_enu_m: tuple[Vec3, ...] = field(init=False)
 
@@ -67,7 +68,8 @@ class PlanningContext:
         return self.config.clearance_m + CHECK_CAP_ABOVE_M
 
     def __post_init__(self) -> None:
-        self.leader_path_enu_m = lift(self.path.points_m, self.config.altitude_m)
+        altitudes = self.config.altitude_m if self.altitudes_m is None else self.altitudes_m
+        self.leader_path_enu_m = lift(self.path.points_m, altitudes)
         self.roller = Roller(self.config.sysids, self.config.leader, self.config.transition_m, self.path)
 
 
@@ -89,8 +91,22 @@ def plan_of(ctx: PlanningContext, phases: Sequence[Phase], cost: float = 0.0) ->
     )
 
 
-def lift(points_xy: FloatArray, altitude_m: float) -> tuple[Vec3, ...]:
-    return tuple((float(x), float(y), float(altitude_m)) for x, y in points_xy)
+def lift(points_xy: FloatArray, altitude_m: float | FloatArray) -> tuple[Vec3, ...]:
+    """Points at one altitude, or each at its own."""
+    z = np.broadcast_to(np.asarray(altitude_m, dtype=float), (len(points_xy),))
+    return tuple((float(x), float(y), float(h)) for (x, y), h in zip(points_xy, z, strict=True))
+
+
+def altitude_at(ctx: PlanningContext, s_m: float) -> float:
+    """The swarm leader's planned altitude at arc length ``s_m`` of its path, metres."""
+    return float(path_altitude_m(ctx.leader_path_enu_m, s_m))
+
+
+def team_altitudes(ctx: PlanningContext, points_xy: FloatArray) -> FloatArray:
+    """Altitudes for a team path beside the leader's: the leader path's at the nearest of its samples."""
+    samples, on_path = ctx.path_samples
+    nearest = np.argmin(np.linalg.norm(np.asarray(points_xy)[:, None, :] - on_path[None], axis=-1), axis=1)
+    return path_altitude_m(ctx.leader_path_enu_m, samples[nearest])
 
 
 def nominal_frame(config: PlannerConfig) -> OffsetFrame:
@@ -150,28 +166,39 @@ def make_phase(
     return Phase(
         formation=formation,
         trigger_s_m=float(trigger_s_m),
-        trigger_enu_m=(float(position[0]), float(position[1]), float(config.altitude_m)),
+        trigger_enu_m=(float(position[0]), float(position[1]), altitude_at(ctx, trigger_s_m)),
         team_of=team_of,
         leader_of_team=leader_of_team,
         offsets_m={sysids[v]: (float(x), float(y), 0.0) for v, (x, y) in enumerate(offsets)},
         offsets_frame=dict(enumerate([frame] * len(teams) if isinstance(frame, str) else frame)),
         edges=edge_tuple,
-        team_waypoints_enu_m={t: lift(w, config.altitude_m) for t, w in (team_waypoints or {}).items()},
+        team_waypoints_enu_m={t: lift(w, team_altitudes(ctx, w)) for t, w in (team_waypoints or {}).items()},
         cause=cause,
     )
 
 
 def nominal_phase(
-    config: PlannerConfig, path: Polyline, trigger_s_m: float, slot_of: np.ndarray, cause: str
+    config: PlannerConfig,
+    path: Polyline,
+    trigger_s_m: float,
+    slot_of: np.ndarray,
+    cause: str,
+    *,
+    altitude_m: float | None = None,
 ) -> Phase:
-    """The nominal formation with vehicle ``v`` in nominal slot ``slot_of[v]``."""
+    """The nominal formation with vehicle ``v`` in nominal slot ``slot_of[v]``; ``altitude_m`` is the
+    leader's where it triggers (default the path's start altitude)."""
     sysids = config.sysids
     offsets = np.asarray(config.nominal_offsets_m, dtype=float)[slot_of]
     position = path.at(min(trigger_s_m, path.length_m))
     return Phase(
         formation=config.nominal_name,
         trigger_s_m=float(trigger_s_m),
-        trigger_enu_m=(float(position[0]), float(position[1]), float(config.altitude_m)),
+        trigger_enu_m=(
+            float(position[0]),
+            float(position[1]),
+            float(config.altitude_m if altitude_m is None else altitude_m),
+        ),
         team_of=dict.fromkeys(sysids, 0),
         leader_of_team={0: config.leader},
         offsets_m={sysids[v]: (float(x), float(y), 0.0) for v, (x, y) in enumerate(offsets)},

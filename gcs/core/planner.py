@@ -98,6 +98,7 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
             )
     planning = clearance + PLANNING_ALLOWANCE_M
     legs = []
+    leg_lengths: list[float] = []
     for a, b in pairwise(stops):
         leg = shortest_path(a, b, full_field, planning, config.path_tolerance_m)
         if leg is None:
@@ -105,9 +106,12 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
                 f"no collision-free path for the leader from ({a[0]:g}, {a[1]:g}) to "
                 f"({b[0]:g}, {b[1]:g}) keeping {clearance:g} m from every obstacle"
             )
+        leg_lengths.append(float(np.sum(lengths(np.diff(leg, axis=0)))))
         legs.append(leg if not legs else leg[1:])
     raw = np.vstack(legs)
-    path = Polyline.through(smooth_corners(raw, full_field, planning, config.turn_radius_m))
+    path, altitudes = _with_altitudes(
+        config, leg_lengths, Polyline.through(smooth_corners(raw, full_field, planning, config.turn_radius_m))
+    )
     count = len(config.sysids)
     reach = (count + 1) * config.spacing_m + float(np.max(np.linalg.norm(config.nominal_offsets_m, axis=1)))
     field = full_field.near_polyline(path.points_m, reach + clearance)
@@ -123,6 +127,7 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
         nominal_clear=np.zeros(len(s_grid), dtype=bool),
         descriptions=full_field.descriptions,
         phases=[nominal],
+        altitudes_m=altitudes,
     )
     ctx.nominal_clear = _safe_samples(ctx, check_committed(ctx))
     cursor = 0.0
@@ -140,6 +145,26 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
         ctx.phases.extend(chosen.phases)
         adopt_check(ctx, chosen.check, chosen.check_from)
         cursor = chosen.window_end_m
+
+
+def _with_altitudes(
+    config: PlannerConfig, leg_lengths: list[float], path: Polyline
+) -> tuple[Polyline, np.ndarray]:
+    """The smoothed ``path`` with a point where each stop's leg ends, and the altitude at every point.
+
+    Each stop's altitude is put where its leg ends along the path (the legs' lengths as planned,
+    before their corners were rounded, scaled onto the rounded path, which rounding shortens only
+    a little), linear in horizontal arc between. Rounding drops collinear points, so a waypoint on
+    a straight stretch is put back: the 3-D leg changes direction there even where the plan does not.
+    """
+    if not config.stop_altitudes_m:
+        return path, np.full(len(path.points_m), config.altitude_m)
+    ends = np.cumsum([0.0, *leg_lengths])
+    ends *= path.length_m / ends[-1] if ends[-1] > 0.0 else 1.0
+    arc = np.union1d(path.arc_m, ends[1:-1])
+    arc = arc[np.concatenate([[True], np.diff(arc) > 1e-6])]
+    path = Polyline.through(path.at(arc))
+    return path, np.interp(path.arc_m, ends, np.asarray(config.stop_altitudes_m, dtype=float))
 
 
 def _backtrack(

@@ -19,7 +19,10 @@ class PlannerConfig:
         start_enu_m: where the leader's horizontal path starts (its position after the climb).
         goal_enu_m: the leader's goal.
         via_enu_m: waypoints the leader's path passes through, in order, before the goal.
-        altitude_m: flight altitude (ENU z) given to every waypoint.
+        altitude_m: altitude (ENU z) where the path begins (after the climb).
+        stop_altitudes_m: the altitudes of the start, each of ``via_enu_m`` and the goal, in order;
+            the path climbs or descends linearly in horizontal arc length between them. Empty:
+            ``altitude_m`` everywhere.
         nominal_offsets_m: per vehicle, its offset from the leader in the nominal formation
             (the leader's own is (0, 0)); ENU, or the path frame when ``rotate_with_heading``.
         spacing_m: the mission's separation: distance between neighbours in a file, and between
@@ -64,6 +67,7 @@ class PlannerConfig:
     nominal_name: str = "nominal"
     nominal_edges: tuple[tuple[int, int], ...] | None = None
     via_enu_m: tuple[tuple[float, float], ...] = ()
+    stop_altitudes_m: tuple[float, ...] = ()
     cost: str = "path_length"
     split_margin: float = 0.05
     turn_radius_m: float = 5.0
@@ -92,6 +96,11 @@ def validate_config(config: PlannerConfig) -> None:
     leader_offset = config.nominal_offsets_m[config.sysids.index(config.leader)]
     if np.linalg.norm(leader_offset) > 1e-9:
         raise UserError(f"planner: the leader's nominal offset must be (0, 0), not {leader_offset}.")
+    if config.stop_altitudes_m and len(config.stop_altitudes_m) != len(config.via_enu_m) + 2:
+        raise UserError(
+            f"planner: stop_altitudes_m has {len(config.stop_altitudes_m)} entries for "
+            f"{len(config.via_enu_m) + 2} stops (start, waypoints, goal); give one altitude per stop."
+        )
     if not 0.0 <= config.split_margin < 1.0:
         raise UserError(f"planner: split_margin must be in [0, 1), got {config.split_margin}.")
     if config.cost not in ("path_length", "energy"):

@@ -20,7 +20,8 @@ def planner_config_from_mission(mission: Mission, source: str = "the mission") -
 
     The leader is the first leader of the file; its horizontal path starts above its initial
     position (the climb is vertical), passes the reference waypoints and ends at the last of
-    them (``reference.goal_m`` when the mission gives a goal).
+    them (``reference.goal_m`` when the mission gives a goal), at the top of the climb (or the
+    first point's altitude without one) and then climbing to each point's own altitude.
     The file spacing is that of a formation named ``line`` when the mission has one, else the
     least distance between two slots of the default formation. The obstacle margin covers the
     vehicle's body (vehicle radius 0).
@@ -38,7 +39,7 @@ def planner_config_from_mission(mission: Mission, source: str = "the mission") -
     points = mission.reference.points_m()
     goal = points[-1]
     start = mission.vehicle(leader).initial_position_m
-    altitude = mission.reference.climb_altitude_m or goal[2]
+    altitude = mission.reference.climb_altitude_m or points[0][2]
     line = mission.formations.get(_LINE_FORMATION)
     if line is not None and getattr(line, "spacing_m", None):
         spacing = float(line.spacing_m)
@@ -52,6 +53,7 @@ def planner_config_from_mission(mission: Mission, source: str = "the mission") -
         goal_enu_m=(float(goal[0]), float(goal[1])),
         via_enu_m=tuple((float(p[0]), float(p[1])) for p in points[:-1]),
         altitude_m=float(altitude),
+        stop_altitudes_m=(float(altitude), *(float(p[2]) for p in points)),
         nominal_offsets_m=tuple((float(x), float(y)) for x, y in nominal),
         spacing_m=spacing,
         min_separation_m=mission.safety.min_separation_m,

@@ -16,6 +16,7 @@ from gcs.core.plan_building import (
     PLANNING_ALLOWANCE_M,
     InfeasibleError,
     PlanningContext,
+    altitude_at,
     blocked_end,
     describe_violation,
     grid,
@@ -301,7 +302,8 @@ def return_phases(ctx: PlanningContext, hold: np.ndarray, s_ret: float, name: st
         )
         for k, offsets in enumerate(stages[:-1])
     ]
+    s_nominal = s_ret + (len(stages) - 1) * config.transition_m
     phases.append(
-        nominal_phase(config, ctx.path, s_ret + (len(stages) - 1) * config.transition_m, slot_of, cause)
+        nominal_phase(config, ctx.path, s_nominal, slot_of, cause, altitude_m=altitude_at(ctx, s_nominal))
     )
     return phases

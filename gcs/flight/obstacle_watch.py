@@ -111,7 +111,8 @@ class ObstacleWatch:
         if self.schedule is not None:
             k = (t_us - self.flight.start_t_us) // self.period_us
             slots = self.schedule.planned_m[max(k, 0) :]
-            altitude = np.full((*slots.shape[:2], 1), self.schedule.plan.altitude_m)
+            heights = self.schedule.altitude_m[max(k, 0) :]
+            altitude = np.broadcast_to(heights[:, None, None], (*slots.shape[:2], 1))
             return np.concatenate([slots, altitude], axis=2).reshape(-1, 3)
         steps = range(t_us, max(self.flight.land_t_us, t_us) + 1, _LEADER_SAMPLE_STEPS * self.period_us)
         leader = np.array([self.flight.reference_at(step).pos_enu_m for step in steps])

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.core.plan import Plan, Vec3
+from gcs.core.plan import Plan, Vec3, path_altitude_m
 from gcs.core.plan_check import phase_positions
 from gcs.core.plan_epochs import formation_epoch
 from gcs.core.planner import plan_mission
@@ -122,6 +122,8 @@ class PhaseSchedule:
         arc_m: the leader's progress ``s`` at every control step from the start, metres, (K,).
         planned_m: where the plan puts every vehicle at those steps, ENU metres, (K, N, 2), columns
             in the order of ``plan.sysids``.
+        altitude_m: the planned altitude at those steps, metres (K,): the leader path's at ``arc_m``
+            (:func:`gcs.core.plan.path_altitude_m`), which every team flies at (3-D legs).
     """
 
     plan: Plan
@@ -131,6 +133,7 @@ class PhaseSchedule:
     switch_t_us: tuple[int, ...]
     arc_m: np.ndarray
     planned_m: np.ndarray
+    altitude_m: np.ndarray
 
     @classmethod
     def build(cls, mission: Mission, plan: Plan, start_t_us: int) -> PhaseSchedule:
@@ -149,7 +152,8 @@ class PhaseSchedule:
             flight = flight_plan(mission, start_t_us, plan, hold_until_t_us=hold_until)
             path_start, arc = _progress(flight, plan, period)
         planned = _planned_positions(plan, flight.start_t_us, switches, arc, period)
-        schedule = cls(plan, flight, period, path_start, switches, arc, planned)
+        altitude = path_altitude_m(plan.leader_path_enu_m, arc)
+        schedule = cls(plan, flight, period, path_start, switches, arc, planned, altitude)
         for index in range(len(plan.phases)):
             check_epoch_topology(schedule.epoch(index))
         return schedule
@@ -207,17 +211,17 @@ class PhaseSchedule:
         }
 
     def team_reference_at(self, sysid: int, t_us: int) -> ReferenceSample:
-        """The reference of team leader ``sysid`` at step ``t_us``: its planned position at the mission
-        altitude, with velocity and acceleration from the neighbouring steps (ENU, SI)."""
+        """The reference of team leader ``sysid`` at step ``t_us``: its planned position at the planned
+        altitude (the swarm leader's along its path), with velocity and acceleration from the
+        neighbouring steps (ENU, SI)."""
         last = len(self.planned_m) - 1
         k = self._step(t_us)
         column = self.plan.sysids.index(sysid)
-        before, here, ahead = (self.planned_m[min(max(j, 0), last), column] for j in (k - 1, k, k + 1))
+        steps = [min(max(j, 0), last) for j in (k - 1, k, k + 1)]
+        before, here, ahead = (np.append(self.planned_m[j, column], self.altitude_m[j]) for j in steps)
         period_s = self.period_us / 1e6
         return ReferenceSample(
-            np.array([here[0], here[1], self.plan.altitude_m]),
-            np.append((ahead - before) / (2.0 * period_s), 0.0),
-            np.append((ahead - 2.0 * here + before) / period_s**2, 0.0),
+            here, (ahead - before) / (2.0 * period_s), (ahead - 2.0 * here + before) / period_s**2
         )
 
     def _step(self, t_us: int) -> int:

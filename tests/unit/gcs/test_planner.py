@@ -206,7 +206,8 @@ def test_planner_core_needs_no_middleware() -> None:
 def test_the_leader_path_passes_the_waypoints_in_order() -> None:
     _, config = _load("paper-s3-case1-split.yaml")
     via = ((80.0, 65.0), (80.0, 15.0))
-    result = plan_mission(replace(config, via_enu_m=via), [Circle(center_m=(80.0, 40.0), radius_m=5.0)])
+    flat = replace(config, via_enu_m=via, stop_altitudes_m=())  # every stop at the config's altitude
+    result = plan_mission(flat, [Circle(center_m=(80.0, 40.0), radius_m=5.0)])
     assert result.feasible, result.problem
     path = np.asarray(result.plan.leader_path_enu_m)[:, :2]
     # Corners are rounded, so the path passes near (not through) a waypoint where it turns.
