@@ -41,6 +41,7 @@ from gcs.results.report import CRUISE_PHASE, EPOCHS_FILENAME, LAND_PHASE, TAKEOF
 from gcs.results.run_info import RunInfo, write_outcomes, write_run_info
 from gcs.run.sitl_process import SitlProcess
 from gcs.run.timeline import Timeline
+from gcs.run.verdict import judge
 from gcs.vehicle.view import frame_origin, wall_minus_monotonic_us
 from protocols.codec import FormationEpoch
 from protocols.errors import MissionFailedError, UserError
@@ -439,7 +440,9 @@ class Supervisor:
         )
 
     def _judge(self, result: RunResult) -> None:
-        """Compute metrics and figures from the logs and add the metric-based failures."""
+        """Compute metrics and figures from the logs and add every limit the flight broke
+        (:func:`gcs.run.verdict.judge`: clearance, separation, collisions, goal, formation), so
+        that a run is ok only when its telemetry shows it kept the mission's limits."""
         try:
             process_run(self.out_dir, figures=self.mission.outputs.plots)
             result.metrics = json.loads((self.out_dir / "metrics.json").read_text())
@@ -447,16 +450,7 @@ class Supervisor:
             result.reasons.append(f"metrics could not be computed: {error}")
             result.ok = False
             return
-        collisions = (result.metrics.get("collisions") or {}).get("count", 0)
-        if collisions:
-            result.reasons.append(f"{collisions} collision(s) reported by the vehicles")
-        goal = result.metrics.get("goal")
-        radius = self.mission.reference.acceptance_radius_m
-        if goal is not None and (goal.get("error_m") is None or goal["error_m"] > radius):
-            result.reasons.append(
-                f"goal not reached: the leader ended {goal.get('error_m')} m from it "
-                f"(acceptance {radius:g} m)"
-            )
+        result.reasons.extend(judge(result.metrics, self.mission))
         result.ok = not result.reasons
 
 
