@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "gcs.cli.mission",
     "gcs.cli.run",
     "gcs.cli.plot",
+    "gcs.cli.serve",
 )
 
 
