@@ -10,8 +10,9 @@ pair) and the time (seconds of the run's clock, as in ``metrics.json``):
 - collisions: none reported by the vehicles;
 - goal: the leader ends within ``reference.acceptance_radius_m`` of it;
 - formation: every epoch the mission flies converged (largest follower error below the metrics'
-  threshold, held for their hold time), except the intermediate stages of a staged transition,
-  which last one transition and are judged by separation and clearance alone; and once
+  threshold, held for their hold time), except the intermediate stages of a staged transition and
+  epochs replaced within :data:`SHORTEST_SETTLED_EPOCH_S`, which are steps of a change and are
+  judged by separation and clearance alone; and once
   converged, no follower strayed farther than :data:`FORMATION_BOUND_M` from its slot.
 
 Pure: no files, no clocks. The supervisor's ``_judge`` calls it after ``process_run``.
@@ -31,6 +32,11 @@ separation. The paper's missions stay below 0.1 m once formed (S1 0.098 m, S3 0.
 gust moves S2 by 0.05 m; a formation pointed the wrong way (12 m) or ringing at ±0.7 m is caught."""
 
 _STAGE = " stage "  # the planner's name of an intermediate stage ("line stage 1/2")
+SHORTEST_SETTLED_EPOCH_S = 5.0
+"""An epoch replaced sooner than this (seconds; the planner's transition time, the paper's 5 s)
+is a step of a change in progress, not a formation to settle: a merge one control step before the
+switch back (0.02 s) cannot converge. It is judged by separation and clearance alone, except the
+last epoch, which the flight ends in."""
 
 
 def judge(metrics: Mapping[str, object], mission: Mission) -> list[str]:
@@ -124,9 +130,11 @@ def _formation(metrics: Mapping, names: Mapping[int, str]) -> list[str]:
     formation = metrics.get("formation") or {}
     threshold = formation.get("threshold_m", 0.1)
     reasons = []
-    for e in metrics.get("epochs") or ():
+    epochs = [e for e in metrics.get("epochs") or () if e["end_s"] > e["start_s"]]
+    for k, e in enumerate(epochs):
         label = f"epoch {e['epoch']} ({e['formation']}, {e['start_s']:.2f} to {e['end_s']:.2f} s)"
-        if e["end_s"] <= e["start_s"] or _STAGE in e["formation"]:
+        brief = k + 1 < len(epochs) and e["end_s"] - e["start_s"] < SHORTEST_SETTLED_EPOCH_S
+        if _STAGE in e["formation"] or brief:
             continue
         if e.get("converged_at_s") is None:
             worst = e.get("steady_peak_m")

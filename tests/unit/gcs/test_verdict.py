@@ -127,3 +127,15 @@ def test_a_formed_formation_beyond_the_bound_fails_and_stages_are_not_held_to_co
         "formation: in epoch 2 (line, 17.00 to 49.00 s), once formed, F2 (system id 2) was 0.70 m from "
         "its slot at t=40.00 s, beyond the formation bound 0.5 m"
     )
+
+
+def test_an_epoch_replaced_within_a_transition_is_not_held_to_convergence(case2: Mission) -> None:
+    epochs = [
+        _epoch(0, "split", 5.0, 43.5),
+        _epoch(1, "merged", 43.5, 43.52, converged_at_s=None, steady_peak_m=0.3),
+        _epoch(2, "diamond", 43.52, 60.0),
+    ]
+    assert judge(_with(epochs=epochs), case2) == []
+    last = [*epochs[:2], _epoch(2, "diamond", 43.52, 46.0, converged_at_s=None)]
+    (reason,) = judge(_with(epochs=last), case2)
+    assert reason.startswith("formation: epoch 2 (diamond, 43.52 to 46.00 s) never converged")
