@@ -86,7 +86,7 @@ def plan_mission(config: PlannerConfig, obstacles: Sequence[Any]) -> PlanResult:
 
 
 def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
-    clearance = config.clearance_m
+    clearance = config.stop_clearance_m
     stops = [np.asarray(p, dtype=float) for p in (config.start_enu_m, *config.via_enu_m, config.goal_enu_m)]
     labels = ["start", *(f"waypoint {k + 1}" for k in range(len(config.via_enu_m))), "goal"]
     for label, point in zip(labels, stops, strict=True):
@@ -96,7 +96,7 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
                 f"the leader's {label} ({point[0]:g}, {point[1]:g}) is {value[0]:.2f} m from "
                 f"{full_field.descriptions[source[0]]}, less than the clearance {clearance:g} m"
             )
-    planning = clearance + PLANNING_ALLOWANCE_M
+    planning = config.clearance_m + PLANNING_ALLOWANCE_M
     legs = []
     leg_lengths: list[float] = []
     for a, b in pairwise(stops):
@@ -114,7 +114,7 @@ def _plan(config: PlannerConfig, full_field: ObstacleField) -> Plan:
     )
     count = len(config.sysids)
     reach = (count + 1) * config.spacing_m + float(np.max(np.linalg.norm(config.nominal_offsets_m, axis=1)))
-    field = full_field.near_polyline(path.points_m, reach + clearance)
+    field = full_field.near_polyline(path.points_m, reach + config.clearance_m)
     hover_m = config.transition_m * (2 * count + 2)
     s_grid = grid(0.0, path.length_m + hover_m, config.sample_step_m)
     nominal = nominal_phase(config, path, 0.0, np.arange(count), "start of the mission")

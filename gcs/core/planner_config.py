@@ -47,6 +47,8 @@ class PlannerConfig:
         path_tolerance_m: how far a path may stray outside the inflated obstacles (polygonal
             approximation of circles).
         sample_step_m: arc-length step of the safety check.
+        tracking_allowance_m: how far a vehicle may fly off its planned path, metres: every path
+            and rollout keeps the clearance plus this (see ``planner_mission.TRACKING_ALLOWANCE_M``).
     """
 
     sysids: tuple[int, ...]
@@ -72,11 +74,19 @@ class PlannerConfig:
     split_margin: float = 0.05
     turn_radius_m: float = 5.0
     path_tolerance_m: float = 0.25
+    tracking_allowance_m: float = 0.0
     sample_step_m: float = 0.25
 
     @property
     def clearance_m(self) -> float:
-        """Least distance from a vehicle's centre to an obstacle surface, metres."""
+        """Least distance from a vehicle's planned centre to an obstacle surface, metres: the margin
+        and the vehicle's radius, and the allowance for where it flies off its plan."""
+        return self.safety_margin_m + self.vehicle_radius_m + self.tracking_allowance_m
+
+    @property
+    def stop_clearance_m(self) -> float:
+        """Least clearance of the leader's start, waypoints and goal, metres: it rests there, so no
+        tracking allowance (the mission's checks hold them to the margin)."""
         return self.safety_margin_m + self.vehicle_radius_m
 
     @property

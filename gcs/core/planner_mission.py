@@ -13,6 +13,11 @@ from protocols.errors import UserError
 from protocols.mission import Mission
 
 _LINE_FORMATION = "line"
+TRACKING_ALLOWANCE_M = 0.25
+"""How far the planner allows a vehicle to fly off its planned path, metres, on top of the obstacle
+margin. A plan that hugs the inflated boundary is flown off it: followers in single file cut
+corners by 0.1-0.2 m, so user missions planned at 1.06 and 1.07 m flew 0.85 and 0.94 m against a
+1 m margin (issue 11)."""
 
 
 def planner_config_from_mission(mission: Mission, source: str = "the mission") -> PlannerConfig:
@@ -66,4 +71,5 @@ def planner_config_from_mission(mission: Mission, source: str = "the mission") -
         nominal_name=mission.default_formation,
         nominal_edges=mission.edges(),
         cost=mission.planner.cost,
+        tracking_allowance_m=TRACKING_ALLOWANCE_M,
     )
