@@ -35,7 +35,7 @@ def register(subparsers: Any) -> None:
     )
     serve.add_argument(
         "--token",
-        default=os.environ.get(TOKEN_VARIABLE),
+        default=os.environ.get(TOKEN_VARIABLE) or None,
         help=f"the control token (default: ${TOKEN_VARIABLE}, else a new random one, printed)",
     )
     serve.add_argument("--runs", type=Path, default=Path("runs"), help="run directories (default: runs)")

@@ -18,7 +18,9 @@ Frame (``type: "frame"``), all positions ENU metres in the mission frame:
   link-loss timeout or the agent says so, ``ended``: its agent is done), ``age_s``, ``team``,
   ``leader``, ``error_m`` (:mod:`gcs.service.formation_error`; None for leaders), ``flags``,
   ``outcome`` (once its agent ended),
-* ``events``: the run's switch, phase, fault and failure events so far (the newest 200).
+* ``events``: the run's switch, phase, fault and failure events so far (the newest 200),
+* ``sample_cpu_ms``: the CPU time the previous frame cost the service (sampling, encoding, handing
+  to followers), a measure of what the live view adds.
 """
 
 from __future__ import annotations
@@ -87,6 +89,7 @@ class LiveFeed:
         self._frame: dict[str, Any] | None = None
         self._text = ""
         self._final = False
+        self._cost_ms: float | None = None
         self._closed = threading.Event()
         self._thread = threading.Thread(target=self._loop, name=f"live-{run_id}", daemon=True)
 
@@ -130,7 +133,11 @@ class LiveFeed:
     def _loop(self) -> None:
         next_s = time.monotonic()
         while not self._closed.is_set():
-            self._publish(self._sample(final=False))
+            begin_s = time.thread_time()
+            frame = self._sample(final=False)
+            frame["sample_cpu_ms"] = self._cost_ms
+            self._publish(frame)
+            self._cost_ms = round((time.thread_time() - begin_s) * 1e3, 3)
             next_s = max(next_s + self.period_s, time.monotonic())
             self._closed.wait(max(next_s - time.monotonic(), 0.0))
 

@@ -24,8 +24,10 @@ const view = {
   history: [], eventsShown: -1, drawn: false,
 };
 window.viewState = { scene: false, status: null, phase: null, t_s: null, vehicles: {}, first: {}, events: [] };
-window.viewStats = { frames: 0, fps: 0, lag_ms_mean: null, lag_ms_p95: null, lag_ms_max: null, render_ms_mean: null };
-const stamps = [], lags = [], renders = [];
+window.viewStats = {
+  frames: 0, fps: 0, lag_ms_mean: null, lag_ms_p95: null, lag_ms_max: null, render_ms_mean: null, state_age_ms_mean: null,
+};
+const stamps = [], lags = [], renders = [], ages = [], costs = [];
 
 // --- scene --------------------------------------------------------------------------------------
 
@@ -331,6 +333,13 @@ function render(frame) {
     s.lag_ms_mean = lags.reduce((a, b) => a + b, 0) / lags.length;
     s.lag_ms_p95 = sorted[Math.floor(0.95 * (sorted.length - 1))];
     s.lag_ms_max = sorted[sorted.length - 1];
+    // How old the newest state of the stalest vehicle was when the service sampled it.
+    ages.push(1000 * Math.max(0, ...frame.vehicles.filter((v) => v.link !== "ended").map((v) => v.age_s)));
+    if (ages.length > 200) ages.shift();
+    s.state_age_ms_mean = ages.reduce((a, b) => a + b, 0) / ages.length;
+    if (frame.sample_cpu_ms != null) costs.push(frame.sample_cpu_ms);
+    if (costs.length > 200) costs.shift();
+    s.sample_cpu_ms_mean = costs.length ? costs.reduce((a, b) => a + b, 0) / costs.length : null;
   }
   updateHeader(frame);
   view.drawn = true;

@@ -48,7 +48,9 @@ def test_listener_sees_the_whole_swarm_and_its_commands_are_refused(tmp_path: Pa
             if not asked and len(heartbeats) == len(SYSIDS):
                 # A tool disarming vehicle 2 in flight: refused, the flight goes on.
                 listener.mav.srcSystem = 255
-                listener.mav.command_long_send(2, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
+                listener.mav.command_long_send(
+                    2, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0
+                )
                 asked = True
         flight.join(60)
     listener.close()
@@ -62,7 +64,7 @@ def test_listener_sees_the_whole_swarm_and_its_commands_are_refused(tmp_path: Pa
 
 
 def test_an_output_that_cannot_be_opened_is_one_clear_error() -> None:
-    with pytest.raises(UserError, match="--mavlink-out ./dev/no-such-serial-port.: cannot open it"):
+    with pytest.raises(UserError, match="--mavlink-out '/dev/no-such-serial-port': cannot open it"):
         Forwarder(["/dev/no-such-serial-port"])
 
 

@@ -1,0 +1,24 @@
+# swarm-gcs as an image: the package installed in a virtual environment on Debian bookworm's Python
+# 3.11, the `swarm-gcs` command as the entry point (the compose file picks the subcommand).
+#
+# BASE is any Debian bookworm image. With a registry: debian:bookworm-slim. Without one, make it
+# locally from Debian's own packages (docker/README.md, "A base image without a registry"):
+#   debootstrap --variant=minbase bookworm /tmp/rootfs && tar -C /tmp/rootfs -c . | docker import - swarm-gcs-base:bookworm
+ARG BASE=swarm-gcs-base:bookworm
+FROM ${BASE}
+RUN apt-get update \
+    && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends python3 python3-venv ca-certificates \
+    && rm -rf /var/lib/apt/lists/*
+WORKDIR /opt/swarm-gcs
+COPY pyproject.toml README.md ./
+COPY protocols protocols
+COPY sitl sitl
+COPY gcs gcs
+RUN python3 -m venv /opt/venv && /opt/venv/bin/pip install --no-cache-dir .
+COPY missions missions
+COPY docker/missions docker/missions
+COPY docker/compose-world.json docker/compose-world.json
+ENV PATH=/opt/venv/bin:$PATH PYTHONUNBUFFERED=1
+EXPOSE 8470
+ENTRYPOINT ["swarm-gcs"]
+CMD ["serve", "--bind", "0.0.0.0:8470", "--runs", "/runs", "--missions", "/opt/swarm-gcs/docker/missions"]
