@@ -9,6 +9,20 @@ Handlers talk to the vehicle only through the ``Fleet`` contract (ARCHITECTURE.m
 replies as pymavlink message objects, which are framed into bytes at the network edge
 (:meth:`VehicleEndpoint.send`, :mod:`protocols.mavlink_framing`).
 
+Stream rates are kept per link (each TCP client, each UDP peer), as ArduPilot keeps them per
+channel: REQUEST_DATA_STREAM and SET_MESSAGE_INTERVAL change what the link they came on receives,
+never another's (one client's REQUEST_DATA_STREAM(stop) once silenced the GCS's own
+LOCAL_POSITION_NED). :meth:`VehicleEndpoint.publish` frames each message due on any link once
+and hands every link its own list.
+
+MAVLink 1 is read-only: a MAVLink 1 frame may read (parameters, stream rates for its own link,
+a HEARTBEAT) but its commands, setpoints and parameter sets are refused (a command with a
+COMMAND_ACK DENIED saying so) and counted in ``refused_mavlink1``; our GCS and every current
+tool speak MAVLink 2, and only MAVLink 2 can be signed. A signed MAVLink 2 frame is taken as
+unsigned: the simulator holds no key, so it cannot tell a genuine signature from garbage, and it
+does not pretend to (ArduPilot without a key does the same); a signed-only mode needs a key and
+pymavlink's replay-timestamp guard (issue 12, MAVLink 2 signing).
+
 Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
 system, malformed setpoints and unknown commands are dropped or refused, and counted in
 :class:`~sitl.vehicle_context.EndpointCounters` (which tests read). Should handling one message
@@ -21,7 +35,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Hashable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from typing import Any
 
 from protocols import frames
@@ -49,6 +63,10 @@ _IGNORE_BODY_RATES = 0b0000_0111
 _IGNORE_THRUST = 1 << 6
 _IGNORE_ATTITUDE = 1 << 7
 _FAST_DECODED = frozenset({mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET})
+_MAGIC_V1 = 0xFE
+_READ_ONLY = frozenset({"HEARTBEAT", "REQUEST_DATA_STREAM", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"})
+"""What a MAVLink 1 frame may ask: nothing that changes the vehicle or another link."""
+_COMMANDS = frozenset({"COMMAND_LONG", "COMMAND_INT"})
 
 
 class VehicleEndpoint:
@@ -67,9 +85,10 @@ class VehicleEndpoint:
         self.index = index
         self.system_id = system_id_for_index(index)
         self.counters = EndpointCounters()
-        self.schedule = StreamSchedule(
-            {**rates_hz, **{name: 0.0 for name in messages.TELEMETRY if name not in rates_hz}}
-        )
+        self._rates_hz = {**rates_hz, **{name: 0.0 for name in messages.TELEMETRY if name not in rates_hz}}
+        self._schedules: dict[Hashable | None, StreamSchedule] = {}
+        self._announced: set[Hashable | None] = set()
+        self._link: Hashable | None = None  # the peer whose message is being handled
         self.last_setpoint_time_boot_ms: int | None = None
         """The ``time_boot_ms`` echoed by the last accepted SET_ATTITUDE_TARGET (lockstep)."""
         self.failsafe_active = False
@@ -100,6 +119,18 @@ class VehicleEndpoint:
         return self._fleet
 
     @property
+    def schedule(self) -> StreamSchedule:
+        """The stream intervals of the link whose message is being handled (None's outside one)."""
+        return self._schedule_of(self._link)
+
+    def _schedule_of(self, link: Hashable | None) -> StreamSchedule:
+        schedule = self._schedules.get(link)
+        if schedule is None:
+            start_us = self._wire.t_us if self._wire is not None else 0
+            schedule = self._schedules[link] = StreamSchedule(self._rates_hz, start_us)
+        return schedule
+
+    @property
     def wire(self) -> WireState | None:
         """The latest telemetry in wire units, or None before the first :meth:`publish`."""
         return self._wire
@@ -112,12 +143,15 @@ class VehicleEndpoint:
         A decoder fault (a bug, ours or pymavlink's) drops the rest of the chunk and the peer's
         parser, so its stream restarts clean; it is logged and counted, never raised.
         """
+        self._link = peer
         try:
             self._receive(peer, data)
         except Exception:
             self.counters.handler_faults += 1
             self._parsers.pop(peer, None)
             _log.exception("vehicle %d: decoding a chunk from %s failed; dropped", self.system_id, peer)
+        finally:
+            self._link = None
 
     def _receive(self, peer: Hashable, data: bytes) -> None:
         parser = self._parsers.get(peer)
@@ -135,8 +169,10 @@ class VehicleEndpoint:
             self._dispatch(message)
 
     def forget_peer(self, peer: Hashable) -> None:
-        """Drop the parser of a peer that disconnected (a reconnect starts a clean stream)."""
+        """Drop the parser and stream rates of a peer that went away (a reconnect starts clean)."""
         self._parsers.pop(peer, None)
+        self._schedules.pop(peer, None)
+        self._announced.discard(peer)
 
     def send(self, message: mavlink.MAVLink_message) -> None:
         """Encode ``message`` as this vehicle and queue it for the network."""
@@ -150,22 +186,37 @@ class VehicleEndpoint:
 
     # ---- telemetry ----------------------------------------------------------------------------
 
-    def publish(self, wire: WireState) -> None:
-        """Queue the telemetry due at ``wire.t_us`` according to the stream schedule.
+    def publish(self, wire: WireState, links: Iterable[Hashable] = ()) -> dict[Hashable, list[bytes]]:
+        """The telemetry due at ``wire.t_us`` on each link, by its stream schedule.
 
-        The first telemetry also carries GPS_GLOBAL_ORIGIN and HOME_POSITION, as ArduPilot sends
-        them once its origin and home are set. Streamed messages are framed from their fields,
-        without pymavlink message objects.
+        A link's first telemetry also carries GPS_GLOBAL_ORIGIN and HOME_POSITION, as ArduPilot
+        sends them once its origin and home are set. A message due on several links is framed
+        once (one sequence number), from its fields, without a pymavlink message object.
+
+        Args:
+            wire: this period's telemetry in wire units.
+            links: the peers served now (``VehicleTransport.links``).
+
+        Returns:
+            Each link's packets, in order.
         """
-        first = self._wire is None
         self._wire = wire
-        due = self.schedule.due(wire.t_us)
-        if first:
-            due += [name for name in messages.ANNOUNCED_AT_START if name not in due]
-        outgoing, frame, i = self._outgoing, self._framer.frame_fields, self.index
-        for name in due:
-            outgoing.append(frame(*self._fields(name, wire, i)))
-        self.counters.sent += len(due)
+        framed: dict[str, bytes] = {}
+        frame, i = self._framer.frame_fields, self.index
+        streams: dict[Hashable, list[bytes]] = {}
+        for link in links:
+            due = self._schedule_of(link).due(wire.t_us)
+            if link not in self._announced:
+                self._announced.add(link)
+                due += [name for name in messages.ANNOUNCED_AT_START if name not in due]
+            packets = streams[link] = []
+            for name in due:
+                packet = framed.get(name)
+                if packet is None:
+                    packet = framed[name] = frame(*self._fields(name, wire, i))
+                packets.append(packet)
+        self.counters.sent += len(framed)
+        return streams
 
     def build(self, name: str, wire: WireState, i: int) -> mavlink.MAVLink_message:
         """Build streamed message ``name`` for vehicle ``i`` (HEARTBEAT carries the failsafe flag)."""
@@ -192,7 +243,27 @@ class VehicleEndpoint:
         if isinstance(message, mavlink.MAVLink_unknown):
             self.counters.unknown_messages += 1
             return
+        if name not in _READ_ONLY and message.get_msgbuf()[:1] == bytes((_MAGIC_V1,)):
+            self._refuse_mavlink1(name, message)
+            return
         self._deliver(name, message)
+
+    def _refuse_mavlink1(self, name: str, message: mavlink.MAVLink_message) -> None:
+        """A MAVLink 1 frame that would change something: counted; a command is answered DENIED."""
+        self.counters.refused_mavlink1 += 1
+        if name not in _COMMANDS or getattr(message, "target_system", 0) not in (0, self.system_id):
+            return
+        self.send(
+            mavlink.MAVLink_command_ack_message(
+                int(message.command),
+                mavlink.MAV_RESULT_DENIED,
+                0,
+                0,
+                message.get_srcSystem(),
+                message.get_srcComponent(),
+            )
+        )
+        self.announce(mavlink.MAV_SEVERITY_WARNING, "MAVLink 1 is read-only here: use MAVLink 2")
 
     def _deliver(self, name: str, message: Any) -> None:
         """Hand a well-formed message (an object, or field values by name) to its handler."""

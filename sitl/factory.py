@@ -71,7 +71,7 @@ def build_simulator(
         physics_step_us: RK4 step, µs.
         control_period_us: simulated time per step, µs.
         seed: seed of the fleet's random streams.
-        wall_s: the wall clock the pacer uses.
+        wall_s: the wall clock the pacer and the sockets' housekeeping use.
         silence: system id → simulated time in µs from which that vehicle sends nothing and
             ignores what it receives (a dead radio; its physics keeps running, and it does not
             gate the lockstep clock).
@@ -88,4 +88,4 @@ def build_simulator(
         ports = conventional_ports(count, bind_address, tcp_base_port, udp_base_port)
     home = frames.GeoPoint(world.home.lat_deg, world.home.lon_deg, world.home.alt_m)
     pacer = make_pacer(clock, speedup, grace_s, wall_s)
-    return Simulator(fleet, ports, pacer, control_period_us, home, silence=silence)
+    return Simulator(fleet, ports, pacer, control_period_us, home, silence=silence, clock_s=wall_s)

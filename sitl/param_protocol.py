@@ -5,6 +5,12 @@ index is not −1), PARAM_SET sets one and answers with its new value. The index
 its position in ``Fleet.param_names()``. As the protocol has no error reply, a request for an
 unknown parameter gets no PARAM_VALUE; a refused PARAM_SET is answered with the unchanged value and
 a STATUSTEXT saying why. Both are counted in ``EndpointCounters.rejected_params``.
+
+The simulated fleet is one airframe model (one ``SimParams``, vectorised over the vehicles), so a
+parameter set on one vehicle would change them all: ``PARAM_SET VEH_MASS_KG`` from any client
+once reconfigured every vehicle of a run. In a fleet of more than one vehicle, PARAM_SET is
+therefore refused (every parameter can be read); a lone vehicle's parameters may be set, within
+the physical ranges of :mod:`sitl.core.params`.
 """
 
 from __future__ import annotations
@@ -54,6 +60,8 @@ class ParamProtocol:
         names = self._fleet.param_names()
         name = _name(message.param_id)
         try:
+            if self._fleet.count > 1:
+                raise ValueError(f"{name[:16]} is shared by {self._fleet.count} vehicles: read-only")
             self._fleet.set_param(name, float(message.param_value))
         except ValueError as error:
             self._endpoint.counters.rejected_params += 1

@@ -28,6 +28,7 @@ stop it from a signal handler.
 
 from __future__ import annotations
 
+import logging
 import selectors
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
@@ -43,7 +44,7 @@ from protocols.mavlink_profile import (
     tcp_port,
     udp_port,
 )
-from sitl.clock import Pacer
+from sitl.clock import Pacer, WallClock, monotonic_s
 from sitl.core.events import EventKind, FleetEvent
 from sitl.endpoint import VehicleEndpoint
 from sitl.fleet_adapter import FleetLike
@@ -54,6 +55,8 @@ PARAM_OMEGA_MAX = "VEH_OMEGA_MAX"
 """The Fleet parameter giving the rotor speed limit (the PWM full scale of SERVO_OUTPUT_RAW)."""
 
 _MAX_POLL_S = 0.05  # upper bound on one wait, so a stop request is seen promptly
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,7 @@ class Simulator:
             its start point (``fleet.start_pos_enu_m``).
         rates_hz: default stream rates by message name.
         silence: system id → simulated time (µs) from which that vehicle is silent.
+        clock_s: the wall clock of the sockets' housekeeping (UDP peer expiry, accept pauses).
 
     Raises:
         UserError: a port cannot be opened (the message names the vehicle and the address), or
@@ -113,6 +117,7 @@ class Simulator:
         *,
         rates_hz: Mapping[str, float] = DEFAULT_MESSAGE_RATES_HZ,
         silence: Mapping[int, int] | None = None,
+        clock_s: WallClock = monotonic_s,
     ) -> None:
         if len(ports) != fleet.count:
             raise ValueError(f"{len(ports)} port entries for {fleet.count} vehicles")
@@ -141,6 +146,7 @@ class Simulator:
                         where.udp_target,
                         self._receiver(endpoint),
                         endpoint.forget_peer,
+                        clock_s=clock_s,
                     )
                 )
         except OSError as error:
@@ -302,8 +308,13 @@ class Simulator:
             if endpoint.index in silent:
                 endpoint.take_outgoing()  # a dead radio: its events are dropped
                 continue
-            endpoint.publish(wire)
-            transport.send(endpoint.take_outgoing())
+            try:
+                streams = endpoint.publish(wire, transport.links())
+            except Exception:  # one vehicle's telemetry must not stop the others'
+                endpoint.counters.publish_faults += 1
+                _log.exception("vehicle %d: telemetry could not be sent; dropped", endpoint.system_id)
+                streams = {}
+            transport.send(endpoint.take_outgoing(), streams)
         self._replied.clear()
 
     def _flush_replies(self) -> None:

@@ -25,15 +25,23 @@ MAV_DATA_STREAM_ALL = 0
 class StreamSchedule:
     """Per-message send intervals and next due times of one vehicle.
 
+    A schedule made after time 0 (for a link that came later) sends each message at the same
+    simulated times as one made at 0 (the whole multiples of its interval), so what a link
+    receives does not depend on when, in wall time, it connected: lockstep runs replay exactly.
+
     Args:
         default_rates_hz: message name → default rate in Hz (``DEFAULT_MESSAGE_RATES_HZ``); a
             rate of 0 is a message that streams only once a GCS sets an interval for it.
+        start_us: the simulated time the schedule starts at, µs.
     """
 
-    def __init__(self, default_rates_hz: Mapping[str, float]) -> None:
+    def __init__(self, default_rates_hz: Mapping[str, float], start_us: int = 0) -> None:
         self._default_us = {name: _interval_us(rate) for name, rate in default_rates_hz.items()}
         self._interval_us = dict(self._default_us)
-        self._next_due_us = dict.fromkeys(self._interval_us, 0)
+        self._next_due_us = {
+            name: -(-start_us // interval) * interval if interval > 0 else 0
+            for name, interval in self._interval_us.items()
+        }
 
     def interval_us(self, name: str) -> int:
         """The current interval of ``name`` in µs, or :data:`DISABLED`."""

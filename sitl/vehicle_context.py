@@ -36,7 +36,12 @@ class EndpointCounters:
         rejected_params: PARAM_* requests for unknown names/indices or refused values.
         handler_faults: messages whose handling raised (a bug: logged with its traceback and
             the message dropped, so one packet cannot stop the simulator; tests assert none).
-        sent: messages queued for the network.
+        refused_mavlink1: MAVLink 1 frames that would have changed something (MAVLink 1 is
+            read-only).
+        publish_faults: control periods whose telemetry could not be built or framed for this
+            vehicle (a bug, or a state no field can hold: logged, the period's telemetry of this
+            vehicle dropped, every other vehicle served).
+        sent: messages queued for the network (a message sent on several links counts once).
     """
 
     messages: int = 0
@@ -49,6 +54,8 @@ class EndpointCounters:
     rejected_commands: int = 0
     rejected_params: int = 0
     handler_faults: int = 0
+    refused_mavlink1: int = 0
+    publish_faults: int = 0
     sent: int = 0
 
 
@@ -77,7 +84,7 @@ class VehicleContext(Protocol):
 
     @property
     def schedule(self) -> StreamSchedule:
-        """The vehicle's stream intervals."""
+        """The stream intervals of the link the message being handled came on."""
         ...
 
     @property

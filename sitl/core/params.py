@@ -6,6 +6,12 @@ parameter table at the bottom gives each field an upper-case name of at most 16 
 GCS (or MAVProxy) can read and set them over the parameter protocol; a set that would make the
 model invalid is refused with the reason.
 
+Every field has a physical range (on the field: a 20 g to 20 kg airframe, inertias of 1e-5 to
+1 kg·m², a thrust-to-weight ratio of 1.2 to 10, gains up to 100/s, no gain so fast that the
+physics step cannot follow it), so that no accepted value can make the simulation diverge:
+``VEH_MASS_KG = 1e-5`` was accepted (a thrust-to-weight ratio of 30,000) and the vehicles flew
+off until their telemetry no longer fitted its fields and the simulator exited.
+
 Defaults: the paper's Table I (Choutri et al. 2019) for the rigid body. The paper gives no rotor
 inertia or rotor speed limit; we take Jr = 6e-5 kg·m² (a 5-inch propeller and bell) and
 ω_max = 44 rad/s, which with Table I's kT = 0.001 N/(rad/s)² gives a maximum collective thrust
@@ -23,6 +29,15 @@ from protocols.frames import normalised_thrust
 from protocols.mavlink_profile import PARAM_HOVER_THRUST, PARAM_MASS_KG, PARAM_MAX_THRUST_N
 
 Vec3 = tuple[float, float, float]
+
+MAX_THRUST_TO_WEIGHT = 10.0
+"""The largest ratio of maximum thrust to weight (racing quadrotors reach 8)."""
+MAX_INERTIA_RATIO = 100.0
+"""The largest ratio between two moments of inertia (a flat quadrotor's is about 2)."""
+MAX_DRAG_N_PER_MPS = 10.0
+"""The largest linear drag coefficient, N per m/s."""
+MAX_GAIN_STEP = 0.5
+"""The largest product of an attitude gain (1/s) and the physics step (s) the loop follows."""
 
 
 class _Frozen(BaseModel):
@@ -48,31 +63,39 @@ class VehicleParams(_Frozen):
         gravity_mps2: g, m/s².
     """
 
-    mass_kg: float = Field(default=0.26, gt=0.0)
-    jx_kg_m2: float = Field(default=0.00065, gt=0.0)
-    jy_kg_m2: float = Field(default=0.00065, gt=0.0)
-    jz_kg_m2: float = Field(default=0.0014, gt=0.0)
-    jr_kg_m2: float = Field(default=6e-5, ge=0.0)
-    arm_m: float = Field(default=0.125, gt=0.0)
-    k_thrust: float = Field(default=0.001, gt=0.0)
-    k_drag: float = Field(default=0.00002, gt=0.0)
-    omega_max_rad_s: float = Field(default=44.0, gt=0.0)
+    mass_kg: float = Field(default=0.26, ge=0.02, le=20.0)
+    jx_kg_m2: float = Field(default=0.00065, ge=1e-5, le=1.0)
+    jy_kg_m2: float = Field(default=0.00065, ge=1e-5, le=1.0)
+    jz_kg_m2: float = Field(default=0.0014, ge=1e-5, le=1.0)
+    jr_kg_m2: float = Field(default=6e-5, ge=0.0, le=1e-2)
+    arm_m: float = Field(default=0.125, ge=0.02, le=2.0)
+    k_thrust: float = Field(default=0.001, ge=1e-7, le=1.0)
+    k_drag: float = Field(default=0.00002, ge=1e-9, le=0.1)
+    omega_max_rad_s: float = Field(default=44.0, ge=1.0, le=10_000.0)
     drag_n_per_mps: Vec3 = (0.1, 0.1, 0.1)
     motor_tau_s: float = Field(default=0.0, ge=0.0, le=1.0)
-    radius_m: float = Field(default=0.2, gt=0.0)
-    crash_speed_mps: float = Field(default=3.0, gt=0.0)
-    gravity_mps2: float = Field(default=9.81, gt=0.0)
+    radius_m: float = Field(default=0.2, ge=0.02, le=5.0)
+    crash_speed_mps: float = Field(default=3.0, gt=0.0, le=50.0)
+    gravity_mps2: float = Field(default=9.81, ge=1.0, le=30.0)
 
     @model_validator(mode="after")
     def _can_fly(self) -> VehicleParams:
-        if min(self.drag_n_per_mps) < 0.0:
-            raise ValueError("drag_n_per_mps must be >= 0 on every axis")
+        if not all(0.0 <= drag <= MAX_DRAG_N_PER_MPS for drag in self.drag_n_per_mps):
+            raise ValueError(f"drag_n_per_mps must be within 0..{MAX_DRAG_N_PER_MPS} on every axis")
         ratio = self.max_thrust_n / (self.mass_kg * self.gravity_mps2)
         if ratio <= 1.2:
             raise ValueError(
                 f"the vehicle cannot fly: maximum thrust {self.max_thrust_n:.3g} N is only {ratio:.2f} "
                 "times its weight (need > 1.2); raise omega_max_rad_s or k_thrust, or lower mass_kg"
             )
+        if ratio > MAX_THRUST_TO_WEIGHT:
+            raise ValueError(
+                f"maximum thrust {self.max_thrust_n:.3g} N is {ratio:.3g} times the weight (at most "
+                f"{MAX_THRUST_TO_WEIGHT:g}): no multirotor is that light for its motors"
+            )
+        inertias = (self.jx_kg_m2, self.jy_kg_m2, self.jz_kg_m2)
+        if max(inertias) > MAX_INERTIA_RATIO * min(inertias):
+            raise ValueError(f"the moments of inertia differ by more than {MAX_INERTIA_RATIO:g} times")
         return self
 
     @property
@@ -123,23 +146,23 @@ class AutopilotParams(_Frozen):
             50–400 Hz; the hold's own bandwidth is about 1 rad/s.
     """
 
-    k1: float = Field(default=15.0, gt=0.0)
-    k2: float = Field(default=15.0, gt=0.0)
-    k3: float = Field(default=15.0, gt=0.0)
-    k4: float = Field(default=15.0, gt=0.0)
-    k5: float = Field(default=8.0, gt=0.0)
-    k6: float = Field(default=8.0, gt=0.0)
-    hold_pos_gain: float = Field(default=1.2, gt=0.0)
-    hold_vel_gain: float = Field(default=3.0, gt=0.0)
-    max_speed_xy_mps: float = Field(default=3.0, gt=0.0)
-    max_climb_mps: float = Field(default=1.5, gt=0.0)
-    max_descent_mps: float = Field(default=1.0, gt=0.0)
-    land_speed_mps: float = Field(default=0.5, gt=0.0)
+    k1: float = Field(default=15.0, gt=0.0, le=100.0)
+    k2: float = Field(default=15.0, gt=0.0, le=100.0)
+    k3: float = Field(default=15.0, gt=0.0, le=100.0)
+    k4: float = Field(default=15.0, gt=0.0, le=100.0)
+    k5: float = Field(default=8.0, gt=0.0, le=100.0)
+    k6: float = Field(default=8.0, gt=0.0, le=100.0)
+    hold_pos_gain: float = Field(default=1.2, gt=0.0, le=20.0)
+    hold_vel_gain: float = Field(default=3.0, gt=0.0, le=20.0)
+    max_speed_xy_mps: float = Field(default=3.0, gt=0.0, le=30.0)
+    max_climb_mps: float = Field(default=1.5, gt=0.0, le=20.0)
+    max_descent_mps: float = Field(default=1.0, gt=0.0, le=20.0)
+    land_speed_mps: float = Field(default=0.5, gt=0.0, le=10.0)
     max_tilt_deg: float = Field(default=30.0, gt=0.0, lt=80.0)
     idle_thrust_fraction: float = Field(default=0.1, ge=0.0, lt=1.0)
-    takeoff_reached_m: float = Field(default=0.2, gt=0.0)
-    rtl_arrive_m: float = Field(default=0.5, gt=0.0)
-    outer_rate_hz: float = Field(default=100.0, gt=0.0, le=1000.0)
+    takeoff_reached_m: float = Field(default=0.2, gt=0.0, le=10.0)
+    rtl_arrive_m: float = Field(default=0.5, gt=0.0, le=100.0)
+    outer_rate_hz: float = Field(default=100.0, ge=1.0, le=1000.0)
 
 
 class FailsafeParams(_Frozen):
@@ -151,8 +174,8 @@ class FailsafeParams(_Frozen):
         land_after_s: after holding this much longer it switches to LAND, s.
     """
 
-    setpoint_timeout_s: float = Field(default=0.5, gt=0.0)
-    land_after_s: float = Field(default=5.0, ge=0.0)
+    setpoint_timeout_s: float = Field(default=0.5, ge=0.01, le=60.0)
+    land_after_s: float = Field(default=5.0, ge=0.0, le=3600.0)
 
 
 class SensorNoise(_Frozen):
@@ -165,10 +188,10 @@ class SensorNoise(_Frozen):
         rate_rad_s: Euler-rate noise, rad/s.
     """
 
-    pos_m: float = Field(default=0.0, ge=0.0)
-    vel_mps: float = Field(default=0.0, ge=0.0)
-    euler_rad: float = Field(default=0.0, ge=0.0)
-    rate_rad_s: float = Field(default=0.0, ge=0.0)
+    pos_m: float = Field(default=0.0, ge=0.0, le=10.0)
+    vel_mps: float = Field(default=0.0, ge=0.0, le=10.0)
+    euler_rad: float = Field(default=0.0, ge=0.0, le=1.0)
+    rate_rad_s: float = Field(default=0.0, ge=0.0, le=10.0)
 
     @property
     def enabled(self) -> bool:
@@ -192,6 +215,17 @@ class SimParams(_Frozen):
     autopilot: AutopilotParams = Field(default_factory=AutopilotParams)
     failsafe: FailsafeParams = Field(default_factory=FailsafeParams)
     noise: SensorNoise = Field(default_factory=SensorNoise)
+
+    @model_validator(mode="after")
+    def _step_follows_the_gains(self) -> SimParams:
+        gains = self.autopilot
+        fastest = max(gains.k1, gains.k2, gains.k3, gains.k4, gains.k5, gains.k6)
+        if fastest * self.physics_step_us * 1e-6 > MAX_GAIN_STEP:
+            raise ValueError(
+                f"an attitude gain of {fastest:g}/s is too fast for a {self.physics_step_us} us physics "
+                f"step (gain x step must be at most {MAX_GAIN_STEP:g})"
+            )
+        return self
 
 
 @dataclass(frozen=True)
