@@ -14,7 +14,16 @@ COPY pyproject.toml README.md ./
 COPY protocols protocols
 COPY sitl sitl
 COPY gcs gcs
-RUN python3 -m venv /opt/venv && /opt/venv/bin/pip install --no-cache-dir .
+# docker/wheels/, when present, holds every dependency as a wheel (made on the host with `pip wheel
+# --wheel-dir docker/wheels . setuptools>=77`, setuptools for the build): the image then installs
+# without reaching an index (a build
+# network that cannot verify the index's certificate, or none at all).
+COPY docker/.gitignore docker/wheels* /wheels/
+RUN python3 -m venv /opt/venv \
+    && if ls /wheels/*.whl >/dev/null 2>&1; then \
+         /opt/venv/bin/pip install --no-cache-dir --no-index --find-links /wheels . ; \
+       else /opt/venv/bin/pip install --no-cache-dir . ; fi \
+    && rm -rf /wheels
 COPY missions missions
 COPY docker/missions docker/missions
 COPY docker/compose-world.json docker/compose-world.json

@@ -57,11 +57,14 @@ def _process_cpu_s(pid: int) -> float:
 
 def cli_cpu_s(mission: Path, out: Path) -> float:
     before = _children_cpu_s()
-    subprocess.run(
+    done = subprocess.run(
         [sys.executable, "-m", "gcs.cli", "run", str(mission), "--out", str(out)],
-        check=True,
+        check=False,
         capture_output=True,
+        text=True,
     )
+    if done.returncode:
+        print(f"swarm-gcs run {mission.name} failed: {done.stdout.strip()} {done.stderr.strip()}", flush=True)
     return _children_cpu_s() - before
 
 
