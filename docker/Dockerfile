@@ -16,8 +16,7 @@ COPY sitl sitl
 COPY gcs gcs
 # docker/wheels/, when present, holds every dependency as a wheel (made on the host with `pip wheel
 # --wheel-dir docker/wheels . setuptools>=77`, setuptools for the build): the image then installs
-# without reaching an index (a build
-# network that cannot verify the index's certificate, or none at all).
+# without reaching an index (a build network that cannot verify the index's certificate, or none).
 COPY docker/.gitignore docker/wheels* /wheels/
 RUN python3 -m venv /opt/venv \
     && if ls /wheels/*.whl >/dev/null 2>&1; then \
