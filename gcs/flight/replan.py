@@ -19,6 +19,8 @@ epoch itself:
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from pydantic import ValidationError
 
@@ -26,11 +28,15 @@ from gcs.core.braking import BrakingReference
 from gcs.flight.plan import reference_profile
 from gcs.flight.program import FlightProgram
 from gcs.flight.switching import mission_plan
-from protocols.codec import FormationEpoch
+from protocols.codec import FormationEpoch, encode_epoch
 from protocols.errors import UserError
 from protocols.geometry import obstacle_clearance
 from protocols.mission import Mission
 
+# Re-plans computed in this process: (mission it was for, result), oldest first.
+_REPLANS: dict[tuple, tuple[Mission, FlightProgram | str]] = {}
+_REPLANS_KEPT = 8
+_REPLANS_LOCK = threading.Lock()
 _SAME_OFFSET_M = 0.01  # offsets closer than this to the nominal ones count as the nominal formation
 
 
@@ -62,7 +68,33 @@ def hold_epoch(program: FlightProgram, t_us: int, cause: str) -> FormationEpoch:
 
 
 def replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> FlightProgram | str:
-    """The program flown from ``resume_t_us`` after ``hold``, or why there is none (module docstring)."""
+    """The program flown from ``resume_t_us`` after ``hold``, or why there is none (module docstring).
+
+    Pure, and the same for every agent of a process (they share the mission object): it is computed
+    once per process and hold. Each agent computing it again on the one step-driver thread held
+    every agent's step for the sum (4 × 0.2-0.3 s for the unmapped-obstacle mission), long enough
+    under load for neighbours to time out at the hold.
+    """
+    key = (
+        id(program.mission),
+        program.first_epoch,
+        program.flight.start_t_us,
+        encode_epoch(hold),
+        resume_t_us,
+    )
+    with _REPLANS_LOCK:
+        cached = _REPLANS.get(key)
+    if cached is not None and cached[0] is program.mission:
+        return cached[1]
+    result = _replan(program, hold, resume_t_us)
+    with _REPLANS_LOCK:
+        _REPLANS[key] = (program.mission, result)
+        while len(_REPLANS) > _REPLANS_KEPT:
+            _REPLANS.pop(next(iter(_REPLANS)))
+    return result
+
+
+def _replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> FlightProgram | str:
     mission = program.mission
     if len(hold.leader_of_team) > 1:
         return f"the swarm held split into {len(hold.leader_of_team)} teams; re-planning rejoins no teams"
