@@ -28,15 +28,17 @@ S1 = Path(__file__).parents[3] / "missions" / "paper-s1-diamond.yaml"
 _LAUGHS = 'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n' + "".join(
     f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join([f'*{chr(97 + i)}'] * 9)}]\n" for i in range(8)
 )
-_BOUND_S = 2.0  # the slowest case (just-within) takes 0.75 s here; twice that on a shared host
+# CPU seconds, so that other processes' load does not count: the slowest case (just-within) takes
+# 0.75 s here; the bound leaves room for a slower host.
+_BOUND_S = 2.0
 
 
 def _refusal(path: Path | str, load=load_mission) -> str:
-    """The loader's one-line refusal of ``path``, checked to come within a second."""
-    started = time.perf_counter()
+    """The loader's refusal of ``path``, checked to come within :data:`_BOUND_S` of CPU time."""
+    started = time.process_time()
     with pytest.raises(UserError) as caught:
         load(path)
-    assert time.perf_counter() - started < _BOUND_S
+    assert time.process_time() - started < _BOUND_S
     message = str(caught.value)
     assert message.startswith(str(path))
     return message
