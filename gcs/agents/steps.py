@@ -278,6 +278,7 @@ class FlightSteps:
         self._moving: MovingOffsets | None = None
         self._offsets: dict[int, tuple[float, float, float]] = {}
         self._reference: ReferenceSample | None = None
+        self._heading: float | None = None  # the formation frame's heading this step (rotate_with_heading)
         self._profile = steps.profile
         self._angle_boost = agent.prepared is not None and agent.prepared.angle_boost
         self._heartbeats_at_arm = steps.heartbeats_at_arm
@@ -357,6 +358,8 @@ class FlightSteps:
                     channel.publish_epoch(self._coming[0])
         else:
             self._moving, self._offsets, self._reference = None, hold.offsets_m, hold.reference_at(t_us)
+        # Under rotate_with_heading the frame turns with the path; a hold keeps the heading it began at.
+        self._heading = program.formation_heading_at(t_us if hold is None else hold.t_us)
         airborne = StateFlags.AIRBORNE if agent.pos_enu[2] > 0.2 else StateFlags.NONE
         holding = StateFlags.HOLDING if hold is not None or self._coming is not None else StateFlags.NONE
         agent.publish_state(channel, t_ms, epoch, self._flags | airborne | holding)
@@ -397,7 +400,7 @@ class FlightSteps:
             ],
             self._reference,
             config=self._config,
-            yaw_setpoint_rad=self._yaw_rad,
+            yaw_setpoint_rad=self._yaw_rad if self._heading is None else self._heading,
             hops_to_leader=hops[own],
         )
         agent.acc_feed = output.feed_forward_enu_mps2

@@ -114,6 +114,4 @@ class ClockSync:
         """The vehicle stamp that maps to ``swarm_us`` (the inverse of :meth:`to_swarm_us`)."""
         if not self.known:
             raise ValueError("no sample of this vehicle's clock yet")
-        return round(
-            (swarm_us - self._offset_us + self._slope * self._anchor_stamp_us) / (1.0 + self._slope)
-        )
+        return round((swarm_us - self._offset_us + self._slope * self._anchor_stamp_us) / (1.0 + self._slope))

@@ -253,7 +253,8 @@ def formation_errors(
     Args:
         track: logged positions and yaw.
         epochs: the formation epochs, sorted by time.
-        rotate_with_heading: rotate offsets by the leader's yaw (Eq. 25) or keep them fixed in ENU.
+        rotate_with_heading: rotate fixed offsets by the leader's yaw (Eq. 25) or keep them in ENU;
+            an epoch's slot track is used as it is.
     """
     index = epoch_index_at(epochs, track.t_s)
     error = np.full(track.pos_enu_m.shape, np.nan)
@@ -267,9 +268,11 @@ def formation_errors(
                 continue
             row, lead = track.row(sysid), track.row(leader)
             offset = epoch.offsets_at(sysid, track.t_s[samples])
+            # A slot track is in the mission frame already (an obstacle plan's, or a formation the
+            # program turns with the path): only fixed formation-frame offsets turn with the yaw.
             slot = (
                 np.einsum("kij,kj->ki", rotation_z(track.yaw_rad[lead, samples]), offset)
-                if rotate_with_heading
+                if rotate_with_heading and epoch.offsets_track is None
                 else offset
             )
             error[row, samples] = track.pos_enu_m[row, samples] - track.pos_enu_m[lead, samples] - slot

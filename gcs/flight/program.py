@@ -11,8 +11,11 @@ Pure: every agent derives the same program from the same inputs.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 from dataclasses import dataclass
 
+from gcs.core.path_heading import PathHeading, rotated_offsets
 from gcs.core.plan import Plan
 from gcs.core.reference import ReferenceSample
 from gcs.flight.plan import FlightPlan, flight_plan
@@ -57,6 +60,31 @@ class FlightProgram:
     schedule: PhaseSchedule | None
     first_epoch: int
     start_cause: str | None = None
+
+    @functools.cached_property
+    def _path_heading(self) -> PathHeading | None:
+        """The formation frame's heading along the path, when it turns with it and no obstacle plan
+        does so already (the planner's slots come in the path's frame)."""
+        if not self.mission.rotate_with_heading or self.schedule is not None:
+            return None
+        leader = self.mission.vehicle(self.mission.leader_ids()[0])
+        offsets = self.mission.formation_offsets()
+        radius_m = max((math.hypot(o[0], o[1]) for o in offsets.values()), default=0.0)
+        speed_mps = self.mission.reference.cruise_speed_mps
+        return PathHeading(
+            self.flight.cruise.sample,
+            self.flight.start_t_us / 1e6,
+            self.flight.land_t_us / 1e6,
+            math.radians(leader.initial_yaw_deg),
+            max_rate_rad_s=speed_mps / radius_m if radius_m > 0 else math.inf,
+        )
+
+    def formation_heading_at(self, t_us: int) -> float | None:
+        """The heading (rad, paper convention) the formation frame and the vehicles' yaw follow at
+        ``t_us`` under ``rotate_with_heading`` without an obstacle plan (:mod:`gcs.core.path_heading`);
+        None when the offsets are flown as the program gives them."""
+        heading = self._path_heading
+        return None if heading is None else heading.at(t_us / 1e6)
 
     @classmethod
     def build(
@@ -109,12 +137,36 @@ class FlightProgram:
         return self.flight.start_t_us if self.schedule is None else self.schedule.switch_t_us[index]
 
     def offsets_at(self, number: int, t_us: int) -> MovingOffsets | None:
-        """The moving offsets of epoch ``number`` at ``t_us`` (None: the epoch's fixed offsets)."""
-        return None if self.schedule is None else self.schedule.offsets_at(number - self.first_epoch, t_us)
+        """The moving offsets of epoch ``number`` at ``t_us`` (None: the epoch's fixed offsets).
 
-    def offsets_track(self, number: int) -> dict | None:
+        With an obstacle plan, its phase's; under ``rotate_with_heading`` without one, the
+        formation-frame offsets turned with the path (:mod:`gcs.core.path_heading`).
+        """
+        if self.schedule is not None:
+            return self.schedule.offsets_at(number - self.first_epoch, t_us)
+        heading = self._path_heading
+        if heading is None:
+            return None
+        t_s = t_us / 1e6
+        return MovingOffsets(
+            *rotated_offsets(self.epoch(number).offsets_enu_m, heading.at(t_s), *heading.rate_at(t_s))
+        )
+
+    def offsets_track(self, number: int, sample_us: int = 200_000) -> dict | None:
         """The slots of epoch ``number`` as they move once formed, for ``epochs.jsonl`` (or None)."""
-        return None if self.schedule is None else self.schedule.offsets_track(number - self.first_epoch)
+        if self.schedule is not None:
+            return self.schedule.offsets_track(number - self.first_epoch)
+        if self._path_heading is None:
+            return None
+        times = range(self.flight.start_t_us, self.flight.land_t_us + 1, sample_us)
+        samples = [self.offsets_at(number, t_us) for t_us in times]
+        return {
+            "t_s": [t_us / 1e6 for t_us in times],
+            "offsets_enu_m": {
+                str(k): [list(s.offsets_m[k]) for s in samples if s is not None]
+                for k in sorted(self.mission.system_ids())
+            },
+        }
 
     def number_at(self, t_us: int) -> int:
         """The number of the program's epoch in force at step ``t_us`` (its first before the start)."""
