@@ -72,6 +72,12 @@ def register(subparsers: Any) -> None:
         help="lockstep: wall-clock seconds to wait for missing setpoints before advancing (default 0.5)",
     )
     parser.add_argument(
+        "--wait-for-clients",
+        action="store_true",
+        help="start simulated time only once every vehicle has had a client (a GCS whose agents take "
+        "different times to connect then finds every vehicle at the same time)",
+    )
+    parser.add_argument(
         "--silence",
         action="append",
         type=_silence_spec,
@@ -152,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
         control_period_us=args.control_period_us,
         seed=args.seed,
         silence=dict(args.silence),
+        wait_for_clients=args.wait_for_clients,
     )
     stop_requested = False
 

@@ -54,6 +54,7 @@ def build_simulator(
     seed: int = 0,
     wall_s: WallClock = monotonic_s,
     silence: Mapping[int, int] | None = None,
+    wait_for_clients: bool = False,
 ) -> Simulator:
     """A simulator of ``count`` vehicles, sockets open, not yet started.
 
@@ -75,6 +76,8 @@ def build_simulator(
         silence: system id → simulated time in µs from which that vehicle sends nothing and
             ignores what it receives (a dead radio; its physics keeps running, and it does not
             gate the lockstep clock).
+        wait_for_clients: simulated time starts once every vehicle has had a client
+            (:class:`sitl.simulator.Simulator`).
 
     Raises:
         UserError: a bad world file, a refused option, a port that cannot be opened, or a
@@ -88,4 +91,13 @@ def build_simulator(
         ports = conventional_ports(count, bind_address, tcp_base_port, udp_base_port)
     home = frames.GeoPoint(world.home.lat_deg, world.home.lon_deg, world.home.alt_m)
     pacer = make_pacer(clock, speedup, grace_s, wall_s)
-    return Simulator(fleet, ports, pacer, control_period_us, home, silence=silence, clock_s=wall_s)
+    return Simulator(
+        fleet,
+        ports,
+        pacer,
+        control_period_us,
+        home,
+        silence=silence,
+        clock_s=wall_s,
+        wait_for_clients=wait_for_clients,
+    )

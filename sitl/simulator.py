@@ -101,6 +101,10 @@ class Simulator:
         rates_hz: default stream rates by message name.
         silence: system id → simulated time (µs) from which that vehicle is silent.
         clock_s: the wall clock of the sockets' housekeeping (UDP peer expiry, accept pauses).
+        wait_for_clients: simulated time starts only once every vehicle has had a client (TCP or
+            UDP): a GCS whose agents start one process each (seconds of imports apiece on a busy
+            machine) then finds the same simulated time when they are all there, so a lockstep
+            run starts at the same step however long they took.
 
     Raises:
         UserError: a port cannot be opened (the message names the vehicle and the address), or
@@ -118,6 +122,7 @@ class Simulator:
         rates_hz: Mapping[str, float] = DEFAULT_MESSAGE_RATES_HZ,
         silence: Mapping[int, int] | None = None,
         clock_s: WallClock = monotonic_s,
+        wait_for_clients: bool = False,
     ) -> None:
         if len(ports) != fleet.count:
             raise ValueError(f"{len(ports)} port entries for {fleet.count} vehicles")
@@ -128,6 +133,7 @@ class Simulator:
             )
         if control_period_us <= 0:
             raise UserError(f"the control period must be positive, got {control_period_us} µs.")
+        self._waiting_for_clients = wait_for_clients
         self._silence_at_us = _silence_by_index(silence or {}, fleet.count)
         self._silent: set[int] = set()
         self.fleet = fleet
@@ -221,6 +227,14 @@ class Simulator:
         Returns:
             True when simulated time advanced.
         """
+        if self._waiting_for_clients:  # the pacer anchors its clock at its first call, after this
+            self._waiting_for_clients = any(
+                t.client_count == 0 and t.udp_peer_count == 0 for t in self.transports
+            )
+            if self._waiting_for_clients:
+                dispatch(self._selector, _MAX_POLL_S)
+                self._flush_replies()
+                return False
         t_us = self.fleet.time_us
         delay = self._pacer.delay_s(t_us, self._gating, self.all_answered())
         if delay > 0.0:

@@ -71,6 +71,10 @@ class SitlProcess:
             # short enough that a wait (no telemetry meanwhile) never reads as a lost link.
             "--grace-s", repr(mission.safety.link_loss_timeout_s / 2.0),
         ]  # fmt: skip
+        if timing.clock == "lockstep":
+            # Every agent's preflight then starts at simulated time 0, whenever its process got
+            # there: the nominal start is met however slowly a busy machine starts agent processes.
+            command.append("--wait-for-clients")
         for sysid, silent_at_s in sorted(mission.silences().items()):
             command += ["--silence", f"{sysid}@{silent_at_s!r}"]
         log_path = out_dir / "sitl.log"
