@@ -270,11 +270,14 @@ class Safety(Section):
         neighbour_max_age_s: oldest neighbour state a real-time agent still uses.
         max_touchdown_speed_mps: an autopilot's report of hitting the ground faster than this
             (ArduPilot SITL's "SIM Hit ground at X m/s") counts as a collision.
+        max_formation_error_m: once a formation has formed, no follower may stray farther than this
+            from its slot (the run's verdict, judged from the logs); the default is half the default
+            minimum separation.
         hold_s: how long the swarm holds in the air, once an unmapped obstacle blocks its flight,
             before it lands where it is (time for an operator to see the report).
 
     Ranges: separation and margin up to 100 m, timeouts and ages up to 60 s, the hold up to an
-    hour, the touchdown speed up to 30 m/s.
+    hour, the touchdown speed up to 30 m/s, the formation error up to 100 m.
     """
 
     min_separation_m: Annotated[float, Field(gt=0.0, le=100.0)] = 1.0
@@ -286,6 +289,7 @@ class Safety(Section):
     neighbour_max_age_s: Annotated[float, Field(gt=0.0, le=60.0)] = 0.5
     hold_s: Timeout = 5.0
     max_touchdown_speed_mps: Speed = 1.5
+    max_formation_error_m: Annotated[float, Field(gt=0.0, le=100.0)] = 0.5
 
 
 class Timing(Section):

@@ -9,11 +9,13 @@ pair) and the time (seconds of the run's clock, as in ``metrics.json``):
 - separation: no two vehicles nearer than ``safety.min_separation_m``;
 - collisions: none reported by the vehicles;
 - goal: the leader ends within ``reference.acceptance_radius_m`` of it;
-- formation: every epoch the mission flies converged (largest follower error below the metrics'
+- formation (its bound ``safety.max_formation_error_m``: half the default minimum separation, so
+  two neighbours each that far off their slots, towards each other, would use up 1 m; the paper's
+  missions stay below 0.1 m once formed): every epoch the mission flies converged (largest follower error below the metrics'
   threshold, held for their hold time), except the intermediate stages of a staged transition and
   epochs replaced within :data:`SHORTEST_SETTLED_EPOCH_S`, which are steps of a change and are
   judged by separation and clearance alone; and once
-  converged, no follower strayed farther than :data:`FORMATION_BOUND_M` from its slot.
+  converged, no follower strayed farther than ``safety.max_formation_error_m`` from its slot.
 
 Pure: no files, no clocks. The supervisor's ``_judge`` calls it after ``process_run``.
 """
@@ -23,13 +25,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from protocols.mission import Mission
-
-FORMATION_BOUND_M = 0.5
-"""Largest follower error allowed once a formation has formed, metres (the default; the schema
-field it stands for is ``safety.max_formation_error_m``). Half the schema's default minimum
-separation: two neighbours each this far off their slots, towards each other, would use up a 1 m
-separation. The paper's missions stay below 0.1 m once formed (S1 0.098 m, S3 0.099 m), a 1 m/s
-gust moves S2 by 0.05 m; a formation pointed the wrong way (12 m) or ringing at ±0.7 m is caught."""
 
 _STAGE = " stage "  # the planner's name of an intermediate stage ("line stage 1/2")
 SHORTEST_SETTLED_EPOCH_S = 5.0
@@ -52,7 +47,7 @@ def judge(metrics: Mapping[str, object], mission: Mission) -> list[str]:
         *_clearance(metrics, mission, names),
         *_separation(metrics, mission, names),
         *_goal(metrics, mission, names),
-        *_formation(metrics, names),
+        *_formation(metrics, names, mission.safety.max_formation_error_m),
     ]
 
 
@@ -126,7 +121,7 @@ def _goal(metrics: Mapping, mission: Mission, names: Mapping[int, str]) -> list[
     ]
 
 
-def _formation(metrics: Mapping, names: Mapping[int, str]) -> list[str]:
+def _formation(metrics: Mapping, names: Mapping[int, str], bound_m: float) -> list[str]:
     formation = metrics.get("formation") or {}
     threshold = formation.get("threshold_m", 0.1)
     reasons = []
@@ -145,10 +140,10 @@ def _formation(metrics: Mapping, names: Mapping[int, str]) -> list[str]:
                 f"t={e.get('steady_peak_t_s', 0.0):.2f} s"
             )
             reasons.append(f"formation: {label} never converged to within {threshold:g} m{how}")
-        elif e.get("steady_peak_m") is not None and e["steady_peak_m"] > FORMATION_BOUND_M:
+        elif e.get("steady_peak_m") is not None and e["steady_peak_m"] > bound_m:
             reasons.append(
                 f"formation: in {label}, once formed, {_name(names, e.get('steady_peak_sysid'))} was "
                 f"{e['steady_peak_m']:.2f} m from its slot at t={e.get('steady_peak_t_s', 0.0):.2f} s, "
-                f"beyond the formation bound {FORMATION_BOUND_M:g} m"
+                f"beyond safety.max_formation_error_m {bound_m:g} m"
             )
     return reasons

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.run.verdict import FORMATION_BOUND_M, judge
+from gcs.run.verdict import judge
 from protocols.mission import Mission, load_mission
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
@@ -120,12 +120,12 @@ def test_a_formed_formation_beyond_the_bound_fails_and_stages_are_not_held_to_co
     epochs = [
         _epoch(0, "diamond", 5.0, 12.0),
         _epoch(1, "line stage 1/2", 12.0, 17.0, converged_at_s=None, steady_peak_m=3.0),
-        _epoch(2, "line", 17.0, 49.0, steady_peak_m=FORMATION_BOUND_M + 0.2, steady_peak_t_s=40.0),
+        _epoch(2, "line", 17.0, 49.0, steady_peak_m=0.5 + 0.2, steady_peak_t_s=40.0),
     ]
     (reason,) = judge(_with(epochs=epochs), case2)
     assert reason == (
         "formation: in epoch 2 (line, 17.00 to 49.00 s), once formed, F2 (system id 2) was 0.70 m from "
-        "its slot at t=40.00 s, beyond the formation bound 0.5 m"
+        "its slot at t=40.00 s, beyond safety.max_formation_error_m 0.5 m"
     )
 
 
