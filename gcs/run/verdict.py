@@ -9,13 +9,13 @@ pair) and the time (seconds of the run's clock, as in ``metrics.json``):
 - separation: no two vehicles nearer than ``safety.min_separation_m``;
 - collisions: none reported by the vehicles;
 - goal: the leader ends within ``reference.acceptance_radius_m`` of it;
-- formation (its bound ``safety.max_formation_error_m``: half the default minimum separation, so
-  two neighbours each that far off their slots, towards each other, would use up 1 m; the paper's
-  missions stay below 0.1 m once formed): every epoch the mission flies converged (largest follower error below the metrics'
+- formation: every epoch the mission flies converged (largest follower error below the metrics'
   threshold, held for their hold time), except the intermediate stages of a staged transition and
   epochs replaced within :data:`SHORTEST_SETTLED_EPOCH_S`, which are steps of a change and are
-  judged by separation and clearance alone; and once
-  converged, no follower strayed farther than ``safety.max_formation_error_m`` from its slot.
+  judged by separation and clearance alone; and once converged, no follower strayed farther than
+  ``safety.max_formation_error_m`` from its slot (default half the default minimum separation: two
+  neighbours each that far off their slots, towards each other, would use up 1 m; the paper's
+  missions stay below 0.1 m once formed).
 
 Pure: no files, no clocks. The supervisor's ``_judge`` calls it after ``process_run``.
 """
