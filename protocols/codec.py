@@ -495,9 +495,9 @@ def decode_epoch(payload: bytes) -> FormationEpoch:
 
 @dataclass(frozen=True)
 class StandingPosition:
-    """Where a vehicle stands before the flight, as its autopilot reports it (WGS84).
+    """Where a vehicle stands before the flight, as its autopilot reports it (GLOBAL_POSITION_INT).
 
-    The first leader's is the default anchor of the mission frame: its home minus its start
+    The first leader's is the default anchor of the mission frame: that point minus its start
     position is the frame's origin, so every agent computes the same origin from it.
 
     Attributes:

@@ -346,9 +346,10 @@ class Agent:
     def _anchor(self, router: Router, channel: NeighbourChannel, profile: AutopilotProfile) -> None:
         """Place the vehicle's local frame in the mission frame and check it stands at its start.
 
-        The mission frame's origin is the mission's ``frame.origin``, else the first leader's home
-        minus its start position (announced by the leader's agent on the channel: every agent
-        derives the same origin from it). The built-in SITL's local frame is the mission frame.
+        The mission frame's origin is the mission's ``frame.origin``, else where the first leader
+        stands (its GLOBAL_POSITION_INT at preflight, announced by its agent on the channel) minus
+        its start position: every agent derives the same origin from it. The built-in SITL's local
+        frame is the mission frame.
 
         Raises:
             PreflightError: no origin within the preflight timeout, or the vehicle stands farther
@@ -673,32 +674,31 @@ class Agent:
             try:
                 return channel.wait_for_step(t_us, 0.0)
             except StepTimeoutError as error:
-                raise FlightEnded(
-                    "neighbour_lost",
-                    f"{self.name}: neighbours {sorted(error.missing)} sent no state for "
-                    f"t={t_us / 1e6:.2f} s within {timeout_s:g} s; landing",
-                    tuple(sorted(error.missing)),
-                ) from None
+                raise self._neighbours_missing(error, f"sent no state for t={t_us / 1e6:.2f} s") from None
         # Real time: every neighbour's newest state, its age judged on the swarm clock (states carry
-        # swarm time); one older than the age limit is still used (extrapolated at most 0.25 s by
-        # _neighbour_input) until the link-loss timeout, so a late neighbour slows nobody down and
-        # a follower never finds itself with no neighbour at all.
-        usable: dict[int, NeighbourState] = {}
+        # swarm time, and are extrapolated to the step by _neighbour_input). The ones within
+        # safety.neighbour_max_age_s are used; when none is, the older ones still alive are (a
+        # follower never finds itself without neighbours); silent past the link-loss timeout, lost.
+        fresh: dict[int, NeighbourState] = {}
+        alive: dict[int, NeighbourState] = {}
         silent = []
-        timeout_us = timeout_s * 1e6
+        timeout_us, max_age_us = timeout_s * 1e6, self.mission.safety.neighbour_max_age_s * 1e6
         for sysid in sorted(channel.neighbours):
             entry = channel.latest(sysid)
-            if entry is None or t_us - entry[0].t_us > timeout_us:
+            age_us = None if entry is None else t_us - entry[0].t_us
+            if age_us is None or age_us > timeout_us:
                 silent.append(sysid)
             else:
-                usable[sysid] = entry[0]
+                alive[sysid] = entry[0]
+                if age_us <= max_age_us:
+                    fresh[sysid] = entry[0]
         if silent:
             raise FlightEnded(
                 "neighbour_lost",
                 f"{self.name}: neighbours {silent} sent no state for {timeout_s:g} s; landing",
                 tuple(silent),
             )
-        return usable
+        return fresh or alive
 
     def check_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None:
         """Check that every neighbour has published a state of step ``t_us`` or later.
@@ -707,16 +707,20 @@ class Agent:
         step we wait for; "reached" rather than "published exactly" cannot deadlock on that. Never
         waits, like :meth:`_neighbour_states`.
         """
-        timeout_s = self.mission.safety.link_loss_timeout_s
         try:
             channel.wait_for_step_reached(t_us, 0.0)
         except StepTimeoutError as error:
-            raise FlightEnded(
-                "neighbour_lost",
-                f"{self.name}: neighbours {sorted(error.missing)} did not reach t={t_us / 1e6:.2f} s "
-                f"within {timeout_s:g} s; landing",
-                tuple(sorted(error.missing)),
-            ) from None
+            raise self._neighbours_missing(error, f"did not reach t={t_us / 1e6:.2f} s") from None
+
+    def _neighbours_missing(self, error: StepTimeoutError, what: str) -> FlightEnded:
+        """The end of a lockstep flight whose neighbours' states of a step did not come in time."""
+        missing = tuple(sorted(error.missing))
+        timeout_s = self.mission.safety.link_loss_timeout_s
+        return FlightEnded(
+            "neighbour_lost",
+            f"{self.name}: neighbours {list(missing)} {what} within {timeout_s:g} s; landing",
+            missing,
+        )
 
     def _land(self, router: Router) -> bool:
         """Switch to LAND and wait (wall clock) for the vehicle to disarm; True once it has."""

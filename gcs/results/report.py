@@ -33,7 +33,8 @@ distances in metres, energy in newton-seconds:
   disarmed after its flight (its first disarmed HEARTBEAT after the last armed one), or the last
   logged time when a vehicle never disarmed (how long a log runs on after that depends on when
   its agent stopped reading, which a loaded machine changes);
-  ``liftoff_s``: first time a vehicle is 0.2 m above its first logged height;
+  ``liftoff_s``: first time a vehicle is 0.2 m above its height at the ``takeoff`` phase (its first
+  logged height without one);
   ``flight_end_s``: start of the ``land`` phase, or the last logged time; ``hold_s``: start of
   the ``hold`` phase (null when the swarm never held).
 * ``formation``: ``threshold_m`` (0.1) and ``hold_s`` (2): an epoch has settled (converged) at the

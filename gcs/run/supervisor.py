@@ -352,7 +352,7 @@ class Supervisor:
                     GeoPoint(stand.lat_deg, stand.lon_deg, stand.alt_m),
                 )
             else:
-                raise UserError(
+                raise MissionFailedError(
                     f"the leader (vehicle {leader}) never said where it stands: "
                     "the mission frame has no origin"
                 )
