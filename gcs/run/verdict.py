@@ -129,8 +129,9 @@ def _formation(metrics: Mapping, names: Mapping[int, str], bound_m: float) -> li
     for k, e in enumerate(epochs):
         label = f"epoch {e['epoch']} ({e['formation']}, {e['start_s']:.2f} to {e['end_s']:.2f} s)"
         brief = k + 1 < len(epochs) and e["end_s"] - e["start_s"] < SHORTEST_SETTLED_EPOCH_S
-        if _STAGE in e["formation"] or brief:
-            continue
+        followers = sum(len(members) - 1 for members in (e.get("teams") or {}).values())
+        if _STAGE in e["formation"] or brief or (e.get("teams") is not None and followers == 0):
+            continue  # a step of a change, or teams of one vehicle each: no formation to hold
         if e.get("converged_at_s") is None:
             worst = e.get("steady_peak_m")
             how = (

@@ -384,8 +384,11 @@ def test_an_arm_refused_after_preflight_fails_the_run_with_ardupilots_own_words(
     mission = _write(tmp_path, swarm, _one_leg_mission(vehicle, "ardupilot-late-refusal"))
     outcome: dict[str, Any] = {}
     flight = threading.Thread(target=lambda: outcome.setdefault("run", _try_fly(mission, tmp_path / "run")))
-    flight.start()
+    # The second station listens before the GCS starts, so it sees the first GUIDED heartbeat at
+    # once: the GCS arms a second or more after it (two GUIDED heartbeats, then the start).
     monitor = mavutil.mavlink_connection(vehicle.monitor_connection, source_system=254, source_component=192)
+    assert monitor.wait_heartbeat(timeout=10) is not None
+    flight.start()
     try:
         deadline = time.monotonic() + 150.0
         while time.monotonic() < deadline and flight.is_alive():

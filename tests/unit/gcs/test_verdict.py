@@ -139,3 +139,11 @@ def test_an_epoch_replaced_within_a_transition_is_not_held_to_convergence(case2:
     last = [*epochs[:2], _epoch(2, "diamond", 43.52, 46.0, converged_at_s=None)]
     (reason,) = judge(_with(epochs=last), case2)
     assert reason.startswith("formation: epoch 2 (diamond, 43.52 to 46.00 s) never converged")
+
+
+def test_a_vehicle_flying_alone_has_no_formation_to_converge(case2: Mission) -> None:
+    """One vehicle (or teams of one): no follower error exists, so 'never converged' is no breach."""
+    alone = _epoch(0, "single", 5.0, 40.0, converged_at_s=None, steady_peak_m=None, teams={"0": [1]})
+    assert not any("formation" in r for r in judge({"epochs": [alone]}, case2))
+    pair = _epoch(0, "pair", 5.0, 40.0, converged_at_s=None, steady_peak_m=None, teams={"0": [1, 2]})
+    assert any("never converged" in r for r in judge({"epochs": [pair]}, case2))
