@@ -63,7 +63,7 @@ from gcs.vehicle.preflight import (
 )
 from gcs.vehicle.profiles import AutopilotProfile
 from gcs.vehicle.router import CommandError, LinkTimeoutError, Router
-from gcs.vehicle.view import VehicleView, frame_origin, swarm_clock_us
+from gcs.vehicle.view import VehicleView, mission_origin, swarm_clock_us
 from protocols.codec import FormationEpoch, NeighbourState, Role, StandingPosition, StateFlags
 from protocols.errors import UserError
 from protocols.frames import (
@@ -379,14 +379,11 @@ class Agent:
             )
 
     def _mission_origin(self, router: Router, channel: NeighbourChannel) -> GeoPoint:
-        """The mission frame's geodetic origin (see :meth:`_anchor`)."""
+        """The mission frame's geodetic origin (see :meth:`_anchor`), waiting for the leader's stand."""
         mission = self.mission
-        setting = mission.frame.origin
-        if setting is not None:
-            return GeoPoint(setting.lat_deg, setting.lon_deg, setting.alt_m)
         leader = mission.leader_ids()[0]
         deadline_s = self.clock_s() + self.settings.preflight_timeout_s
-        while (stand := channel.stand_of(leader)) is None:
+        while (origin := mission_origin(mission, channel.stand_of(leader))) is None:
             self._publish_stand(channel)
             if self.clock_s() > deadline_s:
                 raise PreflightError(
@@ -395,11 +392,7 @@ class Agent:
                     "(or give frame.origin in the mission)"
                 )
             self._pump(router)
-        return frame_origin(
-            None,
-            mission.vehicle(leader).initial_position_m,
-            GeoPoint(stand.lat_deg, stand.lon_deg, stand.alt_m),
-        )
+        return origin
 
     def _publish_stand(self, channel: NeighbourChannel) -> None:
         """Announce where the vehicle stands (its global position), if it has reported one."""

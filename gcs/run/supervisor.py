@@ -42,10 +42,11 @@ from gcs.results.run_info import RunInfo, write_outcomes, write_run_info
 from gcs.run.sitl_process import SitlProcess
 from gcs.run.timeline import Timeline
 from gcs.run.verdict import judge
-from gcs.vehicle.view import frame_origin, wall_minus_monotonic_us
+from gcs.vehicle.preflight import declared_profile
+from gcs.vehicle.profiles import BUILTIN_SITL
+from gcs.vehicle.view import mission_origin, wall_minus_monotonic_us
 from protocols.codec import FormationEpoch
 from protocols.errors import MissionFailedError, UserError
-from protocols.frames import GeoPoint
 from protocols.mavlink_profile import GCS_SYSTEM_ID
 from protocols.mission import load_mission
 from protocols.mission_models import SITL
@@ -330,33 +331,19 @@ class Supervisor:
         frame from its GLOBAL_POSITION_INT, whatever the agents believed in flight.
         """
         mission = self.mission
-        builtin = {
-            v.system_id
-            for v in mission.vehicles
-            if (v.autopilot or mission.autopilot.kind) == "builtin_sitl"
-            or (v.connection == SITL and (v.autopilot or mission.autopilot.kind) == "auto")
-        }
+        declared = {sysid: declared_profile(mission, sysid) for sysid in self.sysids}
+        builtin = {sysid for sysid, profile in declared.items() if profile is BUILTIN_SITL}
         everything_builtin = builtin == set(self.sysids)
         lockstep = mission.timing.clock == "lockstep"
         origin = None
         if not everything_builtin:
             leader = mission.leader_ids()[0]
-            stand = channel.stand_of(leader)
-            setting = mission.frame.origin
-            if setting is not None:
-                origin = GeoPoint(setting.lat_deg, setting.lon_deg, setting.alt_m)
-            elif stand is not None:
-                origin = frame_origin(
-                    None,
-                    mission.vehicle(leader).initial_position_m,
-                    GeoPoint(stand.lat_deg, stand.lon_deg, stand.alt_m),
-                )
-            else:
+            origin = mission_origin(mission, channel.stand_of(leader))
+            if origin is None:
                 raise MissionFailedError(
                     f"the leader (vehicle {leader}) never said where it stands: "
                     "the mission frame has no origin"
                 )
-        kinds = {v.system_id: v.autopilot or mission.autopilot.kind for v in mission.vehicles}
         return RunInfo(
             clock="vehicle" if lockstep else "gcs",
             tlog_minus_swarm_us=None if lockstep else wall_minus_monotonic_us(),
@@ -364,11 +351,7 @@ class Supervisor:
             positions="local" if everything_builtin else "global",
             origin=origin,
             energy="rotor_pwm" if everything_builtin else None,
-            autopilots={
-                sysid: "builtin_sitl" if sysid in builtin else kind
-                for sysid, kind in kinds.items()
-                if sysid in builtin or kind != "auto"
-            },
+            autopilots={sysid: profile.kind for sysid, profile in declared.items() if profile is not None},
         )
 
     def _latest_states(self, channel: NeighbourChannel) -> dict:

@@ -69,14 +69,21 @@ def _quote(view: VehicleView, since: int, *prefixes: str) -> str:
     return f' (the autopilot said: "{"; ".join(texts[-3:])}")' if texts else ""
 
 
-def resolve_profile(router: Router, mission: Mission, sysid: int, name: str) -> AutopilotProfile:
-    """The vehicle's autopilot profile: the mission's choice, else its HEARTBEAT and AUTOPILOT_VERSION."""
+def declared_profile(mission: Mission, sysid: int) -> AutopilotProfile | None:
+    """The profile the mission file fixes for a vehicle (its ``autopilot``, the mission's
+    ``autopilot.kind``, or ``connection: sitl``), or None when it must be detected on the link."""
     vehicle = mission.vehicle(sysid)
     kind = vehicle.autopilot or mission.autopilot.kind
     if kind != "auto":
         return PROFILES[kind]
-    if vehicle.connection == SITL:
-        return BUILTIN_SITL
+    return BUILTIN_SITL if vehicle.connection == SITL else None
+
+
+def resolve_profile(router: Router, mission: Mission, sysid: int, name: str) -> AutopilotProfile:
+    """The vehicle's autopilot profile: the mission's choice, else its HEARTBEAT and AUTOPILOT_VERSION."""
+    declared = declared_profile(mission, sysid)
+    if declared is not None:
+        return declared
     autopilot = router.status.autopilot
     is_builtin = False
     if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:

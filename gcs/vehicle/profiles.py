@@ -89,9 +89,7 @@ class AutopilotProfile:
         local_frame_is_mission_frame: LOCAL_POSITION_NED is in the mission frame already (the
             built-in SITL); otherwise it is relative to the vehicle's own EKF origin.
         max_message_rate_hz: fastest stream the autopilot accepts (ArduPilot refuses > 50 Hz).
-        energy: how the log's rotor outputs map to thrust (``rotor_pwm``), None when unknown.
         hover_param: the hover-thrust parameter checked against the vehicle model.
-        failsafe_param: the parameter that says what a GCS loss does, None if none can be set.
         estimator_message: the message whose flags say the estimator has an absolute horizontal
             position (bit 16 in both ArduPilot's EKF_STATUS_REPORT and PX4's ESTIMATOR_STATUS);
             readiness waits for it. ArduPilot passes its pre-arm checks in STABILIZE about 20 s
@@ -104,9 +102,7 @@ class AutopilotProfile:
     stream_before_offboard_s: float = 0.0
     local_frame_is_mission_frame: bool = False
     max_message_rate_hz: float = math.inf
-    energy: str | None = None
     hover_param: str | None = None
-    failsafe_param: str | None = None
     estimator_message: str | None = None
 
     def mode_name(self, custom_mode: int | None) -> str:
@@ -168,7 +164,6 @@ ARDUPILOT = AutopilotProfile(
     land_mode=int(CopterMode.LAND),
     max_message_rate_hz=50.0,
     hover_param="MOT_THST_HOVER",
-    failsafe_param="FS_GCS_ENABLE",
     estimator_message="EKF_STATUS_REPORT",
 )
 BUILTIN_SITL = AutopilotProfile(
@@ -176,14 +171,12 @@ BUILTIN_SITL = AutopilotProfile(
     offboard_mode=int(CopterMode.GUIDED),
     land_mode=int(CopterMode.LAND),
     local_frame_is_mission_frame=True,
-    energy="rotor_pwm",
 )
 PX4 = AutopilotProfile(
     kind="px4",
     offboard_mode=px4_custom_mode(_PX4_MAIN_OFFBOARD),
     land_mode=px4_custom_mode(_PX4_MAIN_AUTO, _PX4_AUTO_LAND),
     stream_before_offboard_s=1.0,
-    failsafe_param="COM_OF_LOSS_T",
     estimator_message="ESTIMATOR_STATUS",
 )
 PROFILES = {profile.kind: profile for profile in (ARDUPILOT, BUILTIN_SITL, PX4)}

@@ -278,19 +278,10 @@ class Router:
             LinkTimeoutError: the vehicle never answered with that parameter (e.g. it has no such
                 parameter: MAVLink has no negative reply for reads).
         """
-        for attempt in range(retries + 1):
-            reply = self.expect("PARAM_VALUE", lambda m: m.param_id == name)
-            self.link.send(
-                mavlink.MAVLink_param_request_read_message(
-                    self.target_system, self.target_component, name.encode("ascii"), -1
-                )
-            )
-            try:
-                return float(self.wait(reply, timeout_s, f"PARAM_VALUE {name}").param_value)
-            except LinkTimeoutError:
-                if attempt == retries:
-                    raise
-        raise AssertionError("unreachable")
+        request = mavlink.MAVLink_param_request_read_message(
+            self.target_system, self.target_component, name.encode("ascii"), -1
+        )
+        return self._param_exchange(name, request, f"PARAM_VALUE {name}", retries, timeout_s)
 
     def set_param(self, name: str, value: float, *, retries: int = 3, timeout_s: float = 1.0) -> float:
         """Set one parameter with PARAM_SET; returns the value the vehicle echoes (now in effect).
@@ -298,19 +289,24 @@ class Router:
         Raises:
             LinkTimeoutError: no PARAM_VALUE echo after all retries.
         """
+        request = mavlink.MAVLink_param_set_message(
+            self.target_system,
+            self.target_component,
+            name.encode("ascii"),
+            float(value),
+            mavlink.MAV_PARAM_TYPE_REAL32,
+        )
+        return self._param_exchange(name, request, f"PARAM_VALUE {name} after PARAM_SET", retries, timeout_s)
+
+    def _param_exchange(
+        self, name: str, request: Message, what: str, retries: int, timeout_s: float
+    ) -> float:
+        """Send ``request`` until a PARAM_VALUE of ``name`` answers it (the reply to reads and sets)."""
         for attempt in range(retries + 1):
             reply = self.expect("PARAM_VALUE", lambda m: m.param_id == name)
-            self.link.send(
-                mavlink.MAVLink_param_set_message(
-                    self.target_system,
-                    self.target_component,
-                    name.encode("ascii"),
-                    float(value),
-                    mavlink.MAV_PARAM_TYPE_REAL32,
-                )
-            )
+            self.link.send(request)
             try:
-                return float(self.wait(reply, timeout_s, f"PARAM_VALUE {name} after PARAM_SET").param_value)
+                return float(self.wait(reply, timeout_s, what).param_value)
             except LinkTimeoutError:
                 if attempt == retries:
                     raise

@@ -25,6 +25,7 @@ import numpy as np
 
 from gcs.core.clock_sync import ClockSync
 from gcs.vehicle.router import Router
+from protocols.codec import StandingPosition
 from protocols.frames import (
     GeoPoint,
     enu_from_ned_floats,
@@ -33,6 +34,7 @@ from protocols.frames import (
     local_ned_from_geodetic,
 )
 from protocols.mavlink_dialect import mavlink
+from protocols.mission import Mission
 
 Vector3 = tuple[float, float, float]
 _PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
@@ -48,14 +50,18 @@ def wall_minus_monotonic_us() -> int:
     return (time.time_ns() - time.monotonic_ns()) // 1000
 
 
-def frame_origin(origin: GeoPoint | None, leader_start_enu_m: Vector3, leader_stand: GeoPoint) -> GeoPoint:
-    """The mission frame's WGS84 origin: the mission's, else the leader's standing point minus its
-    start position, so that the leader stands exactly on its start (one rule for every agent and
-    the supervisor)."""
-    if origin is not None:
-        return origin
-    x, y, z = leader_start_enu_m
-    lat, lon, alt = geodetic_from_local_ned([-y, -x, z], leader_stand).tolist()
+def mission_origin(mission: Mission, leader_stand: StandingPosition | None) -> GeoPoint | None:
+    """The mission frame's WGS84 origin: the mission's ``frame.origin``, else where the first
+    leader stands minus its start position, so that the leader stands exactly on its start (one
+    rule for every agent and the supervisor); None while that is not known yet."""
+    setting = mission.frame.origin
+    if setting is not None:
+        return GeoPoint(setting.lat_deg, setting.lon_deg, setting.alt_m)
+    if leader_stand is None:
+        return None
+    stand = GeoPoint(leader_stand.lat_deg, leader_stand.lon_deg, leader_stand.alt_m)
+    x, y, z = mission.vehicle(mission.leader_ids()[0]).initial_position_m
+    lat, lon, alt = geodetic_from_local_ned([-y, -x, z], stand).tolist()
     return GeoPoint(lat, lon, alt)
 
 
