@@ -91,3 +91,19 @@ def test_prearm_health_and_the_autopilots_words_are_kept() -> None:
     assert view.reasons(since=view.text_mark()) == []
     handlers.deliver(mavlink.MAVLink_sys_status_message(prearm, prearm, prearm, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
     assert view.prearm_ok is True
+
+
+def test_the_default_origin_puts_the_leader_exactly_on_its_start() -> None:
+    from gcs.vehicle.view import mission_origin
+    from protocols.codec import StandingPosition
+    from protocols.frames import local_ned_from_geodetic
+    from protocols.mission import load_mission
+    from tests.scenarios.conftest import MISSIONS
+
+    mission = load_mission(MISSIONS / "paper-s1-diamond.yaml")  # leader L starts at (0, 0, 0)
+    leader = mission.vehicles[0].model_copy(update={"initial_position_m": (2.0, -3.0, 0.0)})
+    moved = mission.model_copy(update={"vehicles": [leader, *mission.vehicles[1:]]})
+    assert mission_origin(moved, None) is None  # not known before the leader says where it stands
+    origin = mission_origin(moved, StandingPosition(1, _ORIGIN.lat_deg, _ORIGIN.lon_deg, _ORIGIN.alt_m))
+    north, east, down = local_ned_from_geodetic([_ORIGIN.lat_deg, _ORIGIN.lon_deg, _ORIGIN.alt_m], origin)
+    assert (east, north, -down) == pytest.approx((2.0, -3.0, 0.0), abs=1e-5)  # the frames' closed-form round trip: micrometres
