@@ -106,4 +106,6 @@ def test_the_default_origin_puts_the_leader_exactly_on_its_start() -> None:
     assert mission_origin(moved, None) is None  # not known before the leader says where it stands
     origin = mission_origin(moved, StandingPosition(1, _ORIGIN.lat_deg, _ORIGIN.lon_deg, _ORIGIN.alt_m))
     north, east, down = local_ned_from_geodetic([_ORIGIN.lat_deg, _ORIGIN.lon_deg, _ORIGIN.alt_m], origin)
-    assert (east, north, -down) == pytest.approx((2.0, -3.0, 0.0), abs=1e-5)  # the frames' closed-form round trip: micrometres
+    assert (east, north, -down) == pytest.approx(
+        (2.0, -3.0, 0.0), abs=1e-5
+    )  # the frames' closed-form round trip: micrometres
