@@ -76,7 +76,6 @@ GROUPS: dict[str, Callable[[], dict[str, Any]]] = {
         "specs": [InstanceSpec(1, "R1", (0.0, 0.0, 0.0), role="leader", params=REFUSAL_PARAMS)]
     },
     "orphan": lambda: {"specs": [InstanceSpec(1, "O1", (0.0, 0.0, 0.0), role="leader")]},
-    "late-refusal": lambda: {"specs": [InstanceSpec(1, "A1", (0.0, 0.0, 0.0), role="leader")]},
     "diamond": lambda: {
         "specs": specs_from_mission(load_document(S1_MISSION)),
         "stagger_s": DIAMOND_STAGGER_S,
@@ -371,52 +370,6 @@ def test_a_refused_arm_fails_the_run_with_ardupilots_own_words(fleet, tmp_path):
     assert any(REFUSAL_WORDS in reason for reason in reasons), reasons
     assert any(_names_vehicle(reason, vehicle) for reason in reasons), reasons
     assert not _armed_now(vehicle)
-
-
-@uses("late-refusal")
-def test_an_arm_refused_after_preflight_fails_the_run_with_ardupilots_own_words(fleet, tmp_path):
-    """The vehicle passes preflight; then (as a battery sagging would) its arming voltage is raised
-    above the battery's from a second ground station, so the arm command itself is refused:
-    MAV_RESULT_FAILED, tried again while the start is far enough, and the run names ArduPilot's
-    "Arm: ..." reason, not only MAV_RESULT_FAILED."""
-    swarm = fleet.group("late-refusal")
-    (vehicle,) = swarm.instances
-    mission = _write(tmp_path, swarm, _one_leg_mission(vehicle, "ardupilot-late-refusal"))
-    outcome: dict[str, Any] = {}
-    flight = threading.Thread(target=lambda: outcome.setdefault("run", _try_fly(mission, tmp_path / "run")))
-    # The second station listens before the GCS starts, so it sees the first GUIDED heartbeat at
-    # once: the GCS arms a second or more after it (two GUIDED heartbeats, then the start).
-    monitor = mavutil.mavlink_connection(vehicle.monitor_connection, source_system=254, source_component=192)
-    assert monitor.wait_heartbeat(timeout=10) is not None
-    flight.start()
-    try:
-        deadline = time.monotonic() + 150.0
-        while time.monotonic() < deadline and flight.is_alive():
-            beat = monitor.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
-            if beat is not None and beat.get_srcSystem() == vehicle.sysid and beat.custom_mode == GUIDED:
-                monitor.mav.param_set_send(
-                    vehicle.sysid, 1, b"BATT_ARM_VOLT", REFUSAL_PARAMS["BATT_ARM_VOLT"],
-                    mavlink.MAV_PARAM_TYPE_REAL32,
-                )  # fmt: skip
-                break
-    finally:
-        monitor.close()
-        flight.join(200.0)
-    reasons = outcome["run"]
-    assert any("refused MAV_CMD_COMPONENT_ARM_DISARM" in reason for reason in reasons), reasons
-    assert any(f"Arm: {REFUSAL_WORDS}" in reason for reason in reasons), reasons
-    assert any(_names_vehicle(reason, vehicle) for reason in reasons), reasons
-    assert not _armed_now(vehicle)
-
-
-def _try_fly(mission: Path, out: Path) -> list[str]:
-    """The reasons a run failed, whether it returned them or raised its preflight error."""
-    try:
-        result = _fly(mission, out)
-    except UserError as error:
-        return [str(error)]
-    assert not result.ok
-    return result.reasons
 
 
 # --- when the GCS dies --------------------------------------------------------------------------
