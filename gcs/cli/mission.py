@@ -13,14 +13,14 @@ def _check(args: argparse.Namespace) -> int:
     """Validate each mission and plan its obstacles; print ``ok``, its summary and the plan's phases,
     or every problem (a mission the planner cannot solve says "no feasible path: ..."). 1 if any failed.
     """
-    from gcs.flight.switching import mission_plan
+    from gcs.flight.takeoff_check import checked_plan
     from protocols.mission import load_mission
 
     failed = False
     for path in args.missions:
         try:
             mission = load_mission(path)
-            plan = mission_plan(mission, str(path))
+            plan = checked_plan(mission, str(path))
         except UserError as error:
             print(error, file=sys.stderr)
             failed = True

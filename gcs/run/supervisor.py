@@ -35,7 +35,7 @@ from gcs.flight.hold import Hold
 from gcs.flight.plan import NOMINAL_START_T_US
 from gcs.flight.program import FlightProgram
 from gcs.flight.replan import replan
-from gcs.flight.switching import mission_plan
+from gcs.flight.takeoff_check import checked_plan
 from gcs.results.process import process_run
 from gcs.results.report import CRUISE_PHASE, EPOCHS_FILENAME, LAND_PHASE, TAKEOFF_PHASE
 from gcs.results.run_info import RunInfo, write_outcomes, write_run_info
@@ -158,8 +158,9 @@ class Supervisor:
         if any(v.connection != SITL for v in self.mission.vehicles):
             # A real autopilot may need its whole readiness timeout (EKF, GPS, pre-arm checks) first.
             self.preflight_timeout_s += self.mission.autopilot.readiness_timeout_s
-        # Planned before anything starts: no feasible path fails the run before anyone arms.
-        self.plan = mission_plan(self.mission, str(self.mission_path))
+        # Planned and take-off checked before anything starts: no feasible path, or take-off lines
+        # that cross, fail the run before anyone arms.
+        self.plan = checked_plan(self.mission, str(self.mission_path))
 
     # --- the run ------------------------------------------------------------------------------
 

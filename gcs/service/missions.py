@@ -13,7 +13,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from gcs.flight.switching import mission_plan
+from gcs.flight.takeoff_check import checked_plan
 from protocols.errors import UserError
 from protocols.mission import load_mission
 
@@ -84,7 +84,7 @@ def check_mission(mission: StagedMission) -> dict:
     """
     try:
         loaded = load_mission(mission.path)
-        plan = mission_plan(loaded, str(mission.path))
+        plan = checked_plan(loaded, str(mission.path))
     except UserError as error:
         return {"ok": False, "errors": mission.shown(str(error)).splitlines()}
     summary = loaded.summary()
