@@ -16,6 +16,7 @@ import numpy as np
 
 from gcs.agents.neighbours import NeighbourChannel
 from gcs.agents.step_driver import StepNeed
+from gcs.core.disturbance import DisturbanceEstimate
 from gcs.core.gains import ControlConfig
 from gcs.core.reference import ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
@@ -279,6 +280,7 @@ class FlightSteps:
         self._offsets: dict[int, tuple[float, float, float]] = {}
         self._reference: ReferenceSample | None = None
         self._heading: float | None = None  # the formation frame's heading this step (rotate_with_heading)
+        self._disturbance: DisturbanceEstimate | None = None  # the wind estimate, carried step to step
         self._profile = steps.profile
         self._angle_boost = agent.prepared is not None and agent.prepared.angle_boost
         self._heartbeats_at_arm = steps.heartbeats_at_arm
@@ -402,7 +404,10 @@ class FlightSteps:
             config=self._config,
             yaw_setpoint_rad=self._yaw_rad if self._heading is None else self._heading,
             hops_to_leader=hops[own],
+            t_s=t_us * 1e-6,
+            disturbance=self._disturbance,
         )
+        self._disturbance = output.disturbance
         agent.acc_feed = output.feed_forward_enu_mps2
         agent.thrust_n = output.thrust_n
         euler = output.euler_rad.tolist()

@@ -113,6 +113,27 @@ class AccelerationLimits:
 
 
 @dataclass(frozen=True)
+class ObserverGains:
+    """Time constants of the observer, both positive (s); see ``gcs.core.disturbance``.
+
+    Attributes:
+        tau_s: τ, the estimate's time constant: it follows a change of wind within ~3τ. Shorter
+            follows gusts better and lets more of the lag model's error through.
+        lag_s: τ_a, the attitude loop's lag as the observer models it.
+        drag_per_s: c, the airframe's linear drag over its mass (1/s); the default is the SITL's
+            (0.1 N per m/s on 0.26 kg). A wrong value leaves ``(c − ĉ) v`` in the estimate, which
+            then lags the vehicle's speed changes by τ, as with no drag model at all.
+    """
+
+    tau_s: float = 0.3
+    lag_s: float = 0.13
+    drag_per_s: float = 0.1 / 0.26
+
+    def __post_init__(self) -> None:
+        _require_positive(self)
+
+
+@dataclass(frozen=True)
 class ControlConfig:
     """Everything a vehicle's control step needs besides states: gains, limits and options.
 
@@ -131,6 +152,8 @@ class ControlConfig:
             coupling (the leader leans towards a lagging formation) at a small path cost.
         rotate_offsets_with_heading: rotate formation-frame offsets by the formation heading (Eq. 25)
             instead of reading them as ENU offsets.
+        observer: time constants of the disturbance observer whose estimate both laws subtract
+            (``gcs.core.disturbance``); None turns it off (no integral action).
     """
 
     thrust: ThrustLimits
@@ -139,6 +162,7 @@ class ControlConfig:
     acceleration: AccelerationLimits = AccelerationLimits()
     leader_neighbour_weight: float = 0.25
     rotate_offsets_with_heading: bool = False
+    observer: ObserverGains | None = ObserverGains()
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.leader_neighbour_weight <= 1.0:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gcs.core.consensus import consensus_target, passes_on_correction
+from gcs.core.disturbance import DisturbanceEstimate, observe, with_command
 from gcs.core.formation import sliding_mode_command
 from gcs.core.gains import AccelerationLimits, ControlConfig
 from gcs.core.position import backstepping_command
@@ -74,9 +75,12 @@ class ControlOutput:
         target: the consensus reference ``(x̄ᵢᵈ, v̄ᵢᵈ, āᵢᵈ)`` the vehicle tracked this step.
         law: the control law used.
         feed_forward_enu_mps2: what to publish as ``acc_enu_mps2`` for the downstream neighbours'
-            feed-forward: the achieved command ``acc_cmd_enu_mps2`` of a leader and of a follower
-            near it, the acceleration it fed forward itself (``target.acc_enu_mps2``) of a
-            follower farther away (see :func:`gcs.core.consensus.passes_on_correction`).
+            feed-forward: the acceleration a leader and a follower near it fly, its achieved
+            command plus the disturbance it compensates (``acc_cmd_enu_mps2 + d̂``: the wind's
+            share is each vehicle's own to compensate), the acceleration it fed forward itself
+            (``target.acc_enu_mps2``) of a follower farther away (see
+            :func:`gcs.core.consensus.passes_on_correction`).
+        disturbance: the disturbance observer's state after this step, for the next one.
     """
 
     euler_rad: FloatArray
@@ -85,6 +89,7 @@ class ControlOutput:
     target: ReferenceSample
     law: ControlLaw
     feed_forward_enu_mps2: FloatArray
+    disturbance: DisturbanceEstimate
 
 
 def limit_acceleration(acc_enu_mps2: ArrayLike, limits: AccelerationLimits) -> FloatArray:
@@ -120,6 +125,8 @@ def control_step(
     yaw_setpoint_rad: float = 0.0,
     formation_heading_rad: float = 0.0,
     hops_to_leader: int = 1,
+    t_s: float | None = None,
+    disturbance: DisturbanceEstimate | None = None,
 ) -> ControlOutput:
     """Compute one vehicle's setpoint for this control period.
 
@@ -140,6 +147,11 @@ def control_step(
         hops_to_leader: this vehicle's hops to its leader in the neighbour graph
             (:func:`gcs.core.consensus.leader_hops`); decides what a follower publishes for
             feed-forward (:func:`gcs.core.consensus.passes_on_correction`). Ignored for a leader.
+        t_s: the time of this step's sample (s, any fixed origin); with ``disturbance`` it feeds
+            the disturbance observer (``gcs.core.disturbance``). None: no estimate, none used.
+        disturbance: the observer's state from the previous step (``ControlOutput.disturbance``),
+            None at the first step. Its estimate ``d̂`` is subtracted from the commanded
+            acceleration of either law (the integral action against wind).
 
     Returns:
         The setpoint and the commanded acceleration to publish.
@@ -175,11 +187,16 @@ def control_step(
     else:
         law = ControlLaw.BACKSTEPPING
         acc = backstepping_command(e_pos, e_rate, t_acc, config.position)
-    acc = _limited(*acc, config.acceleration)
+    state = disturbance or DisturbanceEstimate()
+    if t_s is not None and config.observer is not None:
+        state = observe(state, float(t_s), pos, vel, config.observer)
+    dx, dy, dz = state.estimate_enu_mps2
+    acc = _limited(acc[0] - dx, acc[1] - dy, acc[2] - dz, config.acceleration)
     euler, thrust = attitude_of_acceleration(*acc, float(yaw_setpoint_rad), config.thrust)
     achieved = acceleration_of_attitude(euler, thrust, config.thrust.mass_kg, config.thrust.gravity_mps2)
     target = ReferenceSample(np.array(t_pos), np.array(t_vel), np.array(t_acc))
-    feed_forward = np.array(
-        achieved if reference is not None or passes_on_correction(hops_to_leader) else t_acc
+    flown = (achieved[0] + dx, achieved[1] + dy, achieved[2] + dz)
+    feed_forward = np.array(flown if reference is not None or passes_on_correction(hops_to_leader) else t_acc)
+    return ControlOutput(
+        np.array(euler), thrust, np.array(achieved), target, law, feed_forward, with_command(state, achieved)
     )
-    return ControlOutput(np.array(euler), thrust, np.array(achieved), target, law, feed_forward)

@@ -148,6 +148,7 @@ def fly(
     table = swarm.neighbours()
     hops = leader_hops(count, swarm.edges, [swarm.leader])
     published_acc = np.zeros((count, 3))
+    observers: list = [None] * count
     times, positions, velocities, targets = [], [], [], []
     t0_us = fleet.time_us
     for _ in range(round(duration_s * 1e6 / CONTROL_PERIOD_US)):
@@ -171,8 +172,11 @@ def fly(
                 reference if i == swarm.leader else None,
                 config=config,
                 hops_to_leader=int(hops[i]),
+                t_s=t_s,
+                disturbance=observers[i],
             )
         for i, out in outputs.items():
+            observers[i] = out.disturbance
             fleet.set_attitude_target(i, out.euler_rad, float(normalised_thrust(out.thrust_n, max_thrust)))
             published_acc[i] = out.feed_forward_enu_mps2
         if on_step is not None:
