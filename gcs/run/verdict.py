@@ -24,14 +24,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+from gcs.core.metrics import CONVERGENCE_HOLD_S
+from gcs.core.planner_config import PlannerConfig
 from protocols.mission import Mission
 
 _STAGE = " stage "  # the planner's name of an intermediate stage ("line stage 1/2")
-SHORTEST_SETTLED_EPOCH_S = 5.0
-"""An epoch replaced sooner than this (seconds; the planner's transition time, the paper's 5 s)
-is a step of a change in progress, not a formation to settle: a merge one control step before the
-switch back (0.02 s) cannot converge. It is judged by separation and clearance alone, except the
-last epoch, which the flight ends in."""
+SHORTEST_SETTLED_EPOCH_S = PlannerConfig.transition_time_s + CONVERGENCE_HOLD_S
+"""An epoch replaced sooner than this (seconds) is a step of a change in progress, not a formation
+to settle: its transition takes the planner's transition time (the paper's 5 s) and convergence
+must then hold for the metrics' hold time, so a shorter epoch (a merge one control step before the
+switch back, 0.02 s; a formation held for exactly one transition) cannot show it. It is judged by
+separation and clearance alone, except the last epoch, which the flight ends in."""
 
 
 def judge(metrics: Mapping[str, object], mission: Mission) -> list[str]:

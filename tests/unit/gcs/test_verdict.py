@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.run.verdict import judge
+from gcs.run.verdict import SHORTEST_SETTLED_EPOCH_S, judge
 from protocols.mission import Mission, load_mission
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
@@ -139,6 +139,26 @@ def test_an_epoch_replaced_within_a_transition_is_not_held_to_convergence(case2:
     last = [*epochs[:2], _epoch(2, "diamond", 43.52, 46.0, converged_at_s=None)]
     (reason,) = judge(_with(epochs=last), case2)
     assert reason.startswith("formation: epoch 2 (diamond, 43.52 to 46.00 s) never converged")
+
+
+def test_an_epoch_shorter_than_a_transition_and_the_hold_is_not_held_to_convergence(
+    case2: Mission,
+) -> None:
+    """A formation held for exactly one transition (5 s; the planner's grid -> line -> grid at a
+    corner) cannot converge and hold 2 s before it is replaced; one held longer than both can."""
+    for length_s, judged in (
+        (5.0, False),
+        (SHORTEST_SETTLED_EPOCH_S - 0.02, False),
+        (SHORTEST_SETTLED_EPOCH_S, True),
+    ):
+        epochs = [
+            _epoch(0, "grid", 5.0, 20.0),
+            _epoch(1, "line", 20.0, 20.0 + length_s, converged_at_s=None, steady_peak_m=0.4),
+            _epoch(2, "grid", 20.0 + length_s, 60.0),
+        ]
+        reasons = judge(_with(epochs=epochs), case2)
+        assert bool(reasons) is judged, (length_s, reasons)
+        assert all("epoch 1 (line" in r and "never converged" in r for r in reasons)
 
 
 def test_a_vehicle_flying_alone_has_no_formation_to_converge(case2: Mission) -> None:
