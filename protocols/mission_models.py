@@ -73,6 +73,26 @@ class VehicleModel(Section):
     max_thrust_n: Thrust | None = None
 
 
+class Signing(Section):
+    """MAVLink 2 signing of a vehicle link (protocols/mavlink_signing.py; docs/AUTOPILOTS.md).
+
+    Attributes:
+        key_file: the file holding the 32-byte secret key (32 raw bytes, 64 hex digits, or a
+            one-line passphrase hashed with SHA-256 as MAVProxy does), private to its owner; a
+            relative path is taken from the directory the GCS runs in. The key itself never
+            appears in the mission.
+        accept_unsigned: the GCS also accepts unsigned frames from the vehicle (and the built-in
+            SITL from the GCS); badly signed and replayed frames are refused all the same. Off:
+            signed-only, every unsigned frame refused and counted.
+        link_id: the link id of the GCS's signed frames on this link, 0..255; None: the
+            vehicle's system id, one distinct id per vehicle link.
+    """
+
+    key_file: Annotated[str, Field(min_length=1, max_length=4096)]
+    accept_unsigned: bool = False
+    link_id: Annotated[int, Field(ge=0, le=255)] | None = None
+
+
 class Vehicle(Section):
     """One vehicle of the swarm.
 
@@ -88,6 +108,7 @@ class Vehicle(Section):
         initial_yaw_deg: start heading in the paper's convention (0 faces east, counter-clockwise).
         model: overrides the mission's ``vehicle_model`` for this vehicle.
         autopilot: overrides ``autopilot.kind`` for this vehicle.
+        signing: MAVLink 2 signing of this vehicle's link, overriding ``autopilot.signing``.
     """
 
     system_id: Annotated[int, Field(ge=1, le=254)]
@@ -98,6 +119,7 @@ class Vehicle(Section):
     initial_yaw_deg: Heading = 0.0
     model: VehicleModel | None = None
     autopilot: AutopilotKind | None = None
+    signing: Signing | None = None
 
     @field_validator("connection")
     @classmethod
@@ -371,6 +393,10 @@ class Zenoh(Section):
         connect: endpoints of peers or a router to connect to.
         multicast_scouting: find peers on the LAN by multicast (off keeps a run private).
         presence_timeout_s: time after which a silent neighbour is reported gone.
+        secrets: a YAML/JSON file (relative to the mission file) naming the TLS certificates and
+            keys and/or the user and password that make only the swarm's members able to read
+            and publish its keys (docs/SECURITY.md). None: no security, and every session
+            listens on loopback only. Keys and passwords never go in the mission itself.
     """
 
     mode: Literal["peer", "client"] = "peer"
@@ -378,6 +404,7 @@ class Zenoh(Section):
     connect: list[Endpoint] = Field(default_factory=list, max_length=MAX_ENDPOINTS)
     multicast_scouting: bool = False
     presence_timeout_s: Annotated[float, Field(gt=0.0, le=60.0)] = 2.0
+    secrets: Annotated[str, Field(min_length=1, max_length=MAX_TEXT)] | None = None
 
     @model_validator(mode="after")
     def _client_connects(self) -> Self:
@@ -423,9 +450,12 @@ class AutopilotSettings(Section):
             ``land`` or ``rtl``; ``keep`` leaves the autopilot's own setting.
         readiness_timeout_s: how long preflight waits for a position estimate, the EKF origin
             and the pre-arm checks (a freshly booted ArduPilot needs about 45 s).
+        signing: MAVLink 2 signing of every vehicle link without its own ``signing`` (one key
+            for the swarm); None: unsigned.
     """
 
     kind: AutopilotKind = "auto"
     configure: bool = False
     gcs_failsafe: Literal["land", "rtl", "keep"] = "land"
     readiness_timeout_s: Timeout = 120.0
+    signing: Signing | None = None
