@@ -298,6 +298,12 @@ class Safety(Section):
             minimum separation.
         hold_s: how long the swarm holds in the air, once an unmapped obstacle blocks its flight,
             before it lands where it is (time for an operator to see the report).
+        vehicle_loss_s: a vehicle whose agent has published no state for this long is lost
+            (simulated time in lockstep, the swarm clock in real time), and so is one whose own
+            telemetry stopped for this long; ``docs/RESILIENCE.md``.
+        on_vehicle_loss: ``continue``: the rest of the swarm elects a new leader if need be,
+            repairs its neighbour graph and flies on; ``land``: every vehicle lands where it is.
+            Either way a run that lost a vehicle fails (exit status 1), naming it.
 
     Ranges: separation and margin up to 100 m, timeouts and ages up to 60 s, the hold up to an
     hour, the touchdown speed up to 30 m/s, the formation error up to 100 m.
@@ -313,6 +319,8 @@ class Safety(Section):
     hold_s: Timeout = 5.0
     max_touchdown_speed_mps: Speed = 1.5
     max_formation_error_m: Annotated[float, Field(gt=0.0, le=100.0)] = 0.5
+    vehicle_loss_s: Annotated[float, Field(ge=0.05, le=60.0)] = 0.4
+    on_vehicle_loss: Literal["continue", "land"] = "continue"
 
 
 class Timing(Section):
