@@ -50,6 +50,11 @@ def validate_sysid(sysid: int) -> int:
     return sysid
 
 
+def swarm_selector(swarm: str) -> str:
+    """Key expression matching every key of ``swarm`` (what its access-control list grants members)."""
+    return f"{ROOT}/{validate_swarm_id(swarm)}/**"
+
+
 def state_key(swarm: str, sysid: int) -> str:
     """Key on which vehicle ``sysid`` publishes its neighbour state."""
     return f"{ROOT}/{validate_swarm_id(swarm)}/v/{validate_sysid(sysid)}/state"

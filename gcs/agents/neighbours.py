@@ -50,6 +50,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import logging
 import threading
 import time
 from collections import OrderedDict
@@ -60,6 +61,7 @@ from typing import Any, Literal
 
 import zenoh
 
+from gcs.agents.zenoh_security import ChannelSecurity, security_settings, session_endpoints
 from protocols import keys
 from protocols.codec import (
     CodecError,
@@ -76,9 +78,7 @@ from protocols.codec import (
 from protocols.errors import UserError
 from protocols.mavlink_profile import GCS_SYSTEM_ID
 
-# An ephemeral loopback listener, so that peers told of this one by gossip can connect to it
-# directly without exposing it beyond this machine.
-LOOPBACK_EPHEMERAL = "tcp/127.0.0.1:0"
+_LOG = logging.getLogger(__name__)
 _ENDPOINT_PROTOCOLS = ("tcp/", "udp/", "tls/", "quic/", "unixsock-stream/", "ws/")
 
 
@@ -90,13 +90,17 @@ class ChannelConfig:
         mode: ``"peer"`` (default; no router needed) or ``"client"`` (through a zenoh router
             given in ``connect``).
         listen: endpoints to listen on, e.g. ``["tcp/127.0.0.1:7447"]``. Empty in peer mode means
-            an ephemeral loopback port (:data:`LOOPBACK_EPHEMERAL`).
+            an ephemeral port, so that peers told of this one by gossip can connect to it directly
+            (on loopback unless secured and connecting to another host: see
+            :func:`gcs.agents.zenoh_security.session_endpoints`).
         connect: endpoints of peers or routers to connect to.
         multicast_scouting: discover peers by UDP multicast on the network interfaces (off by
             default: tests and missions on one machine must not meet strangers).
         presence_timeout_s: the longest a vanished peer may still be reported present, seconds;
             it becomes zenoh's transport lease.
         step_history: how many recent steps of each vehicle are kept for :meth:`wait_for_step`.
+        security: TLS, authentication and access control from the mission's secrets file
+            (:mod:`gcs.agents.zenoh_security`); None: none, and listeners bound to loopback only.
     """
 
     mode: Literal["peer", "client"] = "peer"
@@ -105,6 +109,7 @@ class ChannelConfig:
     multicast_scouting: bool = False
     presence_timeout_s: float = 2.0
     step_history: int = 64
+    security: ChannelSecurity | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("peer", "client"):
@@ -262,8 +267,8 @@ class _SessionPool:
 def _joins(config: ChannelConfig, open_config: ChannelConfig) -> bool:
     """True when ``config`` would only connect to the session opened for ``open_config``.
 
-    That is: the same mode, scouting and lease, no listen endpoint of its own, and every endpoint
-    it connects to is one that session listens on.
+    That is: the same mode, scouting, lease and security, no listen endpoint of its own, and every
+    endpoint it connects to is one that session listens on.
     """
     return (
         bool(config.connect)
@@ -271,6 +276,7 @@ def _joins(config: ChannelConfig, open_config: ChannelConfig) -> bool:
         and config.mode == open_config.mode == "peer"
         and config.multicast_scouting == open_config.multicast_scouting
         and config.presence_timeout_s == open_config.presence_timeout_s
+        and config.security == open_config.security
         and set(config.connect) <= set(open_config.listen)
     )
 
@@ -279,18 +285,28 @@ _POOL = _SessionPool()
 
 
 def _zenoh_config(config: ChannelConfig) -> zenoh.Config:
-    """Translate a :class:`ChannelConfig` to zenoh's JSON5 configuration."""
+    """Translate a :class:`ChannelConfig` to zenoh's JSON5 configuration.
+
+    The endpoints and the security entries come from :mod:`gcs.agents.zenoh_security`: without
+    security every listener is on loopback (and a warning is logged when the endpoints span
+    hosts); with it, TLS, user/password authentication and the members-only access control.
+
+    Raises:
+        UserError: an endpoint cannot carry the configured security.
+    """
+    endpoints = session_endpoints(config.mode, config.listen, config.connect, config.security)
+    if endpoints.warning:
+        _LOG.warning(endpoints.warning)
     zconfig = zenoh.Config()
     zconfig.insert_json5("mode", json.dumps(config.mode))
     zconfig.insert_json5("scouting/multicast/enabled", json.dumps(config.multicast_scouting))
-    listen = list(config.listen)
-    if config.mode == "peer" and not listen:
-        listen = [LOOPBACK_EPHEMERAL]
-    zconfig.insert_json5("listen/endpoints", json.dumps(listen))
-    zconfig.insert_json5("connect/endpoints", json.dumps(list(config.connect)))
+    zconfig.insert_json5("listen/endpoints", json.dumps(list(endpoints.listen)))
+    zconfig.insert_json5("connect/endpoints", json.dumps(list(endpoints.connect)))
     zconfig.insert_json5(
         "transport/link/tx/lease", json.dumps(max(1, round(config.presence_timeout_s * 1000)))
     )
+    for path, value in security_settings(config.security).items():
+        zconfig.insert_json5(path, json.dumps(value))
     return zconfig
 
 
