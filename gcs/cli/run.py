@@ -129,6 +129,7 @@ def agent_command(args: argparse.Namespace) -> int:
     from gcs.agents.agent import AgentSettings
     from gcs.agents.neighbours import ChannelConfig
     from gcs.agents.runner import ThreadAgents
+    from gcs.agents.zenoh_security import mission_security
     from protocols.mission import load_mission
     from protocols.mission_models import SITL
 
@@ -147,6 +148,7 @@ def agent_command(args: argparse.Namespace) -> int:
         listen=list(mission.zenoh.listen) if not args.zenoh_connect else [],
         connect=args.zenoh_connect or list(mission.zenoh.connect),
         presence_timeout_s=mission.zenoh.presence_timeout_s,
+        security=mission_security(mission.zenoh.secrets, args.mission, mission.swarm),
     )
     preflight_timeout_s = (
         AgentSettings.preflight_timeout_s if args.preflight_timeout is None else args.preflight_timeout

@@ -31,6 +31,7 @@ import numpy as np
 from gcs.agents.agent import AgentOutcome, AgentSettings, VehicleTap
 from gcs.agents.neighbours import ChannelConfig, NeighbourChannel
 from gcs.agents.runner import AgentRunner, AgentsMode
+from gcs.agents.zenoh_security import mission_security
 from gcs.flight.hold import Hold
 from gcs.flight.plan import NOMINAL_START_T_US
 from gcs.flight.program import FlightProgram
@@ -161,6 +162,9 @@ class Supervisor:
         # Planned and take-off checked before anything starts: no feasible path, or take-off lines
         # that cross, fail the run before anyone arms.
         self.plan = checked_plan(self.mission, str(self.mission_path))
+        # The neighbour channel's secrets file, checked before anything starts.
+        zenoh_section = self.mission.zenoh
+        self.channel_security = mission_security(zenoh_section.secrets, self.mission_path, self.mission.swarm)
 
     # --- the run ------------------------------------------------------------------------------
 
@@ -177,11 +181,13 @@ class Supervisor:
             listen=listen,
             connect=list(mission.zenoh.connect),
             presence_timeout_s=mission.zenoh.presence_timeout_s,
+            security=self.channel_security,
         )
         agent_channel = ChannelConfig(
             mode=mission.zenoh.mode,
             connect=list(mission.zenoh.connect) or listen,
             presence_timeout_s=mission.zenoh.presence_timeout_s,
+            security=self.channel_security,
         )
         sitl = None
         interrupted = False
