@@ -37,14 +37,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from protocols.mavlink_dialect import frame_checksum, mavlink
+from protocols.mavlink_signing import IFLAG_SIGNED, SIGNATURE_BYTES
 
 MAGIC_V1 = 0xFE
 MAGIC_V2 = 0xFD
 HEADER_V1 = 6  # magic, len, seq, sysid, compid, msgid
 HEADER_V2 = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
 CRC_BYTES = 2
-SIGNATURE_BYTES = 13
-IFLAG_SIGNED = 0x01
 TLOG_STAMP_BYTES = 8
 
 _MAX_PAYLOAD_BYTES = 255

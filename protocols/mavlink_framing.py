@@ -17,7 +17,12 @@ pymavlink's handling. A receiver that only reads the fields (the SITL's setpoint
 values without the message objects (about a third of the cost of a decode is making those
 objects). The tests check that both give what pymavlink gives.
 
-Unsigned MAVLink 2 only: the SITL does not sign its frames.
+Signing (:mod:`protocols.mavlink_signing`) goes through the same paths: a :class:`Framer` given a
+:class:`~protocols.mavlink_signing.Signer` sets the signed flag and appends the signature; the
+decoders take signed frames when told to (``signed=True``, or an ``admit`` check for whole chunks),
+the caller having judged the signature, or judging it here, with its own
+:class:`~protocols.mavlink_signing.SigningGate`. Without them the unsigned paths are what they
+were (one test of a flag more per frame).
 """
 
 from __future__ import annotations
@@ -30,7 +35,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from protocols.mavlink_dialect import frame_checksum, mavlink
-from protocols.mavlink_frames import MAGIC_V2, checksum_ok
+from protocols.mavlink_frames import IFLAG_SIGNED, MAGIC_V2, SIGNATURE_BYTES, checksum_ok
+from protocols.mavlink_signing import Signer
 
 _HEADER = struct.Struct("<BBBBBBBHB")
 _HEADER_LEN = _HEADER.size
@@ -159,9 +165,9 @@ class _Decoder:
 _DECODERS: dict[int, _Decoder] = {}
 
 
-def _checked_frame(frame: bytes) -> tuple[_Decoder, tuple[int, ...]] | None:
+def _checked_frame(frame: bytes, signed: bool) -> tuple[_Decoder, tuple[int, ...]] | None:
     """The decoder and header fields of a frame :func:`decode_frame` accepts, or None (see there)."""
-    end = len(frame)
+    end = len(frame) - (SIGNATURE_BYTES if signed else 0)
     if end < _HEADER_LEN + _CRC.size or frame[0] != MAGIC_V2:
         return None
     header = _HEADER.unpack_from(frame)
@@ -173,35 +179,45 @@ def _checked_frame(frame: bytes) -> tuple[_Decoder, tuple[int, ...]] | None:
         if message_class is None:
             return None
         decoder = _DECODERS[msg_id] = _Decoder(message_class)
-    if incompat or end != _HEADER_LEN + length + _CRC.size or length > decoder.max_length:
+    if incompat != (IFLAG_SIGNED if signed else 0):
+        return None
+    if end != _HEADER_LEN + length + _CRC.size or length > decoder.max_length:
         return None
     if not checksum_ok(frame, decoder.crc_extra):
         return None
     return decoder, header
 
 
-def decode_frame(frame: bytes) -> Any | None:
-    """One whole unsigned MAVLink 2 frame as pymavlink's ``MAVLink.decode`` makes it, or None.
+def decode_frame(frame: bytes, signed: bool = False) -> Any | None:
+    """One whole MAVLink 2 frame as pymavlink's ``MAVLink.decode`` makes it, or None.
 
-    None when pymavlink must judge the frame or would refuse it: not MAVLink 2, signed or with
-    another incompatibility flag, a length that does not match the header, an unknown message id,
-    a payload longer than the message's, or a bad CRC.
+    Args:
+        frame: the frame's bytes, signature included if it has one.
+        signed: the frame must be signed (its signature judged by the caller, not here); else it
+            must be unsigned.
+
+    None when pymavlink must judge the frame or would refuse it: not MAVLink 2, signed when it
+    should not be or the other way round, another incompatibility flag, a length that does not
+    match the header, an unknown message id, a payload longer than the message's, or a bad CRC.
     """
-    checked = _checked_frame(frame)
+    checked = _checked_frame(frame, signed)
     if checked is None:
         return None
     decoder, (_, length, incompat, compat, seq, system_id, component_id, id_low, id_high) = checked
-    message = decoder.message_class(*decoder.unpack_fields(frame[_HEADER_LEN : -_CRC.size]))
+    crc_at = _HEADER_LEN + length
+    message = decoder.message_class(*decoder.unpack_fields(frame[_HEADER_LEN:crc_at]))
     message._header = mavlink.MAVLink_header(
         id_low | id_high << 16, incompat, compat, length, seq, system_id, component_id
     )
     message._msgbuf = frame
-    message._crc = frame[-2] | frame[-1] << 8  # little-endian, as the checksum went on the wire
-    message._signed = False
+    message._crc = frame[crc_at] | frame[crc_at + 1] << 8  # little-endian, as it went on the wire
+    message._signed = signed
+    if signed:
+        message._link_id = frame[crc_at + _CRC.size]
     return message
 
 
-def decode_frame_values(frame: bytes) -> tuple[type, tuple[Any, ...]] | None:
+def decode_frame_values(frame: bytes, signed: bool = False) -> tuple[type, tuple[Any, ...]] | None:
     """The message class and field values of a frame :func:`decode_frame` accepts, or None.
 
     For a receiver that only reads a message's fields (the SITL's setpoint handler, once per
@@ -209,40 +225,56 @@ def decode_frame_values(frame: bytes) -> tuple[type, tuple[Any, ...]] | None:
     tuple in the constructor's order whose names are the message's attribute names, holding what
     :func:`decode_frame` passes to the constructor (char arrays as raw bytes, arrays as lists).
     """
-    checked = _checked_frame(frame)
+    checked = _checked_frame(frame, signed)
     if checked is None:
         return None
-    decoder = checked[0]
+    decoder, header = checked
     return decoder.message_class, decoder.values_type._make(
-        decoder.unpack_fields(frame[_HEADER_LEN : -_CRC.size])
+        decoder.unpack_fields(frame[_HEADER_LEN : _HEADER_LEN + header[1]])
     )
 
 
 def decode_whole_frame_values(
-    data: bytes, message_ids: frozenset[int]
+    data: bytes, message_ids: frozenset[int], admit: Callable[[bytes], bool] | None = None
 ) -> list[tuple[type, tuple[Any, ...]]] | None:
-    """The frames of a chunk of whole unsigned MAVLink 2 frames with ids in ``message_ids``, as
+    """The frames of a chunk of whole MAVLink 2 frames with ids in ``message_ids``, as
     :func:`decode_frame_values` gives each: ``(message class, field values)`` in order.
+
+    Args:
+        data: the chunk.
+        message_ids: the ids the fast path takes.
+        admit: for a signed link, the signature check (``SigningGate.admit``): every frame must
+            then be signed, and once the whole chunk has decoded, each frame is judged in order and
+            only those admitted are returned (judging changes the gate's replay state, so nothing
+            is judged of a chunk that goes to pymavlink instead). None: every frame unsigned.
 
     Returns:
         The frames' classes and values, or None when the chunk holds anything else (a partial
         frame, another id, a frame :func:`decode_frame_values` refuses): the caller then gives it
         to pymavlink's parser.
     """
+    signed = admit is not None
+    signature = SIGNATURE_BYTES if signed else 0
     decoded = []
+    frames = []
     offset, end = 0, len(data)
     while offset < end:
         if end - offset < _HEADER_LEN + _CRC.size:
             return None
-        frame_end = offset + _HEADER_LEN + data[offset + 1] + _CRC.size
+        frame_end = offset + _HEADER_LEN + data[offset + 1] + _CRC.size + signature
         msg_id = data[offset + 7] | data[offset + 8] << 8 | data[offset + 9] << 16
         if msg_id not in message_ids or frame_end > end:
             return None
-        one = decode_frame_values(data[offset:frame_end])
+        frame = data[offset:frame_end]
+        one = decode_frame_values(frame, signed)
         if one is None:
             return None
         decoded.append(one)
+        if signed:
+            frames.append(frame)
         offset = frame_end
+    if admit is not None:
+        return [one for one, frame in zip(decoded, frames, strict=True) if admit(frame)]
     return decoded
 
 
@@ -252,12 +284,15 @@ class Framer:
     Args:
         system_id: the sender's MAVLink system id.
         component_id: the sender's component id.
+        signer: signs every frame (its link id and key); None sends them unsigned.
     """
 
-    def __init__(self, system_id: int, component_id: int) -> None:
+    def __init__(self, system_id: int, component_id: int, signer: Signer | None = None) -> None:
         self.system_id = system_id
         self.component_id = component_id
         self.seq = 0
+        self._incompat = 0 if signer is None else IFLAG_SIGNED
+        self._sign = None if signer is None else signer.sign
         self._packers: dict[type, PayloadPacker] = {}
         self._fields_packers: dict[type, FieldsPacker] = {}
 
@@ -286,7 +321,7 @@ class Framer:
         header = _HEADER.pack(
             MAGIC_V2,
             len(payload),
-            0,
+            self._incompat,
             0,
             self.seq,
             self.system_id,
@@ -296,5 +331,5 @@ class Framer:
         )
         self.seq = (self.seq + 1) & 0xFF
         body = header[1:] + payload
-        crc = frame_checksum(body, message_class.crc_extra)
-        return header + payload + _CRC.pack(crc)
+        frame = header + payload + _CRC.pack(frame_checksum(body, message_class.crc_extra))
+        return frame if self._sign is None else self._sign(frame)
