@@ -17,6 +17,7 @@ from typing import Any, NoReturn
 
 from protocols.errors import UserError
 from protocols.mavlink_profile import DEFAULT_BIND_ADDRESS, MAX_VEHICLES, TCP_BASE_PORT, TCP_PORT_STRIDE
+from protocols.mavlink_signing import LinkSigning, load_key
 from sitl.clock import ClockMode
 
 _MAX_PORT = 65535
@@ -86,6 +87,24 @@ def register(subparsers: Any) -> None:
         help="fault injection: vehicle SYSID goes silent at simulated time T_S seconds (sends nothing, "
         "ignores what it receives; its physics keeps running); repeatable",
     )
+    parser.add_argument(
+        "--signing-key",
+        action="append",
+        type=_signing_key_spec,
+        default=[],
+        metavar="[SYSID=]FILE",
+        help="MAVLink 2 signing: vehicle SYSID (every vehicle without SYSID=) signs what it sends with "
+        "the key in FILE (32 raw bytes, 64 hex digits or a passphrase, private to its owner) and "
+        "refuses badly signed and replayed frames; repeatable",
+    )
+    parser.add_argument(
+        "--signing-required",
+        nargs="*",
+        type=int,
+        metavar="SYSID",
+        help="the signing vehicles SYSID ... (all of them if none is named) also refuse unsigned "
+        "frames and MAVLink 1; otherwise they accept them",
+    )
     parser.error = _one_line_error  # type: ignore[method-assign]
     parser.set_defaults(func=run)
 
@@ -107,6 +126,38 @@ def _silence_spec(text: str) -> tuple[int, int]:
             f"--silence {text!r}: expected SYSID@SECONDS, e.g. 3@12.5 (a system id >= 1, a time >= 0)"
         )
     return sysid, round(seconds * 1e6)
+
+
+def _signing_key_spec(text: str) -> tuple[int | None, str]:
+    """``[SYSID=]FILE`` as ``(sysid or None for every vehicle, path)``."""
+    sysid_text, equals, path = text.partition("=")
+    if not equals or not sysid_text.isdigit():
+        return None, text
+    if not path or int(sysid_text) < 1:
+        raise argparse.ArgumentTypeError(f"--signing-key {text!r}: expected [SYSID=]FILE, e.g. 2=key.bin")
+    return int(sysid_text), path
+
+
+def _signing(args: argparse.Namespace) -> dict[int, LinkSigning]:
+    """Each signing vehicle's key (loaded) and whether it refuses unsigned frames.
+
+    Raises:
+        UserError: a key file that cannot be used (naming it), a vehicle that does not exist.
+    """
+    paths: dict[int, str] = {}
+    for sysid, path in args.signing_key:
+        for one in range(1, args.count + 1) if sysid is None else [sysid]:
+            if one > args.count:
+                raise UserError(f"--signing-key: there is no vehicle {one} (--count {args.count}).")
+            paths[one] = path
+    required = set(paths) if args.signing_required == [] else set(args.signing_required or ())
+    for sysid in required - set(paths):
+        raise UserError(f"--signing-required {sysid}: vehicle {sysid} has no --signing-key.")
+    keys = {path: load_key(path) for path in set(paths.values())}
+    return {
+        sysid: LinkSigning(keys[path], link_id=0, accept_unsigned=sysid not in required)
+        for sysid, path in paths.items()
+    }
 
 
 def _check_arguments(args: argparse.Namespace) -> None:
@@ -143,6 +194,7 @@ def _check_arguments(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> int:
     """Build the simulator from the arguments, print the endpoints and serve until stopped."""
     _check_arguments(args)
+    signing = _signing(args)
     from sitl.factory import build_simulator
 
     simulator = build_simulator(
@@ -159,6 +211,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         silence=dict(args.silence),
         wait_for_clients=args.wait_for_clients,
+        signing=signing,
     )
     stop_requested = False
 

@@ -18,10 +18,17 @@ and hands every link its own list.
 MAVLink 1 is read-only: a MAVLink 1 frame may read (parameters, stream rates for its own link,
 a HEARTBEAT) but its commands, setpoints and parameter sets are refused (a command with a
 COMMAND_ACK DENIED saying so) and counted in ``refused_mavlink1``; our GCS and every current
-tool speak MAVLink 2, and only MAVLink 2 can be signed. A signed MAVLink 2 frame is taken as
-unsigned: the simulator holds no key, so it cannot tell a genuine signature from garbage, and it
-does not pretend to (ArduPilot without a key does the same); a signed-only mode needs a key and
-pymavlink's replay-timestamp guard (issue 12, MAVLink 2 signing).
+tool speak MAVLink 2, and only MAVLink 2 can be signed.
+
+Signing (``signing``, a :class:`~protocols.mavlink_signing.LinkSigning`; ``swarm-gcs sitl
+--signing-key``): the vehicle signs every frame it sends (one link id for all its links, since a
+telemetry frame is framed once for every link), and judges every frame it receives with a
+:class:`~protocols.mavlink_signing.SigningGate` before anything handles it: a frame with a bad
+signature or a stale timestamp is refused, and so is an unsigned one (MAVLink 1 included) unless
+the vehicle accepts unsigned frames; refusals are counted in :attr:`VehicleEndpoint.signing_counters`
+and logged (the first of each kind, then at 10, 100, ...). Whole signed setpoint chunks keep the
+fast path. Without a key a signed frame is taken as unsigned: the vehicle cannot tell a genuine
+signature from garbage, and does not pretend to (ArduPilot without a key does the same).
 
 Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
 system, malformed setpoints and unknown commands are dropped or refused, and counted in
@@ -46,6 +53,7 @@ from protocols.mavlink_profile import (
     DEFAULT_MESSAGE_RATES_HZ,
     system_id_for_index,
 )
+from protocols.mavlink_signing import LinkSigning, Signer, SigningCounters, SigningGate, wall_timestamp
 from sitl import messages
 from sitl.commands import CommandHandler, CommandRequest
 from sitl.fleet_adapter import FleetLike, outcome_result
@@ -77,10 +85,16 @@ class VehicleEndpoint:
         fleet: the simulated fleet (the ARCHITECTURE.md ``Fleet`` contract).
         rates_hz: default stream rates by message name; the other messages of
             :data:`sitl.messages.TELEMETRY` stream only once a GCS sets an interval for them.
+        signing: sign what the vehicle sends and judge what it receives (module docstring);
+            None: unsigned, every frame accepted.
     """
 
     def __init__(
-        self, index: int, fleet: FleetLike, rates_hz: Mapping[str, float] = DEFAULT_MESSAGE_RATES_HZ
+        self,
+        index: int,
+        fleet: FleetLike,
+        rates_hz: Mapping[str, float] = DEFAULT_MESSAGE_RATES_HZ,
+        signing: LinkSigning | None = None,
     ) -> None:
         self.index = index
         self.system_id = system_id_for_index(index)
@@ -94,7 +108,12 @@ class VehicleEndpoint:
         self.failsafe_active = False
         """Set by a failsafe event, cleared by a setpoint or disarming; HEARTBEAT says CRITICAL."""
         self._fleet = fleet
-        self._framer = Framer(self.system_id, AUTOPILOT_COMPONENT_ID)
+        self._gate: SigningGate | None = None
+        signer: Signer | None = None
+        if signing is not None:
+            self._gate = SigningGate(signing.key, accept_unsigned=signing.accept_unsigned, now=wall_timestamp)
+            signer = Signer(signing.key, signing.link_id, wall_timestamp)
+        self._framer = Framer(self.system_id, AUTOPILOT_COMPONENT_ID, signer)
         self._parsers: dict[Hashable, mavlink.MAVLink] = {}
         self._outgoing: list[bytes] = []
         self._wire: WireState | None = None
@@ -131,6 +150,11 @@ class VehicleEndpoint:
         return schedule
 
     @property
+    def signing_counters(self) -> SigningCounters | None:
+        """What the signing gate accepted and refused; None without a key."""
+        return None if self._gate is None else self._gate.counters
+
+    @property
     def wire(self) -> WireState | None:
         """The latest telemetry in wire units, or None before the first :meth:`publish`."""
         return self._wire
@@ -152,11 +176,15 @@ class VehicleEndpoint:
             _log.exception("vehicle %d: decoding a chunk from %s failed; dropped", self.system_id, peer)
         finally:
             self._link = None
+        if self._gate is not None:
+            for line in self._gate.refusals_to_report():
+                _log.warning("vehicle %d: %s", self.system_id, line)
 
     def _receive(self, peer: Hashable, data: bytes) -> None:
         parser = self._parsers.get(peer)
         if parser is None or parser.buf_len() == 0:
-            decoded = decode_whole_frame_values(data, _FAST_DECODED)
+            admit = None if self._gate is None else self._gate.admit
+            decoded = decode_whole_frame_values(data, _FAST_DECODED, admit)
             if decoded is not None:
                 for message_class, values in decoded:
                     self._deliver(message_class.msgname, values)
@@ -242,6 +270,8 @@ class VehicleEndpoint:
             return
         if isinstance(message, mavlink.MAVLink_unknown):
             self.counters.unknown_messages += 1
+            return
+        if self._gate is not None and not self._gate.admit(message.get_msgbuf()):
             return
         if name not in _READ_ONLY and message.get_msgbuf()[:1] == bytes((_MAGIC_V1,)):
             self._refuse_mavlink1(name, message)

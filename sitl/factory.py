@@ -15,6 +15,7 @@ from pydantic import ValidationError
 from protocols import frames
 from protocols.errors import UserError
 from protocols.mavlink_profile import DEFAULT_BIND_ADDRESS, TCP_BASE_PORT
+from protocols.mavlink_signing import LinkSigning
 from protocols.world import World, load_world
 from sitl.clock import ClockMode, WallClock, make_pacer, monotonic_s
 from sitl.core.fleet import Fleet
@@ -55,6 +56,7 @@ def build_simulator(
     wall_s: WallClock = monotonic_s,
     silence: Mapping[int, int] | None = None,
     wait_for_clients: bool = False,
+    signing: Mapping[int, LinkSigning] | None = None,
 ) -> Simulator:
     """A simulator of ``count`` vehicles, sockets open, not yet started.
 
@@ -78,6 +80,7 @@ def build_simulator(
             gate the lockstep clock).
         wait_for_clients: simulated time starts once every vehicle has had a client
             (:class:`sitl.simulator.Simulator`).
+        signing: system id → that vehicle's MAVLink signing (sitl/endpoint.py).
 
     Raises:
         UserError: a bad world file, a refused option, a port that cannot be opened, or a
@@ -100,4 +103,5 @@ def build_simulator(
         silence=silence,
         clock_s=wall_s,
         wait_for_clients=wait_for_clients,
+        signing=signing,
     )

@@ -44,6 +44,7 @@ from protocols.mavlink_profile import (
     tcp_port,
     udp_port,
 )
+from protocols.mavlink_signing import LinkSigning
 from sitl.clock import Pacer, WallClock, monotonic_s
 from sitl.core.events import EventKind, FleetEvent
 from sitl.endpoint import VehicleEndpoint
@@ -101,6 +102,8 @@ class Simulator:
         rates_hz: default stream rates by message name.
         silence: system id → simulated time (µs) from which that vehicle is silent.
         clock_s: the wall clock of the sockets' housekeeping (UDP peer expiry, accept pauses).
+        signing: system id → that vehicle's MAVLink signing (sitl/endpoint.py); the others are
+            unsigned.
         wait_for_clients: simulated time starts only once every vehicle has had a client (TCP or
             UDP): a GCS whose agents start one process each (seconds of imports apiece on a busy
             machine) then finds the same simulated time when they are all there, so a lockstep
@@ -123,6 +126,7 @@ class Simulator:
         silence: Mapping[int, int] | None = None,
         clock_s: WallClock = monotonic_s,
         wait_for_clients: bool = False,
+        signing: Mapping[int, LinkSigning] | None = None,
     ) -> None:
         if len(ports) != fleet.count:
             raise ValueError(f"{len(ports)} port entries for {fleet.count} vehicles")
@@ -141,7 +145,10 @@ class Simulator:
         self._pacer = pacer
         self._homes = homes_at(home, fleet.start_pos_enu_m)
         self._selector = selectors.DefaultSelector()
-        self.endpoints = [VehicleEndpoint(i, fleet, rates_hz) for i in range(fleet.count)]
+        keys = signing or {}
+        self.endpoints = [
+            VehicleEndpoint(i, fleet, rates_hz, keys.get(system_id_for_index(i))) for i in range(fleet.count)
+        ]
         self.transports: list[VehicleTransport] = []
         try:
             for endpoint, where in zip(self.endpoints, ports, strict=True):

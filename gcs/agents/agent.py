@@ -50,7 +50,7 @@ from gcs.flight.program import FlightProgram
 from gcs.flight.replan import replan
 from gcs.flight.switching import check_epoch_topology, mission_plan
 from gcs.results.logs import TlogWriter, tlog_path
-from gcs.vehicle.link import LinkClosedError, Received, VehicleLink
+from gcs.vehicle.link import LinkClosedError, Received, VehicleLink, link_signing
 from gcs.vehicle.preflight import (
     PreflightError,
     Prepared,
@@ -203,7 +203,13 @@ class Agent:
         if self.settings.run_dir is not None:
             self._log = TlogWriter(tlog_path(self.settings.run_dir, self.sysid))
         try:
-            link = VehicleLink(self.settings.connection, name=self.name, sink=self._log_message)
+            link = VehicleLink(
+                self.settings.connection,
+                name=self.name,
+                sink=self._log_message,
+                signing=link_signing(self.mission, self.sysid),
+                say=self._say,
+            )
             for tap in self.settings.taps:
                 tap.attach(self.sysid, link)
             try:

@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from gcs.vehicle.link import mission_signing
 from protocols.errors import UserError
 from protocols.mission import Mission
 from protocols.mission_models import SITL
@@ -28,6 +29,24 @@ LOCKSTEP_IDLE_SPEEDUP = 1.0
 """Lockstep pace while no vehicle is under offboard control (before the start, while landing).
 
 Real time keeps the preflight wall-clock budget of ``gcs.agents.agent.NOMINAL_START_T_US`` meaningful."""
+
+
+def signing_arguments(mission: Mission) -> list[str]:
+    """The simulator's signing options for the mission's ``sitl`` vehicles that sign their link.
+
+    Each gets the key file its GCS link uses; one whose link is signed-only (``accept_unsigned``
+    off) refuses unsigned frames too, as the GCS refuses them from it.
+    """
+    arguments: list[str] = []
+    required: list[str] = []
+    for vehicle in mission.vehicles:
+        settings = mission_signing(mission, vehicle.system_id)
+        if vehicle.connection != SITL or settings is None:
+            continue
+        arguments += ["--signing-key", f"{vehicle.system_id}={settings.key_file}"]
+        if not settings.accept_unsigned:
+            required.append(str(vehicle.system_id))
+    return arguments + (["--signing-required", *required] if required else [])
 
 
 @dataclass
@@ -77,6 +96,7 @@ class SitlProcess:
             command.append("--wait-for-clients")
         for sysid, silent_at_s in sorted(mission.silences().items()):
             command += ["--silence", f"{sysid}@{silent_at_s!r}"]
+        command += signing_arguments(mission)
         log_path = out_dir / "sitl.log"
         with log_path.open("wb") as log:
             process = subprocess.Popen(

@@ -14,10 +14,19 @@ MAVLink 2 frame's CRC (``protocols.mavlink_frames.checksum_ok``, with the messag
 only the message ids the caller asks for are decoded, into pymavlink's message objects, by the lean
 decoder of :mod:`protocols.mavlink_framing` (a third of ``MAVLink.decode``'s cost), the others are
 returned as :class:`RawFrame` (type, sender and the frame's bytes: all a log and the link-loss
-clock need). Frames that pymavlink must judge are always decoded by it: MAVLink 1,
-signed frames, and every frame once signing is set up on the connection (so an unsigned or
-wrongly signed frame is refused exactly as pymavlink refuses it). Garbage, bad CRCs, unknown
-message ids and frames pymavlink refuses are counted in :attr:`VehicleLink.bad_frames` and dropped.
+clock need). MAVLink 1 frames, and frames the lean decoder cannot judge, are decoded by
+pymavlink. Garbage, bad CRCs, unknown message ids and frames pymavlink refuses are counted in
+:attr:`VehicleLink.bad_frames` and dropped.
+
+Signing (``signing``, a :class:`~protocols.mavlink_signing.LinkSigning`): every frame sent is
+signed by the lean framer with the link's id and a fresh timestamp, and every valid frame
+received is judged by a :class:`~protocols.mavlink_signing.SigningGate` (after its CRC, before the
+sink sees it): unsigned frames and MAVLink 1 are refused on a signed-only link, frames with a bad
+signature or a stale timestamp always; refusals are counted in :attr:`VehicleLink.signing_counters`
+and reported through ``say`` (the first of each kind, then at 10, 100, ...). Signed frames take
+the same lean decoding as unsigned ones. The key is never given to pymavlink: its
+``check_signature`` lets a forged frame move a stream's timestamp (protocols/mavlink_signing.py),
+the gate moves it only for a good signature.
 """
 
 from __future__ import annotations
@@ -34,6 +43,16 @@ from protocols.mavlink_dialect import mavlink, mavutil
 from protocols.mavlink_frames import HEADER_V2, IFLAG_SIGNED, MAGIC_V1, MAGIC_V2, checksum_ok, frame_size
 from protocols.mavlink_framing import Framer, decode_frame
 from protocols.mavlink_profile import GCS_COMPONENT_ID, GCS_SYSTEM_ID
+from protocols.mavlink_signing import (
+    LinkSigning,
+    Signer,
+    SigningCounters,
+    SigningGate,
+    load_key,
+    wall_timestamp,
+)
+from protocols.mission import Mission
+from protocols.mission_models import Signing
 
 _READ_CHUNK_BYTES = 65536
 _MARKERS = (bytes([MAGIC_V2]), bytes([MAGIC_V1]))
@@ -77,6 +96,25 @@ class RawFrame:
         return self._frame
 
 
+def mission_signing(mission: Mission, system_id: int) -> Signing | None:
+    """The signing settings of vehicle ``system_id``'s link: its own, else the swarm's, else None."""
+    vehicle = mission.vehicle(system_id)
+    return vehicle.signing if vehicle.signing is not None else mission.autopilot.signing
+
+
+def link_signing(mission: Mission, system_id: int) -> LinkSigning | None:
+    """What :class:`VehicleLink` needs to sign vehicle ``system_id``'s link (the key loaded).
+
+    Raises:
+        UserError: the key file is missing, unreadable, open to others or not a key (naming it).
+    """
+    settings = mission_signing(mission, system_id)
+    if settings is None:
+        return None
+    link_id = system_id if settings.link_id is None else settings.link_id
+    return LinkSigning(load_key(settings.key_file), link_id, settings.accept_unsigned)
+
+
 Received = mavlink.MAVLink_message | RawFrame
 """What :meth:`VehicleLink.read` returns: a decoded message, or a valid frame left undecoded."""
 
@@ -99,6 +137,8 @@ class VehicleLink:
         source_component: our MAVLink component id.
         sink: called with every valid message received, before it is returned by :meth:`read`.
         baud: serial baud rate (ignored for sockets).
+        signing: sign what we send and judge what we receive (module docstring); None: unsigned.
+        say: where signing refusals are reported (a line each; None: nowhere).
 
     Raises:
         UserError: when the connection cannot be opened (nobody listening, bad device), naming
@@ -114,11 +154,20 @@ class VehicleLink:
         source_component: int = GCS_COMPONENT_ID,
         sink: MessageSink | None = None,
         baud: int = 115200,
+        signing: LinkSigning | None = None,
+        say: Callable[[str], None] | None = None,
     ) -> None:
         self.connection = connection
         self.name = name
         self._sink = sink
         self._ids = (source_system, source_component, baud)
+        self._say = say
+        self._gate: SigningGate | None = None
+        self._signer: Signer | None = None
+        if signing is not None:
+            now = wall_timestamp
+            self._gate = SigningGate(signing.key, accept_unsigned=signing.accept_unsigned, now=now)
+            self._signer = Signer(signing.key, signing.link_id, now)
         self._open()
         self.bad_frames = 0
         self.messages_received = 0
@@ -139,7 +188,7 @@ class VehicleLink:
         except (OSError, ValueError) as error:
             raise UserError(f"{name}: cannot open MAVLink connection {connection!r}: {error}.") from None
         self._conn.mav.robust_parsing = True
-        self._framer = Framer(source_system, source_component)
+        self._framer = Framer(source_system, source_component, self._signer)
         self._pending = bytearray()  # received bytes not yet framed (a frame split across reads)
         self._socket: socket.socket | None = getattr(self._conn, "port", None)
         if not isinstance(self._socket, socket.socket):
@@ -174,8 +223,13 @@ class VehicleLink:
 
     @property
     def mav(self) -> mavlink.MAVLink:
-        """The pymavlink encoder/decoder (our system and component ids, MAVLink 2)."""
+        """The pymavlink encoder/decoder (our system and component ids, MAVLink 2, never a key)."""
         return self._conn.mav
+
+    @property
+    def signing_counters(self) -> SigningCounters | None:
+        """What the signing gate accepted and refused; None on an unsigned link."""
+        return None if self._gate is None else self._gate.counters
 
     def fileno(self) -> int:
         """The file descriptor to wait on (selectors, ``select``)."""
@@ -188,19 +242,12 @@ class VehicleLink:
     def send(self, message: mavlink.MAVLink_message) -> None:
         """Frame ``message`` with our ids and the next sequence number and write it to the vehicle.
 
-        Unsigned frames come from the lean framer (:mod:`protocols.mavlink_framing`, the bytes
-        pymavlink's ``pack`` gives, a third of the cost); once signing is set up, pymavlink packs
-        and signs. Like pymavlink's writers it never blocks: a message the connection cannot take
-        now, or that a closed connection refuses, is dropped (the reader reports a closed
-        connection).
+        Frames come from the lean framer (:mod:`protocols.mavlink_framing`, the bytes pymavlink's
+        ``pack`` gives, a third of the cost), signed on a signed link. Like pymavlink's writers it
+        never blocks: a message the connection cannot take now, or that a closed connection
+        refuses, is dropped (the reader reports a closed connection).
         """
-        mav = self._conn.mav
-        if mav.signing.sign_outgoing:
-            mav.seq = self._framer.seq
-            data = message.pack(mav)
-            self._framer.seq = (self._framer.seq + 1) & 0xFF
-        else:
-            data = self._framer.frame(message)
+        data = self._framer.frame(message)
         if not self._tcp:
             self._conn.write(data)
             return
@@ -246,7 +293,8 @@ class VehicleLink:
     def _frames(self, decode: Collection[int] | None) -> list[Received]:
         """Take every complete frame out of the pending bytes (see the module docstring)."""
         buf = self._pending
-        signing = self._conn.mav.signing.secret_key is not None
+        gate = self._gate
+        refused = 0
         messages: list[Received] = []
         i, end = 0, len(buf)
         while i < end:
@@ -275,20 +323,29 @@ class VehicleLink:
                 msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
                 if incompat & ~IFLAG_SIGNED:  # a flag this MAVLink version does not define
                     message = None
-                elif signing or signed:
-                    message = self._decoded(frame)
                 elif decode is None or msg_id in decode:
                     # The lean decoder takes the frames it can judge; pymavlink judges the rest.
-                    message = decode_frame(frame) or self._decoded(frame)
+                    message = decode_frame(frame, bool(signed)) or self._decoded(frame)
                 else:
                     message = self._checked(frame, msg_id)
             if message is None:
                 self.bad_frames += 1  # and skip it whole, as pymavlink and the C library do
-            else:
+            elif gate is None or gate.admit(message.get_msgbuf()):
                 messages.append(message)
+            else:
+                refused += 1
             i += size
         del buf[:i]
+        if refused:
+            self._report_refusals()
         return messages
+
+    def _report_refusals(self) -> None:
+        """Say what the signing gate refused (the first of each kind, then at 10, 100, ...)."""
+        assert self._gate is not None
+        for line in self._gate.refusals_to_report():
+            if self._say is not None:
+                self._say(f"{self.name}: {line}")
 
     def _decoded(self, frame: bytes) -> mavlink.MAVLink_message | None:
         """The frame decoded (CRC, signature and all) by pymavlink, or None when it refuses it."""
@@ -300,7 +357,7 @@ class VehicleLink:
 
     @staticmethod
     def _checked(frame: bytes, msg_id: int) -> RawFrame | None:
-        """An unsigned MAVLink 2 frame whose CRC checks out, left undecoded; None when it does not."""
+        """A MAVLink 2 frame whose CRC checks out, left undecoded; None when it does not."""
         msg_type = mavlink.mavlink_map.get(msg_id)
         if msg_type is None or not checksum_ok(frame, msg_type.crc_extra):
             return None

@@ -109,14 +109,6 @@ def test_an_unknown_message_id_is_counted_and_not_logged(udp: Datagrams) -> None
     assert len(udp.sink) == 1
 
 
-def test_with_signing_set_up_an_unsigned_frame_is_refused_even_when_not_decoded(udp: Datagrams) -> None:
-    udp.link.mav.signing.secret_key = bytes(range(32))  # what mavfile.setup_signing sets
-    received = udp.send(_servo(20000), decode=set())
-    assert received == []
-    assert udp.link.bad_frames == 1
-    assert udp.sink == []
-
-
 def test_sent_frames_are_numbered_in_sequence_and_decode_as_sent() -> None:
     listener = socket.create_server(("127.0.0.1", 0))
     port = listener.getsockname()[1]
