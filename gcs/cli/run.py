@@ -27,10 +27,16 @@ def register(subparsers: Any) -> None:
         help="fly a mission and write its logs, metrics and figures",
         description="Fly a mission: start the simulator (or connect to the vehicles), fly the "
         "formation, land, and judge the run from the logged telemetry. Exit status 1 when the "
-        "mission fails (the reason is printed), 2 for a bad mission file.",
+        "mission fails (the reason is printed), 2 for a bad mission file or run directory, 3 when "
+        "the run's results could not all be written (full disk, read-only directory).",
     )
     run.add_argument("mission", type=Path, help="mission file (YAML or JSON)")
-    run.add_argument("--out", type=Path, help="run directory (default: the mission's outputs.directory)")
+    run.add_argument(
+        "--out",
+        type=Path,
+        help="run directory, new or empty: one that holds a run is refused (default: the mission's "
+        "outputs.directory)",
+    )
     run.add_argument(
         "--agents",
         default="threads",
@@ -94,7 +100,9 @@ def register(subparsers: Any) -> None:
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """Fly the mission; 0 on success, 1 with the reasons on failure."""
+    """Fly the mission; 0 on success, 1 with the reasons on failure, 3 when a result file could not
+    be written (:data:`gcs.results.files.RESULTS_INCOMPLETE_STATUS`)."""
+    from gcs.results.files import RESULTS_INCOMPLETE_STATUS
     from gcs.run.forwarding import Forwarder
     from gcs.run.supervisor import Supervisor, print_progress
 
@@ -116,6 +124,13 @@ def run_command(args: argparse.Namespace) -> int:
     )
     for reason in result.reasons:
         print(f"swarm-gcs run: {reason}", file=sys.stderr)
+    if result.incomplete:
+        print(
+            f"swarm-gcs run: the results in {result.out_dir} are incomplete (a file could not be "
+            "written); the tlogs written so far are kept",
+            file=sys.stderr,
+        )
+        return RESULTS_INCOMPLETE_STATUS
     return 0 if result.ok else 1
 
 

@@ -18,10 +18,16 @@ real autopilots (``run.json`` clock ``gcs``) it is when the GCS received each re
 ``tlog_minus_swarm_us`` relates to the swarm clock, and each vehicle's clock is fitted onto it
 (:mod:`gcs.results.clock_fit`): the stamp must then be taken on arrival, by a clock that does not
 step.
+
+A write that fails (a full disk, a device error) never reaches the link that called the writer:
+a vehicle in flight must not lose its agent because the GCS's disk filled. The writer stops
+there, keeps the file as far as it was written, and says why in :attr:`TlogWriter.error`, for
+whoever reports the run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import struct
 import time
 from collections.abc import Callable
@@ -80,6 +86,7 @@ class TlogWriter:
         self._file: BinaryIO = self.path.open("wb")
         self._clock_us = clock_us
         self.count = 0
+        self.error: str | None = None  # why records stopped being written (module docstring)
 
     def write(self, msg: MavlinkFrame) -> None:
         """Log one received frame as it arrived; BAD_DATA is skipped, as pymavlink does."""
@@ -88,17 +95,38 @@ class TlogWriter:
         self.write_frame(self._clock_us(), msg.get_msgbuf())
 
     def write_frame(self, t_us: int, frame: bytes | bytearray) -> None:
-        """Log one raw MAVLink frame with timestamp ``t_us`` (microseconds, low two bits cleared)."""
-        self._file.write(_TIMESTAMP.pack(int(t_us) & ~_LINK_ID_BITS) + frame)
+        """Log one raw MAVLink frame with timestamp ``t_us`` (microseconds, low two bits cleared);
+        after a failed write, nothing more (see :attr:`error`)."""
+        if self.error is not None:
+            return
+        try:
+            self._file.write(_TIMESTAMP.pack(int(t_us) & ~_LINK_ID_BITS) + frame)
+        except OSError as error:
+            self._failed(error)
+            return
         self.count += 1
+
+    def _failed(self, error: OSError) -> None:
+        self.error = (
+            f"{self.path}: a write failed after {self.count} records ({error.strerror or error}); "
+            "the log is kept up to the last record the disk took"
+        )
 
     def flush(self) -> None:
         """Push buffered records to the operating system (e.g. before reading the file live)."""
-        self._file.flush()
+        if self.error is not None:
+            return
+        try:
+            self._file.flush()
+        except OSError as error:
+            self._failed(error)
 
     def close(self) -> None:
-        """Flush and close the file; further writes raise ``ValueError``."""
-        self._file.close()
+        """Flush and close the file (a failed flush is kept in :attr:`error`); further writes raise
+        ``ValueError``."""
+        self.flush()
+        with contextlib.suppress(OSError):  # the flush above reported it; the file is closed anyway
+            self._file.close()
 
     def __enter__(self) -> TlogWriter:
         return self

@@ -31,6 +31,7 @@ from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Polygon as PolygonPatch
 
 from gcs.core import metrics
+from gcs.results.files import write_atomic
 from gcs.results.report import LAND_PHASE, Run
 from protocols.geometry import distance_to_obstacles
 from protocols.world import Circle, Obstacle, Polygon, Segment
@@ -60,8 +61,7 @@ def _legend(ax: Axes, loc: str) -> None:
 
 
 def _save(figure: Figure, path: Path) -> Path:
-    figure.savefig(path, dpi=DPI)
-    return path
+    return write_atomic(path, lambda file: figure.savefig(file, format="png", dpi=DPI))
 
 
 def _mark_events(ax: Axes, run: Run) -> None:

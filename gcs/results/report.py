@@ -118,6 +118,7 @@ import numpy as np
 from gcs.core import metrics
 from gcs.results.clock_fit import ClockMap
 from gcs.results.collisions import is_collision
+from gcs.results.files import write_text_atomic
 from gcs.results.logs import TLOG_SUFFIX, sysid_of_tlog
 from gcs.results.placement import common_grid_s, placed
 from gcs.results.run_info import BUILTIN_LOCKSTEP, AgentResult, RunInfo, read_outcomes, read_run_info
@@ -736,7 +737,9 @@ def metrics_json(values: Mapping[str, object]) -> str:
 
 
 def write_metrics(run: Run) -> Path:
-    """Compute the run's metrics and write ``metrics.json`` into its directory."""
-    path = run.directory / METRICS_FILENAME
-    path.write_text(metrics_json(compute_metrics(run)), encoding="utf-8")
-    return path
+    """Compute the run's metrics and write ``metrics.json`` into its directory, whole or not at all.
+
+    Raises:
+        gcs.results.files.ResultWriteError: the directory or the disk refused the file.
+    """
+    return write_text_atomic(run.directory / METRICS_FILENAME, metrics_json(compute_metrics(run)))

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Protocol, TypeVar, get_args
 
+from gcs.results.files import write_text_atomic
 from protocols.errors import UserError
 from protocols.frames import GeoPoint
 
@@ -132,8 +133,8 @@ class _Outcome(Protocol):
 
 
 def _write_json(path: Path, document: object) -> Path:
-    path.write_text(json.dumps(document, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-    return path
+    """Write a document whole (:mod:`gcs.results.files`; raises its ``ResultWriteError``)."""
+    return write_text_atomic(path, json.dumps(document, indent=2, sort_keys=True) + "\n")
 
 
 def _read_json(path: Path) -> object:

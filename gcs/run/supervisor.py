@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import socket
 import sys
 import threading
@@ -37,9 +36,11 @@ from gcs.flight.plan import NOMINAL_START_T_US
 from gcs.flight.program import FlightProgram
 from gcs.flight.replan import replan
 from gcs.flight.takeoff_check import checked_plan
+from gcs.results.files import ResultWriteError
 from gcs.results.process import process_run
 from gcs.results.report import CRUISE_PHASE, EPOCHS_FILENAME, LAND_PHASE, TAKEOFF_PHASE
 from gcs.results.run_info import RunInfo, write_outcomes, write_run_info
+from gcs.run.run_directory import prepare_run_directory
 from gcs.run.sitl_process import SitlProcess
 from gcs.run.timeline import Timeline
 from gcs.run.verdict import judge
@@ -78,6 +79,8 @@ class RunResult:
         lockstep_wall_s: wall-clock time from the start to the touchdown step: the formation
             flight proper, which lockstep paces (the landing after it runs at the idle pace).
         lockstep_sim_s: simulated time of the same span.
+        incomplete: the result files that could not be written, one sentence each (a full disk, a
+            read-only directory): the run's results are incomplete; the tlogs written are kept.
     """
 
     ok: bool
@@ -89,6 +92,7 @@ class RunResult:
     sim_s: float = 0.0
     lockstep_wall_s: float = 0.0
     lockstep_sim_s: float = 0.0
+    incomplete: list[str] = field(default_factory=list)
 
 
 def free_tcp_port() -> int:
@@ -171,10 +175,9 @@ class Supervisor:
     def run(self) -> RunResult:
         """Fly the mission and judge it; Ctrl-C lands the swarm, then re-raises KeyboardInterrupt."""
         mission = self.mission
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        for stale in self.out_dir.glob("vehicle-*.tlog"):
-            stale.unlink()
-        shutil.copyfile(self.mission_path, self.out_dir / "mission.yaml")
+        # Before anything starts: a directory, writable, with room, holding no other run (claimed).
+        duration_s = mission.timing.time_limit_s + self.preflight_timeout_s
+        prepare_run_directory(self.out_dir, self.mission_path, mission, duration_s)
         listen = list(mission.zenoh.listen) or [f"tcp/127.0.0.1:{free_tcp_port()}"]
         observer = ChannelConfig(
             mode=mission.zenoh.mode,
@@ -219,6 +222,18 @@ class Supervisor:
                 result = RunResult(False, ["interrupted: the swarm was told to land"], self.out_dir)
                 if self.runner is not None:
                     self.runner.join(self.preflight_timeout_s)
+            except ResultWriteError as error:  # the run cannot be recorded: land, keep what is written
+                self.stop.set()
+                if self.runner is not None:
+                    self.runner.join(self.preflight_timeout_s)
+                landed = self.runner.outcomes() if self.runner is not None else {}
+                result = RunResult(
+                    False,
+                    [f"results incomplete: {error} The swarm was told to land."],
+                    self.out_dir,
+                    outcomes=landed,
+                    incomplete=[str(error)],
+                )
             finally:
                 if self.runner is not None:
                     self.runner.close()
@@ -296,7 +311,8 @@ class Supervisor:
             self.progress("\n")
         wall_s = time.monotonic() - wall_start
         outcomes = self.runner.outcomes()
-        write_outcomes(self.out_dir, outcomes)
+        unwritten = _unwritten(lambda: write_outcomes(self.out_dir, outcomes))
+        reasons.extend(f"results incomplete: {sentence}" for sentence in unwritten)
         if any(o.status == "held" for o in outcomes.values()):
             reasons.append("the swarm held and landed where it was: the mission was not flown to its goal")
         for sysid in sysids:
@@ -316,6 +332,7 @@ class Supervisor:
             (sim_t_us - start_t_us) / 1e6,
             lockstep_wall_s,
             (last_flight_step_us - start_t_us) / 1e6 if lockstep_wall_s else 0.0,
+            incomplete=unwritten,
         )
 
     @staticmethod
@@ -436,12 +453,27 @@ class Supervisor:
         try:
             process_run(self.out_dir, figures=self.mission.outputs.plots)
             result.metrics = json.loads((self.out_dir / "metrics.json").read_text())
+        except ResultWriteError as error:
+            result.incomplete.append(str(error))
+            result.reasons.append(f"results incomplete: {error}")
+            result.ok = False
+            return
         except UserError as error:
             result.reasons.append(f"metrics could not be computed: {error}")
             result.ok = False
             return
         result.reasons.extend(judge(result.metrics, self.mission))
-        result.ok = not result.reasons
+        result.ok = not result.reasons and not result.incomplete
+
+
+def _unwritten(write: Callable[[], object]) -> list[str]:
+    """Run one result write: nothing when it was written, else its one-sentence failure (the run
+    goes on to write what else it can: the results are then incomplete)."""
+    try:
+        write()
+    except ResultWriteError as error:
+        return [str(error)]
+    return []
 
 
 def _say(text: str) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from gcs.results.files import write_text_atomic
 from gcs.results.report import HOLD_PHASE, LAND_PHASE
 from protocols.codec import FormationEpoch
 
@@ -73,4 +74,4 @@ class Timeline:
 
     def _write(self) -> None:
         ordered = sorted(self.records, key=lambda r: r["time_us"])
-        self.path.write_text("".join(json.dumps(r) + "\n" for r in ordered))
+        write_text_atomic(self.path, "".join(json.dumps(r) + "\n" for r in ordered))

@@ -135,6 +135,8 @@ class RunManager:
                     forwarder.close()
                     raise
             except UserError as error:
+                with contextlib.suppress(OSError):  # the directory claimed for it, still empty
+                    out_dir.rmdir()
                 raise UserError(mission.shown(str(error))) from None
             feed = LiveFeed(run_id, supervisor, scene, watch, self.live_rate_hz)
             run = ActiveRun(run_id, supervisor, feed, forwarder)
@@ -188,12 +190,29 @@ class RunManager:
             (run.supervisor.out_dir / SERVICE_FILENAME).write_text(json.dumps(record, indent=1))
 
     def _new_id(self, stem: str) -> str:
+        """A fresh run id, ``<time>-<mission>`` then ``-2``, ``-3``..., whose directory is created
+        now: the name is the service's from then on, so no other run (a ``swarm-gcs run --out``
+        meanwhile) writes into it (a run directory never holds two runs: gcs.run.run_directory).
+
+        Raises:
+            UserError: the runs folder cannot be written.
+        """
         base = time.strftime("%Y%m%d-%H%M%S-") + re.sub(r"[^A-Za-z0-9._-]", "-", stem)[:80]
         run_id, n = base, 1
-        while (self.runs_dir / run_id).exists() or run_id in self._runs:
+        while True:
+            if run_id not in self._runs:
+                try:
+                    (self.runs_dir / run_id).mkdir(parents=True)
+                    return run_id
+                except FileExistsError:
+                    pass
+                except OSError as error:
+                    raise UserError(
+                        f"runs folder {self.runs_dir}: cannot create a run directory in it "
+                        f"({error.strerror or error})."
+                    ) from None
             n += 1
             run_id = f"{base}-{n}"
-        return run_id
 
     # --- reading -------------------------------------------------------------------------------
 
