@@ -77,14 +77,20 @@ more than three followers' corrections: the same grid then climbs to at most 3.1
 No follower of the paper's formations (four vehicles) or of the five-vehicle formations of the
 closed-loop tests has a neighbour downstream of it this far out, so what they feed forward is
 unchanged, and so is the quicker convergence that upstream corrections give a short chain (they
-carry it along as one body).
+carry it along as one body). This is the deepest relay; per graph it is scheduled down to where
+the swarm's closed loop is stable (``gcs.core.stability.stable_relay_depth``): on a ring, the
+corrections passed down both branches closed a loop through the branches' far end that grew an
+oscillation.
 """
 
 
-def passes_on_correction(hops_to_leader: int) -> bool:
+def passes_on_correction(hops_to_leader: int, depth: int = CORRECTION_HOPS) -> bool:
     """Whether a vehicle this many hops from its leader publishes its achieved command (True) or
-    relays the acceleration it fed forward (False) for its downstream neighbours' feed-forward."""
-    return hops_to_leader < CORRECTION_HOPS
+    relays the acceleration it fed forward (False) for its downstream neighbours' feed-forward.
+
+    ``depth`` is the relay depth, at most :data:`CORRECTION_HOPS`: on a graph whose closed loop
+    that depth makes unstable (a ring) it is scheduled lower (``gcs.core.stability``)."""
+    return hops_to_leader < depth
 
 
 Vector3 = tuple[float, float, float]

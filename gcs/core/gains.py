@@ -154,6 +154,9 @@ class ControlConfig:
             instead of reading them as ENU offsets.
         observer: time constants of the disturbance observer whose estimate both laws subtract
             (``gcs.core.disturbance``); None turns it off (no integral action).
+        correction_hops: followers fewer hops than this from their leader pass their own
+            correction on in the acceleration they publish (``gcs.core.consensus``), 1 to 4; the
+            agents schedule it per graph (``gcs.core.stability.scheduled_for``).
     """
 
     thrust: ThrustLimits
@@ -163,8 +166,11 @@ class ControlConfig:
     leader_neighbour_weight: float = 0.25
     rotate_offsets_with_heading: bool = False
     observer: ObserverGains | None = ObserverGains()
+    correction_hops: int = 4
 
     def __post_init__(self) -> None:
+        if not 1 <= self.correction_hops <= 4:
+            raise ValueError(f"ControlConfig.correction_hops must be 1 to 4, got {self.correction_hops}")
         if not 0.0 <= self.leader_neighbour_weight <= 1.0:
             raise ValueError(
                 f"ControlConfig.leader_neighbour_weight must be in [0, 1], got {self.leader_neighbour_weight}"

@@ -196,7 +196,11 @@ def control_step(
     achieved = acceleration_of_attitude(euler, thrust, config.thrust.mass_kg, config.thrust.gravity_mps2)
     target = ReferenceSample(np.array(t_pos), np.array(t_vel), np.array(t_acc))
     flown = (achieved[0] + dx, achieved[1] + dy, achieved[2] + dz)
-    feed_forward = np.array(flown if reference is not None or passes_on_correction(hops_to_leader) else t_acc)
+    feed_forward = np.array(
+        flown
+        if reference is not None or passes_on_correction(hops_to_leader, config.correction_hops)
+        else t_acc
+    )
     return ControlOutput(
         np.array(euler), thrust, np.array(achieved), target, law, feed_forward, with_command(state, achieved)
     )

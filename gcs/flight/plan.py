@@ -13,6 +13,7 @@ from gcs.core.consensus import leader_hops
 from gcs.core.gains import AccelerationLimits, ControlConfig, FormationGains, PositionGains
 from gcs.core.plan import Plan
 from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
+from gcs.core.stability import scheduled_for
 from protocols.codec import FormationEpoch
 from protocols.mission import Mission
 from protocols.thrust_vector import ThrustLimits
@@ -124,12 +125,13 @@ def whole_step(t_s: float, period_us: int) -> int:
 def control_config(mission: Mission, mass_kg: float, max_thrust_n: float) -> ControlConfig:
     """The control step's configuration from the mission's gains and safety limits.
 
-    The acceleration bounds keep the control core's defaults; tilt and thrust come from the mission.
+    The acceleration bounds keep the control core's defaults; tilt and thrust come from the mission;
+    the relay depth of corrections is scheduled for the mission's topology (``gcs.core.stability``).
     """
     position = mission.gains.position
     formation = mission.gains.formation
     safety = mission.safety
-    return ControlConfig(
+    config = ControlConfig(
         thrust=ThrustLimits(
             mass_kg=mass_kg,
             max_thrust_n=max_thrust_n * safety.max_thrust_fraction,
@@ -149,3 +151,4 @@ def control_config(mission: Mission, mass_kg: float, max_thrust_n: float) -> Con
         acceleration=AccelerationLimits(),
         rotate_offsets_with_heading=mission.rotate_with_heading,
     )
+    return scheduled_for(mission, config)

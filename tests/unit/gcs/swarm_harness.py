@@ -154,7 +154,10 @@ def fly(
     for _ in range(round(duration_s * 1e6 / CONTROL_PERIOD_US)):
         telemetry = fleet.telemetry()
         t_s = (fleet.time_us - t0_us) * 1e-6
-        pos, vel = np.array(telemetry.pos_enu_m), np.array(telemetry.vel_enu_mps)
+        # As LOCAL_POSITION_NED carries them to an agent: float32 (the rounding also excites any
+        # unstable mode, as on the real path; exact doubles left one of the ring asleep).
+        pos = np.array(telemetry.pos_enu_m, dtype=np.float32).astype(float)
+        vel = np.array(telemetry.vel_enu_mps, dtype=np.float32).astype(float)
         reference = swarm.reference.sample(t_s)
         outputs = {}
         for i in range(count):
