@@ -83,6 +83,8 @@ class Autopilot:
         self._hold_thrust = np.zeros(count)
         self._holding = np.zeros(count, dtype=bool)
         self._any_holding = False
+        self._hold_integral = np.zeros((3, count))  # the hold's velocity-loop integral (m/s²)
+        self._hold_t_us = 0  # when the hold was last updated
         self.set_params(params)
 
     def set_params(self, params: SimParams) -> None:
@@ -234,10 +236,12 @@ class Autopilot:
                 self._next_tick_us = self._first_tick_with_a_stale_setpoint(t_us)
             else:
                 self._transitions(t_us, events)
-                self._holding = self.armed & ~self.offboard_active()
+                holding = self.armed & ~self.offboard_active()
+                self._hold_integral[:, holding & ~self._holding] = 0.0  # a hold begins from nothing
+                self._holding = holding
                 self._any_holding = np.count_nonzero(self._holding) > 0
                 if self._any_holding:
-                    self._update_hold()
+                    self._update_hold(t_us)
                 self._next_tick_us = t_us + self._tick_us
         if not self._any_holding:
             return self.setpoint_euler_rad, self.setpoint_thrust_n, self.armed
@@ -278,14 +282,28 @@ class Autopilot:
         ticks = max(1, -(-(stale_at_us - t_us) // self._tick_us))
         return t_us + ticks * self._tick_us
 
-    def _update_hold(self) -> None:
-        """Recompute the position hold's setpoints for every vehicle (used where holding)."""
+    def _update_hold(self, t_us: int) -> None:
+        """Recompute the position hold's setpoints for every vehicle (used where holding).
+
+        The velocity loop's integral grows only for holding vehicles off the ground; on the ground
+        (idling, or before a take-off has lifted it) it is cleared, so ground contact never winds it up.
+        """
         state = self._state
         autopilot = self.params.autopilot
         landing = self.landing()
+        dt_s = min(max(t_us - self._hold_t_us, 0), self._tick_us) * 1e-6
+        self._hold_t_us = t_us
         demand = self._hold.velocity_demand(state[POSITION], self.target_enu_m)
         demand[2] = np.where(landing, -autopilot.land_speed_mps, demand[2])
-        hold_euler, hold_thrust = self._hold.setpoint(state[VELOCITY], demand, self.target_yaw_rad)
+        self._hold_integral[:, self._on_ground] = 0.0
+        hold_euler, hold_thrust, self._hold_integral = self._hold.setpoint(
+            state[VELOCITY],
+            demand,
+            self.target_yaw_rad,
+            integral_mps2=self._hold_integral,
+            integrate=self._holding & ~self._on_ground,
+            dt_s=dt_s,
+        )
         idle = self._on_ground & ((self.target_enu_m[2] <= autopilot.takeoff_reached_m) | landing)
         hold_euler[:2, idle] = 0.0
         hold_thrust[idle] = autopilot.idle_thrust_fraction * self._weight_n
