@@ -21,11 +21,14 @@ Steps are times of the *swarm clock*. In lockstep that is the built-in SITL's cl
 telemetry stamp); in real time it is the GCS's monotonic clock (a step is a tick of it, every
 control period), and each vehicle's telemetry is mapped onto it (:mod:`gcs.vehicle.view`).
 
-A neighbour that stops publishing within the link-loss timeout or leaves the formation, a lost
-own link, or a stop request (Ctrl-C) ends the flight with LAND, and the outcome says why. A vehicle
+A neighbour that is lost (silent for ``safety.vehicle_loss_s``, out of the formation, or its agent
+gone: :mod:`gcs.agents.loss_watch`) makes the swarm elect, repair and fly on
+(``safety.on_vehicle_loss: continue``, :mod:`gcs.flight.loss`) or land (``land``). A lost own link
+or a stop request (Ctrl-C) ends the flight with LAND, and the outcome says why. A vehicle
 that leaves the offboard mode (a pilot, the autopilot's failsafe), disarms, or reports a failsafe
 is out of the formation at the next step: the agent stops streaming to it (it is no longer ours
-to land) and tells its neighbours with a state without the OFFBOARD flag.
+to land) and tells its neighbours with a state without the OFFBOARD flag; so does an agent whose
+vehicle's telemetry stopped for ``safety.vehicle_loss_s`` (real time), with LINK_LOST.
 """
 
 from __future__ import annotations
@@ -91,8 +94,9 @@ class AgentOutcome:
     Attributes:
         sysid: the vehicle.
         status: ``landed`` (mission flown), ``aborted`` (stop requested, landed), ``neighbour_lost``
-            (landed because a neighbour went silent or left the formation), ``link_lost`` (own
-            vehicle silent), ``out`` (the vehicle left the offboard mode, disarmed or reported a
+            (landed because a neighbour was lost, under ``safety.on_vehicle_loss: land``),
+            ``link_lost`` (own vehicle silent), ``lost`` (the swarm declared this vehicle lost and
+            flew on without it: landed), ``out`` (the vehicle left the offboard mode, disarmed or reported a
             failsafe: no longer ours to land), ``held`` (an unmapped obstacle blocked the flight:
             held, then landed where it was) or ``failed`` (preflight, a command refused, a fault).
         reason: one sentence for the report.
@@ -663,41 +667,47 @@ class Agent:
             raise FlightEnded("failed", f"{self.name}: {error}") from None
         return newer
 
-    def neighbour_states(self, channel: NeighbourChannel, t_us: int) -> dict[int, NeighbourState]:
-        """The neighbours' states for this step: of step k in lockstep, the fresh latest in real time.
+    def neighbour_states(
+        self, channel: NeighbourChannel, t_us: int, absent: frozenset[int] = frozenset()
+    ) -> dict[int, NeighbourState]:
+        """The neighbours' states for this step: of step k in lockstep, the fresh latest in real time;
+        for the ``absent`` (lost, not yet repaired away, or suspects: :mod:`gcs.agents.loss_watch`)
+        and for any neighbour whose state of step k did not come (the step was finished at its
+        timeout, or the simulator moved on without it), the newest state they sent.
 
-        Never waits: the step driver finishes a step when its states are in, or at the timeout.
+        Never waits and never ends the flight: the step driver finishes a step when its states are
+        in, or at the timeout, and the loss watch judges who is missing at the next step.
         """
-        timeout_s = self.mission.safety.link_loss_timeout_s
+        states: dict[int, NeighbourState] = {}
+        missing: set[int] = set(absent)
         if self.lockstep:
             try:
-                return channel.wait_for_step(t_us, 0.0)
+                states = channel.wait_for_step(t_us, 0.0)
             except StepTimeoutError as error:
-                raise self._neighbours_missing(error, f"sent no state for t={t_us / 1e6:.2f} s") from None
-        # Real time: every neighbour's newest state, its age judged on the swarm clock (states carry
-        # swarm time, and are extrapolated to the step by _neighbour_input). The ones within
-        # safety.neighbour_max_age_s are used; when none is, the older ones still alive are (a
-        # follower never finds itself without neighbours); silent past the link-loss timeout, lost.
-        fresh: dict[int, NeighbourState] = {}
-        alive: dict[int, NeighbourState] = {}
-        silent = []
-        timeout_us, max_age_us = timeout_s * 1e6, self.mission.safety.neighbour_max_age_s * 1e6
-        for sysid in sorted(channel.neighbours):
+                states, missing = dict(error.received), missing | error.missing
+        else:
+            # Real time: every neighbour's newest state, its age judged on the swarm clock (states
+            # carry swarm time, and are extrapolated to the step by _neighbour_input); the ones
+            # older than safety.neighbour_max_age_s only when nothing fresher is left.
+            max_age_us = self.mission.safety.neighbour_max_age_s * 1e6
+            stale = set()
+            for sysid in sorted(channel.neighbours - absent):
+                entry = channel.latest(sysid)
+                if entry is not None and t_us - entry[0].t_us <= max_age_us:
+                    states[sysid] = entry[0]
+                else:
+                    stale.add(sysid)
+            if not states:
+                missing |= stale
+        for sysid in sorted(missing - set(states)):
             entry = channel.latest(sysid)
-            age_us = None if entry is None else t_us - entry[0].t_us
-            if age_us is None or age_us > timeout_us:
-                silent.append(sysid)
-            else:
-                alive[sysid] = entry[0]
-                if age_us <= max_age_us:
-                    fresh[sysid] = entry[0]
-        if silent:
-            raise FlightEnded(
-                "neighbour_lost",
-                f"{self.name}: neighbours {silent} sent no state for {timeout_s:g} s; landing",
-                tuple(silent),
-            )
-        return fresh or alive
+            if entry is not None:
+                states[sysid] = entry[0]
+        return states
+
+    def own_silence_us(self, t_us: int) -> int | None:
+        """How long the vehicle has sent no position by swarm time ``t_us`` (None: none yet)."""
+        return self.view.sample_age_us(t_us) if self.view is not None else None
 
     def check_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None:
         """Check that every neighbour has published a state of step ``t_us`` or later.

@@ -725,6 +725,11 @@ class NeighbourChannel:
         with self._lock:
             return frozenset(self._store.alive)
 
+    def departed(self) -> frozenset[int]:
+        """System ids whose agents were present and have left (and not come back)."""
+        with self._lock:
+            return frozenset(self._store.gone)
+
     def presence_events(self) -> list[PresenceEvent]:
         """Join and leave events since the previous call, oldest first."""
         with self._lock:

@@ -99,6 +99,7 @@ class _Run:
         self.loop = loop
         self.t_ms = -1  # the step begun and not yet finished
         self.waiting: object | None = None  # the token of the wake-up awaited, None when idle
+        self.exact = False  # the wait is for states of exactly that step (a lockstep flight step)
         self.deadline_s = 0.0
         self.done = threading.Event()
         self.error: BaseException | None = None
@@ -259,6 +260,11 @@ class StepDriver:
 
     def _pumped(self, run: _Run) -> None:
         run.loop.pump()
+        if run.waiting is not None and run.exact and (due := run.loop.due()) is not None and due > run.t_ms:
+            # The simulator moved on without this step's answer (its grace period ran out while a
+            # neighbour's state was missing): finish it now; the loop judges the missing ones.
+            self._finished(run)
+            return
         self._advance(run)
 
     def _advance(self, run: _Run) -> None:
@@ -274,7 +280,7 @@ class StepDriver:
                 run.loop.finish(t_ms)
                 continue
             token = object()
-            run.t_ms, run.waiting = t_ms, token
+            run.t_ms, run.waiting, run.exact = t_ms, token, need.exact
             run.deadline_s = time.monotonic() + need.timeout_s
             need.channel.notify_when_step(
                 need.t_us, functools.partial(self._wake, run, token), exact=need.exact

@@ -14,6 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
+from gcs.agents.loss_watch import LossWatch
 from gcs.agents.neighbours import NeighbourChannel
 from gcs.agents.step_driver import StepNeed
 from gcs.core.disturbance import DisturbanceEstimate
@@ -21,22 +22,23 @@ from gcs.core.gains import ControlConfig
 from gcs.core.reference import ReferenceSample
 from gcs.core.vehicle_control import NeighbourInput, control_step
 from gcs.flight.hold import Hold
+from gcs.flight.loss import is_loss_epoch
 from gcs.flight.obstacle_watch import ObstacleWatch
 from gcs.flight.plan import leader_hops_of
 from gcs.flight.program import FlightProgram
 from gcs.flight.replan import hold_epoch
-from gcs.flight.switching import MovingOffsets
+from gcs.flight.switching import MovingOffsets, check_epoch_topology
 from gcs.vehicle.preflight import Prepared
 from gcs.vehicle.router import CommandError, PendingCommand, Router, arm_command
 from gcs.vehicle.view import MAX_EXTRAPOLATION_US
 from protocols.codec import FormationEpoch, NeighbourState, StateFlags
+from protocols.errors import UserError
 from protocols.frames import normalised_thrust, quaternion_ned_from_paper_floats
 from protocols.mavlink_dialect import mavlink
 from protocols.mission import Mission
 
 Vector3 = tuple[float, float, float]
 _HOLDING_BIT = int(StateFlags.HOLDING)  # tested as a plain int: an IntFlag operation costs ~1 us
-_OFFBOARD_BIT = int(StateFlags.OFFBOARD)
 _FAILSAFE_STATES = frozenset((mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_EMERGENCY))
 _ARM_ATTEMPTS = 3  # an arm refused this often (a second apart, before the start) is final
 _ARM_RETRY_S = 1.0
@@ -72,7 +74,10 @@ class StepHost(Protocol):
     ) -> None: ...
     def step_need(self, channel: NeighbourChannel, t_us: int, *, exact: bool) -> StepNeed | None: ...
     def check_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None: ...
-    def neighbour_states(self, channel: NeighbourChannel, t_us: int) -> dict[int, NeighbourState]: ...
+    def neighbour_states(
+        self, channel: NeighbourChannel, t_us: int, absent: frozenset[int] = frozenset()
+    ) -> dict[int, NeighbourState]: ...
+    def own_silence_us(self, t_us: int) -> int | None: ...
     def send_ground_setpoint(self, router: Router, t_ms: int) -> None: ...
     def send_setpoint(self, router: Router, t_ms: int, q_wxyz: tuple[float, ...], thrust: float) -> None: ...
     def epoch_due(
@@ -157,6 +162,8 @@ class GroundSteps:
     def housekeep(self) -> None:
         self.agent.housekeep(self.router)
         self._poll_arming()  # resends the arm command after a timeout even if no step comes
+        if self._flight is not None:
+            self._flight.housekeep()
 
     def begin(self, t_ms: int) -> StepNeed | None:
         agent, t_us = self.agent, t_ms * 1000
@@ -260,7 +267,9 @@ class FlightSteps:
     (:meth:`begin`); then, with the neighbours' states of the step, control and answer the vehicle
     (:meth:`finish`). An unmapped obstacle across the flight brings a hold epoch
     (:mod:`gcs.flight.replan`): the swarm holds, then flies on with the re-planned program, or descends
-    and lands (``FlightEnded`` with status ``held``).
+    and lands (``FlightEnded`` with status ``held``). A lost neighbour (:mod:`gcs.agents.loss_watch`)
+    brings a loss epoch (:mod:`gcs.flight.loss`): the swarm flies on with the program repaired, or
+    lands under ``safety.on_vehicle_loss: land`` (and during a hold, whose epochs it would cross).
     """
 
     def __init__(self, steps: GroundSteps) -> None:
@@ -275,6 +284,7 @@ class FlightSteps:
         self._coming: tuple[FormationEpoch, bool] | None = None  # the hold epoch announced, and by us?
         self._hold: Hold | None = None
         self._linked: FormationEpoch | None = None
+        self._linked_ids: frozenset[int] = frozenset()
         # What begin() fixed for its step, for finish().
         self._moving: MovingOffsets | None = None
         self._offsets: dict[int, tuple[float, float, float]] = {}
@@ -285,6 +295,12 @@ class FlightSteps:
         self._angle_boost = agent.prepared is not None and agent.prepared.angle_boost
         self._heartbeats_at_arm = steps.heartbeats_at_arm
         self._texts_at_start = agent.text_mark()  # the autopilot's words in flight explain a fault
+        safety, period_us = agent.mission.safety, agent.mission.timing.control_period_us
+        self._loss_us = round(safety.vehicle_loss_s * 1e6)
+        self._losses = LossWatch(steps.channel, self._loss_us, period_us, program.flight.start_t_us)
+        self._fly_on = safety.on_vehicle_loss == "continue"
+        self._loss_coming: FormationEpoch | None = None  # a loss epoch announced, not yet flown
+        self._absent: frozenset[int] = frozenset()  # neighbours of this step not waited for
         self.over = False
 
     def _out_of_formation(self) -> tuple[str, StateFlags] | None:
@@ -321,6 +337,8 @@ class FlightSteps:
             # Tell the neighbours at once (a state without OFFBOARD), then stop streaming.
             agent.publish_state(channel, t_ms, self._epoch, flags)
             raise FlightEnded("out", reason, (agent.sysid,))
+        self._check_own_link(t_ms)
+        self._take_loss_epoch(t_us)
         hold = self._hold
         if hold is not None and hold.replanned is not None and t_us >= hold.resume_t_us:
             self._program, self._hold = hold.replanned, None
@@ -344,9 +362,17 @@ class FlightSteps:
         epoch = self._epoch
         if epoch is not self._linked:  # a new epoch: its neighbours (the edge list is the swarm's)
             self._linked = epoch
-            neighbours_of = {j for i, j in epoch.edges if i == agent.sysid}
-            if neighbours_of != channel.neighbours:
-                channel.set_neighbours(neighbours_of)
+            self._linked_ids = frozenset(j for i, j in epoch.edges if i == agent.sysid)
+            self._losses.watch(self._linked_ids, t_us)
+        found = self._losses.judge(t_us)
+        if found:
+            self._on_loss(found)
+        if self._fly_on and set(self._losses.lost) - self._program.lost:
+            self._announce_loss(t_us)
+        self._absent = self._losses.absent & self._linked_ids
+        waited = self._linked_ids - self._absent if agent.lockstep else self._linked_ids
+        if waited != channel.neighbours:
+            channel.set_neighbours(waited)
         if hold is None:
             is_leader = epoch.leader_of_team.get(epoch.team_of[agent.sysid]) == agent.sysid
             self._moving = program.offsets_at(epoch.epoch, t_us)
@@ -370,19 +396,116 @@ class FlightSteps:
     def _adopt(self, epoch: FormationEpoch) -> None:
         self._epoch, self._hops = epoch, leader_hops_of(epoch)
 
+    def housekeep(self) -> None:
+        """In lockstep, end the flight when the own vehicle has gone silent in simulated time: the
+        neighbours' states have run ``safety.vehicle_loss_s`` past its newest telemetry (they flew on
+        without it), which no load on the CPU can bring about while its link lives.
+
+        Raises:
+            FlightEnded: ``link_lost``.
+        """
+        agent = self._agent
+        own_ms = agent.now_ms()
+        if not agent.lockstep or own_ms is None:
+            return
+        newest = [e[0].t_us for j in self._linked_ids if (e := self._channel.latest(j)) is not None]
+        if newest and max(newest) - own_ms * 1000 >= self._loss_us:
+            raise FlightEnded(
+                "link_lost",
+                f"{agent.name} has sent nothing since t={own_ms / 1e3:.2f} s while its neighbours flew "
+                f"on to t={max(newest) / 1e6:.2f} s (link lost)",
+                (agent.sysid,),
+            )
+
+    def _check_own_link(self, t_ms: int) -> None:
+        """In real time, a vehicle that has sent no position for ``safety.vehicle_loss_s`` is lost to
+        the swarm: say so at once (a LINK_LOST state without OFFBOARD), so that the neighbours need
+        not wait out the silence themselves, and end the flight.
+
+        Raises:
+            FlightEnded: ``link_lost``.
+        """
+        agent = self._agent
+        if agent.lockstep:
+            return
+        silence_us = agent.own_silence_us(t_ms * 1000)
+        if silence_us is not None and silence_us >= self._loss_us:
+            agent.publish_state(self._channel, t_ms, self._epoch, StateFlags.ARMED | StateFlags.LINK_LOST)
+            raise FlightEnded(
+                "link_lost",
+                f"{agent.name} sent no position for {silence_us / 1e6:.2f} s (link lost)",
+                (agent.sysid,),
+            )
+
+    def _on_loss(self, found: dict[int, str]) -> None:
+        """Neighbours were found lost: fly on (the loss epoch follows), or land.
+
+        Raises:
+            FlightEnded: ``neighbour_lost`` under ``safety.on_vehicle_loss: land``, or during a
+                hold (its epochs and a loss epoch would cross).
+        """
+        if self._fly_on and self._hold is None and self._coming is None:
+            return
+        lost = tuple(sorted(found))
+        what = "; ".join(f"vehicle {j} {why}" for j, why in sorted(found.items()))
+        raise FlightEnded(
+            "neighbour_lost", f"{self._agent.name}: neighbours {list(lost)} lost ({what}); landing", lost
+        )
+
+    def _announce_loss(self, t_us: int) -> None:
+        """Announce the loss epoch of the lost neighbours not yet repaired away, unless a loss epoch
+        is already on its way (the vehicles it leaves out are announced once it has been flown)."""
+        if self._loss_coming is not None:
+            return
+        program = self._program
+        unrepaired = {j: why for j, why in self._losses.lost.items() if j not in program.lost}
+        self._channel.publish_epoch(program.loss_epoch(t_us, unrepaired))
+
+    def _take_loss_epoch(self, t_us: int) -> None:
+        """Note a loss epoch announced (by any agent), and fly the repaired program from its step.
+
+        Raises:
+            FlightEnded: ``lost`` when the repair leaves this vehicle out (the swarm found it lost),
+                ``failed`` when the announced epoch is not the repair this agent derives from it.
+        """
+        program, agent = self._program, self._agent
+        announced = self._channel.epoch(program.next_free_epoch)
+        if not is_loss_epoch(announced):
+            self._loss_coming = None
+            return
+        assert announced is not None
+        self._loss_coming = announced
+        if t_us < announced.switch_t_us or self._hold is not None or self._coming is not None:
+            return
+        self._loss_coming = None
+        in_force = program.epoch(program.number_at(announced.switch_t_us))
+        lost = frozenset(in_force.team_of) - frozenset(announced.team_of)
+        after = program.after_loss(announced.epoch, announced.switch_t_us, lost, announced.cause)
+        epoch = after.epoch(announced.epoch)
+        if (epoch.leader_of_team, set(epoch.edges)) != (announced.leader_of_team, set(announced.edges)):
+            raise FlightEnded(
+                "failed",
+                f"{agent.name}: the loss epoch {announced.epoch} announced ({announced.cause}) is not the "
+                f"repair of epoch {in_force.epoch} without vehicles {sorted(lost)}",
+            )
+        try:
+            check_epoch_topology(epoch)
+        except UserError as error:
+            raise FlightEnded("failed", f"{agent.name}: {error}") from None
+        if agent.sysid not in epoch.team_of:
+            raise FlightEnded(
+                "lost",
+                f"{agent.name} was found lost by the swarm ({announced.cause}); landing",
+                (agent.sysid,),
+            )
+        self._program = after
+        self._adopt(epoch)
+        self._watch = ObstacleWatch(after)
+
     def finish(self, t_ms: int) -> None:
         agent, t_us, hops = self._agent, t_ms * 1000, self._hops
         own = agent.sysid
-        states = agent.neighbour_states(self._channel, t_us)
-        left = sorted(
-            j
-            for j, s in states.items()
-            if not int(s.flags) & _OFFBOARD_BIT and s.t_us >= self._program.flight.start_t_us
-        )
-        if left:
-            raise FlightEnded(
-                "neighbour_lost", f"{agent.name}: neighbours {left} left the formation; landing", tuple(left)
-            )
+        states = agent.neighbour_states(self._channel, t_us, self._absent)
         if (
             self._hold is None
             and self._coming is None

@@ -10,7 +10,10 @@ writes the epoch and phase timeline (``epochs.jsonl``) and a copy of the mission
 the agents write, shows a progress line, lands everyone on Ctrl-C or at the time limit, and at the
 end has :mod:`gcs.results.report` compute ``metrics.json`` and the figures from the logs. The run fails
 (with the reason) on a preflight problem, a lost vehicle, a collision, a missed goal or the time
-limit.
+limit. A loss epoch an agent announces (:mod:`gcs.flight.loss`) makes it go on with the repaired
+program, as the agents do: the timeline gets the repaired epochs, and the run fails naming every
+vehicle the swarm flew on without (a vehicle lost is never an ok run, however well the rest flew;
+the verdict judges the survivors).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from gcs.agents.neighbours import ChannelConfig, NeighbourChannel
 from gcs.agents.runner import AgentRunner, AgentsMode
 from gcs.agents.zenoh_security import mission_security
 from gcs.flight.hold import Hold
+from gcs.flight.loss import is_loss_epoch
 from gcs.flight.plan import NOMINAL_START_T_US
 from gcs.flight.program import FlightProgram
 from gcs.flight.replan import replan
@@ -81,6 +85,7 @@ class RunResult:
         lockstep_sim_s: simulated time of the same span.
         incomplete: the result files that could not be written, one sentence each (a full disk, a
             read-only directory): the run's results are incomplete; the tlogs written are kept.
+        lost: the vehicles the swarm flew on without (loss epochs), in the order they were lost.
     """
 
     ok: bool
@@ -93,6 +98,7 @@ class RunResult:
     lockstep_wall_s: float = 0.0
     lockstep_sim_s: float = 0.0
     incomplete: list[str] = field(default_factory=list)
+    lost: tuple[int, ...] = ()
 
 
 def free_tcp_port() -> int:
@@ -270,11 +276,17 @@ class Supervisor:
         lockstep_wall_s = 0.0
         next_progress = 0.0
         landing = False  # held with no re-plan: the swarm lands, nothing more is announced
+        losses: list[str] = []
         while not self.runner.done():
             self.runner.join(0.05)
             sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
             hold = None if landing else channel.epoch(program.next_free_epoch)
-            if hold is not None:  # an agent saw an unmapped obstacle across the flight
+            if is_loss_epoch(hold):  # an agent found vehicles lost: the swarm flies on without them
+                assert hold is not None
+                program, epoch = self._after_loss(program, hold, timeline)
+                pending = [program.epoch(n) for n in range(epoch.epoch + 1, program.next_free_epoch)]
+                losses.append(self._loss_sentence(program, hold))
+            elif hold is not None:  # an agent saw an unmapped obstacle across the flight
                 pending.clear()
                 resume_t_us = Hold.resume_step(program.mission, hold.switch_t_us)
                 after = replan(program, hold, resume_t_us)
@@ -315,6 +327,7 @@ class Supervisor:
         reasons.extend(f"results incomplete: {sentence}" for sentence in unwritten)
         if any(o.status == "held" for o in outcomes.values()):
             reasons.append("the swarm held and landed where it was: the mission was not flown to its goal")
+        reasons.extend(losses)
         for sysid in sysids:
             outcome = outcomes.get(sysid)
             if outcome is None:
@@ -333,6 +346,36 @@ class Supervisor:
             lockstep_wall_s,
             (last_flight_step_us - start_t_us) / 1e6 if lockstep_wall_s else 0.0,
             incomplete=unwritten,
+            lost=tuple(sysid for loss in program.losses for sysid in sorted(loss.lost)),
+        )
+
+    @staticmethod
+    def _after_loss(
+        program: FlightProgram, loss: FormationEpoch, timeline: Timeline
+    ) -> tuple[FlightProgram, FormationEpoch]:
+        """The program repaired after loss epoch ``loss``, as every agent derives it, and its epoch;
+        the timeline drops the epochs announced for switches after it and records the repair."""
+        in_force = program.epoch(program.number_at(loss.switch_t_us))
+        lost = frozenset(in_force.team_of) - frozenset(loss.team_of)
+        after = program.after_loss(loss.epoch, loss.switch_t_us, lost, loss.cause)
+        repaired = after.epoch(loss.epoch)
+        timeline.records = [
+            r for r in timeline.records if not ("epoch" in r and r["time_us"] > loss.switch_t_us)
+        ]
+        timeline.add_epoch(repaired, after.offsets_track(loss.epoch))
+        return after, repaired
+
+    def _loss_sentence(self, program: FlightProgram, loss: FormationEpoch) -> str:
+        """The run's reason for a loss: who was lost, why, and whom the swarm flew on with."""
+        mission, event = self.mission, program.losses[-1]
+        names = ", ".join(f"{mission.vehicle(s).name} (system id {s})" for s in sorted(event.lost))
+        lead = ""
+        if event.successor is not None:
+            lead = f", led by {mission.vehicle(event.successor).name} (system id {event.successor})"
+        left = len(mission.vehicles) - len(program.lost)
+        return (
+            f"vehicle loss: {names} lost; the swarm flew on without it from t={loss.switch_t_us / 1e6:.2f} s "
+            f"with {left} vehicles{lead} ({loss.cause})"
         )
 
     @staticmethod

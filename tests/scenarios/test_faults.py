@@ -1,4 +1,6 @@
-"""Faults of a mission run: a vehicle that never appears, one lost in flight, an invalid mission file."""
+"""Faults of a mission run: a vehicle that never appears, one lost in flight with
+``safety.on_vehicle_loss: land`` (the rest land; flying on is ``test_vehicle_loss.py``), an invalid
+mission file."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ from gcs.run.supervisor import Supervisor
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink, mavutil
 from protocols.mavlink_profile import CopterMode
-from tests.scenarios.conftest import MISSIONS, edited_mission, refused_endpoint, s1_with_f3_unreachable
+from tests.scenarios.conftest import edited_mission, refused_endpoint, s1_with_f3_unreachable
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]
 
@@ -41,6 +43,7 @@ def test_vehicle_that_goes_silent_in_flight_is_reported_and_the_rest_land(tmp_pa
     def f2_radio_dies_at_15_s(document: dict) -> None:
         document["faults"] = [{"vehicle": "F2", "silent_at_s": 15.0}]
         document["outputs"]["plots"] = False
+        document["safety"]["on_vehicle_loss"] = "land"
 
     mission = edited_mission("paper-s1-diamond", tmp_path / "silent.yaml", f2_radio_dies_at_15_s)
     result = Supervisor(mission, tmp_path / "run").run()
@@ -70,8 +73,11 @@ def test_agent_killed_in_flight_is_reported_and_the_rest_land(tmp_path: Path) ->
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
 
+    def land_on_loss(document: dict) -> None:
+        document["safety"]["on_vehicle_loss"] = "land"
+
     supervisor = Supervisor(
-        MISSIONS / "paper-s1-diamond.yaml",
+        edited_mission("paper-s1-diamond", tmp_path / "land.yaml", land_on_loss),
         tmp_path / "run",
         agents="processes",
         on_progress=kill_f2_once_airborne,
@@ -108,6 +114,7 @@ def test_pilot_taking_a_vehicle_out_of_guided_is_reported_and_the_rest_land(tmp_
 
     def no_plots(document: dict) -> None:
         document["outputs"]["plots"] = False
+        document["safety"]["on_vehicle_loss"] = "land"
 
     mission = edited_mission("paper-s1-diamond", tmp_path / "pilot.yaml", no_plots)
     supervisor = Supervisor(mission, tmp_path / "run", on_progress=loiter_f2_once_airborne)
