@@ -10,6 +10,7 @@ has when it computes: states are published before the commands), calls
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -19,6 +20,7 @@ from numpy.typing import NDArray
 from gcs.core.consensus import leader_hops
 from gcs.core.gains import ControlConfig
 from gcs.core.reference import LeaderReference, ReferenceProfile
+from gcs.core.stability import stable_relay_depth
 from gcs.core.vehicle_control import NeighbourInput, control_step
 from protocols.frames import normalised_thrust
 from protocols.graph import complete_edges
@@ -141,6 +143,9 @@ def fly(
     ``on_step(t_s, outputs)`` (optional) sees every step's control outputs, keyed by vehicle.
     """
     count = fleet.count
+    # The relay depth the agents fly this graph with (gcs.flight.plan.control_config schedules it).
+    depth, _ = stable_relay_depth(count, swarm.edges, [swarm.leader], config, CONTROL_PERIOD_US * 1e-6)
+    config = dataclasses.replace(config, correction_hops=depth)
     for i in range(count):
         assert fleet.set_mode(i, CopterMode.GUIDED).accepted
         assert fleet.arm(i).accepted
