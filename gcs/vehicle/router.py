@@ -57,6 +57,8 @@ class VehicleStatus:
         time_boot_ms: the newest ``time_boot_ms`` seen in the vehicle's telemetry.
         autopilot: MAV_AUTOPILOT of the last heartbeat, None before the first.
         heartbeats: how many heartbeats have arrived.
+        foreign_messages: messages from other system ids on this link, ignored (another vehicle,
+            a radio, or a forgery).
     """
 
     mode: int | None = None
@@ -68,6 +70,7 @@ class VehicleStatus:
     time_boot_ms: int = 0
     autopilot: int | None = None
     heartbeats: int = 0
+    foreign_messages: int = 0
 
 
 class Expectation:
@@ -146,6 +149,7 @@ class Router:
     def dispatch(self, message: Received) -> None:
         """Run the handlers and pending expectations for one received message (or undecoded frame)."""
         if message.get_srcSystem() != self.target_system:
+            self.status.foreign_messages += 1
             return
         self.status.last_message_s = self.clock_s()
         msg_type = message.get_type()

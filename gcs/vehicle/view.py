@@ -12,6 +12,16 @@ depends on which autopilot sent it:
   clock (the built-in SITL in lockstep) the stamp *is* swarm time.
 - **readiness and reasons**: the pre-arm health bit of SYS_STATUS, the EKF origin, the home, the
   global position, and the autopilot's recent STATUSTEXTs, which error messages quote.
+- **plausibility**: a sample that cannot be true (:mod:`gcs.core.plausibility`: not finite, out of
+  the plausible box, faster than a multirotor flies, a jump, an attitude out of range, a stamp
+  running backwards without a confirmed reboot), or that comes from another component than the
+  autopilot, is dropped before anything reads it: the view keeps its last good sample, counts the
+  drop by kind in :attr:`VehicleView.drops`, and keeps the reason in :attr:`VehicleView.last_drop`;
+  :attr:`VehicleView.implausible` is the reason while the newest position sample was dropped (None
+  once one is taken again), for the agent to decide whether it can fly on. Messages from other
+  system ids on the link never reach the view (the router ignores them and counts them in
+  ``router.status.foreign_messages``; :attr:`VehicleView.drops` includes them as ``foreign
+  system``).
 """
 
 from __future__ import annotations
@@ -24,6 +34,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.core.clock_sync import ClockSync
+from gcs.core.plausibility import (
+    WORLD_BOUNDS,
+    Bounds,
+    Problem,
+    StampGuard,
+    attitude_problem,
+    backwards_problem,
+    jump_problem,
+    position_problem,
+)
 from gcs.vehicle.router import Router
 from protocols.codec import StandingPosition
 from protocols.frames import (
@@ -42,6 +62,8 @@ _POS_HORIZ_ABS = mavlink.EKF_POS_HORIZ_ABS  # == ESTIMATOR_POS_HORIZ_ABS
 _TEXTS_KEPT = 32
 # A sample older than this is not extrapolated further: a quarter second at 1 m/s is 0.25 m.
 MAX_EXTRAPOLATION_US = 250_000
+# Altitudes (m, WGS84/AMSL) a place on Earth can have, with room: below the Dead Sea to the stratosphere.
+_ALTITUDE_RANGE_M = (-1_000.0, 50_000.0)
 
 
 def wall_minus_monotonic_us() -> int:
@@ -77,6 +99,30 @@ def swarm_clock_us(speed_up: float = 1.0) -> Callable[[], int]:
     return lambda: int(time.monotonic_ns() * speed_up) // 1000
 
 
+def plausible_bounds(mission: Mission) -> Bounds:
+    """Where a vehicle of ``mission`` can plausibly be (mission frame): its geofence, else the box of
+    its starts and its path, widened by :data:`gcs.core.plausibility.PLAUSIBLE_MARGIN_M`."""
+    fence = mission.safety.geofence
+    if fence is not None:
+        return Bounds.around([fence.min_m, fence.max_m])
+    return Bounds.around([v.initial_position_m for v in mission.vehicles] + mission.reference.points_m())
+
+
+@dataclass(frozen=True)
+class Drop:
+    """A message the view dropped: what it was, its stamp (None for unstamped messages) and why."""
+
+    msg_type: str
+    stamp_ms: int | None
+    problem: Problem
+
+    @property
+    def reason(self) -> str:
+        """One sentence fragment: ``LOCAL_POSITION_NED at 48220 ms: position x is nan``."""
+        at = "" if self.stamp_ms is None else f" at {self.stamp_ms} ms"
+        return f"{self.msg_type}{at}: {self.problem.detail}"
+
+
 @dataclass(frozen=True)
 class StatusText:
     """One STATUSTEXT the vehicle sent: its number in arrival order, MAV_SEVERITY and its text."""
@@ -93,11 +139,25 @@ class VehicleView:
         router: the vehicle's router; the view registers its handlers there.
         clock_us: the swarm clock, read when a sample arrives; None when the vehicle's stamps are
             swarm time (the built-in SITL in lockstep).
+        bounds: where the vehicle can plausibly be once anchored, mission frame
+            (:func:`plausible_bounds`); before anchoring, and by default, the world's extent.
     """
 
-    def __init__(self, router: Router, clock_us: Callable[[], int] | None) -> None:
+    def __init__(
+        self, router: Router, clock_us: Callable[[], int] | None, *, bounds: Bounds = WORLD_BOUNDS
+    ) -> None:
         self._clock_us = clock_us
         self.clock = ClockSync() if clock_us is not None else None
+        self._router_status = router.status
+        self._component = router.target_component
+        self.bounds = bounds
+        self._drops: collections.Counter[str] = collections.Counter()  # dropped messages by kind
+        self._local_pos: Vector3 | None = None  # the last accepted position in the vehicle's frame
+        self.last_drop: Drop | None = None
+        self.implausible: str | None = None  # why the newest position sample was dropped, if it was
+        self.reboots = 0  # reboots seen (a stream's clock restarted, REBOOT_SAMPLES agreeing)
+        self._position_stamps = StampGuard()
+        self._attitude_stamps = StampGuard()
         self.pos_enu: Vector3 = (0.0, 0.0, 0.0)  # mission frame, at sample_t_us
         self.vel_enu: Vector3 = (0.0, 0.0, 0.0)
         self.euler: Vector3 = (0.0, 0.0, 0.0)  # paper Euler angles
@@ -150,14 +210,41 @@ class VehicleView:
 
     # --- telemetry ------------------------------------------------------------------------------
 
+    def _drop(self, message: mavlink.MAVLink_message, stamp_ms: int | None, problem: Problem) -> Drop:
+        self._drops[problem.kind] += 1
+        self.last_drop = Drop(message.get_type(), stamp_ms, problem)
+        return self.last_drop
+
+    def _foreign(self, message: mavlink.MAVLink_message) -> bool:
+        """Dropped as not the autopilot's: another component of the vehicle's system id."""
+        if message.get_srcComponent() == self._component:
+            return False
+        component = message.get_srcComponent()
+        self._drop(
+            message, None, Problem("foreign component", f"sent by component {component}, not the autopilot")
+        )
+        return True
+
     def _on_local_position(self, message: mavlink.MAVLink_message) -> None:
-        pos = enu_from_ned_floats(message.x, message.y, message.z)
+        if self._foreign(message):
+            return
+        stamp_ms = int(message.time_boot_ms)
+        local = enu_from_ned_floats(message.x, message.y, message.z)
+        vel = enu_from_ned_floats(message.vx, message.vy, message.vz)
+        pos = local
         offset = self._offset
         if offset is not None and offset != (0.0, 0.0, 0.0):
             pos = (pos[0] + offset[0], pos[1] + offset[1], pos[2] + offset[2])
+        problem = self._position_problem(stamp_ms, local, pos, vel)
+        if problem is not None:
+            drop = self._drop(message, stamp_ms, problem)
+            self.implausible = drop.reason
+            return
+        self._position_stamps.commit(stamp_ms)
+        self.implausible = None
+        self._local_pos = local
         self.pos_enu = pos
-        self.vel_enu = enu_from_ned_floats(message.vx, message.vy, message.vz)
-        stamp_ms = message.time_boot_ms
+        self.vel_enu = vel
         self.stamp_ms = stamp_ms
         self.samples += 1
         clock = self.clock
@@ -168,17 +255,80 @@ class VehicleView:
             clock.update(stamp_ms * 1000, self._clock_us())
             self.sample_t_us = clock.to_swarm_us(stamp_ms * 1000)
 
+    def _position_problem(self, stamp_ms: int, local: Vector3, pos: Vector3, vel: Vector3) -> Problem | None:
+        """What is wrong with a position sample (:mod:`gcs.core.plausibility`), None when nothing:
+        ``local`` in the vehicle's own frame (jumps are judged there, so anchoring is not one),
+        ``pos`` in the mission frame once anchored (the bounds are judged there)."""
+        problem = position_problem(pos, vel, self.bounds if self.anchored else WORLD_BOUNDS)
+        if problem is not None:
+            return problem
+        stamps = self._position_stamps
+        verdict = stamps.judge(stamp_ms)
+        if verdict == "backwards":
+            return backwards_problem("LOCAL_POSITION_NED", stamp_ms, stamps.last_ms)
+        if verdict == "reboot":
+            self.reboots += 1
+            if self.clock is not None:
+                self.clock = ClockSync()  # a new boot: the old offset says nothing any more
+            return None
+        if self.stamp_ms is None or self._local_pos is None:
+            return None
+        return jump_problem(local, self._local_pos, (stamp_ms - self.stamp_ms) * 1e-3)
+
     def _on_attitude(self, message: mavlink.MAVLink_message) -> None:
+        if self._foreign(message):
+            return
+        stamp_ms = int(message.time_boot_ms)
+        problem = attitude_problem(message.roll, message.pitch, message.yaw)
+        verdict = "ok" if problem is not None else self._attitude_stamps.judge(stamp_ms)
+        if verdict == "backwards":
+            problem = backwards_problem("ATTITUDE", stamp_ms, self._attitude_stamps.last_ms)
+        if problem is not None:
+            self._drop(message, stamp_ms, problem)
+            return
+        self._attitude_stamps.commit(stamp_ms)
         self.euler = euler_paper_from_ned_floats(message.roll, message.pitch, message.yaw)
 
+    def _geo_point(
+        self, message: mavlink.MAVLink_message, lat_e7: int, lon_e7: int, alt_mm: int
+    ) -> GeoPoint | None:
+        """A WGS84 point from MAVLink's integers, or None (dropped and counted) when it is not one."""
+        if self._foreign(message):
+            return None
+        lat, lon, alt = lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3
+        if abs(lat) > 90.0 or abs(lon) > 180.0 or not _ALTITUDE_RANGE_M[0] <= alt <= _ALTITUDE_RANGE_M[1]:
+            self._drop(
+                message,
+                None,
+                Problem("bad coordinates", f"({lat:.7f}, {lon:.7f}, {alt:.3f} m) is not a place"),
+            )
+            return None
+        return GeoPoint(lat, lon, alt)
+
     def _on_global_position(self, message: mavlink.MAVLink_message) -> None:
-        self.global_position = GeoPoint(message.lat * 1e-7, message.lon * 1e-7, message.alt * 1e-3)
+        point = self._geo_point(message, message.lat, message.lon, message.alt)
+        if point is not None:
+            self.global_position = point
 
     def _on_origin(self, message: mavlink.MAVLink_message) -> None:
-        self.ekf_origin = GeoPoint(message.latitude * 1e-7, message.longitude * 1e-7, message.altitude * 1e-3)
+        point = self._geo_point(message, message.latitude, message.longitude, message.altitude)
+        if point is not None:
+            self.ekf_origin = point
 
     def _on_home(self, message: mavlink.MAVLink_message) -> None:
-        self.home = GeoPoint(message.latitude * 1e-7, message.longitude * 1e-7, message.altitude * 1e-3)
+        point = self._geo_point(message, message.latitude, message.longitude, message.altitude)
+        if point is not None:
+            self.home = point
+
+    @property
+    def drops(self) -> collections.Counter[str]:
+        """Every message dropped, by kind: the view's own drops (:class:`gcs.core.plausibility.Problem`
+        kinds) and, as ``foreign system``, the messages from other system ids that the router ignored."""
+        counts = collections.Counter(self._drops)
+        foreign = self._router_status.foreign_messages
+        if foreign:
+            counts["foreign system"] = foreign
+        return counts
 
     def _on_sys_status(self, message: mavlink.MAVLink_message) -> None:
         if message.onboard_control_sensors_present & _PREARM:
