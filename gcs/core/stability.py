@@ -31,11 +31,14 @@ is below :data:`MAX_RHO`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
 from numpy.typing import NDArray
 
 from gcs.core.consensus import CORRECTION_HOPS, leader_hops
@@ -143,13 +146,26 @@ def spectral_radius(
     edge_list = list(edges)
     worst, angle = 0.0, 0.0
     for vertical in (False, True):
-        values = np.linalg.eigvals(
+        values = _largest_eigenvalues(
             closed_loop_matrix(count, edge_list, leaders, config, period_s, vertical=vertical)
         )
         k = int(np.argmax(np.abs(values)))
         if abs(values[k]) > worst:
             worst, angle = float(abs(values[k])), abs(float(np.angle(values[k])))
     return worst, (2.0 * math.pi * period_s / angle if angle > 0.0 else math.inf)
+
+
+DENSE_UP_TO = 200
+"""Matrices up to this size get every eigenvalue (LAPACK); larger ones only the few largest
+(ARPACK on the sparse matrix: a 128-vehicle graph's 640 × 640 took seconds dense)."""
+
+
+def _largest_eigenvalues(a: FloatArray) -> NDArray[np.complex128]:
+    if a.shape[0] <= DENSE_UP_TO:
+        return np.linalg.eigvals(a)
+    return scipy.sparse.linalg.eigs(
+        scipy.sparse.csr_matrix(a), k=6, which="LM", return_eigenvectors=False, tol=1e-10
+    )
 
 
 def stable_relay_depth(
@@ -162,9 +178,20 @@ def stable_relay_depth(
     """The deepest relay of corrections (``CORRECTION_HOPS`` down to 1) stable on this graph, and its ρ.
 
     When none is below :data:`MAX_RHO` the depth with the least ρ is returned (and
-    :func:`stability_problems` says so).
+    :func:`stability_problems` says so). Cached: every agent of a swarm asks the same question, and
+    a 128-vehicle graph costs eigenvalues of 640 × 640 matrices per axis and depth.
     """
-    edge_list = list(edges)
+    return _relay_depth(count, tuple(edges), tuple(leaders), config, period_s)
+
+
+@functools.lru_cache(maxsize=64)
+def _relay_depth(
+    count: int,
+    edge_list: tuple[tuple[int, int], ...],
+    leaders: tuple[int, ...],
+    config: ControlConfig,
+    period_s: float,
+) -> tuple[int, float]:
     best = (CORRECTION_HOPS, math.inf)
     for depth in range(CORRECTION_HOPS, 0, -1):
         rho, _ = spectral_radius(
