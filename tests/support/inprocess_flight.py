@@ -1,0 +1,256 @@
+"""Fly a whole mission in process, without sockets, and judge it as ``swarm-gcs run`` does.
+
+The adapter between a :class:`protocols.mission.Mission` and the in-process way of flying of
+``tests/unit/gcs/swarm_harness.py`` (the SITL's ``Fleet`` stepped in 20 ms lockstep with the GCS
+control step), for the generated-mission property test and survey. What the agents do is taken
+from the product, not copied: the flight program (``FlightProgram.build``: reference, landing
+schedule, obstacle plan phases, moving offsets, team references, the formation heading of
+``rotate_with_heading``), each epoch's neighbours and hops (``leader_hops_of``), the control step's
+configuration (``control_config``), a neighbour's input (``gcs.agents.steps._neighbour_input``) and
+``control_step``. What a lockstep agent has when it computes is kept: its neighbours' positions and
+velocities of the same step and the feed-forward they published one step earlier.
+
+It is judged the way a run is: the epochs and phases go through the supervisor's ``Timeline`` into
+an ``epochs.jsonl``, the Fleet's telemetry (what the vehicles' sensors report, never a controller's
+belief) and its STATUSTEXT events become the run's vehicle telemetry, ``compute_metrics`` makes
+``metrics.json`` and ``gcs.run.verdict.judge`` names every broken limit.
+
+Left out, so not tested here: MAVLink, zenoh, epoch announcements, preflight and arming, holds and
+re-plans at unmapped obstacles (a generated mission has none), the agents' reactions to a lost
+neighbour (a crashed vehicle stays in the loop; the verdict reports the crash).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gcs.agents.steps import _neighbour_input
+from gcs.core.plan import Plan
+from gcs.core.vehicle_control import control_step
+from gcs.flight.plan import NOMINAL_START_T_US, control_config, leader_hops_of
+from gcs.flight.program import FlightProgram
+from gcs.flight.switching import mission_plan
+from gcs.results.report import (
+    CRUISE_PHASE,
+    LAND_PHASE,
+    TAKEOFF_PHASE,
+    Run,
+    compute_metrics,
+    metrics_json,
+    read_timeline,
+    spec_from_mission,
+)
+from gcs.results.run_info import BUILTIN_LOCKSTEP
+from gcs.results.telemetry import StatusEvent, VehicleTelemetry
+from gcs.run.timeline import Timeline
+from gcs.run.verdict import judge
+from protocols.codec import NeighbourState, Role, StateFlags
+from protocols.errors import UserError
+from protocols.frames import normalised_thrust
+from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
+from protocols.mission import Mission, load_mission
+from sitl.factory import build_fleet
+
+LANDING_S = 4.0
+"""How long the vehicles are flown on after the touchdown step (LAND: down and disarmed)."""
+
+
+@dataclass(frozen=True)
+class Checked:
+    """What ``swarm-gcs check`` says of a file: the mission and its plan, or the refusal."""
+
+    mission: Mission | None
+    plan: Plan | None
+    refusal: str | None
+
+
+def check_mission(path: Path) -> Checked:
+    """``swarm-gcs check``'s two calls on ``path`` (``gcs/cli/mission.py``): load, then plan."""
+    try:
+        mission = load_mission(path)
+        return Checked(mission, mission_plan(mission, str(path)), None)
+    except UserError as error:
+        return Checked(None, None, str(error))
+
+
+@dataclass(frozen=True)
+class InProcessRun:
+    """A mission flown in process.
+
+    Attributes:
+        metrics: ``metrics.json`` as a run would write it (``gcs.results.report``).
+        reasons: the verdict's sentences, one per broken limit (empty: every limit kept).
+        flown_s: simulated seconds flown from the start step.
+        wall_s: wall-clock seconds it took.
+    """
+
+    metrics: dict
+    reasons: list[str]
+    flown_s: float
+    wall_s: float
+
+
+@dataclass
+class _Log:
+    """Per control step: time (s), then (N, 3) positions, velocities, attitudes, (N,) armed and mode."""
+
+    t_s: list[float] = dataclasses.field(default_factory=list)
+    pos: list[np.ndarray] = dataclasses.field(default_factory=list)
+    vel: list[np.ndarray] = dataclasses.field(default_factory=list)
+    euler: list[np.ndarray] = dataclasses.field(default_factory=list)
+    armed: list[np.ndarray] = dataclasses.field(default_factory=list)
+    mode: list[np.ndarray] = dataclasses.field(default_factory=list)
+    events: list[tuple[int, StatusEvent]] = dataclasses.field(default_factory=list)
+
+    def sample(self, fleet) -> tuple[np.ndarray, np.ndarray]:
+        telemetry = fleet.telemetry()
+        self.t_s.append(telemetry.t_us / 1e6)
+        self.pos.append(np.array(telemetry.pos_enu_m))
+        self.vel.append(np.array(telemetry.vel_enu_mps))
+        self.euler.append(np.array(telemetry.euler_rad))
+        self.armed.append(np.array(telemetry.armed, dtype=bool))
+        self.mode.append(np.array(telemetry.mode, dtype=np.int64))
+        return self.pos[-1], self.vel[-1]
+
+    def step(self, fleet, period_us: int) -> None:
+        for event in fleet.step(period_us):
+            self.events.append((event.index, StatusEvent(event.t_us / 1e6, int(event.severity), event.text)))
+
+    def telemetry(self, index: int, sysid: int) -> VehicleTelemetry:
+        t = np.array(self.t_s)
+        empty = np.zeros(0)
+        return VehicleTelemetry(
+            sysid=sysid,
+            t_s=t,
+            pos_enu_m=np.array([p[index] for p in self.pos]),
+            vel_enu_mps=np.array([v[index] for v in self.vel]),
+            att_t_s=t,
+            euler_rad=np.array([e[index] for e in self.euler]),
+            motor_t_s=empty,
+            motor_fraction=np.zeros((0, 4)),
+            wind_t_s=empty,
+            wind_enu_mps=np.zeros((0, 3)),
+            status_t_s=t,
+            armed=np.array([a[index] for a in self.armed]),
+            mode=np.array([m[index] for m in self.mode]),
+            landed_t_s=empty,
+            landed_state=np.zeros(0, dtype=np.int64),
+            global_t_s=empty,
+            geodetic=np.zeros((0, 3)),
+            global_vel_enu_mps=np.zeros((0, 3)),
+            clock_stamp_us=np.zeros(0, dtype=np.int64),
+            clock_record_us=np.zeros(0, dtype=np.int64),
+            events=tuple(e for i, e in self.events if i == index),
+        )
+
+
+def _state(sysid: int, t_us: int, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> NeighbourState:
+    """A neighbour's state as its agent publishes it (only what the control step reads matters)."""
+    return NeighbourState(
+        seq=0,
+        t_us=t_us,
+        sysid=sysid,
+        pos_enu_m=tuple(float(c) for c in pos),
+        vel_enu_mps=tuple(float(c) for c in vel),
+        acc_enu_mps2=tuple(float(c) for c in acc),
+        euler_rad=(0.0, 0.0, 0.0),
+        thrust_n=0.0,
+        role=Role.FOLLOWER,
+        team=0,
+        formation_epoch=0,
+        flags=StateFlags.ARMED | StateFlags.OFFBOARD,
+    )
+
+
+def fly_in_process(mission: Mission, plan: Plan | None) -> InProcessRun:
+    """Fly ``mission`` (obstacle plan ``plan``, None without obstacles) and judge it (module docstring)."""
+    wall_start = time.monotonic()
+    period = mission.timing.control_period_us
+    sysids = mission.system_ids()
+    program = FlightProgram.build(mission, plan, NOMINAL_START_T_US)
+    fleet = build_fleet(len(sysids), mission.world(), mission.timing.physics_step_us, mission.timing.seed)
+    max_thrust = fleet.get_param(PARAM_MAX_THRUST_N)
+    config = control_config(mission, fleet.get_param(PARAM_MASS_KG), max_thrust)
+    log = _Log()
+    while fleet.time_us < program.flight.start_t_us:  # on the ground, disarmed, until the start step
+        log.sample(fleet)
+        log.step(fleet, period)
+    for i in range(len(sysids)):
+        fleet.set_mode(i, CopterMode.GUIDED)
+        fleet.arm(i)
+    yaw0 = np.array(fleet.telemetry().euler_rad)[:, 2]
+    published = np.zeros((len(sysids), 3))
+    epochs = {n: program.epoch(n) for n in range(program.first_epoch, program.next_free_epoch)}
+    hops = {n: leader_hops_of(e) for n, e in epochs.items()}
+    while fleet.time_us < program.flight.touchdown_t_us:
+        t_us = fleet.time_us
+        pos, vel = log.sample(fleet)
+        number = program.number_at(t_us)
+        epoch, hop = epochs[number], hops[number]
+        moving = program.offsets_at(number, t_us)
+        offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
+        heading = program.formation_heading_at(t_us)
+        states = {s: _state(s, t_us, pos[k], vel[k], published[k]) for k, s in enumerate(sysids)}
+        outputs = []
+        for k, own in enumerate(sysids):
+            is_leader = epoch.leader_of_team.get(epoch.team_of[own]) == own
+            neighbours = sorted(j for i, j in epoch.edges if i == own)
+            outputs.append(
+                control_step(
+                    pos[k],
+                    vel[k],
+                    offsets[own],
+                    [
+                        _neighbour_input(states[j], offsets, moving, own, hop[j] < hop[own], t_us=t_us)
+                        for j in neighbours
+                    ],
+                    program.reference_of(own, is_leader, t_us),
+                    config=config,
+                    yaw_setpoint_rad=float(yaw0[k]) if heading is None else heading,
+                    hops_to_leader=hop[own],
+                )
+            )
+        for k, output in enumerate(outputs):
+            thrust = float(normalised_thrust(output.thrust_n, max_thrust))
+            fleet.set_attitude_target(k, output.euler_rad, thrust)
+            published[k] = output.feed_forward_enu_mps2
+        log.step(fleet, period)
+    for i in range(len(sysids)):
+        fleet.land(i)
+    landed_by_us = fleet.time_us + round(LANDING_S * 1e6)
+    while fleet.time_us < landed_by_us:
+        log.sample(fleet)
+        log.step(fleet, period)
+    metrics = _metrics(mission, program, log)
+    return InProcessRun(
+        metrics,
+        judge(metrics, mission),
+        (program.flight.touchdown_t_us - program.flight.start_t_us) / 1e6,
+        time.monotonic() - wall_start,
+    )
+
+
+def _metrics(mission: Mission, program: FlightProgram, log: _Log) -> dict:
+    """``metrics.json`` of the flight: the timeline as the supervisor writes it, read back, and the
+    logged telemetry, through ``compute_metrics`` and the file's own rounding."""
+    with tempfile.TemporaryDirectory(prefix="inprocess-") as directory:
+        path = Path(directory) / "epochs.jsonl"
+        timeline = Timeline(path)
+        for epoch in program.epochs():
+            timeline.add_epoch(epoch, program.offsets_track(epoch.epoch))
+        timeline.add_phase(TAKEOFF_PHASE, program.flight.start_t_us)
+        if program.schedule is not None:
+            timeline.add_phase(CRUISE_PHASE, program.schedule.path_start_t_us)
+        timeline.add_phase(LAND_PHASE, program.flight.land_t_us)
+        epochs, phases = read_timeline(path)
+    vehicles = {sysid: log.telemetry(k, sysid) for k, sysid in enumerate(mission.system_ids())}
+    info = dataclasses.replace(BUILTIN_LOCKSTEP, energy=None)  # no rotor PWM logged here
+    run = Run(Path("in-process"), vehicles, epochs, phases, spec_from_mission(mission), info)
+    return json.loads(metrics_json(compute_metrics(run)))
