@@ -16,7 +16,7 @@ swarm is stable iff its spectral radius ``ρ(A) < 1``. The model is the one the 
   ``correction_hops`` of its leader, the acceleration it fed forward itself farther out.
 
 The disturbance observer is neutral in this model: its own model is the plant's, so its
-estimate of a swarm moving on its own is zero. Measured with it (``tests/unit/gcs/test_stability.py``):
+estimate of a swarm moving on its own is zero. Measured (``tests/unit/gcs/test_stability.py``):
 a ring of 9 at the default gains and a relay depth of 4 has ``ρ = 1.0098`` per 20 ms (growth
 ×1.6 per second, period 1.7 s); the SITL flew it into an antisymmetric ±0.4–0.7 m oscillation of
 period ≈ 1.5 s that never decayed. Corrections passed on down both branches of the ring come back

@@ -14,7 +14,6 @@ import pytest
 
 from gcs.core.gains import ControlConfig
 from gcs.core.reference import LeaderReference, ReferenceProfile
-from gcs.core.stability import MAX_RHO, spectral_radius, stable_relay_depth
 from protocols.formations import generate
 from protocols.graph import complete_edges, ring_edges
 from protocols.world import Wind, World
@@ -90,27 +89,3 @@ def test_sparse_graphs_fly_corners_without_a_growing_oscillation(count: int, kin
     late = t_s >= t_s[-1] - 2.0
     assert worst[late].max() <= 0.02
     assert worst[late].max() <= worst[(t_s >= rest_s) & (t_s < rest_s + 2.0)].max()  # decaying at rest
-
-
-def _config() -> ControlConfig:
-    return ControlConfig(thrust=thrust_limits(Fleet(1, SimParams(), World(), np.random.default_rng(1))))
-
-
-def test_the_linear_model_finds_the_ring_unstable_at_the_old_relay_depth() -> None:
-    """Ring of 9 at depth 4: ρ = 1.0098 per 20 ms, period 1.7 s (flown: ≈ 1.5 s); a complete graph
-    of 9 and a chain of 9 are stable at depth 4."""
-    config = _config()
-    rho, period_s = spectral_radius(9, ring_edges(9), [0], config, 0.02)
-    assert rho > 1.005
-    assert 1.2 <= period_s <= 2.2
-    assert spectral_radius(9, complete_edges(9), [0], config, 0.02)[0] < MAX_RHO
-    assert spectral_radius(9, [(k, k + 1) for k in range(8)], [0], config, 0.02)[0] < MAX_RHO
-
-
-@pytest.mark.parametrize("count", range(3, 17))
-def test_every_ring_and_chain_of_3_to_16_is_scheduled_stable(count: int) -> None:
-    config = _config()
-    for edges in (ring_edges(count), [(k, k + 1) for k in range(count - 1)]):
-        for leader in (0, count // 2):
-            _, rho = stable_relay_depth(count, edges, [leader], config, 0.02)
-            assert rho < MAX_RHO

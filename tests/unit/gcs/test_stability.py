@@ -1,0 +1,105 @@
+"""The swarm's linearised closed loop (``gcs.core.stability``): its verdicts, the schedule, and `check`."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from gcs.cli.main import main
+from gcs.core.gains import ControlConfig, FormationGains
+from gcs.core.stability import MAX_RHO, closed_loop_matrix, spectral_radius, stable_relay_depth
+from protocols.formations import generate
+from protocols.graph import complete_edges, nearest_k_edges, ring_edges
+from protocols.thrust_vector import ThrustLimits
+
+CONFIG = ControlConfig(thrust=ThrustLimits(mass_kg=0.26, max_thrust_n=5.0, max_tilt_rad=0.5))
+STIFF = dataclasses.replace(CONFIG, formation=FormationGains(lam=5.0, k=6.0))  # the S3 missions' gains
+
+
+def _chain(count: int) -> list[tuple[int, int]]:
+    return [(k, k + 1) for k in range(count - 1)]
+
+
+def test_a_leader_alone_is_its_backstepping_loop() -> None:
+    """One vehicle: the model's poles are those of Eq. 24's error dynamics with the attitude lag,
+    all inside the unit circle; the matrix has five states."""
+    a = closed_loop_matrix(1, [], [0], CONFIG, 0.02)
+    assert a.shape == (5, 5)
+    assert np.abs(np.linalg.eigvals(a)).max() < MAX_RHO
+
+
+def test_the_ring_of_9_is_unstable_at_the_old_relay_depth_and_chains_and_complete_graphs_are_not() -> None:
+    """Ring of 9 at depth 4: ρ = 1.0098 per 20 ms, period 1.7 s (the SITL flew ≈ 1.5 s)."""
+    rho, period_s = spectral_radius(9, ring_edges(9), [0], CONFIG, 0.02)
+    assert rho > 1.005
+    assert 1.2 <= period_s <= 2.2
+    assert spectral_radius(9, complete_edges(9), [0], CONFIG, 0.02)[0] < MAX_RHO
+    assert spectral_radius(9, _chain(9), [0], CONFIG, 0.02)[0] < MAX_RHO
+
+
+@pytest.mark.parametrize("count", range(3, 17))
+def test_every_ring_chain_and_nearest_k_grid_of_3_to_16_is_scheduled_stable(count: int) -> None:
+    grid = generate("grid", count, 2.0)
+    graphs = [ring_edges(count), _chain(count), *(nearest_k_edges(grid, k) for k in (2, 3, 4))]
+    for edges in graphs:
+        for leader in (0, count // 2):
+            _, rho = stable_relay_depth(count, edges, [leader], CONFIG, 0.02)
+            assert rho < MAX_RHO
+
+
+def test_the_schedule_keeps_the_deepest_relay_where_it_is_stable() -> None:
+    """Chains and complete graphs keep depth 4 (their quicker convergence); rings of 8+ go lower."""
+    assert stable_relay_depth(9, _chain(9), [0], CONFIG, 0.02)[0] == 4
+    assert stable_relay_depth(9, complete_edges(9), [0], CONFIG, 0.02)[0] == 4
+    assert stable_relay_depth(9, ring_edges(9), [0], CONFIG, 0.02)[0] < 4
+
+
+def test_stiff_gains_on_a_ring_are_unstable_at_every_depth() -> None:
+    depth, rho = stable_relay_depth(9, ring_edges(9), [0], STIFF, 0.02)
+    assert rho >= MAX_RHO
+    assert 1 <= depth <= 4
+
+
+def _grid_ring(tmp_path: Path, gains: dict | None) -> Path:
+    offsets = generate("grid", 9, 2.5, columns=3)
+    document = {
+        "swarm": "grid-ring",
+        "vehicles": [
+            {"system_id": i + 1, "name": f"V{i}", "initial_position_m": [float(x), float(y), 0.0]}
+            | ({"role": "leader"} if i == 0 else {})
+            for i, (x, y, _) in enumerate(offsets)
+        ],
+        "formations": {"grid": {"kind": "grid", "spacing_m": 2.5, "columns": 3}},
+        "topology": {"kind": "ring"},
+        "reference": {"waypoints_m": [[0, 15, 5], [15, 15, 5]], "climb_altitude_m": 5},
+        "safety": {"min_separation_m": 1.0},
+    }
+    if gains is not None:
+        document["gains"] = gains
+    path = tmp_path / "grid-ring.yaml"
+    path.write_text(yaml.safe_dump(document))
+    return path
+
+
+def test_check_accepts_a_ring_at_the_default_gains(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _grid_ring(tmp_path, None)
+    assert main(["check", str(path)]) == 0
+    assert capsys.readouterr().out.startswith(f"ok {path}")
+
+
+def test_check_refuses_an_unstable_ring_naming_the_margin(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _grid_ring(tmp_path, {"formation": {"lambda_per_s": 5.0, "k_per_s": 6.0}})
+    assert main(["check", str(path)]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "Traceback" not in captured.err
+    assert f"{path}: topology: ring" in captured.err
+    assert "spectral radius 1.00" in captured.err and "growing x" in captured.err
