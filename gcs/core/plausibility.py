@@ -23,7 +23,14 @@ agent. Each returns None for a plausible sample, else a :class:`Problem`.
 - **time**: a stream's stamps (``time_boot_ms``) never run backwards (:class:`StampGuard`), except
   after a reboot, which it accepts only once :data:`REBOOT_SAMPLES` consecutive samples agree on
   the new clock. The same rule undoes a forged stamp from the future: the genuine samples that
-  then look old win back after as many samples.
+  then look old win back after as many samples. Where the samples' arrival times are known (real
+  time: the swarm clock), a stamp may also not run ahead of them by more than
+  :data:`AHEAD_SLACK_US` (an autopilot's clock runs at the swarm clock's rate, within its drift),
+  so a forged future stamp is refused outright; in lockstep the simulator's stamps *are* the
+  clock, and a forger who keeps sending future stamps keeps the genuine stream out (in the seeded
+  fuzz of ``tests/integration/gcs/test_link_fuzz.py``, a forged future stamp every third step let
+  the view take 10 % of the genuine samples in lockstep, 90 % in real time, the rest lost inside
+  garbage): only MAVLink signing stops a forger who can inject frames.
 """
 
 from __future__ import annotations
@@ -45,10 +52,13 @@ PLAUSIBLE_MARGIN_M = 100.0
 REBOOT_SAMPLES = 10
 """Consecutive samples, each later than the last, behind the stream's clock, that make a reboot
 (a fifth of a second of LOCAL_POSITION_NED at 50 Hz)."""
+AHEAD_SLACK_US = 1_000_000
+"""How far a stamp may run ahead of its arrival time since the last accepted one (jitter, a burst
+after a stall); far above a radio's, far below a forgery's useful lead."""
 _ATTITUDE_LIMITS_RAD = (2.0 * math.pi, 0.5 * math.pi + 1e-3, 2.0 * math.pi)  # roll, pitch, yaw
 
 Vector3 = tuple[float, float, float]
-StampVerdict = Literal["ok", "backwards", "reboot"]
+StampVerdict = Literal["ok", "backwards", "ahead", "reboot"]
 
 
 @dataclass(frozen=True)
@@ -57,8 +67,8 @@ class Problem:
 
     Attributes:
         kind: the counter it is counted under: ``non-finite``, ``out of bounds``, ``too fast``,
-            ``jump``, ``attitude``, ``backwards`` (and, from the view, ``foreign component``,
-            ``bad coordinates``).
+            ``jump``, ``attitude``, ``backwards``, ``ahead`` (and, from the view, ``foreign
+            component``, ``bad coordinates``).
         detail: one sentence fragment with the value, for a log or an error message.
     """
 
@@ -143,22 +153,37 @@ def attitude_problem(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Probl
 
 
 class StampGuard:
-    """The clock of one telemetry stream: stamps that run backwards are refused, except a reboot.
+    """The clock of one telemetry stream: stamps that run backwards (or ahead of their arrival) are
+    refused, except a reboot.
 
     :meth:`judge` says what a stamp is; :meth:`commit` takes a stamp whose sample was accepted.
     A stamp behind the stream's clock is ``backwards``, unless it is the :data:`REBOOT_SAMPLES`-th
     consecutive one behind it, each later than the one before: then ``reboot`` (the stream's
-    clock restarts from it at its commit).
+    clock restarts from it at its commit). With arrival times (microseconds of any steady clock
+    at the stamps' rate), a stamp further ahead of the last accepted one than its arrival is, by
+    more than :data:`AHEAD_SLACK_US`, is ``ahead``.
     """
 
     def __init__(self) -> None:
         self.last_ms: int | None = None
+        self._last_arrival_us: int | None = None
         self._behind_ms: int | None = None  # the newest stamp of a run of stamps behind last_ms
         self._behind_count = 0
 
-    def judge(self, stamp_ms: int) -> StampVerdict:
-        """What ``stamp_ms`` is to this stream (it counts towards a reboot when behind)."""
-        if self.last_ms is None or stamp_ms >= self.last_ms:
+    def judge(self, stamp_ms: int, arrival_us: int | None = None) -> StampVerdict:
+        """What ``stamp_ms``, arrived at ``arrival_us`` (None: unknown), is to this stream (it counts
+        towards a reboot when behind)."""
+        last = self.last_ms
+        if last is None:
+            return "ok"
+        if stamp_ms >= last:
+            since_us = (
+                None
+                if arrival_us is None or self._last_arrival_us is None
+                else arrival_us - self._last_arrival_us
+            )
+            if since_us is not None and (stamp_ms - last) * 1000 > since_us + AHEAD_SLACK_US:
+                return "ahead"
             return "ok"
         if self._behind_ms is not None and stamp_ms > self._behind_ms:
             self._behind_count += 1
@@ -167,14 +192,19 @@ class StampGuard:
         self._behind_ms = stamp_ms
         return "reboot" if self._behind_count >= REBOOT_SAMPLES else "backwards"
 
-    def commit(self, stamp_ms: int) -> None:
-        """The sample stamped ``stamp_ms`` was taken: the stream's clock is there now."""
-        self.last_ms = stamp_ms
+    def commit(self, stamp_ms: int, arrival_us: int | None = None) -> None:
+        """The sample stamped ``stamp_ms`` (arrived at ``arrival_us``) was taken: the stream's clock
+        is there now."""
+        self.last_ms, self._last_arrival_us = stamp_ms, arrival_us
         self._behind_ms, self._behind_count = None, 0
 
 
-def backwards_problem(stream: str, stamp_ms: int, last_ms: int | None) -> Problem:
-    """The problem of a stamp refused as ``backwards`` (for the counters and the reason)."""
-    return Problem(
-        "backwards", f"{stream} time_boot_ms {stamp_ms} is behind {last_ms}: a reboot or a forgery"
-    )
+def stamp_problem(stream: str, verdict: StampVerdict, stamp_ms: int, last_ms: int | None) -> Problem | None:
+    """The problem of a stamp refused as ``backwards`` or ``ahead`` (None for the others)."""
+    if verdict == "backwards":
+        return Problem(
+            "backwards", f"{stream} time_boot_ms {stamp_ms} is behind {last_ms}: a reboot or a forgery"
+        )
+    if verdict == "ahead":
+        return Problem("ahead", f"{stream} time_boot_ms {stamp_ms} runs ahead of its arrival since {last_ms}")
+    return None

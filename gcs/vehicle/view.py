@@ -40,9 +40,9 @@ from gcs.core.plausibility import (
     Problem,
     StampGuard,
     attitude_problem,
-    backwards_problem,
     jump_problem,
     position_problem,
+    stamp_problem,
 )
 from gcs.vehicle.router import Router
 from protocols.codec import StandingPosition
@@ -235,12 +235,13 @@ class VehicleView:
         offset = self._offset
         if offset is not None and offset != (0.0, 0.0, 0.0):
             pos = (pos[0] + offset[0], pos[1] + offset[1], pos[2] + offset[2])
-        problem = self._position_problem(stamp_ms, local, pos, vel)
+        arrival_us = None if self._clock_us is None else self._clock_us()
+        problem = self._position_problem(stamp_ms, arrival_us, local, pos, vel)
         if problem is not None:
             drop = self._drop(message, stamp_ms, problem)
             self.implausible = drop.reason
             return
-        self._position_stamps.commit(stamp_ms)
+        self._position_stamps.commit(stamp_ms, arrival_us)
         self.implausible = None
         self._local_pos = local
         self.pos_enu = pos
@@ -248,14 +249,15 @@ class VehicleView:
         self.stamp_ms = stamp_ms
         self.samples += 1
         clock = self.clock
-        if clock is None:
+        if clock is None or arrival_us is None:
             self.sample_t_us = stamp_ms * 1000
         else:
-            assert self._clock_us is not None
-            clock.update(stamp_ms * 1000, self._clock_us())
+            clock.update(stamp_ms * 1000, arrival_us)
             self.sample_t_us = clock.to_swarm_us(stamp_ms * 1000)
 
-    def _position_problem(self, stamp_ms: int, local: Vector3, pos: Vector3, vel: Vector3) -> Problem | None:
+    def _position_problem(
+        self, stamp_ms: int, arrival_us: int | None, local: Vector3, pos: Vector3, vel: Vector3
+    ) -> Problem | None:
         """What is wrong with a position sample (:mod:`gcs.core.plausibility`), None when nothing:
         ``local`` in the vehicle's own frame (jumps are judged there, so anchoring is not one),
         ``pos`` in the mission frame once anchored (the bounds are judged there)."""
@@ -263,9 +265,10 @@ class VehicleView:
         if problem is not None:
             return problem
         stamps = self._position_stamps
-        verdict = stamps.judge(stamp_ms)
-        if verdict == "backwards":
-            return backwards_problem("LOCAL_POSITION_NED", stamp_ms, stamps.last_ms)
+        verdict = stamps.judge(stamp_ms, arrival_us)
+        refused = stamp_problem("LOCAL_POSITION_NED", verdict, stamp_ms, stamps.last_ms)
+        if refused is not None:
+            return refused
         if verdict == "reboot":
             self.reboots += 1
             if self.clock is not None:
@@ -280,13 +283,15 @@ class VehicleView:
             return
         stamp_ms = int(message.time_boot_ms)
         problem = attitude_problem(message.roll, message.pitch, message.yaw)
-        verdict = "ok" if problem is not None else self._attitude_stamps.judge(stamp_ms)
-        if verdict == "backwards":
-            problem = backwards_problem("ATTITUDE", stamp_ms, self._attitude_stamps.last_ms)
+        arrival_us = None if self._clock_us is None else self._clock_us()
+        if problem is None:
+            stamps = self._attitude_stamps
+            verdict = stamps.judge(stamp_ms, arrival_us)
+            problem = stamp_problem("ATTITUDE", verdict, stamp_ms, stamps.last_ms)
         if problem is not None:
             self._drop(message, stamp_ms, problem)
             return
-        self._attitude_stamps.commit(stamp_ms)
+        self._attitude_stamps.commit(stamp_ms, arrival_us)
         self.euler = euler_paper_from_ned_floats(message.roll, message.pitch, message.yaw)
 
     def _geo_point(

@@ -269,6 +269,21 @@ def test_a_forged_stamp_from_the_future_is_undone_by_the_genuine_stream() -> Non
     assert view.stamp_ms == 10_000 + 20 * REBOOT_SAMPLES and view.implausible is None
 
 
+def test_in_real_time_a_stamp_running_ahead_of_its_arrival_is_refused_at_once() -> None:
+    now = {"us": 90_000_000}
+    view, handlers = _view(lambda: now["us"])
+    view.anchor((0.0, 0.0, 0.0))
+    handlers.deliver(_local(10_000, 0.0, 0.0, 0.0))
+    now["us"] += 20_000
+    handlers.deliver(_local(10_000 + 20 + 1_500, 0.0, 0.0, 0.0))  # 1.5 s of stamps in 20 ms
+    assert view.drops == {"ahead": 1} and view.stamp_ms == 10_000
+    assert view.last_drop is not None and "runs ahead of its arrival" in view.last_drop.reason
+    handlers.deliver(_local(10_020, 0.0, 0.0, 0.0))  # the genuine stream goes on at once
+    now["us"] += 3_000_000  # a link silent for 3 s, then the stamps 3 s on: no forgery
+    handlers.deliver(_local(13_040, 0.0, 0.0, 0.0))
+    assert view.stamp_ms == 13_040 and view.drops == {"ahead": 1}
+
+
 def test_positions_from_another_component_of_the_vehicle_are_not_the_autopilot_s() -> None:
     view, handlers = _flying()
     handlers.deliver(_local(10_020, 5.0, 5.0, -5.0), component=191)  # a companion computer
