@@ -19,17 +19,19 @@ The secrets file (YAML or JSON; relative paths are relative to the secrets file)
       password: "…"
       dictionary_file: users.txt          # the ``user:password`` lines this host accepts
     members:                              # access control: who may read and publish the swarm's keys
-      cert_common_names: [alpha-member]   # certificate common names (needs tls)
-      usernames: [alpha]                  # authenticated user names (needs usrpwd)
+      cert_common_names: [alpha-member]   # certificate common names (required with tls)
       interfaces: [veth0]                 # optional: only peers reached through these interfaces
 
-At least one of ``tls`` and ``usrpwd`` is needed, and ``members`` always: the access-control
-list is installed with ``default_permission: deny`` and one rule allowing every message type on
-the swarm's keys (:func:`protocols.keys.swarm_selector`) to the members only, in both
-directions, so a peer that passes authentication but is not a member (another project's
-certificate from a shared lab CA) still receives and injects nothing. zenoh matches one subject
-by all its fields together: with both ``cert_common_names`` and ``usernames`` a member needs
-both.
+At least one of ``tls`` and ``usrpwd`` is needed. The access-control list is always installed,
+with ``default_permission: deny`` and one rule allowing every message type on the swarm's keys
+(:func:`protocols.keys.swarm_selector`) to the members only, in both directions. With ``tls``
+the members are named by their certificates' common names, so a peer that passes the TLS
+handshake but is not a member (another project's certificate from a shared lab CA) still
+receives and injects nothing. With ``usrpwd`` alone the members are the users of the
+dictionary: zenoh learns a peer's user name only on the side that accepted the link (measured:
+an access-control subject by user name cut the connecting member off from the listening one),
+so in a peer mesh, where every session both listens and connects, user names cannot name
+subjects; the list then only confines authenticated peers to the swarm's keys.
 
 Endpoints (:func:`session_endpoints`):
 
@@ -54,6 +56,7 @@ from __future__ import annotations
 import ipaddress
 import os
 import re
+import ssl
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -112,8 +115,7 @@ class ChannelSecurity:
         source: the secrets file, for messages.
         tls: mutual TLS files, or None.
         usrpwd: user/password authentication, or None.
-        cert_common_names: certificate common names of the members.
-        usernames: user names of the members.
+        cert_common_names: certificate common names of the members (with tls).
         interfaces: network interfaces members must be reached through (empty: any).
     """
 
@@ -122,7 +124,6 @@ class ChannelSecurity:
     tls: TlsFiles | None = None
     usrpwd: Credentials | None = None
     cert_common_names: tuple[str, ...] = ()
-    usernames: tuple[str, ...] = ()
     interfaces: tuple[str, ...] = ()
 
 
@@ -144,14 +145,13 @@ class _Usrpwd(_Strict):
 
 class _Members(_Strict):
     cert_common_names: list[str] = _NAMES
-    usernames: list[str] = _NAMES
     interfaces: list[str] = _NAMES
 
 
 class _Secrets(_Strict):
     tls: _Tls | None = None
     usrpwd: _Usrpwd | None = None
-    members: _Members
+    members: _Members = _Members()
 
 
 def mission_security(secrets: str | None, mission_path: Path, swarm: str) -> ChannelSecurity | None:
@@ -183,15 +183,13 @@ def load_secrets(path: Path, swarm: str) -> ChannelSecurity:
     if secrets.tls is None and secrets.usrpwd is None:
         raise UserError(f"{path}: give tls or usrpwd (or both): the file secures nothing without them.")
     members = secrets.members
-    if not members.cert_common_names and not members.usernames:
+    if secrets.tls is not None and not members.cert_common_names:
         raise UserError(
-            f"{path}: members: name the swarm's members by cert_common_names or usernames; "
+            f"{path}: members.cert_common_names: name the certificates of the swarm's members; "
             "nobody else may then read or publish its keys."
         )
     if members.cert_common_names and secrets.tls is None:
         raise UserError(f"{path}: members.cert_common_names needs tls (the names come from certificates).")
-    if members.usernames and secrets.usrpwd is None:
-        raise UserError(f"{path}: members.usernames needs usrpwd (the names come from authentication).")
     base = Path(path).parent
     tls = None
     if secrets.tls is not None:
@@ -201,6 +199,7 @@ def load_secrets(path: Path, swarm: str) -> ChannelSecurity:
                 for name in ("root_ca_certificate", "certificate", "private_key")
             )
         )
+        _check_tls(path, tls)
     usrpwd = None
     if secrets.usrpwd is not None:
         dictionary = _readable(
@@ -213,7 +212,6 @@ def load_secrets(path: Path, swarm: str) -> ChannelSecurity:
         tls=tls,
         usrpwd=usrpwd,
         cert_common_names=tuple(members.cert_common_names),
-        usernames=tuple(members.usernames),
         interfaces=tuple(members.interfaces),
     )
 
@@ -230,6 +228,29 @@ def _readable(secrets_path: Path, field_name: str, path: Path, *, pem: bool) -> 
     if pem and b"-----BEGIN " not in head:
         raise UserError(f"{secrets_path}: {field_name}: {path} is not a PEM file (no '-----BEGIN').")
     return os.path.abspath(path)
+
+
+def _check_tls(secrets_path: Path, tls: TlsFiles) -> None:
+    """Parse the TLS files as zenoh will (the standard library's TLS does the same checks): a CA
+    certificate, and a certificate with its own unencrypted private key, so that a wrong file is
+    named now rather than as a link that never comes up."""
+    context = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    try:
+        context.load_verify_locations(cafile=tls.root_ca_certificate)
+    except ssl.SSLError as error:
+        raise UserError(
+            f"{secrets_path}: tls.root_ca_certificate: {tls.root_ca_certificate} holds no usable "
+            f"certificate ({error.reason or error})."
+        ) from None
+    try:
+        # An empty password: an encrypted key fails here instead of prompting (zenoh cannot read one).
+        context.load_cert_chain(tls.certificate, tls.private_key, password=lambda: b"")
+    except ssl.SSLError as error:
+        raise UserError(
+            f"{secrets_path}: tls.certificate, tls.private_key: {tls.certificate} and "
+            f"{tls.private_key} are not a certificate and its unencrypted private key "
+            f"({error.reason or error})."
+        ) from None
 
 
 def security_settings(security: ChannelSecurity | None) -> dict[str, Any]:
@@ -256,7 +277,7 @@ def security_settings(security: ChannelSecurity | None) -> dict[str, Any]:
             "dictionary_file": security.usrpwd.dictionary_file,
         }
     subject: dict[str, list[str]] = {}
-    for name in ("cert_common_names", "usernames", "interfaces"):
+    for name in ("cert_common_names", "interfaces"):
         if getattr(security, name):
             subject[name] = list(getattr(security, name))
     settings["access_control"] = {

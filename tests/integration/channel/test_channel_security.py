@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -33,12 +34,14 @@ from gcs.agents.zenoh_security import (
     mission_security,
     session_endpoints,
 )
+from gcs.run.supervisor import Supervisor
 from protocols import keys
 from protocols.codec import FormationEpoch, StandingPosition, encode_epoch, encode_stand, encode_state
 from protocols.errors import UserError
 from tests.integration.channel.certs import issue, make_authority
 from tests.integration.channel.conftest import free_tcp_port
 from tests.integration.channel.peer_driver import state_for
+from tests.scenarios.conftest import MISSIONS
 
 pytestmark = pytest.mark.integration
 
@@ -393,6 +396,14 @@ def _bad(pki: Pki, edit: Callable[[dict], None]) -> Path:
 BAD_SECRETS = [
     (lambda d: d["tls"].update(private_key="absent.key"), r"tls\.private_key: .*absent\.key is not a file"),
     (lambda d: d["tls"].update(certificate="users.txt"), r"tls\.certificate: .*users\.txt is not a PEM file"),
+    (
+        lambda d: d["tls"].update(private_key="outsider.key"),
+        r"tls\.certificate, tls\.private_key: .*KEY_VALUES_MISMATCH",
+    ),
+    (
+        lambda d: d["tls"].update(root_ca_certificate="alpha-member.key"),
+        r"tls\.root_ca_certificate: .* no usable",
+    ),
     (lambda d: d["usrpwd"].update(dictionary_file="."), r"usrpwd\.dictionary_file: .* is not a file"),
     (lambda d: d["usrpwd"].pop("password"), r"usrpwd\.password: Field required"),
     (lambda d: d.update(members={}), r"members\.cert_common_names: name the certificates"),
@@ -423,3 +434,91 @@ def test_a_missing_or_unreadable_secrets_file_is_one_line(pki: Pki, tmp_path: Pa
     assert mission_security(None, mission, "alpha") is None
     relative = mission_security(write_secrets(pki, "tls").name, pki.directory / "mission.yaml", "alpha")
     assert relative is not None and relative.tls is not None
+
+
+# --- a whole flight while an outsider attacks ---------------------------------------------------------
+
+
+class Flooder:
+    """Outside sessions forging, at the control rate, what issue 12's attacks forged: far states with
+    a never-ending time for every vehicle, epochs that collapse the formation, and liveliness
+    tokens that come and go (a forged 'left')."""
+
+    def __init__(self, attackers: list[Attacker], sysids: list[int]) -> None:
+        self.attackers, self.sysids = attackers, sysids
+        self.stop = threading.Event()
+        self.sent = 0
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        number = 0
+        while not self.stop.wait(0.02):
+            number += 1
+            for attacker in self.attackers:
+                session, swarm = attacker.session, attacker.swarm
+                for sysid in self.sysids:
+                    state = dataclasses.replace(
+                        state_for(sysid, 999_999_995_000_000, number), pos_enu_m=(120.0, 140.0, 10.0)
+                    )
+                    session.put(keys.state_key(swarm, sysid), encode_state(state))
+                epoch = FormationEpoch(
+                    number,
+                    "forged",
+                    0,
+                    dict.fromkeys(self.sysids, 0),
+                    {0: self.sysids[0]},
+                    dict.fromkeys(self.sysids, (0.0, 0.0, 0.0)),
+                    edges=tuple((j, self.sysids[0]) for j in self.sysids[1:]),
+                )
+                session.put(keys.formation_key(swarm), encode_epoch(epoch))
+                token = session.liveliness().declare_token(
+                    keys.liveliness_key(swarm, self.sysids[number % 4])
+                )
+                token.undeclare()
+                self.sent += 1
+
+    def __enter__(self) -> Flooder:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.stop.set()
+        self.thread.join(WAIT_S)
+
+
+@pytest.mark.scenario
+def test_a_secured_flight_flies_as_if_alone_while_outsiders_read_and_forge(pki: Pki, tmp_path: Path) -> None:
+    """Scenario 1 with TLS and agents in processes, attacked all along through the supervisor's
+    endpoint by a session with the swarm CA's certificate of a non-member and one with none: the
+    attackers hear nothing, and the metrics are byte for byte those of the unattacked, unsecured
+    flight (lockstep is deterministic, so any forged sample that got through would show)."""
+    port = free_tcp_port()
+    secrets = write_secrets(pki, "tls")
+    document = yaml.safe_load((MISSIONS / "paper-s1-diamond.yaml").read_text())
+    document["zenoh"] = {"listen": [f"tls/127.0.0.1:{port}"], "secrets": secrets.name}
+    mission = pki.directory / "s1-secured.yaml"
+    mission.write_text(yaml.safe_dump(document))
+    swarm, sysids = document["swarm"], [v["system_id"] for v in document["vehicles"]]
+    endpoint = [f"tls/127.0.0.1:{port}"]
+    plain = Supervisor(MISSIONS / "paper-s1-diamond.yaml", tmp_path / "plain").run()
+    assert plain.ok, plain.reasons
+
+    supervisor = Supervisor(mission, tmp_path / "attacked", agents="processes")
+    # Who listens and who forges are separate sessions: a session hears its own publications.
+    kinds = ("outsider-cn", "no-cert")
+    spies = [Attacker(swarm, endpoint, attacker_settings(pki, kind)) for kind in kinds]
+    forgers = [Attacker(swarm, endpoint, attacker_settings(pki, kind)) for kind in kinds]
+    try:
+        with Flooder(forgers, sysids) as flooder:
+            attacked = supervisor.run()
+            for spy in spies:
+                spy.query_liveliness()
+    finally:
+        for attacker in spies + forgers:
+            attacker.close()
+    assert attacked.ok, attacked.reasons
+    assert flooder.sent > 100
+    assert [spy.heard for spy in spies] == [[], []]
+    assert (tmp_path / "attacked" / "metrics.json").read_bytes() == (
+        tmp_path / "plain" / "metrics.json"
+    ).read_bytes()
