@@ -1,5 +1,6 @@
 """The per-vehicle control step: role → law, frames of the setpoint, limits, published acceleration."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -145,6 +146,20 @@ def test_a_follower_far_from_its_leader_publishes_what_it_fed_forward(hops: int,
     assert out.acc_cmd_enu_mps2[0] > 1.5  # the correction towards the slot is on top of the 1 m/s²
     expected = out.acc_cmd_enu_mps2 if passes_on else out.target.acc_enu_mps2
     np.testing.assert_array_equal(out.feed_forward_enu_mps2, expected)
+
+
+def test_the_relay_depth_of_the_config_decides_where_corrections_stop() -> None:
+    """A ring scheduled to depth 2 (``gcs.core.stability``): a follower 2 hops out relays only."""
+    ahead = NeighbourInput([0.0, 0.0, 5.0], ZERO, [1.0, 0.0, 0.0], ZERO, upstream=True)
+    shallow = dataclasses.replace(CONFIG, correction_hops=2)
+    near, far = (
+        control_step(
+            [-3.0, 0.0, 5.0], ZERO, [-2.0, 0.0, 0.0], [ahead], None, config=shallow, hops_to_leader=hops
+        )
+        for hops in (1, 2)
+    )
+    np.testing.assert_array_equal(near.feed_forward_enu_mps2, near.acc_cmd_enu_mps2)
+    np.testing.assert_array_equal(far.feed_forward_enu_mps2, far.target.acc_enu_mps2)
 
 
 def test_a_leader_publishes_its_command_however_many_hops_it_is_given() -> None:
