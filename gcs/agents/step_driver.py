@@ -120,6 +120,9 @@ class StepDriver:
         # A byte is in the pipe and not yet drained (a plain flag: its reads and writes are atomic).
         self._poked = False
         self._spinning = True  # the last waits were short: poll before sleeping (see _select)
+        # Steps finished before their neighbours' states were in: "overtaken" (the simulator moved on
+        # without the step's answer) and "timeout" (the wait's wall-clock timeout ran out).
+        self.late: collections.Counter[str] = collections.Counter()
 
     def run(self, loop: StepLoop) -> None:
         """Run ``loop`` until it is over; raises what ended it otherwise (on the calling thread)."""
@@ -263,6 +266,7 @@ class StepDriver:
         if run.waiting is not None and run.exact and (due := run.loop.due()) is not None and due > run.t_ms:
             # The simulator moved on without this step's answer (its grace period ran out while a
             # neighbour's state was missing): finish it now; the loop judges the missing ones.
+            self.late["overtaken"] += 1
             self._finished(run)
             return
         self._advance(run)
@@ -294,7 +298,8 @@ class StepDriver:
     def _housekept(self, run: _Run) -> None:
         run.loop.housekeep()
         if run.waiting is not None and time.monotonic() >= run.deadline_s:
-            self._finished(run)  # the loop names the neighbours still missing
+            self.late["timeout"] += 1
+            self._finished(run)  # the loop judges the neighbours still missing
 
 
 _DRIVER = StepDriver()
