@@ -253,9 +253,10 @@ class ObstacleField:
     def segment_clearance(self, seg_a_m: ArrayLike, seg_b_m: ArrayLike) -> FloatArray:
         """Least clearance along each straight segment, metres (≤ 0 where it touches an obstacle).
 
-        Polygons count only through their edges, so a segment lying wholly inside a polygon is
-        not detected; callers check one end point with :meth:`point_clearance`, which is enough
-        for any connected path that starts outside.
+        A segment with an end inside a polygon has a negative clearance (minus its end's distance
+        to the polygon's edges), so a move wholly inside a polygon is not clear either: measured
+        by the edges alone, a formation whose wingmen flew inside a 6 m wide block, more than the
+        clearance from its sides, was "clear" there (issue 11, class 6).
 
         Args:
             seg_a_m: (M, 2) first ends.
@@ -331,7 +332,34 @@ class ObstacleField:
         if np.isfinite(cap_m):
             far = best >= cap_m
             best[far], source[far] = cap_m, -1
+        self._fold_polygon_insides(a, b, best, source)
         return best, source
+
+    def _fold_polygon_insides(
+        self, a: FloatArray, b: FloatArray, best: FloatArray, source: NDArray[np.int64]
+    ) -> None:
+        """Make the clearance of every segment with an end inside a polygon negative, in place.
+
+        Only ends inside a polygon's bounding box are given the inside test.
+        """
+        for vertices, poly in zip(self.polygons_m, self.polygon_source, strict=True):
+            lo, hi = self._polygon_boxes[poly]
+            for end in (a, b):
+                x, y = end[:, 0], end[:, 1]
+                near = np.flatnonzero((x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]))
+                if len(near) == 0:
+                    continue
+                inside = near[_points_in_polygon(end[near], vertices)]
+                best[inside] = -np.abs(best[inside])
+                source[inside] = poly
+
+    @cached_property
+    def _polygon_boxes(self) -> dict[int, tuple[FloatArray, FloatArray]]:
+        """Each polygon's bounding box (least and greatest corner), by source index."""
+        return {
+            poly: (vertices.min(axis=0), vertices.max(axis=0))
+            for vertices, poly in zip(self.polygons_m, self.polygon_source, strict=True)
+        }
 
     @cached_property
     def _bounds(self) -> _Bounds:

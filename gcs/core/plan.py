@@ -19,7 +19,11 @@ which :mod:`gcs.core.plan_check` models and verifies:
   direction; a trail stops where its leader stops.
 - At a phase change every vehicle moves from where the previous phase put it to where the new
   one puts it within ``transition_m`` of leader travel (transition time × cruise speed), all with
-  the same progress; the plan is checked under exactly that model.
+  the same progress :func:`transition_progress` of the leader's travel since the trigger (eased,
+  so that the moves start and end at rest). The plan is checked under exactly that model, and
+  flown under it (``gcs.flight.switching`` clocks the progress by the leader's travel too: clocked
+  by time, a transition ran ahead of a leader slowed at a corner and a user's mission planned at
+  1.75 m of separation was commanded 0.41 m).
 
 Vehicles are named by MAVLink system id. Positions are ENU metres; arc lengths are horizontal, and
 the altitude along a path is linear in them between its points (:func:`path_altitude_m`), so that
@@ -122,6 +126,17 @@ class PlanResult:
     def feasible(self) -> bool:
         """True when a plan exists."""
         return self.plan is not None
+
+
+def transition_progress(travel_m: ArrayLike, transition_m: float) -> NDArray[np.float64]:
+    """How far a phase change has come after the swarm leader travelled ``travel_m`` since its trigger.
+
+    A quintic easing of ``travel_m / transition_m`` clipped to [0, 1]: 0 before the trigger, 1 from
+    one transition on, with zero rate and curvature at both ends, so that the vehicles' slots
+    start and stop moving smoothly and can be tracked without lag.
+    """
+    x = np.clip(np.asarray(travel_m, dtype=float) / transition_m, 0.0, 1.0)
+    return x**3 * (10.0 + x * (-15.0 + 6.0 * x))
 
 
 def path_altitude_m(path_enu_m: Sequence[Vec3], s_m: ArrayLike) -> NDArray[np.float64]:

@@ -1,8 +1,8 @@
 """Kinematic rollout of a plan and its safety check: where every vehicle is, and how close it comes.
 
 The rollout applies the execution model written in :mod:`gcs.core.plan` (ideal tracking of each
-phase's references, straight-line transitions with a common progress over ``transition_m``) on a
-grid of swarm-leader arc lengths, so that the planner and the tests judge a plan by the motion it
+phase's references, straight-line transitions with a common eased progress over ``transition_m``)
+on a grid of swarm-leader arc lengths, so that the planner and the tests judge a plan by the motion it
 commands rather than by its slot tables. The check is exact for obstacles along each vehicle's
 polyline between grid points, and samples vehicle–vehicle distances at the grid points.
 """
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.core.obstacle_field import FloatArray, ObstacleField
-from gcs.core.plan import OffsetFrame, Phase, Plan
+from gcs.core.plan import OffsetFrame, Phase, Plan, transition_progress
 from gcs.core.polyline import Polyline
 from gcs.core.topology_switch import vehicle_pairs
 from protocols.geometry import lengths
@@ -119,7 +119,7 @@ class Roller:
             if out is positions:
                 out = positions.copy()
             later = s_m[start:]
-            progress = np.minimum((later - phase.trigger_s_m) / self.transition_m, 1.0)[:, None, None]
+            progress = transition_progress(later - phase.trigger_s_m, self.transition_m)[:, None, None]
             out[start:] += progress * (self.phase_positions(phase, later) - out[start:])
         return out
 

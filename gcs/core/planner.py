@@ -212,13 +212,17 @@ def _resolve(ctx: PlanningContext, violation: Violation, cursor: float) -> Candi
 
     The switch is tried first where the leader detects the obstacle, then later in steps of half
     a transition (a switch may have to wait until the formation change itself is clear), up to
-    the point where the nominal formation stops being safe.
+    the point where the nominal formation stops being safe; and only when none of those works,
+    at the earlier points where the obstacle is in sight across a bend of the path but farther
+    along it than the detection range (see :func:`_trigger`).
     """
     what = describe_violation(ctx, violation)
-    first = _trigger(ctx, violation, cursor)
+    early, first = _trigger(ctx, violation, cursor)
     step = max(0.5 * ctx.config.transition_m, ctx.config.sample_step_m)
     first_outcomes: dict[str, Candidate | str] | None = None
-    for trigger in np.arange(first, max(first, violation.s_m) + 1e-9, step):
+    tries = np.arange(early, max(early, violation.s_m) + 1e-9, step)
+    needed = tries >= first - 1e-9
+    for trigger in np.concatenate([tries[needed], tries[~needed]]):
         outcomes = _candidates(ctx, violation, float(trigger), what)
         first_outcomes = first_outcomes or outcomes
         feasible = [c for c in outcomes.values() if isinstance(c, Candidate)]
@@ -270,12 +274,23 @@ def _effort(ctx: PlanningContext, candidate: Candidate, window: tuple[int, int])
     return float(np.sum(np.sum(steps**2, axis=(1, 2)) / dt))
 
 
-def _trigger(ctx: PlanningContext, violation: Violation, cursor: float) -> float:
-    """Where the leader first has the offending obstacle within detection range (not before ``cursor``)."""
+def _trigger(ctx: PlanningContext, violation: Violation, cursor: float) -> tuple[float, float]:
+    """Where the leader first sees the offending obstacle, and where it first needs to switch for it.
+
+    The first is where the obstacle first comes within detection range (not before ``cursor``);
+    the second is the same, but no farther along the path than the detection range before the
+    place where the formation would break. Across a bend the obstacle is in sight long before
+    the swarm gets to it: switching there, at a corner with no obstacle near, the swarm came back
+    to its formation one transition later (its look-ahead clear) only to switch again (issue 11).
+    """
     config = ctx.config
-    s = ctx.s_grid[(ctx.s_grid >= cursor) & (ctx.s_grid <= violation.s_m)]
+    along = max(cursor, violation.s_m - config.detection_range_m)
     if violation.obstacle < 0:
-        return max(cursor, violation.s_m - config.detection_range_m)
+        return along, along
+    s = ctx.s_grid[(ctx.s_grid >= cursor) & (ctx.s_grid <= violation.s_m)]
     distance = ctx.field.subset([violation.obstacle]).point_clearance(ctx.path.at(s))
-    seen = np.flatnonzero(distance <= config.detection_range_m)
-    return float(s[seen[0]]) if len(seen) else violation.s_m
+    seen = s[distance <= config.detection_range_m]
+    if not len(seen):
+        return violation.s_m, violation.s_m
+    later = seen[seen >= along - 1e-9]
+    return float(seen[0]), float(later[0]) if len(later) else along

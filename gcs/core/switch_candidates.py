@@ -24,7 +24,6 @@ from gcs.core.plan_building import (
     nominal_clear_between,
     nominal_edges,
     nominal_phase,
-    offsets_in_path_frame,
     staged_phases,
 )
 from gcs.core.plan_check import RolloutCheck, Violation, check_positions
@@ -84,7 +83,7 @@ def line_candidate(
         )
 
     switch = staged_phases(ctx, current, target, trigger, name="line", make_phase=make)
-    hold_from = trigger + len(switch) * config.transition_m
+    hold_from = max(trigger + len(switch) * config.transition_m, violation.s_m)
     return with_return(ctx, "line", switch, hold_from, trigger)
 
 
@@ -173,7 +172,8 @@ def split_candidate(
         edges=[*file_pairs, (config.leader, sysids[head])],
         cause=merge_cause,
     )
-    return with_return(ctx, "split", [split, merge], s_merge + config.transition_m, trigger)
+    hold_from = max(s_merge + config.transition_m, violation.s_m)
+    return with_return(ctx, "split", [split, merge], hold_from, trigger)
 
 
 def obstacle_side(ctx: PlanningContext, violation: Violation) -> float:
@@ -190,27 +190,49 @@ def obstacle_side(ctx: PlanningContext, violation: Violation) -> float:
 def second_team_path(ctx: PlanningContext, violation: Violation, s_split: float, head: int) -> Polyline:
     """The second team's path: from its leader's position, round the obstacle's far side, to its slot.
 
-    The leader's path over the stretch is added as a virtual wall (inflated to the minimum
-    separation) so that the team keeps to its own side and away from the leader's team.
+    The team rejoins at its leader's nominal slot one transition past the end of the blocked
+    stretch (where the nominal formation is clear for the look-ahead again, so beyond the far end
+    of an obstacle however long it is along the path), or at the first point after that where the
+    slot is clear of every inflated obstacle; the planner's obstacles are prisms of unbounded
+    height, so a slot clear in the plane is clear at any altitude the team flies. The leader's
+    path over the stretch is added as a virtual wall (inflated to the minimum separation) so that
+    the team keeps to its own side and away from the leader's team.
     """
     config = ctx.config
     clearance = config.clearance_m
-    rejoin = min(blocked_end(ctx, violation.s_m) + config.transition_m, ctx.path.length_m)
-    if rejoin <= s_split:
+    planning = clearance + PLANNING_ALLOWANCE_M
+    rejoin = _rejoin_point(ctx, blocked_end(ctx, violation.s_m) + config.transition_m, head, planning)
+    if rejoin is None:
+        raise InfeasibleError("no clear point for the second team to rejoin before the end of the path")
+    if rejoin[0] <= s_split:
         raise InfeasibleError("the obstacle is passed before the teams could split")
+    s_rejoin, end = rejoin
     start = rollout_point(ctx, ctx.phases, s_split)[head]
-    heading = float(ctx.path.heading(rejoin))
-    end = (
-        ctx.path.at(rejoin) + rotation(heading) @ offsets_in_path_frame(ctx, ctx.nominal_phase, rejoin)[head]
-    )
-    wall = drop_collinear(ctx.path.at(grid(s_split, rejoin, 1.0)))
+    wall = drop_collinear(ctx.path.at(grid(s_split, s_rejoin, 1.0)))
     wall_radius = max(config.min_separation_m - clearance, 0.0)
     field = ctx.field.with_capsules(wall[:-1], wall[1:], wall_radius, "the leader's team")
-    planning = clearance + PLANNING_ALLOWANCE_M
     raw = shortest_path(start, end, field, planning, config.path_tolerance_m)
     if raw is None:
         raise InfeasibleError("no path for a second team on the obstacle's other side")
     return Polyline.through(smooth_corners(raw, field, planning, config.turn_radius_m))
+
+
+def _rejoin_point(
+    ctx: PlanningContext, s_from_m: float, head: int, clearance_m: float
+) -> tuple[float, np.ndarray] | None:
+    """The first arc length from ``s_from_m`` (on the sample grid, up to the path's end) where the
+    nominal slot of vehicle ``head`` keeps ``clearance_m`` from every obstacle, and that slot (ENU)."""
+    s = ctx.path_samples[0]
+    s = np.concatenate([s[s >= s_from_m], [ctx.path.length_m]])
+    offsets = np.asarray(ctx.nominal_phase.offsets_m[ctx.config.sysids[head]][:2], dtype=float)
+    position, heading = ctx.path.at_and_heading(s)
+    if ctx.nominal_phase.offsets_frame[0] == "path":
+        c, n = np.cos(heading), np.sin(heading)
+        slots = position + np.column_stack([c * offsets[0] - n * offsets[1], n * offsets[0] + c * offsets[1]])
+    else:
+        slots = position + offsets
+    clear = np.flatnonzero(ctx.field.points_are_clear(slots, clearance_m))
+    return (float(s[clear[0]]), slots[clear[0]]) if len(clear) else None
 
 
 def with_return(
@@ -218,7 +240,10 @@ def with_return(
 ) -> Candidate:
     """Complete a candidate with the earliest safe return to the nominal formation.
 
-    The return starts at the first point from ``hold_from`` on where the nominal formation is
+    Callers hold a topology at least until the place where the nominal formation broke (the
+    violation it was chosen for), so that it is never left before the obstacle that needed it:
+    without that hysteresis a switch made early came straight back and switched again. The
+    return starts at the first point from ``hold_from`` on where the nominal formation is
     clear from there to the look-ahead beyond the end of the return (so that it is not left again
     at once) and the whole candidate, return included, rolls out safely.
     """

@@ -19,12 +19,13 @@ from the plan and the start step alone:
   checked for clearance and separation) puts each vehicle relative to its team leader at progress
   ``s(t)``. So the offsets follow the leader's path for "path" and "trail" teams, and a switch moves
   every vehicle from where the previous phase put it to where the new one puts it, all with the
-  same progress, instead of a jump that would cut across an obstacle. The model's progress is
-  linear in leader travel over ``transition_m``; here it is clocked by time over the same
-  ``transition_m / cruise_speed`` (the planner's transition time, the paper's 5 s) and eased with a
-  quintic (zero rate and curvature at both ends), so that a vehicle can track it without lag. At
-  cruise speed that is the same travel; from a standing start (a switch as the path begins) the
-  change completes in the planned time while the leader has covered a little less;
+  same progress, instead of a jump that would cut across an obstacle. The progress is the
+  model's own (:func:`gcs.core.plan.transition_progress`, eased so that a vehicle can track it
+  without lag), clocked by the leader's travel ``s(t)`` since the trigger: at cruise speed a change
+  takes the planner's transition time (the paper's 5 s), and where the leader slows at a corner it
+  slows with it. Clocked by time, a transition ran ahead of the leader at a corner, through
+  geometry the planner never checked (a split planned at 1.75 m of separation was commanded at
+  0.41 m);
 - the reference of a team leader that is not the swarm leader (:meth:`PhaseSchedule.team_reference_at`):
   where the plan puts it at the same progress, i.e. along its team's waypoints from where the
   previous phase left it. Clocking it by the swarm leader's progress rather than by its own time
@@ -43,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.core.plan import Plan, Vec3, path_altitude_m
+from gcs.core.plan import Plan, Vec3, path_altitude_m, transition_progress
 from gcs.core.plan_check import phase_positions
 from gcs.core.plan_epochs import formation_epoch
 from gcs.core.planner import plan_mission
@@ -146,8 +147,10 @@ class PhaseSchedule:
         flight = flight_plan(mission, start_t_us, plan)
         path_start, arc = _progress(flight, plan, period)
         switches = _switch_steps(plan, start_t_us, path_start, arc, period)
-        transition_us = round(1e6 * plan.transition_m / plan.cruise_speed_mps)
-        hold_until = whole_step((switches[-1] + transition_us) / 1e6 + HOLD_AT_GOAL_S, period)
+        settled = _arc_reached_us(
+            plan, start_t_us, arc, plan.phases[-1].trigger_s_m + plan.transition_m, period
+        )
+        hold_until = whole_step(max(settled, switches[-1]) / 1e6 + HOLD_AT_GOAL_S, period)
         if hold_until > flight.land_t_us:
             flight = flight_plan(mission, start_t_us, plan, hold_until_t_us=hold_until)
             path_start, arc = _progress(flight, plan, period)
@@ -200,8 +203,11 @@ class PhaseSchedule:
         phase = self.plan.phases[index]
         if all(frame == "enu" for frame in phase.offsets_frame.values()):
             return None
-        transition_us = round(1e6 * self.plan.transition_m / self.plan.cruise_speed_mps)
-        first = self.switch_t_us[index] + transition_us
+        settled_s = phase.trigger_s_m + self.plan.transition_m
+        first = max(
+            _arc_reached_us(self.plan, self.flight.start_t_us, self.arc_m, settled_s, self.period_us),
+            self.switch_t_us[index],
+        )
         end = self.switch_t_us[index + 1] if index + 1 < len(self.switch_t_us) else self.flight.land_t_us
         times = range(first, max(end, first + 1), sample_us)
         samples = [self.offsets_at(index, t_us).offsets_m for t_us in times]
@@ -255,26 +261,25 @@ def _progress(flight: FlightPlan, plan: Plan, period_us: int) -> tuple[int, np.n
     return int(steps[min(candidates)]), arc
 
 
+def _arc_reached_us(plan: Plan, start_t_us: int, arc: np.ndarray, s_m: float, period_us: int) -> int:
+    """The first step at which the leader's progress ``arc`` reaches ``s_m`` (past the table: at
+    cruise speed from its last step, as the plan's convention has it after the goal)."""
+    reached = np.flatnonzero(arc >= s_m - 1e-9)
+    if len(reached):
+        return start_t_us + int(reached[0]) * period_us
+    beyond_s = (s_m - arc[-1]) / plan.cruise_speed_mps
+    return start_t_us + (len(arc) - 1) * period_us + whole_step(beyond_s, period_us)
+
+
 def _switch_steps(
     plan: Plan, start_t_us: int, path_start_t_us: int, arc: np.ndarray, period_us: int
 ) -> tuple[int, ...]:
     """Phase 0 at the start; phase k at the first step where the arc reaches its trigger."""
     switches = [start_t_us]
     for phase in plan.phases[1:]:
-        reached = np.flatnonzero(arc >= phase.trigger_s_m - 1e-9)
-        if len(reached):
-            t_us = start_t_us + int(reached[0]) * period_us
-        else:
-            beyond_s = (phase.trigger_s_m - arc[-1]) / plan.cruise_speed_mps
-            t_us = start_t_us + (len(arc) - 1) * period_us + whole_step(beyond_s, period_us)
+        t_us = _arc_reached_us(plan, start_t_us, arc, phase.trigger_s_m, period_us)
         switches.append(max(t_us, path_start_t_us, switches[-1] + period_us))
     return tuple(switches)
-
-
-def _ease(progress: np.ndarray) -> np.ndarray:
-    """Quintic easing of a progress in [0, 1]: value 0 and 1 at the ends, zero rate and curvature there."""
-    x = np.clip(progress, 0.0, 1.0)
-    return x**3 * (10.0 + x * (-15.0 + 6.0 * x))
 
 
 def _planned_positions(
@@ -282,14 +287,16 @@ def _planned_positions(
 ) -> np.ndarray:
     """Where the plan puts every vehicle at each step, (K, N, 2) (module docstring).
 
-    As :func:`gcs.core.plan_check.rollout`, each phase blends in over the previous positions with a
-    common progress, here eased and clocked from the phase's switch step over the transition time.
+    As :func:`gcs.core.plan_check.rollout`, each phase blends in over the previous positions with
+    the common progress of the leader's travel since its trigger, from its switch step on.
     """
     t_us = start_t_us + period_us * np.arange(len(arc))
-    transition_us = 1e6 * plan.transition_m / plan.cruise_speed_mps
     positions = phase_positions(plan, plan.phases[0], arc)
     for phase, switch in zip(plan.phases[1:], switch_t_us[1:], strict=True):
-        progress = _ease((t_us - switch) / transition_us)[:, None, None]
+        progress = np.where(
+            t_us >= switch, transition_progress(arc - phase.trigger_s_m, plan.transition_m), 0.0
+        )
+        progress = progress[:, None, None]
         if np.any(progress > 0.0):
             positions = positions + progress * (phase_positions(plan, phase, arc) - positions)
     return positions

@@ -43,8 +43,11 @@ def _segments(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
-def _all_pairs(field: ObstacleField, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least clearance and its source over every disk and capsule: disks first, first on ties."""
+def _all_pairs(
+    field: ObstacleField, a: np.ndarray, b: np.ndarray, cap_m: float = np.inf
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least clearance and its source over every disk and capsule: disks first, first on ties;
+    from the cap on, the cap and no source; negative for a segment with an end inside a polygon."""
     columns = [
         point_segment_distance(field.disk_center_m, a, b).T - field.disk_radius_m,
         segment_segment_distance(a, b, field.capsule_a_m, field.capsule_b_m) - field.capsule_radius_m,
@@ -52,17 +55,32 @@ def _all_pairs(field: ObstacleField, a: np.ndarray, b: np.ndarray) -> tuple[np.n
     sources = np.concatenate([field.disk_source, field.capsule_source])
     every = np.concatenate(columns, axis=1)
     nearest = np.argmin(every, axis=1)
-    return every[np.arange(len(a)), nearest], sources[nearest]
+    value, source = every[np.arange(len(a)), nearest], sources[nearest]
+    far = value >= cap_m
+    value[far], source[far] = cap_m, -1
+    for vertices, poly in zip(field.polygons_m, field.polygon_source, strict=True):
+        inside = np.array([_inside(p, vertices) or _inside(q, vertices) for p, q in zip(a, b, strict=True)])
+        value[inside], source[inside] = -np.abs(value[inside]), poly
+    return value, source
+
+
+def _inside(point: np.ndarray, vertices: np.ndarray) -> bool:
+    """Even-odd rule, one edge at a time."""
+    x, y = point
+    crossings = 0
+    for (x0, y0), (x1, y1) in zip(vertices, np.roll(vertices, -1, axis=0), strict=True):
+        if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
+            crossings += 1
+    return crossings % 2 == 1
 
 
 @pytest.mark.parametrize("seed", range(12))
-def test_segment_clearance_is_the_all_pairs_minimum(seed: int) -> None:
+def test_a_move_inside_a_polygon_is_not_clear(seed: int) -> None:
     field = _field(seed)
-    a, b = _segments(seed)
-    value, source = field.segment_clearance_and_source(a, b)
-    expected_value, expected_source = _all_pairs(field, a, b)
-    np.testing.assert_array_equal(value, expected_value)
-    np.testing.assert_array_equal(source, expected_source)
+    vertices = field.polygons_m[-1]
+    centre = vertices.mean(axis=0)
+    value, source = field.segment_clearance_and_source(centre[None], (centre + 0.1)[None])
+    assert value[0] < 0.0 and source[0] == field.polygon_source[-1]
 
 
 @pytest.mark.parametrize("seed", range(12))
@@ -71,12 +89,11 @@ def test_capped_segment_clearance_is_exact_below_the_cap(seed: int) -> None:
     a, b = _segments(seed)
     cap = 2.5
     value, source = field.segment_clearance_and_source(a, b, cap)
-    expected_value, expected_source = _all_pairs(field, a, b)
+    expected_value, expected_source = _all_pairs(field, a, b, cap)
     near = expected_value < cap
     assert np.any(near) and not np.all(near)  # the cap matters in this field
-    np.testing.assert_array_equal(value[near], expected_value[near])
-    np.testing.assert_array_equal(source[near], expected_source[near])
-    assert np.all(value[~near] == cap) and np.all(source[~near] == -1)
+    np.testing.assert_array_equal(value, expected_value)
+    np.testing.assert_array_equal(source, expected_source)
 
 
 @pytest.mark.parametrize("seed", range(12))

@@ -1,4 +1,5 @@
-"""The planner on long walls: a wall far longer than the route is an ordinary field and plans.
+"""The planner on long walls and blocks: a wall far longer than the route is an ordinary field and
+plans, and a block lying along the route is passed by a split.
 
 The field that once kept ``plan_mission`` busy for minutes: a 1,100 m wall across a 35 m route
 (the generality scenario's geometry), so that the leader's detour, the second team's virtual wall
@@ -9,9 +10,15 @@ the goal in.
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import numpy as np
 import pytest
 
+from gcs.core.obstacle_field import ObstacleField
 from gcs.core.planner import PlannerConfig, plan_mission
+from gcs.core.planner_mission import planner_config_from_mission
+from protocols.mission import load_mission
 from protocols.world import Segment
 from tests.unit.gcs.test_planner import (
     _assert_reaches_goal_in_nominal,
@@ -19,6 +26,7 @@ from tests.unit.gcs.test_planner import (
     _assert_topologies_valid,
 )
 
+MISSIONS = Path(__file__).resolve().parents[2] / "scenarios/missions"
 START = (50.0, 75.0)
 GOAL = (50.0, 40.0)
 WALL_Y_M = 57.0
@@ -71,3 +79,24 @@ def test_a_goal_shut_in_by_long_walls_is_refused_with_the_reason(length_m: float
     assert not result.feasible
     assert result.problem.startswith("no feasible path: ")
     assert "leader" in result.problem
+
+
+def test_a_long_block_along_the_route_is_passed_by_a_split_rejoining_beyond_its_far_end() -> None:
+    """Issue 11, class 6: a 21 m line abreast meets a 30 m x 6 m block lying along its route.
+
+    Measured by the block's edges alone, the inner wingmen inside it looked clear, so the second
+    team's rejoin point fell inside the block, no split was offered and the swarm squeezed
+    through one side in single file. The split now rejoins past the block's far end (x = 50 m)
+    at a point clear of it, and the whole plan keeps the clearance."""
+    mission = load_mission(MISSIONS / "abreast-long-block.yaml")
+    config = planner_config_from_mission(mission)
+    plan = plan_mission(config, mission.obstacles).plan
+    assert plan is not None
+    split = next(p for p in plan.phases if p.formation == "split")
+    assert len(split.leader_of_team) == 2
+    rejoin = np.asarray(split.team_waypoints_enu_m[1][-1][:2])
+    assert rejoin[0] > 50.0
+    field = ObstacleField.from_obstacles(mission.obstacles)
+    assert field.point_clearance(rejoin[None])[0] >= config.clearance_m
+    assert plan.min_clearance_m >= config.clearance_m - 1e-9
+    _assert_safe(plan, config, list(mission.obstacles), step_m=0.25)

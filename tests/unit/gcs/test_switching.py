@@ -121,8 +121,13 @@ def test_a_switch_blends_from_the_old_slots_to_the_new(gap: PhaseSchedule) -> No
     for sysid, offset in diamond.offsets_enu_m.items():
         assert at_switch.offsets_m[sysid] == pytest.approx(offset, abs=1e-9)
         assert at_switch.rates_mps[sysid] == pytest.approx((0.0, 0.0, 0.0), abs=1e-3)
-    settled_us = t_switch + round(1e6 * gap.plan.transition_m / gap.plan.cruise_speed_mps)
+    # The change is clocked by the leader's travel: done once it has flown one transition (from a
+    # standing start that takes longer than the transition time).
+    settled_us = _settled_us(gap, 1)
+    assert settled_us > t_switch + round(1e6 * gap.plan.transition_m / gap.plan.cruise_speed_mps)
     settled = gap.offsets_at(1, settled_us)
+    before = gap.offsets_at(1, settled_us - 20 * gap.period_us)
+    assert any(before.offsets_m[s] != pytest.approx(settled.offsets_m[s], abs=1e-3) for s in line.team_of)
     for sysid, offset in line.offsets_enu_m.items():
         assert settled.offsets_m[sysid] == pytest.approx(offset, abs=1e-6)
         assert settled.rates_mps[sysid] == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
@@ -159,10 +164,13 @@ def test_a_new_team_leader_tracks_its_teams_waypoints_in_step_with_the_swarm(
     t_switch, t_merge = split.switch_t_us[1], split.switch_t_us[2]
     # It starts from its slot of the previous phase and flies its team's path...
     start = split.team_reference_at(head, t_switch)
-    assert start.pos_enu_m[:2] == pytest.approx(np.add(split.epoch(0).offsets_enu_m[head][:2], (50, 65)))
+    leader_at_switch = split.flight.reference_at(t_switch).pos_enu_m[:2]
+    assert start.pos_enu_m[:2] == pytest.approx(
+        np.add(split.epoch(0).offsets_enu_m[head][:2], leader_at_switch)
+    )
     team_path = Polyline.through(np.asarray(epoch.team_waypoints_enu_m[team])[:, :2])
     on_path = team_path.at(np.linspace(0.0, team_path.length_m, 20_000))
-    settled = t_switch + round(1e6 * split.plan.transition_m / split.plan.cruise_speed_mps)
+    settled = _settled_us(split, 1)
     for t_us in range(settled, t_merge, 500_000):
         sample = split.team_reference_at(head, t_us)
         assert np.min(np.linalg.norm(on_path - sample.pos_enu_m[:2], axis=1)) < 5e-3  # the grid is 2.5 mm
@@ -202,8 +210,8 @@ def test_moving_slots_are_logged_for_the_metrics(split: PhaseSchedule, gap: Phas
     track = split.offsets_track(index)
     assert track is not None
     epoch = split.epoch(index)
-    first_s = (split.switch_t_us[index] + 5_000_000) / 1e6
-    assert track["t_s"][0] == pytest.approx(first_s)
+    assert track["t_s"][0] == pytest.approx(_settled_us(split, index) / 1e6)
+    assert track["t_s"][0] >= (split.switch_t_us[index] + 5_000_000) / 1e6
     assert track["t_s"][-1] < split.switch_t_us[index + 1] / 1e6
     assert track["offsets_enu_m"]["3"][0] == pytest.approx(list(epoch.offsets_enu_m[3]), abs=1e-6)
     # Past the kink of its team's path the trailing slot has turned with the path.
@@ -225,3 +233,10 @@ def test_moving_slots_are_logged_for_the_metrics(split: PhaseSchedule, gap: Phas
     assert slots[0] == pytest.approx(epoch.offsets_enu_m[3])  # held before the track
     assert slots[1] == pytest.approx(track["offsets_enu_m"]["3"][-1])
     assert slots[2] == pytest.approx(track["offsets_enu_m"]["3"][-1])  # and after it
+
+
+def _settled_us(schedule: PhaseSchedule, index: int) -> int:
+    """The step at which phase ``index``'s change is done: the leader has flown one transition past
+    its trigger (the change is clocked by the leader's travel)."""
+    done = schedule.plan.phases[index].trigger_s_m + schedule.plan.transition_m
+    return START_US + int(np.argmax(schedule.arc_m >= done - 1e-9)) * schedule.period_us
