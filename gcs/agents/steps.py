@@ -413,7 +413,7 @@ class FlightSteps:
             raise FlightEnded(
                 "link_lost",
                 f"{agent.name} has sent nothing since t={own_ms / 1e3:.2f} s while its neighbours flew "
-                f"on to t={max(newest) / 1e6:.2f} s (link lost)",
+                f"on for {self._loss_us / 1e6:g} s of simulated time (link lost)",
                 (agent.sysid,),
             )
 
