@@ -10,7 +10,10 @@ answers up to index 1's say whether the case's frame was obeyed, without waiting
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -155,3 +158,26 @@ def test_without_a_key_signed_frames_are_taken_as_unsigned(sitl_factory: Callabl
         assert not wait_for(connection, "HEARTBEAT").get_msgbuf()[2] & mavlink.MAVLINK_IFLAG_SIGNED
     finally:
         connection.close()
+
+
+@pytest.mark.parametrize(
+    ("arguments", "words"),
+    [
+        (["--signing-key", "{open_key}"], "is open to other users (mode 0644); make it private"),
+        (["--signing-key", "1={key}", "--signing-required", "2"], "vehicle 2 has no --signing-key"),
+    ],
+    ids=["open-key-file", "required-without-key"],
+)
+def test_the_cli_refuses_bad_signing_options_in_one_line(
+    tmp_path: Path, arguments: list[str], words: str
+) -> None:
+    key, open_key = tmp_path / "private.key", tmp_path / "open.key"
+    for path, mode in ((key, 0o600), (open_key, 0o644)):
+        path.write_bytes(KEY)
+        path.chmod(mode)
+    command = [sys.executable, "-m", "gcs.cli", "sitl", "--count", "2", "--tcp-base-port", "0"]
+    command += [a.format(key=key, open_key=open_key) for a in arguments]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=60, check=False)
+    assert result.returncode != 0
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("swarm-gcs sitl: error: ") and words in lines[0]
