@@ -79,7 +79,11 @@ class Epoch:
         if self.offsets_track is None or sysid not in self.offsets_track[1]:
             return np.repeat(fixed[None, :], len(t_s), axis=0)
         times, values = self.offsets_track[0], np.asarray(self.offsets_track[1][sysid], dtype=float)
-        return np.stack([np.interp(t_s, times, values[:, axis]) for axis in range(3)], axis=-1)
+        t_s = np.asarray(t_s, dtype=float)
+        moving = np.stack([np.interp(t_s, times, values[:, axis]) for axis in range(3)], axis=-1)
+        # Before the track (it starts once the transition is over, possibly after the epoch has
+        # ended) the slots are the epoch's own offsets, not the track's first sample.
+        return np.where((t_s < times[0])[:, None], fixed[None, :], moving)
 
     def leader_of(self, sysid: int) -> int | None:
         """The leader ``sysid`` follows in this epoch, or None if it leads or is not in the epoch."""

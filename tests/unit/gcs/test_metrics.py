@@ -332,3 +332,16 @@ def test_a_track_slice_keeps_the_half_open_window() -> None:
     assert part.t_s[-1] == pytest.approx(1.0 - DT)
     assert part.pos_enu_m.shape == (4, part.t_s.size, 3)
     np.testing.assert_array_equal(part.pos_enu_m, track.pos_enu_m[:, 25:50])
+
+
+def test_slots_before_their_track_are_the_epochs_own_offsets() -> None:
+    """A moving epoch's track starts once its transition is over, which may be after the epoch has
+    ended (a rotating plan that turns early): before it the slots are ``offsets_enu_m``, not the
+    track's first sample (which had turned with the path, 5.6 m away)."""
+    track = (np.array([19.0, 19.2]), {2: np.array([[0.0, -4.0, 0.0], [0.0, -4.0, 0.0]])})
+    epoch = metrics.Epoch(
+        5.0, 0, "v", {1: (0.0, 0.0, 0.0), 2: (-4.0, 0.0, 0.0)}, {1: 0, 2: 0}, {0: 1}, "", track
+    )
+    slots = epoch.offsets_at(2, np.array([5.0, 12.8, 19.0, 19.1, 30.0]))
+    np.testing.assert_array_equal(slots[:2], [[-4.0, 0.0, 0.0]] * 2)
+    np.testing.assert_array_equal(slots[2:], [[0.0, -4.0, 0.0]] * 3)
