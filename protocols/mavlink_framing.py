@@ -9,20 +9,19 @@ check that both give identical frames for every message the simulator sends.
 
 Incoming, pymavlink's byte-by-byte parser costs about 25 µs per SET_ATTITUDE_TARGET, the one
 message every offboard vehicle receives every control period. :func:`decode_frame` decodes one
-whole, unsigned MAVLink 2 frame with a good CRC into the message object pymavlink makes (the GCS
-link's handled messages); anything else (a partial frame, a bad CRC, a signed or MAVLink 1 frame)
-makes it return None, and the caller hands the bytes to pymavlink, so every edge case keeps
+whole MAVLink 2 frame with a good CRC into the message object pymavlink makes (the GCS link's
+handled messages); anything else (a partial frame, a bad CRC, a MAVLink 1 frame) makes it return
+None, and the caller hands the bytes to pymavlink, so every edge case keeps
 pymavlink's handling. A receiver that only reads the fields (the SITL's setpoints) takes
 :func:`decode_frame_values` / :func:`decode_whole_frame_values` instead: the same checks, the field
 values without the message objects (about a third of the cost of a decode is making those
 objects). The tests check that both give what pymavlink gives.
 
 Signing (:mod:`protocols.mavlink_signing`) goes through the same paths: a :class:`Framer` given a
-:class:`~protocols.mavlink_signing.Signer` sets the signed flag and appends the signature; the
-decoders take signed frames when told to (``signed=True``, or an ``admit`` check for whole chunks),
-the caller having judged the signature, or judging it here, with its own
-:class:`~protocols.mavlink_signing.SigningGate`. Without them the unsigned paths are what they
-were (one test of a flag more per frame).
+:class:`~protocols.mavlink_signing.Signer` sets the signed flag and appends the signature, and the
+decoders decode a signed frame as they decode an unsigned one, its signature left to the caller's
+:class:`~protocols.mavlink_signing.SigningGate` (for whole chunks given as ``admit``). Unsigned
+frames cost what they did (one test of a flag more per frame).
 """
 
 from __future__ import annotations
@@ -165,10 +164,9 @@ class _Decoder:
 _DECODERS: dict[int, _Decoder] = {}
 
 
-def _checked_frame(frame: bytes, signed: bool) -> tuple[_Decoder, tuple[int, ...]] | None:
+def _checked_frame(frame: bytes) -> tuple[_Decoder, tuple[int, ...]] | None:
     """The decoder and header fields of a frame :func:`decode_frame` accepts, or None (see there)."""
-    end = len(frame) - (SIGNATURE_BYTES if signed else 0)
-    if end < _HEADER_LEN + _CRC.size or frame[0] != MAGIC_V2:
+    if len(frame) < _HEADER_LEN + _CRC.size or frame[0] != MAGIC_V2:
         return None
     header = _HEADER.unpack_from(frame)
     _, length, incompat, _, _, _, _, id_low, id_high = header
@@ -179,28 +177,27 @@ def _checked_frame(frame: bytes, signed: bool) -> tuple[_Decoder, tuple[int, ...
         if message_class is None:
             return None
         decoder = _DECODERS[msg_id] = _Decoder(message_class)
-    if incompat != (IFLAG_SIGNED if signed else 0):
+    if incompat & ~IFLAG_SIGNED or length > decoder.max_length:
         return None
-    if end != _HEADER_LEN + length + _CRC.size or length > decoder.max_length:
+    if len(frame) != _HEADER_LEN + length + _CRC.size + (SIGNATURE_BYTES if incompat else 0):
         return None
     if not checksum_ok(frame, decoder.crc_extra):
         return None
     return decoder, header
 
 
-def decode_frame(frame: bytes, signed: bool = False) -> Any | None:
+def decode_frame(frame: bytes) -> Any | None:
     """One whole MAVLink 2 frame as pymavlink's ``MAVLink.decode`` makes it, or None.
 
-    Args:
-        frame: the frame's bytes, signature included if it has one.
-        signed: the frame must be signed (its signature judged by the caller, not here); else it
-            must be unsigned.
+    A signed frame is decoded as it is framed; its signature is not judged here (on a signed link
+    the caller's :class:`~protocols.mavlink_signing.SigningGate` judges it), as pymavlink without
+    a key does not judge it either.
 
-    None when pymavlink must judge the frame or would refuse it: not MAVLink 2, signed when it
-    should not be or the other way round, another incompatibility flag, a length that does not
-    match the header, an unknown message id, a payload longer than the message's, or a bad CRC.
+    None when pymavlink must judge the frame or would refuse it: not MAVLink 2, an incompatibility
+    flag other than signed, a length that does not match the header, an unknown message id, a
+    payload longer than the message's, or a bad CRC.
     """
-    checked = _checked_frame(frame, signed)
+    checked = _checked_frame(frame)
     if checked is None:
         return None
     decoder, (_, length, incompat, compat, seq, system_id, component_id, id_low, id_high) = checked
@@ -211,13 +208,13 @@ def decode_frame(frame: bytes, signed: bool = False) -> Any | None:
     )
     message._msgbuf = frame
     message._crc = frame[crc_at] | frame[crc_at + 1] << 8  # little-endian, as it went on the wire
-    message._signed = signed
-    if signed:
+    message._signed = bool(incompat)
+    if incompat:
         message._link_id = frame[crc_at + _CRC.size]
     return message
 
 
-def decode_frame_values(frame: bytes, signed: bool = False) -> tuple[type, tuple[Any, ...]] | None:
+def decode_frame_values(frame: bytes) -> tuple[type, tuple[Any, ...]] | None:
     """The message class and field values of a frame :func:`decode_frame` accepts, or None.
 
     For a receiver that only reads a message's fields (the SITL's setpoint handler, once per
@@ -225,7 +222,7 @@ def decode_frame_values(frame: bytes, signed: bool = False) -> tuple[type, tuple
     tuple in the constructor's order whose names are the message's attribute names, holding what
     :func:`decode_frame` passes to the constructor (char arrays as raw bytes, arrays as lists).
     """
-    checked = _checked_frame(frame, signed)
+    checked = _checked_frame(frame)
     if checked is None:
         return None
     decoder, header = checked
@@ -243,34 +240,37 @@ def decode_whole_frame_values(
     Args:
         data: the chunk.
         message_ids: the ids the fast path takes.
-        admit: for a signed link, the signature check (``SigningGate.admit``): every frame must
-            then be signed, and once the whole chunk has decoded, each frame is judged in order and
-            only those admitted are returned (judging changes the gate's replay state, so nothing
-            is judged of a chunk that goes to pymavlink instead). None: every frame unsigned.
+        admit: on a signed link, its gate (``SigningGate.admit``): frames may then be signed or
+            not, and once the whole chunk has decoded, each frame is judged in order and only
+            those admitted are returned (judging changes the gate's replay state, so nothing is
+            judged of a chunk that goes to pymavlink instead). None: every frame must be unsigned
+            (without a key, pymavlink takes the signed ones).
 
     Returns:
         The frames' classes and values, or None when the chunk holds anything else (a partial
         frame, another id, a frame :func:`decode_frame_values` refuses): the caller then gives it
         to pymavlink's parser.
     """
-    signed = admit is not None
-    signature = SIGNATURE_BYTES if signed else 0
+    judged = admit is not None
     decoded = []
     frames = []
     offset, end = 0, len(data)
     while offset < end:
         if end - offset < _HEADER_LEN + _CRC.size:
             return None
-        frame_end = offset + _HEADER_LEN + data[offset + 1] + _CRC.size + signature
+        signed = data[offset + 2] & IFLAG_SIGNED
+        if signed and not judged:
+            return None
+        frame_end = offset + _HEADER_LEN + data[offset + 1] + _CRC.size + (SIGNATURE_BYTES if signed else 0)
         msg_id = data[offset + 7] | data[offset + 8] << 8 | data[offset + 9] << 16
         if msg_id not in message_ids or frame_end > end:
             return None
         frame = data[offset:frame_end]
-        one = decode_frame_values(frame, signed)
+        one = decode_frame_values(frame)
         if one is None:
             return None
         decoded.append(one)
-        if signed:
+        if judged:
             frames.append(frame)
         offset = frame_end
     if admit is not None:

@@ -315,7 +315,6 @@ class VehicleLink:
                 if end - i < HEADER_V2:
                     break
                 incompat = buf[i + 2]
-                signed = incompat & IFLAG_SIGNED
                 size = frame_size(MAGIC_V2, buf[i + 1], incompat)
                 if end - i < size:
                     break
@@ -325,7 +324,7 @@ class VehicleLink:
                     message = None
                 elif decode is None or msg_id in decode:
                     # The lean decoder takes the frames it can judge; pymavlink judges the rest.
-                    message = decode_frame(frame, bool(signed)) or self._decoded(frame)
+                    message = decode_frame(frame) or self._decoded(frame)
                 else:
                     message = self._checked(frame, msg_id)
             if message is None:

@@ -162,20 +162,22 @@ def test_the_signer_follows_the_clock_and_never_repeats_a_timestamp() -> None:
 
 def test_signed_frames_take_the_lean_decoders() -> None:
     frame = Framer(255, 190, Signer(KEY, 9, lambda: NOW)).frame(SETPOINT)
-    assert decode_frame(frame) is None  # signed: not on the unsigned path
-    message = decode_frame(frame, signed=True)
+    message = decode_frame(frame)
     assert message is not None and message._signed and message._link_id == 9
     assert message.thrust == pytest.approx(0.5) and message.get_msgbuf() == frame
-    unsigned = Framer(255, 190).frame(SETPOINT)
-    assert decode_frame(unsigned, signed=True) is None
-    gate = SigningGate(KEY, accept_unsigned=False, now=lambda: NOW)
+    assert decode_frame(frame[:-1]) is None  # the signature cut short
     ids = frozenset({SETPOINT.id})
-    chunk = frame + Framer(255, 190, Signer(OTHER_KEY, 9, lambda: NOW)).frame(SETPOINT)
-    decoded = decode_whole_frame_values(chunk, ids, gate.admit)
-    assert decoded is not None and len(decoded) == 1  # the wrongly signed second frame is refused
-    assert gate.counters.signed == 1 and gate.counters.bad_signatures == 1
-    assert decode_whole_frame_values(unsigned, ids, gate.admit) is None  # unsigned: pymavlink's path
-    assert gate.counters.refused == 1  # and nothing judged on the way
+    assert decode_whole_frame_values(frame, ids) is None  # no gate: pymavlink takes signed frames
+    gate = SigningGate(KEY, accept_unsigned=False, now=lambda: NOW)
+    wrong = Framer(255, 190, Signer(OTHER_KEY, 9, lambda: NOW)).frame(SETPOINT)
+    unsigned = Framer(255, 190).frame(SETPOINT)
+    decoded = decode_whole_frame_values(frame + wrong + unsigned, ids, gate.admit)
+    assert decoded is not None and len(decoded) == 1  # the wrongly signed and the unsigned refused
+    assert decoded[0][1].thrust == pytest.approx(0.5)
+    c = gate.counters
+    assert (c.signed, c.bad_signatures, c.refused_unsigned) == (1, 1, 1)
+    assert decode_whole_frame_values(frame + frame[:5], ids, gate.admit) is None  # cut: pymavlink's
+    assert gate.counters.replays == 0  # and nothing of that chunk was judged
 
 
 # ---- the receiving gate ---------------------------------------------------------------------
