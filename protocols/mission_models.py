@@ -261,6 +261,9 @@ class Gains(Section):
 
     position: PositionGains = PositionGains()
     formation: FormationGains = FormationGains()
+    # Time constant (s) of every vehicle's wind estimate, subtracted from both laws' commands (the
+    # integral action against steady wind, gcs/core/disturbance.py); 0 turns the estimate off.
+    disturbance_tau_s: Annotated[float, Field(ge=0.0, le=10.0)] = 0.3
 
 
 class Geofence(Section):
