@@ -14,7 +14,10 @@ agent thread hands its loop over with :meth:`StepDriver.run`, which blocks until
 and raises, on the agent's thread, whatever ended it. A call of the loop that blocks (a command
 waiting for its acknowledgement, an epoch announcement not yet received) holds up the other
 agents of the process for that long; it does not deadlock them, as what it waits for comes from
-outside the process's steps. A wait for the links polls briefly before it sleeps while waits are
+outside the process's steps. A lockstep flight step whose vehicle has already sent the next step's
+telemetry is finished at once: the simulator moved on without its answer (its grace period ran
+out while a neighbour's state was missing), and the loop judges who is missing
+(:mod:`gcs.agents.loss_watch`). A wait for the links polls briefly before it sleeps while waits are
 short (:meth:`StepDriver._select`): in lockstep the simulator's answer comes sooner than a sleeping
 thread wakes.
 """
