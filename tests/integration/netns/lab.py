@@ -1,0 +1,234 @@
+"""Hosts on one machine: Linux network namespaces joined by veth links, with loss, delay and partitions.
+
+Each host ``i`` (1-based) is a namespace with two links to the machine's own (root) namespace:
+
+* ``net0``, a port of a bridge shared by every host: the network the agents' zenoh sessions
+  cross, at ``10.77.0.(10+i)/24``; the root namespace, where the supervisor runs, is a port of it
+  too, at ``10.77.0.1``. The bridge lives in a namespace of its own (the switch): bridged frames
+  then meet only that namespace's (empty) firewall, not the machine's (a Docker host's FORWARD
+  policy is DROP, and ``bridge-nf-call-iptables`` hands bridged frames to it);
+* ``radio0``, point to point to ``10.78.i.1``: the vehicle link to the simulator, kept clean, as an
+  agent's own radio to its own vehicle would be, so that the figures measure the network between
+  agents and not a slower autopilot link.
+
+The hosts have no default route, so two hosts meet only over the bridge. Faults:
+
+* **loss** (:class:`Shape`): an nftables table of the ``bridge`` family in the switch drops at
+  random that share of the IP frames each host sends (to another host or to the supervisor), so
+  every one-way path from an agent's host crosses it once; the supervisor's own sending is not
+  shaped;
+* **partition** (:meth:`Lab.partition`): the same table drops everything to and from chosen hosts;
+* **delay and jitter**: netem on each host's ``net0``, where the kernel has ``sch_netem``
+  (:func:`netem_missing` says whether). The kernel this was written on has none (``tc``: "Specified
+  qdisc kind is unknown"; nor NFQUEUE for a user-space delay), so there delays cannot be emulated
+  and the delay cases skip, saying so. A relay that holds packets in user space is not used.
+
+Everything needs root, iproute2 and nftables; :func:`unavailable` says why not, for a skip. The
+machine's own namespace gets one veth end per host for its radio and one for the supervisor on
+the network, nothing else: no rule, no bridge.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass
+
+NETWORK = "10.77.0"
+SUPERVISOR_ADDRESS = f"{NETWORK}.1"
+_CLEANUP_TIMEOUT_S = 10.0
+
+
+def _run(*command: str, namespace: str | None = None, stdin: str | None = None) -> None:
+    prefix = ["ip", "netns", "exec", namespace] if namespace else []
+    full = [*prefix, *command]
+    done = subprocess.run(full, input=stdin, capture_output=True, text=True, check=False, timeout=30)
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(full)}: {done.stderr.strip()}")
+
+
+def unavailable() -> str | None:
+    """Why this machine cannot host a lab (not root; no iproute2, nftables or namespaces), or None."""
+    if os.geteuid() != 0:
+        return "needs root to create network namespaces"
+    for tool in ("ip", "nft"):
+        if shutil.which(tool) is None:
+            return f"needs {tool} (iproute2, nftables)"
+    probe = f"sgprobe{os.getpid() % 100000}"
+    try:
+        _run("ip", "netns", "add", probe)
+        try:
+            _run("ip", "link", "add", "p0", "type", "veth", "peer", "name", "p1", namespace=probe)
+            _run("nft", "-f", "-", namespace=probe, stdin=_table("probe", [], 0, set()))
+        finally:
+            _run("ip", "netns", "del", probe)
+    except (RuntimeError, OSError, subprocess.TimeoutExpired) as error:
+        return f"cannot create namespaces, veth links and nftables rules here: {error}"
+    return None
+
+
+def netem_missing() -> str | None:
+    """Why delays cannot be emulated here (no ``tc`` or no ``sch_netem``), or None."""
+    if shutil.which("tc") is None:
+        return "needs tc (iproute2) for netem delays"
+    probe = f"sgnetem{os.getpid() % 100000}"
+    try:
+        _run("ip", "netns", "add", probe)
+        try:
+            _run("ip", "link", "add", "p0", "type", "veth", "peer", "name", "p1", namespace=probe)
+            _run("tc", "qdisc", "add", "dev", "p0", "root", "netem", "delay", "1ms", namespace=probe)
+        finally:
+            _run("ip", "netns", "del", probe)
+    except (RuntimeError, OSError, subprocess.TimeoutExpired) as error:
+        return f"this kernel cannot emulate delay (netem): {error}"
+    return None
+
+
+@dataclass(frozen=True)
+class Shape:
+    """Faults on what each host sends: delay and jitter (ms, netem, normal), loss (percent, nftables)."""
+
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    loss_pct: float = 0.0
+
+
+def _table(name: str, ports: list[str], loss_permille: int, cut: set[str]) -> str:
+    """An nftables script that (re)creates the switch's bridge table atomically: every frame
+    between two ports is forwarded, so one chain sees them all."""
+    rules: list[str] = []
+    for port in ports:
+        if port in cut:
+            rules += [f'iifname "{port}" drop', f'oifname "{port}" drop']
+        elif loss_permille > 0:
+            rules.append(f'iifname "{port}" ether type ip numgen random mod 1000 < {loss_permille} drop')
+    body = "".join(f"    {rule}\n" for rule in rules)
+    return (
+        f"table bridge {name} {{}}\ndelete table bridge {name}\n"
+        f"table bridge {name} {{\n  chain forward {{\n"
+        f"    type filter hook forward priority 0; policy accept;\n{body}  }}\n}}\n"
+    )
+
+
+def _link_exists(name: str) -> bool:
+    return subprocess.run(["ip", "link", "show", name], capture_output=True, check=False).returncode == 0
+
+
+class Lab:
+    """``hosts`` namespaces named ``<tag>h<i>`` (see the module docstring); a context manager."""
+
+    def __init__(self, hosts: int, tag: str = "sg") -> None:
+        self.tag = tag
+        self.hosts = hosts
+        self.switch = f"{tag}sw"
+        self.uplink = f"{tag}sup"  # the supervisor's end, in the root namespace
+        self.table = "lab"
+        self._shape = Shape()
+        self._cut: set[int] = set()
+
+    def namespace(self, host: int) -> str:
+        return f"{self.tag}h{host}"
+
+    def address(self, host: int) -> str:
+        """The host's address on the agents' network."""
+        return f"{NETWORK}.{10 + host}"
+
+    def radio_gateway(self, host: int) -> str:
+        """The simulator's address as seen from ``host`` (over its clean vehicle link)."""
+        return f"10.78.{host}.1"
+
+    def _port(self, host: int) -> str:
+        """The switch's port of ``host``."""
+        return f"h{host}"
+
+    def __enter__(self) -> Lab:
+        self.close()  # what a killed earlier run may have left
+        try:
+            switch = self.switch
+            _run("ip", "netns", "add", switch)
+            _run("ip", "link", "add", "br0", "type", "bridge", namespace=switch)
+            _run("ip", "link", "set", "br0", "up", namespace=switch)
+            _run("ip", "link", "add", self.uplink, "type", "veth", "peer", "name", "sup", "netns", switch)
+            _run("ip", "link", "set", "sup", "master", "br0", "up", namespace=switch)
+            _run("ip", "addr", "add", f"{SUPERVISOR_ADDRESS}/24", "dev", self.uplink)
+            _run("ip", "link", "set", self.uplink, "up")
+            for host in range(1, self.hosts + 1):
+                ns, port, radio = self.namespace(host), self._port(host), f"{self.tag}r{host}"
+                _run("ip", "netns", "add", ns)
+                _run("ip", "link", "set", "lo", "up", namespace=ns)
+                _run(
+                    "ip",
+                    "link",
+                    "add",
+                    "net0",
+                    "type",
+                    "veth",
+                    "peer",
+                    "name",
+                    port,
+                    "netns",
+                    switch,
+                    namespace=ns,
+                )
+                _run("ip", "link", "set", port, "master", "br0", "up", namespace=switch)
+                _run("ip", "addr", "add", f"{self.address(host)}/24", "dev", "net0", namespace=ns)
+                _run("ip", "link", "set", "net0", "up", namespace=ns)
+                _run("ip", "link", "add", radio, "type", "veth", "peer", "name", "radio0", "netns", ns)
+                _run("ip", "addr", "add", f"{self.radio_gateway(host)}/30", "dev", radio)
+                _run("ip", "link", "set", radio, "up")
+                _run("ip", "addr", "add", f"10.78.{host}.2/30", "dev", "radio0", namespace=ns)
+                _run("ip", "link", "set", "radio0", "up", namespace=ns)
+            self._apply()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def shape(self, shape: Shape) -> None:
+        """Put ``shape`` on what every host sends (partitions stay).
+
+        Raises:
+            RuntimeError: a delay or jitter was asked for and the kernel has no netem.
+        """
+        if shape.delay_ms > 0.0 or shape.jitter_ms > 0.0:
+            netem = ["delay", f"{shape.delay_ms:g}ms"]
+            if shape.jitter_ms > 0.0:
+                netem += [f"{shape.jitter_ms:g}ms", "distribution", "normal"]
+            for host in range(1, self.hosts + 1):
+                _run(
+                    "tc",
+                    "qdisc",
+                    "replace",
+                    "dev",
+                    "net0",
+                    "root",
+                    "netem",
+                    *netem,
+                    namespace=self.namespace(host),
+                )
+        self._shape = shape
+        self._apply()
+
+    def partition(self, hosts: set[int]) -> None:
+        """Cut ``hosts`` off the network, both ways (every frame on their links dropped); empty heals."""
+        self._cut = set(hosts)
+        self._apply()
+
+    def _apply(self) -> None:
+        ports = [self._port(host) for host in range(1, self.hosts + 1)]
+        permille = round(self._shape.loss_pct * 10)
+        script = _table(self.table, ports, permille, {self._port(h) for h in self._cut})
+        _run("nft", "-f", "-", namespace=self.switch, stdin=script)
+
+    def close(self) -> None:
+        """Delete the namespaces; their links, the bridge and the table go with them. Never raises."""
+        for namespace in [self.switch, *(self.namespace(h) for h in range(1, self.hosts + 1))]:
+            subprocess.run(["ip", "netns", "del", namespace], capture_output=True, check=False)
+        deadline = time.monotonic() + _CLEANUP_TIMEOUT_S  # the kernel removes the links afterwards
+        while time.monotonic() < deadline and _link_exists(self.uplink):
+            time.sleep(0.05)
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
