@@ -82,7 +82,7 @@ def frame_fields_us(signed: bool) -> float:
 
 def decode_us(signed: bool) -> float:
     frame = _framer(signed, 2, 1).frame(ATTITUDE)
-    return _best_us(lambda: decode_frame(frame, signed))
+    return _best_us(lambda: decode_frame(frame))
 
 
 def setpoint_chunk_us(signed: bool) -> float:

@@ -55,6 +55,9 @@ TICKS_PER_S = 100_000
 NEW_STREAM_WINDOW_TICKS = 60 * TICKS_PER_S
 """A stream not heard from before may be this far behind the receiver's timestamp (one minute)."""
 MAX_TIMESTAMP = (1 << 48) - 1
+RADIO_MESSAGE_IDS = frozenset({109, 166})
+"""RADIO_STATUS and RADIO: accepted unsigned even on a signed-only link, as ArduPilot and MAVProxy
+accept them, since telemetry radios (SiK) insert them and cannot sign; nothing acts on them."""
 MAX_KEY_FILE_BYTES = 4096
 
 _MAGIC_V2 = 0xFD
@@ -216,7 +219,8 @@ class SigningCounters:
 
     Attributes:
         signed: signed frames accepted (good signature, fresh timestamp).
-        unsigned: unsigned frames (and MAVLink 1) accepted because the link accepts them.
+        unsigned: unsigned frames (and MAVLink 1) accepted because the link accepts them, or
+            because they come from a radio (:data:`RADIO_MESSAGE_IDS`).
         refused_unsigned: unsigned frames refused on a signed-only link.
         bad_signatures: signed frames whose signature does not match (a wrong key, a forgery).
         replays: well-signed frames whose timestamp is not newer than their stream's last (or, for
@@ -240,6 +244,13 @@ _REFUSALS = (
     ("bad_signatures", "frame(s) with a bad signature refused (a wrong key or a forgery)"),
     ("replays", "signed frame(s) with a stale timestamp refused (replayed)"),
 )
+
+
+def _message_id(frame: bytes) -> int:
+    """The message id of a whole MAVLink 1 or 2 frame."""
+    if frame[0] == _MAGIC_V2:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    return frame[5]
 
 
 class SigningGate:
@@ -283,7 +294,7 @@ class SigningGate:
         """
         counters = self.counters
         if frame[0] != _MAGIC_V2 or not frame[2] & IFLAG_SIGNED:
-            if self._accept_unsigned:
+            if self._accept_unsigned or _message_id(frame) in RADIO_MESSAGE_IDS:
                 counters.unsigned += 1
                 return True
             counters.refused_unsigned += 1

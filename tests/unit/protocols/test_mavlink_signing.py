@@ -201,6 +201,15 @@ def test_the_gate_accepts_good_signatures_and_refuses_the_rest() -> None:
     )
 
 
+def test_a_radios_own_messages_pass_unsigned_as_on_ardupilot() -> None:
+    gate = SigningGate(KEY, accept_unsigned=False, now=lambda: NOW)
+    radio = mavlink.MAVLink(None, 51, 68)  # a SiK radio's ids
+    status = mavlink.MAVLink_radio_status_message(200, 190, 90, 40, 35, 0, 0)
+    assert gate.admit(status.pack(radio)) and gate.admit(status.pack(radio, force_mavlink1=True))
+    assert not gate.admit(Framer(51, 68).frame(SETPOINT))
+    assert (gate.counters.unsigned, gate.counters.refused_unsigned) == (2, 1)
+
+
 def test_accepting_unsigned_frames_still_refuses_bad_signatures() -> None:
     gate = SigningGate(KEY, accept_unsigned=True, now=lambda: NOW)
     assert gate.admit(Framer(255, 190).frame(SETPOINT))
