@@ -26,9 +26,10 @@ telemetry frame is framed once for every link), and judges every frame it receiv
 :class:`~protocols.mavlink_signing.SigningGate` before anything handles it: a frame with a bad
 signature or a stale timestamp is refused, and so is an unsigned one (MAVLink 1 included) unless
 the vehicle accepts unsigned frames; refusals are counted in :attr:`VehicleEndpoint.signing_counters`
-and logged (the first of each kind, then at 10, 100, ...). Whole signed setpoint chunks keep the
-fast path. Without a key a signed frame is taken as unsigned: the vehicle cannot tell a genuine
-signature from garbage, and does not pretend to (ArduPilot without a key does the same).
+and logged (the first of each kind, then at 10, 100, ...). Whole setpoint chunks keep the fast
+path, signed or not, each frame judged. Without a key a signed frame is taken as unsigned: the
+vehicle cannot tell a genuine signature from garbage, and does not pretend to (ArduPilot without a
+key does the same).
 
 Nothing a peer sends can stop the simulator: bad frames, unknown messages, messages for another
 system, malformed setpoints and unknown commands are dropped or refused, and counted in
