@@ -48,8 +48,9 @@ def test_s1_diamond_converges_within_5_s_of_liftoff_and_reaches_the_goal() -> No
 
 
 def test_s2_gust_keeps_the_formation_and_recovers_within_1_s() -> None:
-    """Measured: peak formation error 0.005 m over 20–26 s (never above 0.1 m); the leader's own
-    deviation from its path peaks at 0.12 m in the gust (leader weight 0.25 on a complete graph)."""
+    """Measured: peak formation error 0.003 m over 20–26 s (never above 0.1 m); the leader's own
+    deviation from its path peaks at 0.064 m in the gust (leader weight 0.25 on a complete graph;
+    0.12 m before the disturbance observer)."""
     flight, _ = fly_s1(S2_WIND)
     assert flight.peak_error(20.0, 26.0) <= 0.05
     assert flight.settled_s(after_s=flight.liftoff_s(), until_s=flight.t_s[-1]) <= 25.0 + 1.0
