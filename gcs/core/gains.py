@@ -148,7 +148,8 @@ class ControlConfig:
             The pinning to ``r`` is ``1 / (w |Nᵢ| + 1)``, so a large ``w`` multiplies the leader's
             path error under any common disturbance: on S2 (complete graph of four) the leader's
             worst deviation from ``r`` in the gust was 0.06 m at w = 0, 0.12 m at w = 0.25 and
-            0.28 m at w = 1, with the same formation errors. The default 0.25 keeps the paper's
+            0.28 m at w = 1, with the same formation errors (0.035, 0.064 and 0.159 m with the
+            disturbance observer, ``swarm_harness``). The default 0.25 keeps the paper's
             coupling (the leader leans towards a lagging formation) at a small path cost.
         rotate_offsets_with_heading: rotate formation-frame offsets by the formation heading (Eq. 25)
             instead of reading them as ENU offsets.
