@@ -2,14 +2,15 @@
 
 At the start every follower flies from where it stands to its first slot (the leader's reference
 plus the first epoch's offset, turned as the flight turns it), while the leader starts on its own
-reference. The model: the formation law feeds the slots' motion forward, so every follower's error
-obeys the same dynamics and decays by one profile σ(t) from 1 to 0 (:func:`error_profile`), and a
-follower is at ``r(t) + o_i(t) + e_i(0)·σ(t)`` with ``e_i(0)`` its start minus its first slot (the
-leader's e is 0). Two vehicles' relative position is then ``o_i(t) − o_j(t) + (e_i(0) − e_j(0))·σ(t)``:
-with fixed offsets, the segment from their starts' difference to their slots' difference, so take-off
-lines that cross are caught. Tilt saturation and sparse graphs bend the tracks a little; the
-verdict judges what was flown. (Starts closer than the
-minimum are refused by the mission's own validation.)
+reference. How it gets there depends on more than the two vehicles: on a sparse graph a
+follower's reference is built from its neighbours, who are moving too, and the tilt limit bounds
+every approach. So the check flies the take-off in a model (:func:`takeoff_tracks`): the swarm's
+own control step on point masses, and refuses any pair whose modelled tracks come closer than
+``safety.min_separation_m``. Against the real path (SITL, lockstep), on missions from the test
+generator: a 13-vehicle ring that collided 1.57 s after the start came 0.10 m apart at 1.44 s in the
+model; pairs flown at 0.49, 0.59 and 1.33 m were modelled at 0.63, 0.60 and 1.35 m. The verdict
+still judges what was flown. (Starts closer than the minimum are refused by the mission's own
+validation.)
 
 A user who places two vehicles so that their take-off paths cross gets their names and the
 distance before anything flies: the 6-vehicle grid of the user missions, with its second column
@@ -18,52 +19,121 @@ on the wrong side, collided 0.9 s after the start while ``check`` said ok.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
+
 import numpy as np
 
+from gcs.core.consensus import leader_hops
+from gcs.core.gains import ControlConfig
 from gcs.core.plan import Plan
+from gcs.core.vehicle_control import NeighbourInput, control_step
+from gcs.flight.plan import control_config
 from gcs.flight.program import FlightProgram
-from gcs.flight.switching import mission_plan
+from gcs.flight.switching import MovingOffsets, mission_plan
 from protocols.errors import UserError
 from protocols.mission import Mission
 
-# The error profile is sampled this finely, until it has fallen below _SETTLED of its start.
-_SAMPLE_S = 0.05
-_SETTLED = 1e-3
+Vector3 = tuple[float, float, float]
+
+# The model flies this long at most, and stops once every follower is this near its slot.
+_HORIZON_S = 12.0
+_FORMED_M = 0.05
+# A vehicle whose mass or thrust the mission leaves to the autopilot's parameters is modelled with
+# this thrust-to-weight ratio: the mission's tilt limit then bounds its acceleration, as in flight.
+_THRUST_TO_WEIGHT = 2.0
+_GRAVITY_MPS2 = 9.81
 
 
-def error_profile(lam_per_s: float, k_per_s: float, t_s: np.ndarray) -> np.ndarray:
-    """σ(t): the fraction of a follower's initial error left at ``t_s`` under the formation law
-    from rest, off the boundary layer (ṡ = −k s on the surface s = ė + λ e): the solution of
-    ė + λ e = λ e₀ e^(−k t), falling monotonically from 1 to 0."""
-    if abs(lam_per_s - k_per_s) < 1e-9:
-        return (1.0 + lam_per_s * t_s) * np.exp(-lam_per_s * t_s)
-    ratio = lam_per_s / (lam_per_s - k_per_s)
-    return ratio * np.exp(-k_per_s * t_s) + (1.0 - ratio) * np.exp(-lam_per_s * t_s)
+def _config(mission: Mission, sysid: int) -> ControlConfig:
+    model = mission.model_of(sysid)
+    mass_kg = model.mass_kg if model.mass_kg is not None else 1.0
+    thrust_n = (
+        model.max_thrust_n if model.max_thrust_n is not None else _THRUST_TO_WEIGHT * mass_kg * _GRAVITY_MPS2
+    )
+    return control_config(mission, mass_kg, thrust_n)
+
+
+@dataclass
+class _PointMasses:
+    """The modelled swarm's state: positions, velocities and published accelerations, by sysid."""
+
+    pos: dict[int, np.ndarray]
+    vel: dict[int, np.ndarray]
+    published: dict[int, np.ndarray]
+    hops: dict[int, int]
+
+    def neighbour(
+        self, own: int, sysid: int, offsets: Mapping[int, Vector3], moving: MovingOffsets | None
+    ) -> NeighbourInput:
+        """Neighbour ``sysid`` as ``own``'s control step takes it; moving slots add their relative
+        rates (what the agents' neighbour input does, so a moving slot is tracked without lag)."""
+        v, a = self.vel[sysid], self.published[sysid]
+        if moving is not None:
+            v = v + np.subtract(moving.rates_mps[own], moving.rates_mps[sysid])
+            a = a + np.subtract(moving.curvatures_mps2[own], moving.curvatures_mps2[sysid])
+        return NeighbourInput(self.pos[sysid], v, a, offsets[sysid], self.hops[sysid] < self.hops[own])
 
 
 def takeoff_tracks(mission: Mission, plan: Plan | None) -> tuple[list[int], np.ndarray]:
-    """Each vehicle's modelled position relative to the leader's reference from the start on:
-    the system ids and an array (vehicles, samples, 3) of ``o_i(t) + e_i(0)·σ(t)``."""
+    """Each vehicle's modelled position from the start step until the formation has formed.
+
+    The swarm's own control step (:func:`gcs.core.vehicle_control.control_step`: consensus on the
+    first epoch's graph, the laws, relays and limits, offsets as the flight moves them) on point
+    masses that fly the commanded acceleration one control period later, in lockstep as the agents
+    exchange states. No wind, no attitude dynamics.
+
+    Returns:
+        The system ids, and positions (vehicles, steps, 3) ENU metres, one row per control period.
+    """
     program = FlightProgram.build(mission, plan, start_t_us=0)
     number = program.first_epoch
-    gains = mission.gains.formation
-    lam, k = gains.lambda_per_s, gains.k_per_s
-    horizon_s = 1.0
-    while error_profile(lam, k, np.array([horizon_s]))[0] > _SETTLED:
-        horizon_s *= 2.0
-    times_s = np.arange(0.0, horizon_s + _SAMPLE_S, _SAMPLE_S)
-    sigma = error_profile(lam, k, times_s)
-    ids = list(mission.system_ids())
-    fixed = program.epoch(number).offsets_enu_m
-    offsets = np.empty((len(ids), times_s.size, 3))
-    for n, t_s in enumerate(times_s):
-        moving = program.offsets_at(number, program.flight.start_t_us + round(t_s * 1e6))
-        now = fixed if moving is None else moving.offsets_m
-        offsets[:, n] = [now[sysid] for sysid in ids]
-    leader = np.asarray(mission.vehicle(mission.leader_ids()[0]).initial_position_m, dtype=float)
-    starts = np.array([mission.vehicle(s).initial_position_m for s in ids], dtype=float) - leader
-    errors = starts - offsets[:, 0]  # e_i(0): where each stands against its first slot
-    return ids, offsets + errors[:, None, :] * sigma[None, :, None]
+    epoch = program.epoch(number)
+    ids = sorted(epoch.team_of)
+    configs = {sysid: _config(mission, sysid) for sysid in ids}
+    index = {sysid: i for i, sysid in enumerate(ids)}
+    edges = [(index[a], index[b]) for a, b in epoch.edges if a in index and b in index]
+    leaders = {s for s in epoch.leader_of_team.values() if s in index}
+    hops = dict(zip(ids, leader_hops(len(ids), edges, [index[s] for s in leaders]).tolist(), strict=True))
+    neighbours = {sysid: sorted({b for a, b in epoch.edges if a == sysid}) for sysid in ids}
+    period_us = mission.timing.control_period_us
+    dt_s = period_us * 1e-6
+    swarm = _PointMasses(
+        pos={s: np.asarray(mission.vehicle(s).initial_position_m, dtype=float) for s in ids},
+        vel={s: np.zeros(3) for s in ids},
+        published={s: np.zeros(3) for s in ids},
+        hops=hops,
+    )
+    pos, vel = swarm.pos, swarm.vel
+    ground_m = {s: float(p[2]) for s, p in pos.items()}
+    flying = {s: np.zeros(3) for s in ids}  # the acceleration commanded last period, flown now
+    tracks = []
+    t_us = program.flight.start_t_us
+    for _ in range(round(_HORIZON_S / dt_s)):
+        tracks.append([pos[s].copy() for s in ids])
+        moving = program.offsets_at(number, t_us)
+        offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
+        outputs = {}
+        for s in ids:
+            inputs = [swarm.neighbour(s, n, offsets, moving) for n in neighbours[s]]
+            reference = program.reference_of(s, s in leaders, t_us)
+            outputs[s] = control_step(
+                pos[s], vel[s], offsets[s], inputs, reference, config=configs[s], hops_to_leader=hops[s]
+            )
+        formed = True
+        for s in ids:
+            vel[s] = vel[s] + flying[s] * dt_s
+            pos[s] = pos[s] + vel[s] * dt_s
+            if pos[s][2] < ground_m[s]:  # resting on the ground until the thrust lifts it
+                pos[s][2], vel[s][2] = ground_m[s], max(vel[s][2], 0.0)
+            flying[s] = outputs[s].acc_cmd_enu_mps2
+            swarm.published[s] = outputs[s].feed_forward_enu_mps2
+            target = outputs[s].target.pos_enu_m
+            formed = formed and float(np.linalg.norm(np.subtract(target, pos[s]))) < _FORMED_M
+        t_us += period_us
+        if formed:
+            break
+    return ids, np.array(tracks).transpose(1, 0, 2)
 
 
 def takeoff_problems(mission: Mission, plan: Plan | None) -> list[str]:

@@ -5,12 +5,11 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
 
 from gcs.cli.main import main
-from gcs.flight.takeoff_check import checked_plan, error_profile, takeoff_problems
+from gcs.flight.takeoff_check import checked_plan, takeoff_problems
 from protocols.errors import UserError
 from protocols.mission import Mission
 
@@ -44,7 +43,7 @@ def _with_second_column_at(y_m: float) -> dict:
 def test_crossing_take_off_paths_are_refused_pair_by_pair() -> None:
     problems = takeoff_problems(Mission.model_validate(CROSSING), None)
     pairs = [problem.split(":")[0] for problem in problems]
-    assert pairs == ["vehicles a and b", "vehicles c and d", "vehicles e and f"]
+    assert sorted(pairs) == ["vehicles a and b", "vehicles c and d", "vehicles e and f"]
     assert all("take-off paths" in p and "below safety.min_separation_m 1.5 m" in p for p in problems)
 
 
@@ -66,16 +65,8 @@ def test_the_rotating_frame_is_what_is_checked() -> None:
     assert takeoff_problems(Mission.model_validate(doc), None) == []
 
 
-@pytest.mark.parametrize(("lam", "k"), [(2.5, 3.0), (2.0, 2.0), (3.0, 1.0)])
-def test_error_profile_falls_from_one_to_zero_without_overshoot(lam: float, k: float) -> None:
-    sigma = error_profile(lam, k, np.linspace(0.0, 10.0, 2001))
-    assert sigma[0] == pytest.approx(1.0)
-    assert np.all(np.diff(sigma) <= 1e-12)
-    assert 0.0 <= sigma[-1] < 1e-3
-
-
 def test_checked_plan_raises_a_user_error_naming_the_source() -> None:
-    with pytest.raises(UserError, match=r"^mine.yaml: take-off: vehicles a and b"):
+    with pytest.raises(UserError, match=r"^mine.yaml: take-off: vehicles [ace] and [bdf]: their take-off paths"):
         checked_plan(Mission.model_validate(CROSSING), "mine.yaml")
 
 
@@ -85,4 +76,4 @@ def test_check_refuses_it_without_a_traceback(tmp_path: Path, capsys: pytest.Cap
     assert main(["check", str(path)]) == 1
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert "take-off: vehicles a and b" in captured.err and "Traceback" not in captured.err
+    assert "take-off: vehicles e and f" in captured.err and "Traceback" not in captured.err
