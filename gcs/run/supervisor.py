@@ -374,7 +374,8 @@ class Supervisor:
             lead = f", led by {mission.vehicle(event.successor).name} (system id {event.successor})"
         left = len(mission.vehicles) - len(program.lost)
         return (
-            f"vehicle loss: {names} lost; the swarm flew on without it from t={loss.switch_t_us / 1e6:.2f} s "
+            f"vehicle loss: {names} lost; the swarm flew on without {'them' if len(event.lost) > 1 else 'it'}"
+            f" from t={loss.switch_t_us / 1e6:.2f} s "
             f"with {left} vehicles{lead} ({loss.cause})"
         )
 

@@ -14,7 +14,7 @@ import pytest
 from gcs.agents.runner import AgentsMode
 from gcs.run.supervisor import Supervisor
 from protocols.errors import UserError
-from tests.scenarios.conftest import MISSIONS, refused_endpoint, s1_with_f3_unreachable
+from tests.scenarios.conftest import MISSIONS, edited_mission, refused_endpoint, s1_with_f3_unreachable
 
 S1 = MISSIONS / "paper-s1-diamond.yaml"
 
@@ -98,8 +98,12 @@ def test_killed_group_process_loses_all_its_vehicles_and_the_rest_land(tmp_path:
             os.kill(pids[3], signal.SIGKILL)
             killed.append(pids[3])
 
+    def land_on_loss(document: dict) -> None:  # flying on is tests/scenarios/test_vehicle_loss.py
+        document["safety"]["on_vehicle_loss"] = "land"
+
+    mission = edited_mission("paper-s1-diamond", tmp_path / "land.yaml", land_on_loss)
     supervisor = Supervisor(
-        S1, tmp_path / "run", agents="groups:2", on_progress=kill_group_of_f2_once_airborne
+        mission, tmp_path / "run", agents="groups:2", on_progress=kill_group_of_f2_once_airborne
     )
     result = supervisor.run()
     assert killed
