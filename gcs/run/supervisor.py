@@ -472,14 +472,14 @@ class Supervisor:
             return
         states = self._latest_states(channel)
         epoch = view.epoch
-        leader = epoch.leader_of_team[0]
+        leader = epoch.leader_of_team.get(0)
         worst = math.nan
         if leader in states:
             p0 = np.asarray(states[leader].pos_enu_m)
-            errors = [
+            errors = [  # the vehicles of the epoch (a lost one's last state is left out)
                 float(np.linalg.norm(np.asarray(s.pos_enu_m) - p0 - np.asarray(epoch.offsets_enu_m[sysid])))
                 for sysid, s in states.items()
-                if sysid != leader
+                if sysid != leader and sysid in epoch.offsets_enu_m
             ]
             worst = max(errors, default=math.nan)
         phase = "takeoff/formation" if sim_t_us < view.land_t_us else "land"
