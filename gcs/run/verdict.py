@@ -10,9 +10,11 @@ pair) and the time (seconds of the run's clock, as in ``metrics.json``):
 - collisions: none reported by the vehicles;
 - goal: the leader ends within ``reference.acceptance_radius_m`` of it;
 - formation: every epoch the mission flies converged (largest follower error below the metrics'
-  threshold, held for their hold time), except the intermediate stages of a staged transition and
-  epochs replaced within :data:`SHORTEST_SETTLED_EPOCH_S`, which are steps of a change and are
-  judged by separation and clearance alone; and once converged, no follower strayed farther than
+  threshold, held for their hold time) or, where it never did (strong turbulence), stayed within
+  ``safety.max_formation_error_m`` over its second half (the steady figures), except the
+  intermediate stages of a staged transition and epochs replaced within
+  :data:`SHORTEST_SETTLED_EPOCH_S`, which are steps of a change and are judged by separation and
+  clearance alone; and once converged, no follower strayed farther than
   ``safety.max_formation_error_m`` from its slot (default half the default minimum separation: two
   neighbours each that far off their slots, towards each other, would use up 1 m; the paper's
   missions stay below 0.1 m once formed).
@@ -137,11 +139,14 @@ def _formation(metrics: Mapping, names: Mapping[int, str], bound_m: float) -> li
             continue  # a step of a change, or teams of one vehicle each: no formation to hold
         if e.get("converged_at_s") is None:
             worst = e.get("steady_peak_m")
+            if worst is not None and worst <= bound_m:
+                continue  # held within the mission's bound (turbulence), if never within the threshold
             how = (
                 ""
                 if worst is None
-                else f"; {_name(names, e.get('steady_peak_sysid'))} was {worst:.2f} m from its slot at "
-                f"t={e.get('steady_peak_t_s', 0.0):.2f} s"
+                else f"; in its second half {_name(names, e.get('steady_peak_sysid'))} was {worst:.2f} m "
+                f"from its slot at t={e.get('steady_peak_t_s', 0.0):.2f} s, beyond "
+                f"safety.max_formation_error_m {bound_m:g} m"
             )
             reasons.append(f"formation: {label} never converged to within {threshold:g} m{how}")
         elif e.get("steady_peak_m") is not None and e["steady_peak_m"] > bound_m:

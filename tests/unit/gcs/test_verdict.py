@@ -136,7 +136,7 @@ def test_an_epoch_replaced_within_a_transition_is_not_held_to_convergence(case2:
         _epoch(2, "diamond", 43.52, 60.0),
     ]
     assert judge(_with(epochs=epochs), case2) == []
-    last = [*epochs[:2], _epoch(2, "diamond", 43.52, 46.0, converged_at_s=None)]
+    last = [*epochs[:2], _epoch(2, "diamond", 43.52, 46.0, converged_at_s=None, steady_peak_m=0.6)]
     (reason,) = judge(_with(epochs=last), case2)
     assert reason.startswith("formation: epoch 2 (diamond, 43.52 to 46.00 s) never converged")
 
@@ -153,12 +153,24 @@ def test_an_epoch_shorter_than_a_transition_and_the_hold_is_not_held_to_converge
     ):
         epochs = [
             _epoch(0, "grid", 5.0, 20.0),
-            _epoch(1, "line", 20.0, 20.0 + length_s, converged_at_s=None, steady_peak_m=0.4),
+            _epoch(1, "line", 20.0, 20.0 + length_s, converged_at_s=None, steady_peak_m=0.8),
             _epoch(2, "grid", 20.0 + length_s, 60.0),
         ]
         reasons = judge(_with(epochs=epochs), case2)
         assert bool(reasons) is judged, (length_s, reasons)
         assert all("epoch 1 (line" in r and "never converged" in r for r in reasons)
+
+
+def test_a_formation_that_never_met_the_threshold_but_held_the_bound_passes(case2: Mission) -> None:
+    """Strong turbulence: a safe formation that never stays below 0.1 m for 2 s keeps the mission's
+    own bound over its second half, and passes; beyond the bound it fails, naming who and when."""
+    shaken = [_epoch(0, "line", 5.0, 60.0, converged_at_s=None, steady_peak_m=0.19)]
+    assert judge(_with(epochs=shaken), case2) == []
+    (reason,) = judge(_with(epochs=[{**shaken[0], "steady_peak_m": 0.55, "steady_peak_t_s": 40.0}]), case2)
+    assert reason == (
+        "formation: epoch 0 (line, 5.00 to 60.00 s) never converged to within 0.1 m; in its second half "
+        "F2 (system id 2) was 0.55 m from its slot at t=40.00 s, beyond safety.max_formation_error_m 0.5 m"
+    )
 
 
 def test_a_vehicle_flying_alone_has_no_formation_to_converge(case2: Mission) -> None:
