@@ -7,8 +7,9 @@ from the product, not copied: the flight program (``FlightProgram.build``: refer
 schedule, obstacle plan phases, moving offsets, team references, the formation heading of
 ``rotate_with_heading``), each epoch's neighbours and hops (``leader_hops_of``), the control step's
 configuration (``control_config``), a neighbour's input (``gcs.agents.steps._neighbour_input``) and
-``control_step``. What a lockstep agent has when it computes is kept: its neighbours' positions and
-velocities of the same step and the feed-forward they published one step earlier.
+``control_step`` with each agent's disturbance estimate carried from step to step. What a lockstep
+agent has when it computes is kept: its neighbours' positions and velocities of the same step
+(rounded to float32, as MAVLink carries them) and the feed-forward they published one step earlier.
 
 It is judged the way a run is: the epochs and phases go through the supervisor's ``Timeline`` into
 an ``epochs.jsonl``, the Fleet's telemetry (what the vehicles' sensors report, never a controller's
@@ -17,12 +18,16 @@ belief) and its STATUSTEXT events become the run's vehicle telemetry, ``compute_
 
 Left out, so not tested here: MAVLink, zenoh, epoch announcements, preflight and arming, holds and
 re-plans at unmapped obstacles (a generated mission has none), the agents' reactions to a lost
-neighbour (a crashed vehicle stays in the loop; the verdict reports the crash).
+neighbour and the loss epochs (a crashed vehicle stays in the loop; the verdict reports the crash).
+Figures: S1 flown this way gives the real run's convergence 1.64 s after lift-off and steady RMS
+0.006 m; ``tests/scenarios/missions/v-north-then-east.yaml`` 0.056 m (the run: 0.057 m).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import json
 import tempfile
 import time
@@ -32,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.agents.steps import _neighbour_input
+from gcs.cli.main import main as cli_main
 from gcs.core.plan import Plan
 from gcs.core.vehicle_control import control_step
 from gcs.flight.plan import NOMINAL_START_T_US, control_config, leader_hops_of
@@ -52,7 +58,6 @@ from gcs.results.telemetry import StatusEvent, VehicleTelemetry
 from gcs.run.timeline import Timeline
 from gcs.run.verdict import judge
 from protocols.codec import NeighbourState, Role, StateFlags
-from protocols.errors import UserError
 from protocols.frames import normalised_thrust
 from protocols.mavlink_profile import PARAM_MASS_KG, PARAM_MAX_THRUST_N, CopterMode
 from protocols.mission import Mission, load_mission
@@ -72,12 +77,16 @@ class Checked:
 
 
 def check_mission(path: Path) -> Checked:
-    """``swarm-gcs check``'s two calls on ``path`` (``gcs/cli/mission.py``): load, then plan."""
-    try:
-        mission = load_mission(path)
-        return Checked(mission, mission_plan(mission, str(path)), None)
-    except UserError as error:
-        return Checked(None, None, str(error))
+    """What ``swarm-gcs check PATH`` says, run as the command itself (``gcs.cli.main.main``): the
+    refusal it prints, or, when it accepts, the mission and its obstacle plan to fly (planned again:
+    the planner is deterministic, so it is the plan ``check`` made)."""
+    printed, errors = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(errors):
+        status = cli_main(["check", str(path)])
+    if status != 0:
+        return Checked(None, None, errors.getvalue().strip() or printed.getvalue().strip())
+    mission = load_mission(path)
+    return Checked(mission, mission_plan(mission, str(path)), None)
 
 
 @dataclass(frozen=True)
@@ -110,10 +119,11 @@ class _Log:
     events: list[tuple[int, StatusEvent]] = dataclasses.field(default_factory=list)
 
     def sample(self, fleet) -> tuple[np.ndarray, np.ndarray]:
+        """Log the step's telemetry; positions and velocities as MAVLink carries them (float32)."""
         telemetry = fleet.telemetry()
         self.t_s.append(telemetry.t_us / 1e6)
-        self.pos.append(np.array(telemetry.pos_enu_m))
-        self.vel.append(np.array(telemetry.vel_enu_mps))
+        self.pos.append(np.asarray(telemetry.pos_enu_m, dtype=np.float32).astype(float))
+        self.vel.append(np.asarray(telemetry.vel_enu_mps, dtype=np.float32).astype(float))
         self.euler.append(np.array(telemetry.euler_rad))
         self.armed.append(np.array(telemetry.armed, dtype=bool))
         self.mode.append(np.array(telemetry.mode, dtype=np.int64))
@@ -187,6 +197,7 @@ def fly_in_process(mission: Mission, plan: Plan | None) -> InProcessRun:
         fleet.arm(i)
     yaw0 = np.array(fleet.telemetry().euler_rad)[:, 2]
     published = np.zeros((len(sysids), 3))
+    disturbance: list = [None] * len(sysids)  # each agent's wind estimate, carried step to step
     epochs = {n: program.epoch(n) for n in range(program.first_epoch, program.next_free_epoch)}
     hops = {n: leader_hops_of(e) for n, e in epochs.items()}
     while fleet.time_us < program.flight.touchdown_t_us:
@@ -215,9 +226,12 @@ def fly_in_process(mission: Mission, plan: Plan | None) -> InProcessRun:
                     config=config,
                     yaw_setpoint_rad=float(yaw0[k]) if heading is None else heading,
                     hops_to_leader=hop[own],
+                    t_s=t_us * 1e-6,
+                    disturbance=disturbance[k],
                 )
             )
         for k, output in enumerate(outputs):
+            disturbance[k] = output.disturbance
             thrust = float(normalised_thrust(output.thrust_n, max_thrust))
             fleet.set_attitude_target(k, output.euler_rad, thrust)
             published[k] = output.feed_forward_enu_mps2

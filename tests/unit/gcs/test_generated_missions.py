@@ -36,10 +36,31 @@ from tests.support.mission_survey import plan_problems
 
 DRAWN_SEEDS = range(300)
 """Seeds whose documents are drawn and validated (no planning, no flight): cheap."""
-FLOWN_SEEDS: tuple[int, ...] = ()
-"""Seeds checked and, when accepted, flown in process (under 60 s of wall time together)."""
-OPEN: dict[int, str] = {}
-"""Seeds that fail today, with the cause (issue 11's classes); each is in /tmp/briefs' findings."""
+FLOWN_SEEDS = (3, 5, 11, 15, 17, 34, 47, 49, 60, 94, 142, 157, 214, 251, 264, 277, 283, 291, 322, 363)
+"""Seeds checked and, when accepted, flown in process: 16 flights (3-16 vehicles; every formation
+kind, topology, field and wind; rotating; parked and one-aside starts), 4 mistakes refused and a
+corridor the planner refuses (seed 251, in :data:`OPEN`'s notes as a planner limit)."""
+OPEN = {
+    1: "separation at take-off: one vehicle 3-6 m aside crosses the others (check has no take-off check)",
+    8: "collisions at take-off from parked starts (check has no take-off check)",
+    13: "check accepts a crossing take-off (two followers on each other's slot): head-on collision",
+    14: "separation at take-off: one vehicle aside (check has no take-off check)",
+    116: "separation 0.59 m at take-off: one vehicle aside (check has no take-off check)",
+    273: "separation 0.49 m at take-off: one vehicle aside (check has no take-off check)",
+    105: "metrics judge epoch 0 against a later slot (Epoch.offsets_at holds the track's first sample)",
+    147: "metrics judge epoch 0 against a later slot (Epoch.offsets_at holds the track's first sample)",
+    186: "metrics judge epoch 0 against a later slot (Epoch.offsets_at holds the track's first sample)",
+    231: "metrics judge epoch 0 against a later slot (Epoch.offsets_at holds the track's first sample)",
+    4: "line epoch never converges at 1.8 m/s through turns, star topology (4.27 m off its slot)",
+    74: "line and custom epochs never converge at 2 m/s through turns, ring topology",
+    185: "merged epoch 5.55 m off its slot (star); goal 0.25 m in crosswind (no integral action)",
+    38: "no epoch converges on a ring in turbulence",
+    30: "separation 1.13 m vs 1.2 m in the switch to line (planner separation allowance)",
+    6: "separation 1.16-1.27 m vs 1.3 m in a switch, rotating grid on nearest-3 in crosswind",
+    7: "crash into an L-wall: 16 rotating grid on a chain at 1.7 m/s (plan clearance 1.65 m)",
+    195: "turbulence: safe but never below 0.1 m for 2 s (the verdict's convergence threshold is fixed)",
+}
+"""Seeds that fail today, with the cause; ``python -m tests.support.mission_survey SEED`` shows each."""
 
 
 def _summary_words(seeds: range) -> set[str]:
@@ -56,6 +77,10 @@ def test_the_generator_draws_every_kind_of_every_axis() -> None:
     assert set(FIELD_KINDS) <= {g.obstacle_kind for g in drawn}
     assert {len(g.document["vehicles"]) for g in drawn} == set(range(3, 17))
     assert set(TOPOLOGY_KINDS) - {"chain", "star"} <= {g.document["topology"]["kind"] for g in drawn}
+
+
+def test_no_open_seed_is_in_the_flown_set() -> None:
+    assert not set(OPEN) & set(FLOWN_SEEDS)
 
 
 def test_the_same_seed_draws_the_same_mission() -> None:
