@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gcs.core.gains import ControlConfig
+from gcs.core.gains import ControlConfig, FormationGains
 from gcs.core.reference import LeaderReference, ReferenceProfile
 from protocols.formations import generate
 from protocols.graph import complete_edges, ring_edges
@@ -89,3 +89,22 @@ def test_sparse_graphs_fly_corners_without_a_growing_oscillation(count: int, kin
     late = t_s >= t_s[-1] - 2.0
     assert worst[late].max() <= 0.02
     assert worst[late].max() <= worst[(t_s >= rest_s) & (t_s < rest_s + 2.0)].max()  # decaying at rest
+
+
+def test_what_check_refuses_does_oscillate() -> None:
+    """λ = 5, k = 6 (the S3 missions' gains) on a chain of 9: the model's ρ = 1.0033 at every relay
+    depth, so `check` refuses it. Flown here anyway, measured: worst error 1.1 m, and 0.16–0.19 m
+    over the last 2 s of a 12 s rest at the goal (an oscillation that does not decay)."""
+    fleet = Fleet(1, SimParams(), World(), np.random.default_rng(1))
+    stiff = dataclasses.replace(
+        ControlConfig(thrust=thrust_limits(fleet)), formation=FormationGains(lam=5.0, k=6.0)
+    )
+    offsets = generate("grid", 9, 2.5, columns=3)
+    fleet = Fleet(9, SimParams(), World(), np.random.default_rng(1), initial_pos_enu_m=offsets)
+    route = np.array([[0.0, 15.0, 5.0], [15.0, 15.0, 5.0], [15.0, 0.0, 5.0]])
+    reference = LeaderReference(
+        offsets[0], route, ReferenceProfile(cruise_speed_mps=1.0), climb_altitude_m=5.0
+    )
+    chain = Swarm(offsets, [(k, k + 1) for k in range(8)], 0, reference)
+    flight = fly(fleet, chain, stiff, reference.end_s + 12.0)
+    assert flight.worst_error()[flight.t_s >= flight.t_s[-1] - 2.0].max() > 0.1
