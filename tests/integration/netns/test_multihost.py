@@ -1,0 +1,99 @@
+"""Scenario 1 flown by agents on two hosts (network namespaces), in real time, over a faulty network.
+
+Vehicles 1-2 run on host 1 and 3-4 on host 2, each host one ``swarm-gcs agent`` process in its
+own namespace; their zenoh peers (mutual TLS) meet across the lab's bridge, the supervisor on the
+machine's side of it. Needs root, iproute2 and nftables (skips saying why otherwise); a delay
+needs netem in the kernel. Judged from the logged telemetry (``metrics.json``), with bounds
+looser than lockstep's: real time on a shared machine does not replay.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from gcs.run.supervisor import RunResult
+from tests.integration.netns.lab import Lab, Shape, netem_missing, unavailable
+from tests.integration.netns.swarm import fly, secured_mission
+from tests.scenarios.conftest import MISSIONS
+
+pytestmark = [pytest.mark.integration, pytest.mark.scenario]
+
+GROUPS = [(1, 2), (3, 4)]
+S1 = MISSIONS / "paper-s1-diamond.yaml"
+
+
+@pytest.fixture
+def lab() -> Iterator[Lab]:
+    reason = unavailable()
+    if reason:
+        pytest.skip(reason)
+    with Lab(2, "sgt") as hosts:
+        yield hosts
+
+
+def _fly(lab: Lab, tmp_path: Path) -> RunResult:
+    return fly(secured_mission(S1, tmp_path, lab, GROUPS), tmp_path / "out", lab, GROUPS)
+
+
+def _assert_flew_the_formation(result: RunResult) -> None:
+    assert result.ok, result.reasons
+    assert {o.status for o in result.outcomes.values()} == {"landed"}
+    metrics = result.metrics
+    assert metrics["formation"]["converged"]
+    assert metrics["formation"]["convergence_after_liftoff_s"] <= 5.0
+    assert metrics["formation"]["steady_state_rms_m"] <= 0.05
+    assert metrics["collisions"]["count"] == 0
+    assert metrics["goal"]["error_m"] <= 0.2
+
+
+def test_s1_across_two_hosts_with_5_percent_loss_holds_the_formation(lab: Lab, tmp_path: Path) -> None:
+    lab.shape(Shape(loss_pct=5.0))
+    _assert_flew_the_formation(_fly(lab, tmp_path))
+
+
+def test_s1_across_two_hosts_with_50_ms_delay_and_jitter_holds_the_formation(
+    lab: Lab, tmp_path: Path
+) -> None:
+    reason = netem_missing()
+    if reason:
+        pytest.skip(reason)
+    lab.shape(Shape(delay_ms=50.0, jitter_ms=10.0, loss_pct=1.0))
+    _assert_flew_the_formation(_fly(lab, tmp_path))
+
+
+CUT_AFTER_START_S = 15.0  # mid-cruise of S1 in real time
+CUT_S = 3.0
+
+
+@pytest.mark.xfail(
+    reason="a partition is taken for a loss on both sides: each half flies on alone to the same goal, "
+    "and when the network heals they collide (measured: 'Crash: collided with vehicle 3', then the "
+    "results crash on a loss epoch with no team); the loss handling owns the fix",
+    strict=False,
+)
+def test_a_3_s_partition_between_the_hosts_heals_without_harm(lab: Lab, tmp_path: Path) -> None:
+    """Host 2 is cut off from host 1 and the supervisor for 3 s mid-cruise, then rejoins. Safety at
+    least: no collision, every vehicle landed, nothing flown on stale states (the verdict's own
+    checks)."""
+    run_info = tmp_path / "out" / "run" / "run.json"  # written once every agent is ready
+
+    def partition() -> None:
+        deadline = time.monotonic() + 120.0
+        while not run_info.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(CUT_AFTER_START_S)
+        lab.partition({2})
+        time.sleep(CUT_S)
+        lab.partition(set())
+
+    cutter = threading.Thread(target=partition, daemon=True)
+    cutter.start()
+    result = _fly(lab, tmp_path)
+    cutter.join(timeout=10.0)
+    assert result.metrics["collisions"]["count"] == 0
+    assert all(outcome.landed for outcome in result.outcomes.values())
