@@ -13,8 +13,8 @@ epoch itself:
 - :func:`replan`: once the swarm has held for ``safety.hold_s``, the flight goes on with a new
   program planned from where the swarm holds, with the unmapped obstacles within detection range
   of it now on the map; its epochs follow the hold's. When that is not possible (no feasible path,
-  a swarm split into teams or caught mid-transition, a waypoint mission) the reason is returned and
-  the swarm lands where it is.
+  a swarm split into teams or caught mid-transition, a waypoint mission, a swarm that lost vehicles
+  before: :mod:`gcs.flight.loss`) the reason is returned and the swarm lands where it is.
 """
 
 from __future__ import annotations
@@ -96,6 +96,10 @@ def replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> Fl
 
 def _replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> FlightProgram | str:
     mission = program.mission
+    if program.lost:  # the mission would bring them back (its vehicles, its leader)
+        return (
+            f"vehicles {sorted(program.lost)} were lost before the hold; re-planning without them is not done"
+        )
     if len(hold.leader_of_team) > 1:
         return f"the swarm held split into {len(hold.leader_of_team)} teams; re-planning rejoins no teams"
     nominal = mission.formation_offsets()
