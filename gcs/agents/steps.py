@@ -425,10 +425,15 @@ class FlightSteps:
         Raises:
             FlightEnded: ``link_lost``.
         """
-        agent = self._agent
+        agent, t_us = self._agent, t_ms * 1000
         if agent.lockstep:
             return
-        silence_us = agent.own_silence_us(t_ms * 1000)
+        silence_us = agent.own_silence_us(t_us)
+        if silence_us is not None and silence_us >= self._loss_us:
+            # Read the link once more first: this process may have been held up since it last read.
+            agent.read_vehicle(self._router, 0.0)
+            agent.take_sample(t_us)
+            silence_us = agent.own_silence_us(t_us)
         if silence_us is not None and silence_us >= self._loss_us:
             agent.publish_state(self._channel, t_ms, self._epoch, StateFlags.ARMED | StateFlags.LINK_LOST)
             raise FlightEnded(
