@@ -85,6 +85,10 @@ _UNUSED_Q = (1.0, 0.0, 0.0, 0.0)
 _HEARTBEAT_PERIOD_S = 1.0
 _PRESENCE_PERIOD_MS = 1000  # simulated time between "preflight done" states before the start
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
+LOCKSTEP_SILENCE_FACTOR = 5
+"""In a lockstep flight, the wall-clock silence after which the own link is lost, in link-loss
+timeouts (10 s by default): the simulated-time rule finds a silent vehicle first whenever its
+neighbours fly on; this bounds a simulator that has stopped for everyone."""
 
 
 @dataclass(frozen=True)
@@ -444,19 +448,25 @@ class Agent:
         except LinkClosedError as error:
             raise FlightEnded("link_lost", str(error), (self.sysid,)) from None
 
-    def housekeep(self, router: Router) -> None:
+    def housekeep(self, router: Router, *, flying: bool = False) -> None:
         """End on a stop request or a silent vehicle; keep our heartbeat going.
+
+        A lockstep flight (``flying``) judges its own link in simulated time
+        (:meth:`gcs.agents.steps.FlightSteps.housekeep`); the wall clock only bounds a simulator
+        that sends nobody anything, at :data:`LOCKSTEP_SILENCE_FACTOR` times the link-loss timeout,
+        so that a simulator held up by the CPU for a few seconds is waited for.
 
         Raises:
             FlightEnded: stop requested, or nothing from the vehicle for the link-loss timeout.
         """
         if self.stop.is_set():
             raise FlightEnded("aborted", f"{self.name}: stop requested, landing")
-        if router.link_lost():
+        timeout_s = router.link_loss_timeout_s
+        if flying and self.lockstep:
+            timeout_s *= LOCKSTEP_SILENCE_FACTOR
+        if router.silence_s() > timeout_s:
             raise FlightEnded(
-                "link_lost",
-                f"{self.name} sent nothing for {router.link_loss_timeout_s:g} s (link lost)",
-                (self.sysid,),
+                "link_lost", f"{self.name} sent nothing for {timeout_s:g} s (link lost)", (self.sysid,)
             )
         now_s = self.clock_s()
         if now_s - self._last_heartbeat_sent_s >= _HEARTBEAT_PERIOD_S:

@@ -132,7 +132,8 @@ class Supervisor:
             forwarding, the service's live view); only agents in this process have their links here.
 
     While :meth:`run` flies, :attr:`channel` is its observer channel (every vehicle's state), for
-    whoever watches the run from another thread (the service's live view).
+    whoever watches the run from another thread (the service's live view), and :attr:`sitl` the
+    built-in SITL's child process when it runs one (tests hold it up to show lockstep waits).
     """
 
     def __init__(
@@ -155,6 +156,7 @@ class Supervisor:
         self.stop = threading.Event()
         self.runner: AgentRunner | None = None
         self.channel: NeighbourChannel | None = None
+        self.sitl: SitlProcess | None = None
         self.taps = tuple(taps)
         if self.taps and self.agents_mode.kind != "threads":
             raise UserError(
@@ -205,7 +207,7 @@ class Supervisor:
             try:
                 connections = self.connections
                 if any(c == SITL for c in connections.values()):
-                    sitl = SitlProcess.start(mission, self.out_dir)
+                    sitl = self.sitl = SitlProcess.start(mission, self.out_dir)
                     connections.update(
                         {s: c for s, c in sitl.connections.items() if connections.get(s) == SITL}
                     )

@@ -50,7 +50,7 @@ def test_vehicle_that_goes_silent_in_flight_is_reported_and_the_rest_land(tmp_pa
     assert not result.ok
     silent = result.outcomes[3]
     assert silent.status == "link_lost", silent
-    assert "vehicle 3 (F2) sent nothing for 2 s" in silent.reason
+    assert "vehicle 3 (F2) sent nothing for 10 s" in silent.reason
     for sysid in (1, 2, 4):
         outcome = result.outcomes[sysid]
         assert outcome.status == "neighbour_lost", outcome

@@ -11,6 +11,10 @@ good (``converged_at_s``), and the goal error of the leader at the end.
 
 from __future__ import annotations
 
+import os
+import signal
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +24,7 @@ import yaml
 
 from gcs.core import metrics
 from gcs.results.report import load_run
-from gcs.run.supervisor import RunResult
+from gcs.run.supervisor import RunResult, Supervisor
 from tests.scenarios.conftest import MISSIONS, Flight, assert_passed_safely
 
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]
@@ -30,6 +34,7 @@ S1 = MISSIONS / "paper-s1-diamond.yaml"
 NOTICE_S = 0.4 + 0.02  # safety.vehicle_loss_s, and the step the grace period costs
 RE_ELECT_S = 1.0  # the target: a new leader within 1 s of the loss being noticed
 RECOVER_S = 5.0  # the target: back under 0.1 m within 5 s
+FROZEN_S = 3.0  # wall time the simulator is held up for, longer than every wall-clock timeout
 
 
 @dataclass(frozen=True)
@@ -139,9 +144,27 @@ def nine_leader(fly: Flight, tmp_path_factory: pytest.TempPathFactory) -> RunRes
 
 
 @pytest.fixture(scope="module")
-def s1_follower_then_leader(fly: Flight, tmp_path_factory: pytest.TempPathFactory) -> RunResult:
+def s1_follower_then_leader(tmp_path_factory: pytest.TempPathFactory) -> RunResult:
+    """Two losses in one S1 flight, after the simulator itself was held up (SIGSTOP) for 3 s of
+    wall time at 10 s: lockstep waits for it, and nobody is found lost (before, every agent's
+    2 s wall-clock timeouts ended the run as lost links)."""
     faults = [("F2", 16.0), ("L", 24.0)]
-    return fly(_silenced("s1-two", S1, tmp_path_factory.mktemp("m"), faults))
+    mission = _silenced("s1-two", S1, tmp_path_factory.mktemp("m"), faults)
+    frozen: list[float] = []
+    supervisor: Supervisor | None = None
+
+    def freeze_the_simulator_once(sim_t_s: float) -> None:
+        assert supervisor is not None and supervisor.sitl is not None
+        if sim_t_s > 10.0 and not frozen:
+            pid = supervisor.sitl.process.pid
+            os.kill(pid, signal.SIGSTOP)
+            frozen.append(time.monotonic())
+            threading.Timer(FROZEN_S, os.kill, (pid, signal.SIGCONT)).start()
+
+    supervisor = Supervisor(mission, tmp_path_factory.mktemp("run"), on_progress=freeze_the_simulator_once)
+    result = supervisor.run()
+    assert frozen
+    return result
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +198,7 @@ def test_leader_silenced_mid_cruise_in_a_sparse_nine_vehicle_v(nine_leader: RunR
 def test_a_follower_and_then_the_leader_silenced_in_one_flight(s1_follower_then_leader: RunResult) -> None:
     run = s1_follower_then_leader
     _flew_on(run, (3, 1))
-    follower, leader = _report("S1, F2 silenced at 16 s, L at 24 s", run)
+    follower, leader = _report("S1, simulator frozen 3 s at 10 s, F2 silenced at 16 s, L at 24 s", run)
     assert (follower.sysid, follower.leaders) == (3, {"0": 1})  # a follower: the leader stays
     assert (leader.sysid, leader.leaders) == (1, {"0": 2})
     _within_targets([follower, leader])
