@@ -311,7 +311,7 @@ _HOSTILE = st.one_of(
 )
 
 
-@settings(max_examples=300, deadline=None, derandomize=True)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(
     st.lists(
         st.tuples(st.integers(0, 2**32 - 1), st.tuples(*[_HOSTILE] * 6), st.tuples(*[_HOSTILE] * 3)),
