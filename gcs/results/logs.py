@@ -114,7 +114,7 @@ class TlogWriter:
 
     def flush(self) -> None:
         """Push buffered records to the operating system (e.g. before reading the file live)."""
-        if self.error is not None:
+        if self.error is not None or self._file.closed:
             return
         try:
             self._file.flush()
