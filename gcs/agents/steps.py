@@ -459,12 +459,34 @@ class FlightSteps:
 
     def _announce_loss(self, t_us: int) -> None:
         """Announce the loss epoch of the lost neighbours not yet repaired away, unless a loss epoch
-        is already on its way (the vehicles it leaves out are announced once it has been flown)."""
+        is already on its way (the vehicles it leaves out are announced once it has been flown).
+
+        Raises:
+            FlightEnded: ``neighbour_lost`` when the swarm would be left without a majority.
+        """
         if self._loss_coming is not None:
             return
         program = self._program
         unrepaired = {j: why for j, why in self._losses.lost.items() if j not in program.lost}
-        self._channel.publish_epoch(program.loss_epoch(t_us, unrepaired))
+        epoch = program.loss_epoch(t_us, unrepaired)
+        self._check_majority(epoch.switch_t_us, frozenset(unrepaired), epoch.cause)
+        self._channel.publish_epoch(epoch)
+
+    def _check_majority(self, switch_t_us: int, lost: frozenset[int], cause: str) -> None:
+        """Land unless the vehicles left are more than half of those flying before this burst of
+        losses (:mod:`gcs.flight.loss`: a network partition looks like a loss from both sides).
+
+        Raises:
+            FlightEnded: ``neighbour_lost``.
+        """
+        left, before = self._program.flying_after(switch_t_us, lost)
+        if 2 * left <= before:
+            raise FlightEnded(
+                "neighbour_lost",
+                f"{self._agent.name}: {left} of the {before} vehicles flying would be left ({cause}): no "
+                "majority, as a network partition would look from either side; landing",
+                tuple(sorted(lost)),
+            )
 
     def _take_loss_epoch(self, t_us: int) -> None:
         """Note a loss epoch announced (by any agent), and fly the repaired program from its step.
@@ -485,6 +507,7 @@ class FlightSteps:
         self._loss_coming = None
         in_force = program.epoch(program.number_at(announced.switch_t_us))
         lost = frozenset(in_force.team_of) - frozenset(announced.team_of)
+        self._check_majority(announced.switch_t_us, lost, announced.cause)
         after = program.after_loss(announced.epoch, announced.switch_t_us, lost, announced.cause)
         epoch = after.epoch(announced.epoch)
         if (epoch.leader_of_team, set(epoch.edges)) != (announced.leader_of_team, set(announced.edges)):

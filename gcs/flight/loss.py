@@ -17,6 +17,13 @@ epochs for the rest of the flight. A repair of one epoch (:func:`repair_epoch`):
 - the offsets of a team with a new leader are re-expressed from it (``dᵢ − d_new``), so no slot
   moves: the formation error does not jump.
 
+Majority rule: a swarm flies on only while the vehicles left are more than half of those that
+flew before the *burst* of losses (the losses within :data:`BURST_US` of each other count as one).
+A network partition looks, from each side, like the loss of the other: both halves would fly on
+alone to the same goal and meet when the network heals (measured in the multi-host tests: a
+collision). With the rule the smaller side lands, and in an even split both do; vehicles lost
+one at a time, seconds apart, are each a burst of their own.
+
 The new leader's reference continues the one the lost leader was flying, from the slot the new
 leader holds: for a team leader of an obstacle plan that is its own planned position (the plan
 puts every vehicle on checked ground); for the swarm leader's successor it is the swarm
@@ -44,6 +51,10 @@ speed, well inside what a follower tracks (its peak acceleration is 5.8·d/T², 
 2.8 m)."""
 GLIDE_MIN_S = 2.0
 """Shortest glide, seconds (a successor already near the path)."""
+BURST_US = 2_000_000
+"""Losses whose loss epochs switch within this of each other are one burst for the majority rule,
+microseconds: a partition's vehicles go silent together, and an agent that knows only some of
+them (a sparse graph) announces the rest once the first loss epoch is flown, N + 1 steps later."""
 
 Triple = tuple[np.ndarray, np.ndarray, np.ndarray]  # position, velocity, acceleration, ENU (3,) each
 

@@ -24,7 +24,7 @@ import numpy as np
 from gcs.core.path_heading import PathHeading, rotated_offsets
 from gcs.core.plan import Plan
 from gcs.core.reference import ReferenceSample
-from gcs.flight.loss import Loss, Triple, glide_step, glide_us, loss_cause, repair_epoch, shifted
+from gcs.flight.loss import BURST_US, Loss, Triple, glide_step, glide_us, loss_cause, repair_epoch, shifted
 from gcs.flight.plan import FlightPlan, flight_plan
 from gcs.flight.switching import MovingOffsets, PhaseSchedule
 from protocols.codec import FormationEpoch
@@ -134,6 +134,16 @@ class FlightProgram:
     def lost(self) -> frozenset[int]:
         """Every vehicle lost so far."""
         return frozenset().union(*(loss.lost for loss in self.losses))
+
+    def flying_after(self, t_us: int, lost: frozenset[int]) -> tuple[int, int]:
+        """The majority rule of a loss at ``t_us`` (:mod:`gcs.flight.loss`): how many vehicles would
+        fly on, and how many flew before the burst of losses it belongs to (those of the last
+        :data:`gcs.flight.loss.BURST_US` before it, itself included)."""
+        burst = [loss for loss in self.losses if t_us - loss.t_us <= BURST_US]
+        before = frozenset().union(*(loss.lost for loss in self.losses if loss not in burst))
+        gone = frozenset(lost).union(*(loss.lost for loss in burst))
+        vehicles = frozenset(self.mission.system_ids())
+        return len(vehicles - before - gone), len(vehicles - before)
 
     def _base_epoch(self, number: int) -> FormationEpoch:
         """Epoch ``number`` as the plan has it, before any loss."""

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.flight.loss import GLIDE_PEAK_MPS, is_loss_epoch
+from gcs.flight.loss import BURST_US, GLIDE_PEAK_MPS, is_loss_epoch
 from gcs.flight.program import FlightProgram
 from gcs.flight.switching import check_epoch_topology, mission_plan
 from protocols.mission import Mission, load_mission
@@ -141,3 +141,15 @@ def test_a_team_leader_lost_in_a_split_is_succeeded_in_its_team_for_the_rest_of_
     assert all(2 not in e.team_of and e.switch_t_us > t for e in later)
     for e in later:
         check_epoch_topology(e)
+
+
+def test_the_majority_rule_counts_a_burst_of_losses_as_one(s1: FlightProgram) -> None:
+    # One of four lost: three fly on; half at once (a partition looks so): no majority.
+    assert s1.flying_after(20_000_000, frozenset({3})) == (3, 4)
+    assert s1.flying_after(20_000_000, frozenset({3, 4})) == (2, 4)
+    first = s1.loss_epoch(16_000_000, {3: "silent"})
+    after = s1.after_loss(first.epoch, first.switch_t_us, frozenset({3}), first.cause)
+    # A second loss seconds later is a burst of its own: two of the three flying fly on ...
+    assert after.flying_after(first.switch_t_us + 8_000_000, frozenset({1})) == (2, 3)
+    # ... but within BURST_US of the first it joins its burst: two of four.
+    assert after.flying_after(first.switch_t_us + BURST_US, frozenset({1})) == (2, 4)
