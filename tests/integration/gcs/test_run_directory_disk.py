@@ -1,8 +1,10 @@
-"""A disk that fills in flight: the swarm flies on and lands, the run says in one line that its
-results are incomplete (exit status 3), and every tlog written so far is kept and readable.
+"""Result files that cannot be written during a run: the run says so in one line, exits 3 (its
+results are incomplete), and keeps every tlog written so far.
 
-A real flight (built-in SITL subprocess, pymavlink links, zenoh) into a real tmpfs filled up in
-flight by another writer; skipped where this process cannot mount.
+Real flights (built-in SITL subprocess, pymavlink links, zenoh): a disk that fills in flight (a
+real tmpfs filled by another writer; skipped where this process cannot mount), where the swarm
+flies on and lands and only the final results are lost; and a result file the supervisor cannot
+write while it flies, where it lands the swarm, since the run can no longer be recorded.
 """
 
 from __future__ import annotations
@@ -66,3 +68,29 @@ def test_a_disk_full_in_flight_keeps_the_tlogs_lands_the_swarm_and_says_the_resu
             assert tlog.t_s.size > 0, sysid
         assert not list(out.glob(".*.tmp")), "a temporary result file was left behind"
         assert (out / "mission.yaml").read_bytes() == MISSION.read_bytes()
+
+
+def test_a_result_that_cannot_be_written_in_flight_lands_the_swarm_and_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``epochs.jsonl`` made unwritable (a directory in its place, by another hand, as soon as the
+    run has claimed its directory): the supervisor cannot record the flight, so it lands the swarm."""
+    out = tmp_path / "run"
+
+    def take_the_epochs_name() -> None:
+        deadline = time.monotonic() + 60
+        while not (out / "mission.yaml").exists() and time.monotonic() < deadline:
+            time.sleep(0.001)  # polling another writer's directory: there is nothing to wait on
+        (out / "epochs.jsonl").mkdir()
+
+    saboteur = threading.Thread(target=take_the_epochs_name)
+    saboteur.start()
+    try:
+        status = main(["run", str(MISSION), "--out", str(out)])
+    finally:
+        saboteur.join()
+    err = capsys.readouterr().err
+    assert status == RESULTS_INCOMPLETE_STATUS, err
+    assert f"could not write {out / 'epochs.jsonl'}: Is a directory. The swarm was told to land." in err
+    assert "Traceback" not in err
+    assert sorted(p.name for p in out.glob("vehicle-*.tlog")) == [f"vehicle-{i}.tlog" for i in (1, 2, 3, 4)]
