@@ -42,7 +42,7 @@ import scipy.sparse.linalg
 from numpy.typing import NDArray
 
 from gcs.core.consensus import CORRECTION_HOPS, leader_hops
-from gcs.core.gains import ControlConfig
+from gcs.core.gains import ControlConfig, FormationGains, PositionGains
 from protocols.thrust_vector import ThrustLimits
 
 if TYPE_CHECKING:
@@ -52,6 +52,7 @@ FloatArray = NDArray[np.float64]
 _STATES = 5  # x, v, m, u_{k-1}, p per vehicle
 _X, _V, _M, _U, _P = range(_STATES)
 
+_POSITION_GAINS = ("k7", "k8", "k9", "k10", "k11", "k12")
 _NOMINAL_THRUST = ThrustLimits(mass_kg=1.0, max_thrust_n=20.0, max_tilt_rad=0.5)  # the model has no limits
 
 MAX_RHO = 0.999
@@ -231,20 +232,12 @@ def stability_problems(mission: Mission) -> list[str]:
     if count < 2 or not leaders:
         return []
     period_s = mission.timing.control_period_us * 1e-6
-    formation = mission.gains.formation
-    position = mission.gains.position
+    formation, position = mission.gains.formation, mission.gains.position
     config = ControlConfig(
         thrust=_NOMINAL_THRUST,
-        position=dataclasses.replace(
-            ControlConfig(thrust=_NOMINAL_THRUST).position,
-            **{name: getattr(position, name) for name in ("k7", "k8", "k9", "k10", "k11", "k12")},
-        ),
-        formation=dataclasses.replace(
-            ControlConfig(thrust=_NOMINAL_THRUST).formation,
-            lam=formation.lambda_per_s,
-            eta=formation.eta_mps2,
-            k=formation.k_per_s,
-            phi=formation.phi_mps,
+        position=PositionGains(**{name: getattr(position, name) for name in _POSITION_GAINS}),
+        formation=FormationGains(
+            lam=formation.lambda_per_s, eta=formation.eta_mps2, k=formation.k_per_s, phi=formation.phi_mps
         ),
     )
     depth, rho = stable_relay_depth(count, edges, leaders, config, period_s)
