@@ -33,11 +33,17 @@ def row(lab: Lab, directory: Path, shape: Shape) -> str:
     run_dir.mkdir()
     mission = secured_mission(MISSIONS / "paper-s1-diamond.yaml", run_dir, lab, GROUPS)
     started = time.monotonic()
-    result = fly(mission, run_dir / "out", lab, GROUPS)
+    try:
+        result = fly(mission, run_dir / "out", lab, GROUPS)
+    except Exception as error:  # a row of the table, not the end of the sweep
+        faults = f"{shape.delay_ms:g} ± {shape.jitter_ms:g} | {shape.loss_pct:g}"
+        return f"| {faults} | raised {type(error).__name__}: {error} | | | | | |"
     wall_s = time.monotonic() - started
     formation = result.metrics.get("formation", {})
     goal = result.metrics.get("goal", {})
-    verdict = "ok" if result.ok else "failed: " + "; ".join(result.reasons)[:120]
+    losses = sum(reason.startswith("vehicle loss:") for reason in result.reasons)
+    collisions = result.metrics.get("collisions", {}).get("count", "?")
+    verdict = "ok" if result.ok else f"failed: {losses} loss epochs, {collisions} collision reports"
     return (
         f"| {shape.delay_ms:g} ± {shape.jitter_ms:g} | {shape.loss_pct:g} | {verdict} "
         f"| {formation.get('convergence_after_liftoff_s', float('nan')):.2f} "
@@ -49,7 +55,7 @@ def row(lab: Lab, directory: Path, shape: Shape) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--loss", type=float, nargs="*", default=[0.0, 1.0, 5.0, 10.0, 20.0])
+    parser.add_argument("--loss", type=float, nargs="*", default=[0.0, 1.0, 5.0, 10.0, 15.0, 20.0])
     parser.add_argument("--delay", type=float, nargs="*", default=[10.0, 50.0, 100.0])
     parser.add_argument("--jitter-pct", type=float, default=20.0, help="jitter as a share of the delay")
     args = parser.parse_args()
