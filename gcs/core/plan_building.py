@@ -230,7 +230,7 @@ def staged_phases(
 
     ``make_phase(formation, trigger_s, offsets, is_last)`` builds each stage's phase.
     """
-    stages = stage_transition(current, target, ctx.config.min_separation_m)
+    stages = stage_transition(current, target, ctx.config.min_separation_m, ctx.config.moving_separation_m)
     if stages is None:
         raise InfeasibleError(
             f"no order of straight moves reaches the {name} slots keeping the minimum separation"

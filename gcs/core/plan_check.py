@@ -174,6 +174,10 @@ class RolloutCheck:
             (at most the cap it was measured with, see :func:`check_positions`).
         clearance_source: (T - 1, N) obstacle index of that clearance (−1: none within the cap).
         separation_m: (T,) least vehicle–vehicle distance at each sample.
+        moving_separation_m: (T - 1,) least distance, at either end of each move between samples,
+            of the pairs whose relative position changes over it (a transition, a file turning a
+            corner, a formation turning with its path): those are flown less exactly than a rigid
+            formation, so the planner holds them to the separation plus an allowance (+inf: none).
     """
 
     s_m: FloatArray
@@ -181,19 +185,34 @@ class RolloutCheck:
     clearance_m: FloatArray
     clearance_source: np.ndarray
     separation_m: FloatArray
+    moving_separation_m: FloatArray
 
     def distance_flown_m(self) -> float:
         """Total distance flown by all vehicles over the rollout, metres."""
         return float(np.sum(lengths(np.diff(self.positions_m, axis=0))))
 
     def first_violation(
-        self, sysids: tuple[int, ...], clearance_m: float, separation_m: float, from_s_m: float = -np.inf
+        self,
+        sysids: tuple[int, ...],
+        clearance_m: float,
+        separation_m: float,
+        from_s_m: float = -np.inf,
+        *,
+        moving_separation_m: float | None = None,
     ) -> Violation | None:
-        """The earliest sample at or after ``from_s_m`` breaking either rule, or None."""
+        """The earliest sample at or after ``from_s_m`` breaking either rule, or None.
+
+        ``moving_separation_m`` (default ``separation_m``) is what pairs whose relative position
+        changes must keep; a move breaking it counts at its end sample.
+        """
         bad_clear = np.flatnonzero(
             np.any(self.clearance_m < clearance_m - 1e-9, axis=1) & (self.s_m[1:] >= from_s_m)
         )
-        bad_sep = np.flatnonzero((self.separation_m < separation_m - 1e-9) & (self.s_m >= from_s_m))
+        bad_sep = self.separation_m < separation_m - 1e-9
+        if moving_separation_m is not None and len(self.moving_separation_m):
+            bad_sep = bad_sep.copy()
+            bad_sep[1:] |= self.moving_separation_m < moving_separation_m - 1e-9
+        bad_sep = np.flatnonzero(bad_sep & (self.s_m >= from_s_m))
         first_clear = bad_clear[0] if len(bad_clear) else None
         first_sep = bad_sep[0] if len(bad_sep) else None
         if first_clear is None and first_sep is None:
@@ -211,12 +230,13 @@ class RolloutCheck:
             )
         t = int(first_sep)
         a, b = _closest_pair(self.positions_m[t])
+        value = float(np.linalg.norm(self.positions_m[t, a] - self.positions_m[t, b]))
         return Violation(
             s_m=float(self.s_m[t]),
             what="separation",
             sysids=(sysids[a], sysids[b]),
             obstacle=-1,
-            value_m=float(self.separation_m[t]),
+            value_m=value,
             position_m=tuple(self.positions_m[t, a]),
         )
 
@@ -262,10 +282,15 @@ def check_positions(
         clearance[0] = np.minimum(clearance[0], start_clear)
         source[0] = np.where(start_clear < clearance[0] + 1e-12, start_source, source[0])
     separation = np.full(len(s_m), np.inf)
+    moving = np.full(max(len(s_m) - 1, 0), np.inf)
     x, y = positions[..., 0], positions[..., 1]
     for i, j in zip(*vehicle_pairs(count), strict=True):  # pair by pair: (T,) arrays, no reduction
         dx, dy = x[:, i] - x[:, j], y[:, i] - y[:, j]
-        separation = np.minimum(separation, dx * dx + dy * dy)
+        squared = dx * dx + dy * dy
+        separation = np.minimum(separation, squared)
+        ddx, ddy = dx[1:] - dx[:-1], dy[1:] - dy[:-1]
+        moved = ddx * ddx + ddy * ddy > _RIGID_M**2
+        moving = np.minimum(moving, np.where(moved, np.minimum(squared[:-1], squared[1:]), np.inf))
     # The least squared distance, then its root: the same as the least norm, bit for bit.
     separation = np.sqrt(separation)
     return RolloutCheck(
@@ -274,4 +299,9 @@ def check_positions(
         clearance_m=clearance,
         clearance_source=source,
         separation_m=separation,
+        moving_separation_m=np.sqrt(moving),
     )
+
+
+_RIGID_M = 1e-6
+"""A pair whose relative position changes less than this over a move between samples is rigid there."""

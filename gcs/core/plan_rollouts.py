@@ -164,6 +164,7 @@ def _samples_from(check: RolloutCheck, first: int) -> RolloutCheck:
         clearance_m=check.clearance_m[first:],
         clearance_source=check.clearance_source[first:],
         separation_m=check.separation_m[first:],
+        moving_separation_m=check.moving_separation_m[first:],
     )
 
 
@@ -175,6 +176,7 @@ def continue_check(head: RolloutCheck, tail: RolloutCheck, at: int) -> RolloutCh
         clearance_m=np.concatenate([head.clearance_m[:at], tail.clearance_m]),
         clearance_source=np.concatenate([head.clearance_source[:at], tail.clearance_source]),
         separation_m=np.concatenate([head.separation_m[:at], tail.separation_m]),
+        moving_separation_m=np.concatenate([head.moving_separation_m[:at], tail.moving_separation_m]),
     )
 
 
@@ -226,6 +228,7 @@ def _first_samples(check: RolloutCheck, samples: int) -> RolloutCheck:
         clearance_m=check.clearance_m[: samples - 1],
         clearance_source=check.clearance_source[: samples - 1],
         separation_m=check.separation_m[:samples],
+        moving_separation_m=check.moving_separation_m[: samples - 1],
     )
 
 
@@ -240,7 +243,11 @@ def first_committed_violation(ctx: PlanningContext, from_s_m: float) -> Violatio
     while True:
         check = check_committed(ctx, upto)
         violation = check.first_violation(
-            config.sysids, config.clearance_m, config.min_separation_m, from_s_m
+            config.sysids,
+            config.clearance_m,
+            config.min_separation_m,
+            from_s_m,
+            moving_separation_m=config.moving_separation_m,
         )
         if violation is not None or len(check.s_m) >= count:
             return violation

@@ -194,8 +194,9 @@ def _backtrack(
 
 def _safe_samples(ctx: PlanningContext, check: RolloutCheck) -> np.ndarray:
     config = ctx.config
-    ok_clear = np.concatenate([[True], np.all(check.clearance_m >= config.clearance_m - 1e-9, axis=1)])
-    return ok_clear & (check.separation_m >= config.min_separation_m - 1e-9)
+    ok_moves = np.all(check.clearance_m >= config.clearance_m - 1e-9, axis=1)
+    ok_moves &= check.moving_separation_m >= config.moving_separation_m - 1e-9
+    return np.concatenate([[True], ok_moves]) & (check.separation_m >= config.min_separation_m - 1e-9)
 
 
 def _finish(ctx: PlanningContext, check: RolloutCheck) -> Plan:

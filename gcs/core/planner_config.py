@@ -49,6 +49,10 @@ class PlannerConfig:
         sample_step_m: arc-length step of the safety check.
         tracking_allowance_m: how far a vehicle may fly off its planned path, metres: every path
             and rollout keeps the clearance plus this (see ``planner_mission.TRACKING_ALLOWANCE_M``).
+        separation_allowance_m: how much nearer than planned two vehicles may fly while their
+            relative position changes (transitions, files at corners, splits and merges), metres:
+            such pairs keep the minimum separation plus this (see
+            ``planner_mission.SEPARATION_ALLOWANCE_M``); rigid pairs keep the minimum separation.
     """
 
     sysids: tuple[int, ...]
@@ -75,6 +79,7 @@ class PlannerConfig:
     turn_radius_m: float = 5.0
     path_tolerance_m: float = 0.25
     tracking_allowance_m: float = 0.0
+    separation_allowance_m: float = 0.0
     sample_step_m: float = 0.25
 
     @property
@@ -82,6 +87,11 @@ class PlannerConfig:
         """Least distance from a vehicle's planned centre to an obstacle surface, metres: the margin
         and the vehicle's radius, and the allowance for where it flies off its plan."""
         return self.safety_margin_m + self.vehicle_radius_m + self.tracking_allowance_m
+
+    @property
+    def moving_separation_m(self) -> float:
+        """Least planned distance of two vehicles whose relative position changes, metres."""
+        return self.min_separation_m + self.separation_allowance_m
 
     @property
     def stop_clearance_m(self) -> float:
@@ -115,6 +125,8 @@ def validate_config(config: PlannerConfig) -> None:
         raise UserError(f"planner: split_margin must be in [0, 1), got {config.split_margin}.")
     if config.cost not in ("path_length", "energy"):
         raise UserError(f"planner: cost must be 'path_length' or 'energy', not {config.cost!r}.")
+    if config.tracking_allowance_m < 0.0 or config.separation_allowance_m < 0.0:
+        raise UserError("planner: the tracking and separation allowances must not be negative.")
     for name in ("spacing_m", "cruise_speed_mps", "transition_time_s", "sample_step_m", "path_tolerance_m"):
         if getattr(config, name) <= 0.0:
             raise UserError(f"planner: {name} must be positive, got {getattr(config, name)}.")

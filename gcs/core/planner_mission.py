@@ -20,6 +20,14 @@ corners by 0.1-0.2 m, so user missions planned at 1.06 and 1.07 m flew 0.85 and 
 1 m margin (issue 11)."""
 
 
+SEPARATION_ALLOWANCE_M = 0.15
+"""How much nearer than planned two vehicles may fly while their relative position changes, metres:
+the planner keeps such pairs (in a transition, a file turning a corner, a split or a merge) this
+much above the minimum separation. Measured as the largest loss of pair distance, commanded minus
+flown, over the planner's measurement flights (docs/DESIGN.md, "The planner"); rigid pairs lost
+at most 0.02 m and keep the minimum separation alone."""
+
+
 def planner_config_from_mission(mission: Mission, source: str = "the mission") -> PlannerConfig:
     """Build the planner configuration of ``mission``.
 
@@ -72,4 +80,5 @@ def planner_config_from_mission(mission: Mission, source: str = "the mission") -
         nominal_edges=mission.edges(),
         cost=mission.planner.cost,
         tracking_allowance_m=TRACKING_ALLOWANCE_M,
+        separation_allowance_m=SEPARATION_ALLOWANCE_M,
     )

@@ -209,7 +209,7 @@ def second_team_path(ctx: PlanningContext, violation: Violation, s_split: float,
     s_rejoin, end = rejoin
     start = rollout_point(ctx, ctx.phases, s_split)[head]
     wall = drop_collinear(ctx.path.at(grid(s_split, s_rejoin, 1.0)))
-    wall_radius = max(config.min_separation_m - clearance, 0.0)
+    wall_radius = max(config.moving_separation_m - clearance, 0.0)
     field = ctx.field.with_capsules(wall[:-1], wall[1:], wall_radius, "the leader's team")
     raw = shortest_path(start, end, field, planning, config.path_tolerance_m)
     if raw is None:
@@ -288,7 +288,13 @@ def with_return(
             check = check_window(ctx, phases, lo, hi)
             if reusable:
                 before_return.seed(check, cut - lo)
-        violation = check.first_violation(config.sysids, config.clearance_m, config.min_separation_m, trigger)
+        violation = check.first_violation(
+            config.sysids,
+            config.clearance_m,
+            config.min_separation_m,
+            trigger,
+            moving_separation_m=config.moving_separation_m,
+        )
         if violation is None:
             return Candidate(name=name, phases=(*switch, *back), window_end_m=end, check=check, check_from=lo)
         if violation.s_m < s_ret:
@@ -308,7 +314,7 @@ def return_phases(ctx: PlanningContext, hold: np.ndarray, s_ret: float, name: st
     nominal_pf = nominal if config.rotate_with_heading else nominal @ rotation(heading)
     leader = config.sysids.index(config.leader)
     slot_of = assign_slots(hold, nominal_pf, leader, leader_slot=leader)
-    stages = stage_transition(hold, nominal_pf[slot_of], config.min_separation_m)
+    stages = stage_transition(hold, nominal_pf[slot_of], config.min_separation_m, config.moving_separation_m)
     if stages is None:
         return None
     cause = f"look-ahead of {config.look_ahead_m:g} m clear: back from {name} to {config.nominal_name}"

@@ -81,7 +81,7 @@ def vehicle_pairs(count: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def stage_transition(
-    old_m: FloatArray, new_m: FloatArray, min_separation_m: float
+    old_m: FloatArray, new_m: FloatArray, min_separation_m: float, moving_separation_m: float | None = None
 ) -> list[FloatArray] | None:
     """Split a transition into stages that each keep the minimum separation.
 
@@ -92,6 +92,9 @@ def stage_transition(
         old_m: (N, 2) offsets before.
         new_m: (N, 2) offsets after.
         min_separation_m: least vehicle–vehicle distance allowed at any moment.
+        moving_separation_m: least distance of a pair of which a vehicle moves in a stage (the
+            planner's separation allowance on top; default ``min_separation_m``); a pair that
+            holds its slots keeps what it has.
 
     Returns:
         The slot sets after each stage (the last one is ``new_m``), or None when no order of
@@ -108,7 +111,7 @@ def stage_transition(
             for group in combinations(moving, size):
                 after = current.copy()
                 after[list(group)] = new_m[list(group)]
-                if transition_min_distance(current, after) >= min_separation_m:
+                if _keeps_separation(current, after, group, min_separation_m, moving_separation_m):
                     chosen = group
                     break
             if chosen is not None:
@@ -122,6 +125,34 @@ def stage_transition(
     return stages
 
 
+def _keeps_separation(
+    old_m: FloatArray,
+    new_m: FloatArray,
+    group: tuple[int, ...],
+    min_separation_m: float,
+    moving_separation_m: float | None,
+) -> bool:
+    """Whether moving ``group`` from ``old_m`` to ``new_m`` keeps the separation (see stage_transition)."""
+    if moving_separation_m is None or moving_separation_m <= min_separation_m:
+        return transition_min_distance(old_m, new_m) >= min_separation_m
+    i, j = vehicle_pairs(len(old_m))
+    distance = point_segment_distance(_ORIGIN, old_m[i] - old_m[j], new_m[i] - new_m[j])
+    moves = np.zeros(len(old_m), dtype=bool)
+    moves[list(group)] = True
+    need = np.where(moves[i] | moves[j], moving_separation_m, min_separation_m)
+    return bool(np.all(distance >= need))
+
+
 def file_edges(order: Sequence[int]) -> list[tuple[int, int]]:
-    """Consensus edges of a single file: each vehicle with the one ahead of it (``order`` = head first)."""
-    return [(min(a, b), max(a, b)) for a, b in pairwise(order)]
+    """Consensus edges of a single file: each vehicle with the one ahead of it and with the file's
+    head (``order`` = head first).
+
+    A chain alone makes each vehicle track the one ahead, and the lags add up along it: in a
+    16-vehicle split each team's file of eight trailed its leader round an obstacle with the
+    errors growing by about 0.1 m per hop, 0.5-1.1 m at the tail, and flew 0.3 m closer to the
+    obstacle than planned. With the head as a neighbour every member is one hop from it.
+    """
+    chain = [(min(a, b), max(a, b)) for a, b in pairwise(order)]
+    head = order[0] if len(order) else None
+    to_head = [(min(head, v), max(head, v)) for v in order[2:]] if head is not None else []
+    return sorted(set(chain + to_head))

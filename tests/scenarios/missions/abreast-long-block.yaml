@@ -7,13 +7,13 @@
 swarm: abreast-long-block
 vehicles:
   - {system_id: 1, name: w0, role: leader, initial_position_m: [0, 0, 0]}
-  - {system_id: 2, name: w1, initial_position_m: [0, -3, 0]}
-  - {system_id: 3, name: w2, initial_position_m: [0, 3, 0]}
-  - {system_id: 4, name: w3, initial_position_m: [0, -6, 0]}
-  - {system_id: 5, name: w4, initial_position_m: [0, 6, 0]}
-  - {system_id: 6, name: w5, initial_position_m: [0, -9, 0]}
-  - {system_id: 7, name: w6, initial_position_m: [0, 9, 0]}
-  - {system_id: 8, name: w7, initial_position_m: [0, -12, 0]}
+  - {system_id: 2, name: w1, initial_position_m: [0, 3, 0]}
+  - {system_id: 3, name: w2, initial_position_m: [0, -3, 0]}
+  - {system_id: 4, name: w3, initial_position_m: [0, 6, 0]}
+  - {system_id: 5, name: w4, initial_position_m: [0, -6, 0]}
+  - {system_id: 6, name: w5, initial_position_m: [0, 9, 0]}
+  - {system_id: 7, name: w6, initial_position_m: [0, -9, 0]}
+  - {system_id: 8, name: w7, initial_position_m: [0, 12, 0]}
 formations:
   abreast: {kind: abreast, spacing_m: 3}
   line: {kind: line, spacing_m: 3}

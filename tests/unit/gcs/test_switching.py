@@ -187,9 +187,9 @@ def test_a_new_team_leader_tracks_its_teams_waypoints_in_step_with_the_swarm(
 def test_a_topology_without_a_path_to_a_leader_is_refused(gap: PhaseSchedule) -> None:
     epoch = gap.epoch(1)
     check_epoch_topology(epoch)
-    # The line is a chain 1-2-4-3: without vehicle 4's edges, 3 and 4 are cut off from the leader.
-    cut = dataclasses.replace(epoch, edges=tuple(e for e in epoch.edges if 4 not in e))
-    with pytest.raises(UserError, match=r"vehicles \[3, 4\] have no path"):
+    # Without the leader's edges (the file's head), every other vehicle is cut off from it.
+    cut = dataclasses.replace(epoch, edges=tuple(e for e in epoch.edges if 1 not in e))
+    with pytest.raises(UserError, match=r"vehicles \[2, 3, 4\] have no path"):
         check_epoch_topology(cut)
 
 

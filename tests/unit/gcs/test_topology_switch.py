@@ -71,5 +71,7 @@ def test_staging_refuses_a_target_closer_than_the_separation() -> None:
 
 def test_file_edges_reach_the_head() -> None:
     edges = file_edges([2, 0, 3, 1])
-    assert edges == [(0, 2), (0, 3), (1, 3)]
+    # Each with the one ahead (2-0, 0-3, 3-1), and every member with the head (2): one hop from it.
+    assert edges == [(0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
     assert check_leader_paths(4, edges, [2]).ok
+    assert file_edges([5]) == [] and file_edges([5, 1]) == [(1, 5)]

@@ -1,0 +1,62 @@
+"""The planner's promises kept in flight (issue 11, classes 5 and 6, and the corner flicker).
+
+Missions written the way a user would (tests/scenarios/missions/), flown over the real path and
+judged from their logged telemetry: the flown clearance and separation keep the mission's margins,
+and the plan's own figures less the allowances it planned with (``planner_mission``), so that what
+``check`` promises is what flies.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from gcs.core.planner_mission import SEPARATION_ALLOWANCE_M, TRACKING_ALLOWANCE_M
+from gcs.flight.switching import mission_plan
+from gcs.run.supervisor import RunResult
+from gcs.run.verdict import judge
+from protocols.mission import load_mission
+from tests.scenarios.conftest import Flight, assert_passed_safely
+
+pytestmark = [pytest.mark.scenario, pytest.mark.integration]
+
+MISSIONS = Path(__file__).resolve().parent / "missions"
+
+
+def _fly_and_judge(fly: Flight, name: str) -> RunResult:
+    """Fly ``name`` and hold it to its limits and to its plan's figures less the allowances."""
+    path = MISSIONS / f"{name}.yaml"
+    mission = load_mission(path)
+    plan = mission_plan(mission)
+    assert plan is not None
+    run = fly(path)
+    assert run.ok, run.reasons
+    assert judge(run.metrics, mission) == []
+    assert_passed_safely(run.metrics, mission.reference.acceptance_radius_m)
+    flown_clearance = run.metrics["obstacles"]["min_clearance_m"]
+    flown_separation = run.metrics["separation"]["min_m"]
+    assert flown_clearance >= min(plan.min_clearance_m, 1e9) - TRACKING_ALLOWANCE_M
+    assert flown_separation >= plan.min_separation_m - SEPARATION_ALLOWANCE_M
+    return run
+
+
+def test_a_grid_turning_a_corner_splits_once_and_keeps_its_separation(fly: Flight) -> None:
+    """Six on a ring: one switch for the triangle, none at the corner, no 5 s epoch that cannot
+    converge; it used to fly 0.46 m apart against 1.5 m."""
+    run = _fly_and_judge(fly, "ring-grid-turn")
+    assert [s["to"] for s in run.metrics["switches"]] == ["split", "merged", "grid"]
+
+
+def test_a_line_abreast_splits_past_a_long_block(fly: Flight) -> None:
+    """Eight abreast, 21 m wide, past a 30 m block along the route: two teams, not a single file."""
+    run = _fly_and_judge(fly, "abreast-long-block")
+    split = next(e for e in run.metrics["epochs"] if e["formation"] == "split")
+    assert sorted(len(members) for members in split["teams"].values()) == [4, 4]
+
+
+def test_sixteen_split_round_an_obstacle_and_keep_their_separation(fly: Flight) -> None:
+    """Sixteen in a 4 x 4 grid split into two files of eight: their separation reached 0.89 m
+    against 1.5 m in a user's split like this."""
+    run = _fly_and_judge(fly, "grid16-split")
+    assert max(len(e["teams"]) for e in run.metrics["epochs"]) == 2
