@@ -170,6 +170,7 @@ def test_s1_flies_signed_only_on_the_built_in_sitl(tmp_path: Path) -> None:
 
     def sign(document: dict) -> None:
         document["autopilot"] = {"signing": {"key_file": str(key_file)}}
+        document["outputs"] = {**document.get("outputs", {}), "plots": False}  # the flight is the test
 
     mission = edited_mission("paper-s1-diamond", tmp_path / "s1-signed.yaml", sign)
     arguments = signing_arguments(load_mission(mission))
