@@ -13,8 +13,7 @@ def _check(args: argparse.Namespace) -> int:
     """Validate each mission and plan its obstacles; print ``ok``, its summary and the plan's phases,
     or every problem (a mission the planner cannot solve says "no feasible path: ..."). 1 if any failed.
     """
-    from gcs.core.stability import stability_problems
-    from gcs.flight.takeoff_check import checked_plan
+    from gcs.flight.mission_check import checked_plan
     from protocols.mission import load_mission
 
     failed = False
@@ -24,11 +23,6 @@ def _check(args: argparse.Namespace) -> int:
             plan = checked_plan(mission, str(path))
         except UserError as error:
             print(error, file=sys.stderr)
-            failed = True
-            continue
-        unstable = stability_problems(mission)
-        if unstable:
-            print("\n".join(f"{path}: {line}" for line in unstable), file=sys.stderr)
             failed = True
             continue
         print(f"ok {path}")

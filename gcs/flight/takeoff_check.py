@@ -30,8 +30,7 @@ from gcs.core.plan import Plan
 from gcs.core.vehicle_control import NeighbourInput, control_step
 from gcs.flight.plan import control_config
 from gcs.flight.program import FlightProgram
-from gcs.flight.switching import MovingOffsets, mission_plan
-from protocols.errors import UserError
+from gcs.flight.switching import MovingOffsets
 from protocols.mission import Mission
 
 Vector3 = tuple[float, float, float]
@@ -156,18 +155,3 @@ def takeoff_problems(mission: Mission, plan: Plan | None) -> list[str]:
                 )
             )
     return [sentence for _, sentence in sorted(found)]
-
-
-def checked_plan(mission: Mission, source: str = "the mission") -> Plan | None:
-    """The mission's obstacle plan (None without obstacles) once its take-off is known to be safe:
-    what ``check``, the service and ``run`` ask before anything flies.
-
-    Raises:
-        UserError: the planner found no feasible path, or take-off pairs come too close (every
-            pair named with its closest approach and the fix).
-    """
-    plan = mission_plan(mission, source)
-    problems = takeoff_problems(mission, plan)
-    if problems:
-        raise UserError(f"{source}: take-off: " + "; ".join(problems))
-    return plan

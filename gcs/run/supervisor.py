@@ -36,10 +36,10 @@ from gcs.agents.runner import AgentRunner, AgentsMode
 from gcs.agents.zenoh_security import mission_security
 from gcs.flight.hold import Hold
 from gcs.flight.loss import is_loss_epoch
+from gcs.flight.mission_check import checked_plan
 from gcs.flight.plan import NOMINAL_START_T_US
 from gcs.flight.program import FlightProgram
 from gcs.flight.replan import replan
-from gcs.flight.takeoff_check import checked_plan
 from gcs.results.files import ResultWriteError
 from gcs.results.process import process_run
 from gcs.results.report import CRUISE_PHASE, EPOCHS_FILENAME, LAND_PHASE, TAKEOFF_PHASE

@@ -13,8 +13,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from gcs.core.stability import stability_problems
-from gcs.flight.takeoff_check import checked_plan
+from gcs.flight.mission_check import checked_plan
 from protocols.errors import UserError
 from protocols.mission import load_mission
 
@@ -88,8 +87,6 @@ def check_mission(mission: StagedMission) -> dict:
         plan = checked_plan(loaded, str(mission.path))
     except UserError as error:
         return {"ok": False, "errors": mission.shown(str(error)).splitlines()}
-    if unstable := stability_problems(loaded):
-        return {"ok": False, "errors": [mission.shown(f"{mission.path}: {line}") for line in unstable]}
     summary = loaded.summary()
     plan_line = None
     if plan is not None:

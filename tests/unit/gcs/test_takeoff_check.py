@@ -9,7 +9,8 @@ import pytest
 import yaml
 
 from gcs.cli.main import main
-from gcs.flight.takeoff_check import checked_plan, takeoff_problems
+from gcs.flight.mission_check import checked_plan
+from gcs.flight.takeoff_check import takeoff_problems
 from protocols.errors import UserError
 from protocols.mission import Mission
 
@@ -66,7 +67,7 @@ def test_the_rotating_frame_is_what_is_checked() -> None:
 
 
 def test_checked_plan_raises_a_user_error_naming_the_source() -> None:
-    with pytest.raises(UserError, match=r"^mine.yaml: take-off: vehicles [ace] and [bdf]: their take-off paths"):
+    with pytest.raises(UserError, match=r"^mine.yaml: take-off: vehicles [ace] and [bdf]: their take-off"):
         checked_plan(Mission.model_validate(CROSSING), "mine.yaml")
 
 
