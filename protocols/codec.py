@@ -152,8 +152,9 @@ class NeighbourState:
         pos_enu_m: position, ENU metres in the mission frame.
         vel_enu_mps: velocity, ENU m/s.
         acc_enu_mps2: the acceleration the sender publishes for its downstream neighbours'
-            feed-forward, ENU m/s²: its command, or, from ``CORRECTION_HOPS`` hops out, the
-            acceleration it fed forward itself (``gcs.core.consensus.passes_on_correction``).
+            feed-forward, ENU m/s²: its command plus its own wind estimate, or, from the relay
+            depth out, the acceleration it fed forward itself
+            (``gcs.core.consensus.passes_on_correction``).
         euler_rad: the paper's attitude ``[φ, θ, ψ]``, radians.
         thrust_n: collective thrust, newtons.
         role: leader or follower in its team.
