@@ -229,3 +229,26 @@ def test_a_loop_whose_link_cannot_be_waited_on_ends_with_that_error_and_others_f
     assert _fly_one_step(driver, flying, neighbours) == [None]
     broken.close()
     flying.close()
+
+
+class NewestFirstLoop(ScriptedLoop):
+    """Its due step is the newest telemetry, as a lockstep agent's is (the simulator's stamp)."""
+
+    def due(self) -> int | None:
+        return self.received if self.received > len(self.answered) else None
+
+
+def test_a_step_the_simulator_moved_on_from_is_finished_at_once_and_counted(neighbours: Neighbours) -> None:
+    driver = StepDriver()
+    loop = NewestFirstLoop(neighbours, 2)
+    thread, ended = _run_in_thread(driver, loop)
+    loop.vehicle.send(b"k")
+    with neighbours.lock:
+        assert neighbours.registered.wait_for(lambda: bool(neighbours.wakes), WAIT_S)
+    loop.vehicle.send(b"k")  # step 2's telemetry while step 1 still waits: its grace ran out
+    neighbours.fire(2000)
+    thread.join(WAIT_S)
+    assert ended == [None]
+    assert loop.log == ["begin 1", "finish 1", "begin 2", "finish 2"]
+    assert driver.late == {"overtaken": 1}
+    loop.close()
