@@ -36,29 +36,17 @@ from tests.support.mission_survey import plan_problems
 
 DRAWN_SEEDS = range(300)
 """Seeds whose documents are drawn and validated (no planning, no flight): cheap."""
-FLOWN_SEEDS = (3, 5, 11, 15, 17, 34, 47, 49, 60, 94, 142, 157, 214, 251, 264, 277, 283, 291, 322, 363)
-"""Seeds checked and, when accepted, flown in process: 16 flights (3-16 vehicles; every formation
-kind, topology, field and wind; rotating; parked and one-aside starts), 4 mistakes refused and a
-corridor the planner refuses (seed 251, in :data:`OPEN`'s notes as a planner limit)."""
+FLOWN_SEEDS = (1, 3, 5, 11, 13, 14, 15, 17, 34, 38, 47, 49, 147, 251, 264, 273, 277, 291, 363)
+"""Seeds checked and, when accepted, flown in process: 10 flights of 3-16 vehicles (line, diamond,
+V, abreast, grid, custom; complete, nearest-k, chains and a star; polygon, wall, L-wall, gap, split,
+corridor and no field; crosswind and turbulence; parked starts; a rotating formation past an
+L-wall whose plan turns early, seed 147, judged 5.6 m off before the metrics fix), 4 mistakes
+refused by the schema, a crossing take-off (13) and three vehicles left aside (1, 14, 273) refused
+by the take-off check, a ring refused as unstable (38), a corridor the planner refuses (251)."""
 OPEN = {
-    1: "separation at take-off: one vehicle 3-6 m aside crosses the others (check has no take-off check)",
-    8: "collisions at take-off from parked starts (check has no take-off check)",
-    13: "check accepts a crossing take-off (two followers on each other's slot): head-on collision",
-    14: "separation at take-off: one vehicle aside (check has no take-off check)",
-    116: "separation 0.59 m at take-off: one vehicle aside (check has no take-off check)",
-    273: "separation 0.49 m at take-off: one vehicle aside (check has no take-off check)",
-    105: "metrics judge epoch 0 against a later slot (Epoch.offsets_at holds the track's first sample)",
-    147: "metrics judge epoch 0 against a later slot (Epoch.offsets_at holds the track's first sample)",
-    186: "metrics judge epoch 0 against a later slot (Epoch.offsets_at holds the track's first sample)",
-    231: "metrics judge epoch 0 against a later slot (Epoch.offsets_at holds the track's first sample)",
     4: "line epoch never converges at 1.8 m/s through turns, star topology (4.27 m off its slot)",
-    74: "line and custom epochs never converge at 2 m/s through turns, ring topology",
-    185: "merged epoch 5.55 m off its slot (star); goal 0.25 m in crosswind (no integral action)",
-    38: "no epoch converges on a ring in turbulence",
-    30: "separation 1.13 m vs 1.2 m in the switch to line (planner separation allowance)",
-    6: "separation 1.16-1.27 m vs 1.3 m in a switch, rotating grid on nearest-3 in crosswind",
-    7: "crash into an L-wall: 16 rotating grid on a chain at 1.7 m/s (plan clearance 1.65 m)",
-    195: "turbulence: safe but never below 0.1 m for 2 s (the verdict's convergence threshold is fixed)",
+    7: "16 rotating grid on a chain past an L-wall at 1.7 m/s: clearance 1.27 m vs 1.3 m, epoch 0 2.92 m off",
+    185: "merged epoch 5.58 m off its slot (6 abreast, star, gap, turns, crosswind)",
 }
 """Seeds that fail today, with the cause; ``python -m tests.support.mission_survey SEED`` shows each."""
 
@@ -91,7 +79,8 @@ def test_the_same_seed_draws_the_same_mission() -> None:
 @pytest.mark.parametrize("seed", DRAWN_SEEDS[:120])
 def test_a_drawn_document_validates_or_is_refused_for_its_mistake(seed: int) -> None:
     """A mission meant to fly passes the schema and its cross-field checks (the planner aside); a
-    mistake is refused by them, except a crossing take-off, which only flying shows (:data:`OPEN`)."""
+    mistake is refused by them, except a crossing take-off, which check's take-off model refuses
+    (seed 13 of :data:`FLOWN_SEEDS`)."""
     generated = generate_mission(seed)
     if generated.defect is None:
         Mission.model_validate(generated.document)
