@@ -13,13 +13,15 @@ user would expect one), ``plan`` (the plan itself breaks its margin or separatio
 verdict ``collision``, ``clearance``, ``separation``, ``goal``, ``formation`` (never converged or
 beyond its bound); ``run`` (``swarm-gcs run`` failed otherwise, e.g. neighbours missing: a
 deadlock), ``traceback`` (anything raised that is not a user error), ``slow check`` is added when
-check took longer than :data:`SLOW_CHECK_S`.
+check took longer than :data:`SLOW_CHECK_S` (with ``--check-limit-s``, default 60, a check still
+planning then is stopped and the seed not flown).
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import signal
 import subprocess
 import sys
 import tempfile
@@ -68,14 +70,32 @@ def _fly_real(path: Path, out: Path) -> tuple[int, list[str]]:
     return done.returncode, lines[-6:]
 
 
-def survey(generated: GeneratedMission, directory: Path, real: bool) -> tuple[list[str], str]:
-    """The classes of one seed's outcome and a one-line cause."""
+class _CheckTimeoutError(Exception):
+    """``check`` took longer than the survey's limit."""
+
+
+def _timed_out(_signum: int, _frame: object) -> None:
+    raise _CheckTimeoutError
+
+
+def survey(
+    generated: GeneratedMission, directory: Path, real: bool, check_limit_s: int = 0
+) -> tuple[list[str], str]:
+    """The classes of one seed's outcome and a one-line cause (``check`` stopped after
+    ``check_limit_s`` seconds when positive: class ``slow check``, not flown)."""
     path = generated.write(directory)
     started = time.monotonic()
+    previous = signal.signal(signal.SIGALRM, _timed_out)
+    signal.alarm(check_limit_s)
     try:
         checked = check_mission(path)
+    except _CheckTimeoutError:
+        return ["slow check"], f"check still planning after {check_limit_s} s: stopped"
     except Exception as error:
         return ["traceback"], f"check raised {traceback.format_exception_only(error)[-1].strip()}"
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
     slow = ["slow check"] if time.monotonic() - started > SLOW_CHECK_S else []
     took = f"check {time.monotonic() - started:.1f} s"
     if checked.refusal is not None:
@@ -112,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("seeds", nargs="+", help="seeds: N or FIRST:END (END excluded)")
     parser.add_argument("--real", action="store_true", help="fly with swarm-gcs run instead of in process")
     parser.add_argument("--out", type=Path, help="keep the mission files (and real runs) here")
+    parser.add_argument(
+        "--check-limit-s", type=int, default=60, help="stop a check after this long (0: never)"
+    )
     args = parser.parse_args(argv)
     directory = args.out or Path(tempfile.mkdtemp(prefix="mission-survey-"))
     directory.mkdir(parents=True, exist_ok=True)
@@ -119,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     for spec in args.seeds:
         for seed in _seeds(spec):
             generated = generate_mission(seed)
-            classes, cause = survey(generated, directory, args.real)
+            classes, cause = survey(generated, directory, args.real, args.check_limit_s)
             counts.update(classes)
             print(f"{','.join(classes):28s} {generated.summary} :: {cause}", flush=True)
     print("counts: " + ", ".join(f"{name} {n}" for name, n in counts.most_common()))
