@@ -42,6 +42,9 @@ _HOLDING_BIT = int(StateFlags.HOLDING)  # tested as a plain int: an IntFlag oper
 _FAILSAFE_STATES = frozenset((mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_EMERGENCY))
 _ARM_ATTEMPTS = 3  # an arm refused this often (a second apart, before the start) is final
 _ARM_RETRY_S = 1.0
+# In real time, how often the last loss epoch flown is announced again (swarm-clock microseconds):
+# an announcement is published once, and a vehicle whose link stalled through it never heard it.
+_REPEAT_LOSS_US = 1_000_000
 
 
 class StepHost(Protocol):
@@ -301,6 +304,7 @@ class FlightSteps:
         self._fly_on = safety.on_vehicle_loss == "continue"
         self._loss_coming: FormationEpoch | None = None  # a loss epoch announced, not yet flown
         self._absent: frozenset[int] = frozenset()  # neighbours of this step not waited for
+        self._repeated_us = -_REPEAT_LOSS_US  # when the last loss epoch was last announced again
         self.over = False
 
     def _out_of_formation(self) -> tuple[str, StateFlags] | None:
@@ -369,6 +373,11 @@ class FlightSteps:
             self._on_loss(found)
         if self._fly_on and set(self._losses.lost) - self._program.lost:
             self._announce_loss(t_us)
+        elif self._program.losses and t_us - self._repeated_us >= _REPEAT_LOSS_US and not agent.lockstep:
+            # Again for whoever missed it: a vehicle taken for lost while its link stalled hears it
+            # when the link is back, and lands (it is out of the repaired formation).
+            self._repeated_us = t_us
+            self._channel.publish_epoch(self._program.epoch(self._program.losses[-1].number))
         self._absent = self._losses.absent & self._linked_ids
         waited = self._linked_ids - self._absent if agent.lockstep else self._linked_ids
         if waited != channel.neighbours:
