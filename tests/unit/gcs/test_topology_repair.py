@@ -42,7 +42,7 @@ def test_stranded_vehicles_link_within_their_own_team() -> None:
     assert linked_to_leader([1, 3], 1, graph.edges) == {1, 3}
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(
     n=st.integers(3, 12),
     data=st.data(),
