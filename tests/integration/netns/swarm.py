@@ -95,6 +95,8 @@ class Simulator:
             if words[:1] == ["vehicle"]:
                 self.ports[int(words[1])] = int(words[2].rsplit(":", 1)[1])
             elif words == ["ready"]:
+                # Keep reading what it prints later, so that a full pipe never blocks it.
+                threading.Thread(target=self.process.stdout.read, daemon=True).start()
                 return
         raise RuntimeError(f"the simulator stopped before it was ready (see {out_dir / 'sitl.log'})")
 
@@ -105,6 +107,8 @@ class Simulator:
         self.process.terminate()
         self.process.wait(timeout=30)
         self._log.close()
+        if self.process.stdout is not None:
+            self.process.stdout.close()
 
 
 def secured_mission(source: Path, directory: Path, lab: Lab, groups: Sequence[tuple[int, ...]]) -> Path:

@@ -70,16 +70,14 @@ CUT_AFTER_START_S = 15.0  # mid-cruise of S1 in real time
 CUT_S = 3.0
 
 
-@pytest.mark.xfail(
-    reason="a partition is taken for a loss on both sides: each half flies on alone to the same goal, "
-    "and when the network heals they collide (measured: 'Crash: collided with vehicle 3', then the "
-    "results crash on a loss epoch with no team); the loss handling owns the fix",
-    strict=False,
-)
 def test_a_3_s_partition_between_the_hosts_heals_without_harm(lab: Lab, tmp_path: Path) -> None:
-    """Host 2 is cut off from host 1 and the supervisor for 3 s mid-cruise, then rejoins. Safety at
-    least: no collision, every vehicle landed, nothing flown on stale states (the verdict's own
-    checks)."""
+    """Host 2 is cut off from host 1 and the supervisor for 3 s mid-cruise, then rejoins.
+
+    A partition looks like a loss from both sides. Before the loss handling's majority rule each
+    half flew on alone to the same goal and they collided when the network healed (this test,
+    then an xfail: 'Crash: collided with vehicle 3'); now neither half of an even split is a
+    majority and all land where they are. Asserted: the safety of it (no collision, every vehicle
+    landed), not that the halves rejoin the flight, which they do not."""
     run_info = tmp_path / "out" / "run" / "run.json"  # written once every agent is ready
 
     def partition() -> None:
