@@ -14,6 +14,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -522,3 +524,21 @@ def test_a_secured_flight_flies_as_if_alone_while_outsiders_read_and_forge(pki: 
     assert (tmp_path / "attacked" / "metrics.json").read_bytes() == (
         tmp_path / "plain" / "metrics.json"
     ).read_bytes()
+
+
+def test_run_refuses_a_mission_whose_secrets_file_is_missing_in_one_line(tmp_path: Path) -> None:
+    document = yaml.safe_load((MISSIONS / "paper-s1-diamond.yaml").read_text())
+    document["zenoh"] = {"secrets": "absent-secrets.yaml"}
+    mission = tmp_path / "s1.yaml"
+    mission.write_text(yaml.safe_dump(document))
+    done = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "run", str(mission), "--out", str(tmp_path / "run")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(tmp_path / "absent-secrets.yaml") in lines[0], lines
+    assert not (tmp_path / "run" / "vehicle-1.tlog").exists()
