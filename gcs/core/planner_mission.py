@@ -23,9 +23,10 @@ corners by 0.1-0.2 m, so user missions planned at 1.06 and 1.07 m flew 0.85 and 
 SEPARATION_ALLOWANCE_M = 0.15
 """How much nearer than planned two vehicles may fly while their relative position changes, metres:
 the planner keeps such pairs (in a transition, a file turning a corner, a split or a merge) this
-much above the minimum separation. Measured as the largest loss of pair distance, commanded minus
-flown, over the planner's measurement flights (docs/DESIGN.md, "The planner"); rigid pairs lost
-at most 0.02 m and keep the minimum separation alone."""
+much above the minimum separation. The largest loss of pair distance, commanded minus flown, of a
+moving pair commanded within 1 m of the minimum on the planner's measurement flights was 0.09 m
+(docs/DESIGN.md, "The planner"). Rigid pairs keep the minimum alone: their losses are the control
+loop's (0.05 m within 1 m of the minimum; 0.26 m for a 2.5 m pair of a ring braking at its goal)."""
 
 
 def planner_config_from_mission(mission: Mission, source: str = "the mission") -> PlannerConfig:
