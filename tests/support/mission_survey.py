@@ -8,6 +8,8 @@ deadlocks and start failures). One line per seed: its class, the seed, the missi
 cause; then a count per class. ``--out DIR`` keeps the mission files (and the real runs).
 
 Classes: ``ok`` (flew within its limits), ``refused`` (a bad mission check refused: right),
+``refused: take-off`` and ``refused: unstable`` (a mission drawn to fly whose starts or graph check
+refuses, with the reason: fair),
 ``check accepts bad mission``, ``check refuses a good one`` (the planner found no path where a
 user would expect one), ``plan`` (the plan itself breaks its margin or separation), and from the
 verdict ``collision``, ``clearance``, ``separation``, ``goal``, ``formation`` (never converged or
@@ -51,6 +53,16 @@ def plan_problems(checked) -> list[str]:
             f"planned separation {plan.min_separation_m:.2f} m < minimum {mission.safety.min_separation_m} m"
         )
     return problems
+
+
+def _refusal_class(refusal: str) -> str:
+    """What refused a mission drawn to fly: its take-off or its graph's stability (the user's
+    starts or gains, so a fair refusal), or the planner (a way a user would expect)."""
+    if "take-off:" in refusal:
+        return "refused: take-off"
+    if "unstable" in refusal:
+        return "refused: unstable"
+    return "check refuses a good one"
 
 
 def _classes(reasons: list[str]) -> list[str]:
@@ -102,7 +114,7 @@ def survey(
         last = checked.refusal.splitlines()[-1].strip()
         if generated.defect is not None:
             return ["refused", *slow], f"{took}; {last}"
-        return ["check refuses a good one", *slow], f"{took}; {last}"
+        return [_refusal_class(checked.refusal), *slow], f"{took}; {last}"
     classes = ["check accepts bad mission"] if generated.defect is not None else []
     problems = plan_problems(checked)
     if problems:
