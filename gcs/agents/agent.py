@@ -66,7 +66,7 @@ from gcs.vehicle.preflight import (
 )
 from gcs.vehicle.profiles import AutopilotProfile
 from gcs.vehicle.router import CommandError, LinkTimeoutError, Router
-from gcs.vehicle.view import VehicleView, mission_origin, swarm_clock_us
+from gcs.vehicle.view import VehicleView, mission_origin, plausible_bounds, swarm_clock_us
 from protocols.codec import FormationEpoch, NeighbourState, Role, StandingPosition, StateFlags
 from protocols.errors import UserError
 from protocols.frames import (
@@ -222,7 +222,7 @@ class Agent:
                 tap.attach(self.sysid, link)
             try:
                 router = Router(link, self.sysid, link_loss_timeout_s=self.mission.safety.link_loss_timeout_s)
-                self.view = VehicleView(router, self.swarm_clock_us)
+                self.view = VehicleView(router, self.swarm_clock_us, bounds=plausible_bounds(self.mission))
                 neighbours = self.mission.neighbours()[self.sysid]
                 with NeighbourChannel(
                     self.mission.swarm, self.sysid, neighbours, self.settings.channel
@@ -317,6 +317,14 @@ class Agent:
     def _say(self, text: str) -> None:
         if self.settings.say is not None:
             self.settings.say(text)
+
+    def silence_cause(self) -> str:
+        """Why no position came: its samples were dropped as implausible (with the view's reason),
+        or nothing came at all."""
+        implausible = None if self.view is None else self.view.implausible
+        return (
+            "link lost" if implausible is None else f"its telemetry was dropped as implausible: {implausible}"
+        )
 
     def autopilot_words(self, *, since: int | None = None) -> str:
         """The autopilot's own words for an error message: its latest arming and pre-arm reasons

@@ -14,6 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
+from gcs.agents.fence_guard import FenceGuard
 from gcs.agents.loss_watch import LossWatch
 from gcs.agents.neighbours import NeighbourChannel
 from gcs.agents.step_driver import StepNeed
@@ -93,6 +94,7 @@ class StepHost(Protocol):
         self, channel: NeighbourChannel, program: FlightProgram, t_us: int
     ) -> FormationEpoch: ...
     def autopilot_words(self, *, since: int | None = None) -> str: ...
+    def silence_cause(self) -> str: ...
     def text_mark(self) -> int: ...
 
 
@@ -305,6 +307,7 @@ class FlightSteps:
         self._loss_coming: FormationEpoch | None = None  # a loss epoch announced, not yet flown
         self._absent: frozenset[int] = frozenset()  # neighbours of this step not waited for
         self._repeated_us = -_REPEAT_LOSS_US  # when the last loss epoch was last announced again
+        self._fence = FenceGuard.of(agent.mission, program.flight.land_t_us)
         self.over = False
 
     def _out_of_formation(self) -> tuple[str, StateFlags] | None:
@@ -341,6 +344,11 @@ class FlightSteps:
             # Tell the neighbours at once (a state without OFFBOARD), then stop streaming.
             agent.publish_state(channel, t_ms, self._epoch, flags)
             raise FlightEnded("out", reason, (agent.sysid,))
+        breach = self._fence and self._fence.breach(agent.name, agent.pos_enu, agent.vel_enu, t_us)
+        if breach:
+            # Out of the formation at once (a state without OFFBOARD), then landed where it is.
+            agent.publish_state(channel, t_ms, self._epoch, StateFlags.ARMED)
+            raise FlightEnded("failed", f"geofence: {breach}; landing it", (agent.sysid,))
         self._check_own_link(t_ms)
         self._take_loss_epoch(t_us)
         hold = self._hold
@@ -447,7 +455,7 @@ class FlightSteps:
             agent.publish_state(self._channel, t_ms, self._epoch, StateFlags.ARMED | StateFlags.LINK_LOST)
             raise FlightEnded(
                 "link_lost",
-                f"{agent.name} sent no position for {silence_us / 1e6:.2f} s (link lost)",
+                f"{agent.name} sent no position for {silence_us / 1e6:.2f} s ({agent.silence_cause()})",
                 (agent.sysid,),
             )
 
