@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from protocols.errors import UserError
 
@@ -20,7 +21,7 @@ def _check(args: argparse.Namespace) -> int:
     for path in args.missions:
         try:
             mission = load_mission(path)
-            plan = checked_plan(mission, str(path))
+            plan = checked_plan(mission, str(path), Path(path))
         except UserError as error:
             print(error, file=sys.stderr)
             failed = True

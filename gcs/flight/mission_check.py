@@ -2,29 +2,45 @@
 
 Beyond the file's own validation (``protocols.mission``): a closed loop that is stable on the
 mission's topology (:mod:`gcs.core.stability`), a feasible obstacle plan (:mod:`gcs.core.planner`)
-and a take-off that keeps the minimum separation (:mod:`gcs.flight.takeoff_check`). One function,
+a take-off that keeps the minimum separation (:mod:`gcs.flight.takeoff_check`), and credentials
+that load: the neighbour channel's secrets file and every vehicle's signing key. One function,
 so that a mission ``check`` calls ok is the mission ``run`` flies, and one ``check`` refuses is
 never flown.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from gcs.agents.zenoh_security import mission_security
 from gcs.core.plan import Plan
 from gcs.core.stability import stability_problems
 from gcs.flight.switching import mission_plan
 from gcs.flight.takeoff_check import takeoff_problems
+from gcs.vehicle.link import link_signing
 from protocols.errors import UserError
 from protocols.mission import Mission
 
 
-def checked_plan(mission: Mission, source: str = "the mission") -> Plan | None:
+def checked_plan(mission: Mission, source: str = "the mission", path: Path | None = None) -> Plan | None:
     """The mission's obstacle plan (None without obstacles), once it is known fit to fly.
+
+    Args:
+        mission: the mission.
+        source: how messages name it (its file).
+        path: its file, for the files it names relative to it (``zenoh.secrets``); None: a mission
+            built in code, whose credentials the caller checks.
 
     Raises:
         UserError: one line per problem, each starting with ``source``: an unstable closed loop
-            (with the computed margin), no feasible path, or take-off pairs that come too close
-            (each pair with its closest approach and the fix).
+            (with the computed margin), no feasible path, take-off pairs that come too close
+            (each pair with its closest approach and the fix), or a secrets or key file that does
+            not load (naming it).
     """
+    if path is not None:
+        mission_security(mission.zenoh.secrets, path, mission.swarm)
+        for sysid in mission.system_ids():
+            link_signing(mission, sysid)
     unstable = stability_problems(mission)
     if unstable:
         raise UserError("\n".join(f"{source}: {line}" for line in unstable))

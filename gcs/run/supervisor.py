@@ -173,7 +173,7 @@ class Supervisor:
             self.preflight_timeout_s += self.mission.autopilot.readiness_timeout_s
         # Planned and take-off checked before anything starts: no feasible path, or take-off lines
         # that cross, fail the run before anyone arms.
-        self.plan = checked_plan(self.mission, str(self.mission_path))
+        self.plan = checked_plan(self.mission, str(self.mission_path), self.mission_path)
         # The neighbour channel's secrets file, checked before anything starts.
         zenoh_section = self.mission.zenoh
         self.channel_security = mission_security(zenoh_section.secrets, self.mission_path, self.mission.swarm)

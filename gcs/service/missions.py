@@ -84,7 +84,7 @@ def check_mission(mission: StagedMission) -> dict:
     """
     try:
         loaded = load_mission(mission.path)
-        plan = checked_plan(loaded, str(mission.path))
+        plan = checked_plan(loaded, str(mission.path), mission.path)
     except UserError as error:
         return {"ok": False, "errors": mission.shown(str(error)).splitlines()}
     summary = loaded.summary()

@@ -65,3 +65,31 @@ def test_the_real_command_line() -> None:
         for expected in expectations(path):
             assert expected in result.stderr
     assert "no such mission file" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda d: d.setdefault("zenoh", {}).update(secrets="no-such-secrets.yaml"), "no-such-secrets.yaml"),
+        (
+            lambda d: d["autopilot"].update(signing={"key_file": "/nonexistent/swarm.key"}),
+            "/nonexistent/swarm.key",
+        ),
+    ],
+    ids=["zenoh-secrets", "signing-key"],
+)
+def test_check_loads_the_credentials_a_run_would(
+    edit: object, expected: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A secrets or key file that does not load is refused by check, as run would refuse it."""
+    import yaml
+
+    document = yaml.safe_load(PAPER_MISSIONS[0].read_text())
+    document.setdefault("autopilot", {})
+    edit(document)
+    path = tmp_path / "credentials.yaml"
+    path.write_text(yaml.safe_dump(document))
+    assert main(["check", str(path)]) == 1
+    captured = capsys.readouterr()
+    assert expected in captured.err and "Traceback" not in captured.err
+    assert len(captured.err.strip().splitlines()) == 1
