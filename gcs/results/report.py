@@ -514,11 +514,9 @@ def _steady_peak(
 def _goal(run: Run, track: metrics.SwarmTrack, flight_end_s: float) -> dict[str, object] | None:
     if run.spec.goal_enu_m is None:
         return None
-    if run.epochs:
-        last = run.epochs[-1]
-        leader = last.leader_of_team[min(last.leader_of_team)]
-    else:
-        leader = track.sysids[0]
+    # The swarm leader of the last epoch that has one (a loss epoch that leaves no team has none).
+    leaders = next((e.leader_of_team for e in reversed(run.epochs) if e.leader_of_team), None)
+    leader = leaders[min(leaders)] if leaders else track.sysids[0]
     target = np.asarray(run.spec.goal_enu_m, dtype=float)
     at = metrics.position_at(track, leader, flight_end_s)
     path = track.pos_enu_m[track.row(leader)]
