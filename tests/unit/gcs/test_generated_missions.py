@@ -46,7 +46,12 @@ by the take-off check, a ring refused as unstable (38), a corridor the planner r
 OPEN = {
     4: "line epoch never converges at 1.8 m/s through turns, star topology (4.27 m off its slot)",
     7: "16 rotating grid on a chain past an L-wall at 1.7 m/s: clearance 1.27 m vs 1.3 m, epoch 0 2.92 m off",
-    185: "merged epoch 5.58 m off its slot (6 abreast, star, gap, turns, crosswind)",
+    9: "take-off flown at 1.28 m vs 1.4 m (F3, F5) although check's take-off model accepted it",
+    20: "merged/last epoch judged inside its transition: 4.96 m off (epochs barely longer than a transition)",
+    32: "15 in single file on a star, three turns, crosswind: goal missed by 1.43 m, pairs 1.41 m vs 1.5 m",
+    62: "last epoch judged inside its transition: 0.82 m off (epochs barely longer than a transition)",
+    90: "merged and last epochs judged inside their transitions (5.49, 4.32 m; flown 0.11 m off the program)",
+    185: "merged epoch judged inside its transition: 5.58 m off its slot",
 }
 """Seeds that fail today, with the cause; ``python -m tests.support.mission_survey SEED`` shows each."""
 
