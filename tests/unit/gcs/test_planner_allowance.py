@@ -42,11 +42,12 @@ def test_every_plan_keeps_the_margin_plus_the_tracking_allowance(path: Path) -> 
     assert bare.min_clearance_m < mission.safety.obstacle_margin_m + TRACKING_ALLOWANCE_M
 
 
-@pytest.mark.parametrize("allowance_m", [SEPARATION_ALLOWANCE_M, 0.3])
-def test_pairs_that_move_keep_the_separation_plus_its_allowance(allowance_m: float) -> None:
+def test_pairs_that_move_keep_the_separation_plus_its_allowance() -> None:
     """A transition, a file turning a corner, a split: pairs whose relative position changes are
     flown less exactly (a user's split planned at 1.64 m flew 1.34 m against 1.5 m), so the plan
-    keeps them the allowance above the minimum; rigid pairs keep the minimum alone."""
+    keeps them the allowance above the minimum; rigid pairs keep the minimum alone. At twice the
+    mission's allowance, so that it changes this plan (its moving pairs are 1.71 m apart)."""
+    allowance_m = 0.3
     path = ROOT / "tests/scenarios/missions/grid16-split.yaml"
     mission = load_mission(path)
     config = planner_config_from_mission(mission)
