@@ -10,7 +10,7 @@ the file, no traceback, no run directory.
 
 The seeds (:data:`SEEDS`, with what each flies and the wall time of its test measured at a load
 average of 5 on two shared cores) cover formation switches past obstacles on sparse graphs, a
-rotating formation, crosswind, parked starts and a refused mistake: 124 s together (a fifth, seed
+rotating formation, crosswind, parked starts and a refused mistake: 124-126 s together (two runs) (a fifth, seed
 34, a line of 3 past a polygon, took 48 s and was left out for the 150 s budget).
 """
 
@@ -31,10 +31,10 @@ from tests.support.mission_generator import generate_mission
 pytestmark = [pytest.mark.scenario, pytest.mark.integration]
 
 SEEDS = {
-    13: "15 custom, star, turbulence, two followers on each other's slot: refused (take-off), 9 s",
-    49: "3 in a V, star, three legs with turns and climbs, crosswind, parked: 49 s flown in 43 s",
-    147: "3 custom rotating with the path, nearest-2, L-wall, crosswind: custom-line-custom, 30 s",
-    277: "4 in a grid on a chain, polygon, crosswind: grid -> line -> grid, 62 s flown in 42 s",
+    13: "15 custom, star, turbulence, two followers on each other's slot: refused (take-off), 5-9 s",
+    49: "3 in a V, star, three legs with turns and climbs, crosswind, parked: 49 s flown, 28-43 s",
+    147: "3 custom rotating with the path, nearest-2, L-wall, crosswind: custom-line-custom, 30-52 s",
+    277: "4 in a grid on a chain, polygon, crosswind: grid -> line -> grid, 62 s flown, 37-42 s",
 }
 """Seed: what its mission is and what it costs."""
 
