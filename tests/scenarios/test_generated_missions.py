@@ -10,8 +10,9 @@ the file, no traceback, no run directory.
 
 The seeds (:data:`SEEDS`, with what each flies and the wall time of its test measured at a load
 average of 5 on two shared cores) cover formation switches past obstacles on sparse graphs, a
-rotating formation, crosswind, parked starts and a refused mistake: 124-126 s together (two runs) (a fifth, seed
-34, a line of 3 past a polygon, took 48 s and was left out for the 150 s budget).
+rotating formation, crosswind, parked starts and a refused mistake: 124-126 s together in two
+runs (a fifth, seed 34, a line of 3 past a polygon, took 48 s and was left out for the 150 s
+budget).
 """
 
 from __future__ import annotations
