@@ -18,8 +18,8 @@ Definitions:
   never stay below the threshold that long. A later excursion (a gust, a corner) does not move the
   convergence time (one late excursion used to put it at 87.9 s): it shows in the steady peak.
 * Steady-state RMS and peak: over all followers and samples from convergence to the segment's
-  end; for a segment that never converged, over its second half (:func:`steady_window`), so that
-  a formation that never met the threshold still gets its figures.
+  end; for a segment that never converged, over its second half once its transition is over
+  (:func:`steady_window`), so that a formation that never met the threshold still gets its figures.
 * Disturbance window ``[t0, t1]``: the peak error from ``t0`` until recovery (or the window's end
   if it never recovers), and the recovery time: when, after ``t1``, the largest error is back
   below the threshold for good, minus ``t1`` (0 if it never left).
@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs.core.planner_config import PlannerConfig
 from protocols.geometry import distance_to_obstacles, point_segment_distance
 from protocols.world import Obstacle
 
@@ -305,9 +306,15 @@ def _settled_from(
 
 def steady_window(start_s: float, end_s: float, converged_at_s: float | None) -> tuple[float, float]:
     """The ``[from, end)`` span whose errors are the steady figures: from convergence, or, for a
-    segment that never converged, its second half (long enough to be past a switch's transition
-    in a segment that lasts, and still a figure where the threshold was never met)."""
-    return (converged_at_s if converged_at_s is not None else 0.5 * (start_s + end_s), end_s)
+    segment that never converged, its second half once the segment's transition is over (the slots
+    move for the planner's transition time after a switch: an 8 s epoch's second half began 1 s
+    before its slots settled and was judged 5.5 m off while it flew 0.1 m from them), or its
+    second half alone when the segment is no longer than its transition."""
+    if converged_at_s is not None:
+        return (converged_at_s, end_s)
+    settled_s = start_s + PlannerConfig.transition_time_s
+    half_s = 0.5 * (start_s + end_s)
+    return (max(half_s, settled_s) if settled_s < end_s else half_s, end_s)
 
 
 def steady_state(errors: FormationErrors, windows: Sequence[tuple[float, float]]) -> SteadyState | None:

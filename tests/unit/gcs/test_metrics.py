@@ -345,3 +345,18 @@ def test_slots_before_their_track_are_the_epochs_own_offsets() -> None:
     slots = epoch.offsets_at(2, np.array([5.0, 12.8, 19.0, 19.1, 30.0]))
     np.testing.assert_array_equal(slots[:2], [[-4.0, 0.0, 0.0]] * 2)
     np.testing.assert_array_equal(slots[2:], [[0.0, -4.0, 0.0]] * 3)
+
+
+@pytest.mark.parametrize(
+    ("start", "end", "converged", "expected"),
+    [
+        (10.0, 30.0, 13.0, (13.0, 30.0)),  # from convergence
+        (10.0, 30.0, None, (20.0, 30.0)),  # a long segment: its second half, past the transition
+        (10.0, 18.0, None, (15.0, 18.0)),  # second half would start inside the 5 s transition
+        (10.0, 14.0, None, (12.0, 14.0)),  # no longer than its transition: its second half
+    ],
+)
+def test_steady_window_starts_after_the_transition(
+    start: float, end: float, converged: float | None, expected: tuple[float, float]
+) -> None:
+    assert metrics.steady_window(start, end, converged) == expected
