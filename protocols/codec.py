@@ -1,4 +1,6 @@
-"""Binary payloads of the neighbour channel: a neighbour's state every step, and formation epochs.
+"""Binary payloads of the neighbour channel: a neighbour's state every step, formation epochs,
+standing positions, and (for agents the supervisor did not start) each agent's closing report and
+the supervisor's land request.
 
 Every payload starts with two bytes, the codec version (:data:`VERSION`) and the message type
 (:class:`MessageType`), so that a receiver can reject what it does not understand instead of
@@ -56,6 +58,8 @@ class MessageType(IntEnum):
     STATE = 1
     EPOCH = 2
     STAND = 3
+    REPORT = 4
+    LAND = 5
 
 
 class Role(IntEnum):
@@ -411,14 +415,15 @@ def encode_epoch(epoch: FormationEpoch) -> bytes:
 class _Reader:
     """Reads consecutive fields of a payload, raising CodecError when it runs short."""
 
-    def __init__(self, payload: bytes, offset: int) -> None:
+    def __init__(self, payload: bytes, offset: int, kind: str = "epoch") -> None:
         self._payload = payload
         self._offset = offset
+        self._kind = kind
 
     def take(self, layout: struct.Struct, what: str) -> tuple:
         end = self._offset + layout.size
         if end > len(self._payload):
-            raise CodecError(f"epoch payload of {len(self._payload)} bytes ends inside {what}")
+            raise CodecError(f"{self._kind} payload of {len(self._payload)} bytes ends inside {what}")
         values = layout.unpack_from(self._payload, self._offset)
         self._offset = end
         return values
@@ -427,7 +432,7 @@ class _Reader:
         (length,) = self.take(length_layout, f"the length of {what}")
         end = self._offset + length
         if end > len(self._payload):
-            raise CodecError(f"epoch payload of {len(self._payload)} bytes ends inside {what}")
+            raise CodecError(f"{self._kind} payload of {len(self._payload)} bytes ends inside {what}")
         data = self._payload[self._offset : end]
         self._offset = end
         try:
@@ -438,7 +443,7 @@ class _Reader:
     def finish(self) -> None:
         if self._offset != len(self._payload):
             raise CodecError(
-                f"epoch payload is {len(self._payload)} bytes, {len(self._payload) - self._offset} "
+                f"{self._kind} payload is {len(self._payload)} bytes, {len(self._payload) - self._offset} "
                 "more than its sections hold"
             )
 
@@ -538,3 +543,110 @@ def decode_stand(payload: bytes) -> StandingPosition:
             f"a standing position has {_STAND_BODY.size} bytes after the header, not {len(body)}"
         )
     return StandingPosition(*_STAND_BODY.unpack(body))
+
+
+_REPORT_FIXED = struct.Struct("<BBBQ")  # sysid u8, flags u8, lost count u8, hold_t_us u64
+_REPORT_LANDED, _REPORT_DETECTED, _REPORT_HOLD = 1, 2, 4
+
+
+@dataclass(frozen=True)
+class AgentReport:
+    """How one vehicle's agent ended, as it tells a supervisor that did not start it.
+
+    Either an outcome (``status`` and the fields of ``gcs.agents.agent.AgentOutcome``) or, with
+    ``status`` empty, the ``error`` that ended it without one (a preflight failure).
+
+    Attributes:
+        sysid: the vehicle.
+        status: the outcome's status (at most 255 bytes of UTF-8), empty for an error.
+        reason: the outcome's sentence (at most 65535 bytes).
+        lost: system ids the agent found silent (at most 255).
+        landed: the vehicle was seen disarmed at the end.
+        hold_t_us: the step the vehicle began to hold at, or None.
+        detected: this vehicle's own detection caused the hold.
+        error: why the agent ended without an outcome (at most 65535 bytes).
+        tlog: where the agent wrote the vehicle's tlog, a path on the agent's host (empty: none).
+    """
+
+    sysid: int
+    status: str = ""
+    reason: str = ""
+    lost: tuple[int, ...] = ()
+    landed: bool = False
+    hold_t_us: int | None = None
+    detected: bool = False
+    error: str = ""
+    tlog: str = ""
+
+    def __post_init__(self) -> None:
+        _sysid("sysid", self.sysid)
+        _text("status", self.status, MAX_U8)
+        for name in ("reason", "error", "tlog"):
+            _text(name, getattr(self, name), MAX_U16)
+        lost = tuple(_sysid(f"lost[{n}]", s) for n, s in enumerate(self.lost))
+        _uint("number of lost vehicles", len(lost), MAX_U8)
+        object.__setattr__(self, "lost", lost)
+        if self.hold_t_us is not None:
+            _uint("hold_t_us", self.hold_t_us, MAX_U64)
+        if not self.status and not self.error:
+            raise CodecError("a report holds an outcome (status) or an error; this one has neither")
+
+
+def encode_report(report: AgentReport) -> bytes:
+    """The payload of an agent's report."""
+    flags = (
+        (_REPORT_LANDED if report.landed else 0)
+        | (_REPORT_DETECTED if report.detected else 0)
+        | (_REPORT_HOLD if report.hold_t_us is not None else 0)
+    )
+    parts = [
+        _HEADER.pack(VERSION, MessageType.REPORT),
+        _REPORT_FIXED.pack(report.sysid, flags, len(report.lost), report.hold_t_us or 0),
+        bytes(report.lost),
+    ]
+    for layout, name in ((_U8, "status"), (_U16, "reason"), (_U16, "error"), (_U16, "tlog")):
+        data = getattr(report, name).encode("utf-8")
+        parts += [layout.pack(len(data)), data]
+    return b"".join(parts)
+
+
+def decode_report(payload: bytes) -> AgentReport:
+    """Decode an agent's report (raises :class:`CodecError` on anything malformed)."""
+    payload = bytes(payload)
+    _check_header(payload, MessageType.REPORT)
+    reader = _Reader(payload, _HEADER.size, "report")
+    sysid, flags, count, hold_t_us = reader.take(_REPORT_FIXED, "the fixed fields")
+    if flags & ~(_REPORT_LANDED | _REPORT_DETECTED | _REPORT_HOLD):
+        raise CodecError(f"report flags {flags:#04x} hold unknown bits")
+    lost = tuple(reader.take(_U8, "the lost vehicles")[0] for _ in range(count))
+    status = reader.text(_U8, "the status")
+    reason = reader.text(_U16, "the reason")
+    error = reader.text(_U16, "the error")
+    tlog = reader.text(_U16, "the tlog path")
+    reader.finish()
+    return AgentReport(
+        sysid,
+        status,
+        reason,
+        lost,
+        bool(flags & _REPORT_LANDED),
+        hold_t_us if flags & _REPORT_HOLD else None,
+        bool(flags & _REPORT_DETECTED),
+        error,
+        tlog,
+    )
+
+
+def encode_land_request(reason: str) -> bytes:
+    """The payload of the supervisor's request that every agent land now, with why (for the logs)."""
+    return _HEADER.pack(VERSION, MessageType.LAND) + _text("reason", reason, MAX_U16)
+
+
+def decode_land_request(payload: bytes) -> str:
+    """The reason of a land request (raises :class:`CodecError` on anything malformed)."""
+    payload = bytes(payload)
+    _check_header(payload, MessageType.LAND)
+    try:
+        return payload[_HEADER.size :].decode("utf-8")
+    except UnicodeDecodeError:
+        raise CodecError("the land request's reason is not valid UTF-8") from None

@@ -4,7 +4,11 @@ Layout, for a swarm id ``S`` and a MAVLink system id ``N`` (1..255):
 
 * ``swarm/S/v/N/state``: the neighbour state that vehicle ``N`` publishes every control step;
 * ``swarm/S/formation``: formation-epoch announcements (topology switches);
-* ``swarm/S/alive/N``: the liveliness token that says vehicle ``N``'s agent is running.
+* ``swarm/S/alive/N``: the liveliness token that says vehicle ``N``'s agent is running;
+* ``swarm/S/v/N/report``: how vehicle ``N``'s agent ended (its outcome, or its preflight error),
+  published once by an agent the supervisor did not start (``--agents external``);
+* ``swarm/S/land``: the supervisor's request that every agent land now (Ctrl-C, the time limit,
+  an abort), for agents the supervisor cannot signal itself.
 
 The swarm id comes from the mission file, so a bad one is a :class:`~protocols.errors.UserError`.
 zenoh gives ``/`` (chunk separator), ``*`` and ``$`` (wildcards), ``#`` and ``?`` (selector
@@ -85,6 +89,21 @@ def liveliness_selector(swarm: str) -> str:
     return f"{ROOT}/{validate_swarm_id(swarm)}/alive/*"
 
 
+def report_key(swarm: str, sysid: int) -> str:
+    """Key on which vehicle ``sysid``'s agent publishes how it ended."""
+    return f"{ROOT}/{validate_swarm_id(swarm)}/v/{validate_sysid(sysid)}/report"
+
+
+def report_selector(swarm: str) -> str:
+    """Key expression matching every vehicle's report in ``swarm``."""
+    return f"{ROOT}/{validate_swarm_id(swarm)}/v/*/report"
+
+
+def land_key(swarm: str) -> str:
+    """Key on which the supervisor asks every agent of ``swarm`` to land now."""
+    return f"{ROOT}/{validate_swarm_id(swarm)}/land"
+
+
 def _sysid_chunk(key: str, swarm: str, prefix: tuple[str, ...], suffix: tuple[str, ...]) -> int | None:
     chunks = key.split("/")
     head = (ROOT, swarm, *prefix)
@@ -107,3 +126,8 @@ def sysid_from_state_key(swarm: str, key: str) -> int | None:
 def sysid_from_liveliness_key(swarm: str, key: str) -> int | None:
     """The system id in a liveliness key of ``swarm``, or None when ``key`` is not one."""
     return _sysid_chunk(key, swarm, ("alive",), ())
+
+
+def sysid_from_report_key(swarm: str, key: str) -> int | None:
+    """The system id in a report key of ``swarm``, or None when ``key`` is not one."""
+    return _sysid_chunk(key, swarm, ("v",), ("report",))

@@ -64,14 +64,19 @@ import zenoh
 from gcs.agents.zenoh_security import ChannelSecurity, security_settings, session_endpoints
 from protocols import keys
 from protocols.codec import (
+    AgentReport,
     CodecError,
     FormationEpoch,
     NeighbourState,
     StandingPosition,
     decode_epoch,
+    decode_land_request,
+    decode_report,
     decode_stand,
     decode_state,
     encode_epoch,
+    encode_land_request,
+    encode_report,
     encode_stand,
     encode_state,
 )
@@ -884,3 +889,147 @@ def _release(waiters: list[Callable[[], None]]) -> None:
     """Wake ``waiters`` (outside the store lock, so that they find it free)."""
     for wake in waiters:
         wake()
+
+
+class ReportChannel:
+    """The closing words between agents and a supervisor that did not start them (``--agents external``).
+
+    The supervisor cannot read such agents' stdout or signal their processes, so over the swarm's
+    zenoh session (the same one as its observer's, or the agents' shared one: the pool joins it)
+    each agent publishes its :class:`~protocols.codec.AgentReport` once when it ends
+    (:func:`protocols.keys.report_key`), and the supervisor publishes a land request
+    (:func:`protocols.keys.land_key`) when the swarm must land now. The supervisor's side also
+    follows the agents' liveliness tokens (who appeared, who left), without a token of its own.
+
+    Args:
+        swarm: the swarm id.
+        config: how to join the zenoh network (the channels' configuration).
+        on_land: the agents' side: called with the reason of every land request received.
+        supervise: the supervisor's side: receive reports and follow presence.
+
+    Raises:
+        UserError: zenoh could not open a session with the given endpoints.
+    """
+
+    def __init__(
+        self,
+        swarm: str,
+        config: ChannelConfig,
+        *,
+        on_land: Callable[[str], None] | None = None,
+        supervise: bool = False,
+    ) -> None:
+        self._swarm = keys.validate_swarm_id(swarm)
+        self._config = config
+        self._lock = threading.Lock()
+        self._reports: dict[int, AgentReport] = {}
+        self._appeared: set[int] = set()
+        self._alive: set[int] = set()
+        self._on_land = on_land
+        self._declared: list[Any] = []
+        self._closed = False
+        try:
+            self._session = _POOL.acquire(config)
+        except zenoh.ZError as error:
+            raise UserError(
+                f"The report channel could not open a zenoh session (listen {list(config.listen)}, "
+                f"connect {list(config.connect)}): {error}"
+            ) from None
+        try:
+            if on_land is not None:
+                self._declared.append(
+                    self._session.declare_subscriber(keys.land_key(swarm), self._on_land_request)
+                )
+            if supervise:
+                self._declared.append(
+                    self._session.declare_subscriber(keys.report_selector(swarm), self._on_report)
+                )
+                self._declared.append(
+                    self._session.liveliness().declare_subscriber(
+                        keys.liveliness_selector(swarm), self._on_presence, history=True
+                    )
+                )
+        except BaseException:
+            self.close()
+            raise
+
+    def publish_report(self, report: AgentReport) -> None:
+        """Tell the supervisor how this vehicle's agent ended."""
+        self._session.put(
+            keys.report_key(self._swarm, report.sysid),
+            encode_report(report),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+
+    def request_land(self, reason: str) -> None:
+        """Ask every agent of the swarm to land now."""
+        self._session.put(
+            keys.land_key(self._swarm),
+            encode_land_request(reason),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+
+    def reports(self) -> dict[int, AgentReport]:
+        """Every report received so far, by system id."""
+        with self._lock:
+            return dict(self._reports)
+
+    def appeared(self) -> frozenset[int]:
+        """System ids whose agents have declared their liveliness token (present now or not)."""
+        with self._lock:
+            return frozenset(self._appeared)
+
+    def alive(self) -> frozenset[int]:
+        """System ids whose agents are present now."""
+        with self._lock:
+            return frozenset(self._alive)
+
+    def _on_report(self, sample: zenoh.Sample) -> None:
+        sysid = keys.sysid_from_report_key(self._swarm, str(sample.key_expr))
+        try:
+            report = decode_report(sample.payload.to_bytes())
+        except CodecError as error:
+            _LOG.warning("a malformed agent report on %s was dropped: %s", sample.key_expr, error)
+            return
+        if sysid is None or report.sysid != sysid:
+            _LOG.warning("an agent report on %s names vehicle %s: dropped", sample.key_expr, report.sysid)
+            return
+        with self._lock:
+            self._reports.setdefault(sysid, report)
+
+    def _on_land_request(self, sample: zenoh.Sample) -> None:
+        try:
+            reason = decode_land_request(sample.payload.to_bytes())
+        except CodecError as error:
+            _LOG.warning("a malformed land request was dropped: %s", error)
+            return
+        assert self._on_land is not None
+        self._on_land(reason)
+
+    def _on_presence(self, sample: zenoh.Sample) -> None:
+        sysid = keys.sysid_from_liveliness_key(self._swarm, str(sample.key_expr))
+        if sysid is None or sysid == GCS_SYSTEM_ID:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._appeared.add(sysid)
+                self._alive.add(sysid)
+            else:
+                self._alive.discard(sysid)
+
+    def close(self) -> None:
+        """Undeclare the subscriptions and give the session back (safe twice, never raises)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        for entity in reversed(self._declared):
+            with contextlib.suppress(zenoh.ZError):
+                entity.undeclare()
+        _POOL.release(self._config)
+
+    def __enter__(self) -> ReportChannel:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()

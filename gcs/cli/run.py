@@ -1,6 +1,7 @@
 """``swarm-gcs run MISSION`` (fly a mission, judge it from the logs) and ``swarm-gcs agent`` (the
 agents of one or more vehicles as threads of their own process, as the run starts them with
-``--agents processes`` or ``--agents groups[:K]``; see :mod:`gcs.agents.runner`)."""
+``--agents processes`` or ``--agents groups[:K]``, or as someone starts them elsewhere for a run
+with ``--agents external``; see :mod:`gcs.agents.runner`)."""
 
 from __future__ import annotations
 
@@ -40,9 +41,11 @@ def register(subparsers: Any) -> None:
     run.add_argument(
         "--agents",
         default="threads",
-        metavar="threads|processes|groups[:K]",
+        metavar="threads|processes|groups[:K]|external",
         help="run the per-vehicle agents as threads of this process (default), as one process "
-        "each, or in K processes of contiguous system ids (default K: the CPU count)",
+        "each, or in K processes of contiguous system ids (default K: the CPU count); external: "
+        "start none and wait for 'swarm-gcs agent' processes started elsewhere to join the "
+        "mission's zenoh endpoint (docker/README.md)",
     )
     run.add_argument(
         "--mavlink-out",
@@ -64,7 +67,9 @@ def register(subparsers: Any) -> None:
         help="run vehicles' agents (their links and neighbour channels)",
         description="Run the agents of one or more vehicles of a mission, as threads of this "
         "process on one zenoh session; prints each vehicle's outcome as one JSON line when its "
-        "agent ends. Exit status 0 when all landed, 1 when one did not, 2 when one failed preflight.",
+        "agent ends, and publishes it on the zenoh channel for a supervisor that runs with "
+        "--agents external (which may also ask it to land). Exit status 0 when all landed, 1 when "
+        "one did not, 2 when one failed preflight.",
     )
     agent.add_argument("mission", type=Path, help="mission file (YAML or JSON)")
     agent.add_argument(
@@ -82,7 +87,12 @@ def register(subparsers: Any) -> None:
         help="pymavlink connection string, once per --vehicle in the same order (default: the "
         "mission's; for sitl vehicles the conventional TCP port 5760 + 10·i)",
     )
-    agent.add_argument("--out", type=Path, help="directory for the vehicles' tlogs")
+    agent.add_argument(
+        "--out",
+        type=Path,
+        help="directory for the vehicles' tlogs (for --agents external: the run directory, or a "
+        "directory the supervisor sees at the same path, from which it moves them into the run's)",
+    )
     agent.add_argument(
         "--zenoh-connect",
         action="append",
@@ -139,12 +149,16 @@ def agent_command(args: argparse.Namespace) -> int:
 
     Each vehicle's line is printed as soon as its agent ends (the supervisor reads them as they
     come): its outcome, or ``{"sysid": S, "error": "..."}`` when it failed preflight (also written
-    to stderr).
+    to stderr). The same is published as the vehicle's :class:`protocols.codec.AgentReport` (with
+    where its tlog is) for a supervisor that did not start this process, whose land requests stop
+    the agents as SIGINT does.
     """
     from gcs.agents.agent import AgentSettings
-    from gcs.agents.neighbours import ChannelConfig
+    from gcs.agents.neighbours import ChannelConfig, ReportChannel
     from gcs.agents.runner import ThreadAgents
     from gcs.agents.zenoh_security import mission_security
+    from gcs.results.logs import tlog_path
+    from protocols.codec import AgentReport
     from protocols.mission import load_mission
     from protocols.mission_models import SITL
 
@@ -179,23 +193,28 @@ def agent_command(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
-    agents = ThreadAgents(mission, settings, stop)
-    agents.start()
-    reported: set[int] = set()
-    while True:
-        ended = agents.done()
-        lines = [dataclasses.asdict(o) for o in agents.outcomes().values()] + [
-            {"sysid": sysid, "error": error} for sysid, error in agents.failed().items()
-        ]
-        for line in lines:
-            if line["sysid"] not in reported:
-                reported.add(line["sysid"])
-                print(json.dumps(line), flush=True)
-                if "error" in line:
-                    print(f"swarm-gcs agent: error: {line['error']}", file=sys.stderr, flush=True)
-        if ended:
-            break
-        agents.join(_REPORT_POLL_S)
+    with ReportChannel(mission.swarm, channel, on_land=lambda _reason: stop.set()) as reports:
+        agents = ThreadAgents(mission, settings, stop)
+        agents.start()
+        reported: set[int] = set()
+        while True:
+            ended = agents.done()
+            lines = [dataclasses.asdict(o) for o in agents.outcomes().values()] + [
+                {"sysid": sysid, "error": error} for sysid, error in agents.failed().items()
+            ]
+            for line in lines:
+                if line["sysid"] not in reported:
+                    reported.add(line["sysid"])
+                    print(json.dumps(line), flush=True)
+                    if "error" in line:
+                        print(f"swarm-gcs agent: error: {line['error']}", file=sys.stderr, flush=True)
+                    tlog = str(tlog_path(args.out, line["sysid"]).resolve()) if args.out else ""
+                    reports.publish_report(
+                        AgentReport(**{**line, "lost": tuple(line.get("lost", ()))}, tlog=tlog)
+                    )
+            if ended:
+                break
+            agents.join(_REPORT_POLL_S)
     if agents.failed():
         return 2
     return 0 if all(o.status == "landed" for o in agents.outcomes().values()) else 1

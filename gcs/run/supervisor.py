@@ -123,8 +123,9 @@ class Supervisor:
     Args:
         mission_path: the mission file (validated before anything starts).
         out_dir: the run directory; default the mission's ``outputs.directory``.
-        agents: ``"threads"`` (one process), ``"processes"`` (one ``swarm-gcs agent`` each) or
-            ``"groups[:K]"`` (K ``swarm-gcs agent`` processes of contiguous system ids); see
+        agents: ``"threads"`` (one process), ``"processes"`` (one ``swarm-gcs agent`` each),
+            ``"groups[:K]"`` (K ``swarm-gcs agent`` processes of contiguous system ids) or
+            ``"external"`` (none: agents started elsewhere join the mission's zenoh endpoint); see
             :class:`gcs.agents.runner.AgentsMode`.
         progress: where to write the live progress line (None: nowhere).
         on_progress: called with the simulated time (s) at every progress tick (tests inject faults).
@@ -151,6 +152,7 @@ class Supervisor:
         self.sysids = self.mission.system_ids()
         self.out_dir = Path(out_dir if out_dir is not None else self.mission.outputs.directory)
         self.agents_mode = AgentsMode.parse(agents)
+        self.agents_mode.check(self.mission)
         self.progress = progress
         self.on_progress = on_progress
         self.stop = threading.Event()

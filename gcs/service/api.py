@@ -48,7 +48,7 @@ class MissionSource(BaseModel):
 class StartRequest(MissionSource):
     """A run to start: the mission, and the ``swarm-gcs run`` options."""
 
-    agents: str = Field("threads", description="threads | processes | groups[:K]")
+    agents: str = Field("threads", description="threads | processes | groups[:K] | external")
     mavlink_out: list[str] = Field(
         default_factory=list, description="pymavlink outputs to forward the telemetry to", examples=[[]]
     )

@@ -37,7 +37,8 @@ class RunOptions:
     """How to fly a run (the ``swarm-gcs run`` options the service offers).
 
     Attributes:
-        agents: ``threads``, ``processes`` or ``groups[:K]`` (:class:`gcs.agents.runner.AgentsMode`).
+        agents: ``threads``, ``processes``, ``groups[:K]`` or ``external``
+            (:class:`gcs.agents.runner.AgentsMode`).
         mavlink_out: pymavlink outputs to forward the telemetry to (:mod:`gcs.run.forwarding`).
         mavlink_commands: pass what the forwarded tools send a vehicle on to it.
     """

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import urllib.error
@@ -118,3 +119,21 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     running = start_service(tmp_path_factory.mktemp("service-runs"))
     yield running
     stop_service(running)
+
+
+def free_port_block(count: int) -> int:
+    """A TCP base port P with P, P + 10, ... free on loopback now (the SITL's convention)."""
+    for _ in range(50):
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            base = probe.getsockname()[1]
+        if base + 10 * count > 65000:
+            continue
+        try:
+            for i in range(count):
+                with socket.socket() as other:
+                    other.bind(("127.0.0.1", base + 10 * i))
+        except OSError:
+            continue
+        return base
+    raise AssertionError("no free block of ports")

@@ -6,7 +6,6 @@ service's API to a good end."""
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +15,7 @@ import yaml
 
 from protocols.mission import Mission
 from protocols.world import World
-from tests.integration.service.conftest import start_service, stop_service
+from tests.integration.service.conftest import free_port_block, start_service, stop_service
 
 pytestmark = pytest.mark.integration
 
@@ -59,27 +58,9 @@ def test_the_sitl_container_world_is_the_missions() -> None:
     assert world == Mission.model_validate(document).world()
 
 
-def _free_port_block(count: int) -> int:
-    """A TCP base port P with P, P + 10, ... free on loopback now (the SITL's convention)."""
-    for _ in range(50):
-        with socket.socket() as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = probe.getsockname()[1]
-        if base + 10 * count > 65000:
-            continue
-        try:
-            for i in range(count):
-                with socket.socket() as other:
-                    other.bind(("127.0.0.1", base + 10 * i))
-        except OSError:
-            continue
-        return base
-    raise AssertionError("no free block of ports")
-
-
 def test_the_entry_commands_fly_the_compose_mission(tmp_path: Path) -> None:
     sitl_argv = _on_this_machine(COMPOSE["services"]["sitl"]["command"])
-    base = _free_port_block(4)
+    base = free_port_block(4)
     sitl_argv[sitl_argv.index("--bind") + 1] = "127.0.0.1"
     sitl_argv[sitl_argv.index("--tcp-base-port") + 1] = str(base)
     sitl = subprocess.Popen([sys.executable, "-m", "gcs.cli", *sitl_argv], stdout=subprocess.PIPE, text=True)
