@@ -1,9 +1,17 @@
-# The built-in SITL and the ground-control service as two containers on the compose network: the
-# service flies docker/missions/compose-diamond.yaml, whose vehicles are the SITL container's
-# (tcp:sitl:5760 + 10*i). Commands: docker/README.md. The service's page is on the host at
-# http://127.0.0.1:8470/ (its control token: SWARM_GCS_TOKEN, or the one it prints: `docker compose
-# logs gcs`).
+# The built-in SITL, the ground-control service and the agents as four containers on the compose
+# network, the "agents on other machines" shape: the service flies docker/missions/compose-diamond.yaml
+# with agents "external" (it starts none), whose vehicles are the SITL container's
+# (tcp:sitl:5760 + 10*i); agents-a flies vehicles 1 and 2, agents-b 3 and 4, each connected over
+# zenoh to the service's endpoint (tls/gcs:7447). The channel crosses containers, so it is TLS with
+# the swarm's own CA (docs/SECURITY.md): make docker/secrets/ first (docker/make-secrets.sh); without
+# secrets the channel would listen on loopback only and the agents could not join. Commands:
+# docker/README.md. The service's page is on the host at http://127.0.0.1:8470/ (its control token:
+# SWARM_GCS_TOKEN, or the one it prints: `docker compose logs gcs`).
 name: swarm-gcs
+x-agents: &agents
+  image: swarm-gcs:local
+  depends_on: [sitl, gcs]
+  volumes: ["runs:/runs", "./secrets:/secrets:ro"]
 services:
   sitl:
     build:
@@ -22,6 +30,18 @@ services:
     environment:
       SWARM_GCS_TOKEN: ${SWARM_GCS_TOKEN:-}
     ports: ["127.0.0.1:8470:8470"]
-    volumes: ["runs:/runs"]
+    volumes: ["runs:/runs", "./secrets:/secrets:ro"]
+  # Each waits (up to an hour) for a run of compose-diamond.yaml started with agents "external",
+  # flies it, reports to the service and exits; its tlogs go to the shared volume, from which the
+  # service moves them into the run's directory. `docker compose up agents-a agents-b` again for
+  # the next run.
+  agents-a:
+    <<: *agents
+    command: ["agent", "/opt/swarm-gcs/docker/missions/compose-diamond.yaml", "--vehicle", "1", "--vehicle", "2",
+              "--zenoh-connect", "tls/gcs:7447", "--out", "/runs/agents-a", "--preflight-timeout", "3600"]
+  agents-b:
+    <<: *agents
+    command: ["agent", "/opt/swarm-gcs/docker/missions/compose-diamond.yaml", "--vehicle", "3", "--vehicle", "4",
+              "--zenoh-connect", "tls/gcs:7447", "--out", "/runs/agents-b", "--preflight-timeout", "3600"]
 volumes:
   runs: {}

@@ -2,6 +2,9 @@
 # SITL container (its vehicles at tcp:sitl:5760 + 10*i, ArduPilot's convention). The SITL container
 # reads the same world from compose-world.json (tests/integration/service/test_docker.py checks
 # that the two agree).
+# The agents may run in containers of their own (compose.yaml's agents-a and agents-b, the run
+# started with agents "external"): the channel crosses containers, so it is TLS with the secrets
+# docker/make-secrets.sh makes, mounted at /secrets.
 # The model is the built-in SITL's quadrotor (sitl/core/params.py), given as for any attached vehicle.
 swarm: compose-diamond
 vehicles:
@@ -54,4 +57,7 @@ timing: {physics_step_us: 2000, control_period_us: 20000, clock: lockstep, seed:
   time_limit_s: 40}
 outputs: {directory: /runs/compose-diamond, plots: true}
 autopilot: {kind: builtin_sitl}
+zenoh:
+  listen: [tls/0.0.0.0:7447]
+  secrets: /secrets/swarm.yaml
 vehicle_model: {mass_kg: 0.26, max_thrust_n: 7.74}
