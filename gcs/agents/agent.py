@@ -725,7 +725,7 @@ class Agent:
 
     def own_silence_us(self, t_us: int) -> int | None:
         """How long the vehicle has sent no position by swarm time ``t_us`` (None: none yet)."""
-        return self.view.sample_age_us(t_us) if self.view is not None else None
+        return self.view.silence_us(t_us) if self.view is not None else None
 
     def check_neighbours_reached(self, channel: NeighbourChannel, t_us: int) -> None:
         """Check that every neighbour has published a state of step ``t_us`` or later.

@@ -163,6 +163,7 @@ class VehicleView:
         self.euler: Vector3 = (0.0, 0.0, 0.0)  # paper Euler angles
         self.stamp_ms: int | None = None  # newest LOCAL_POSITION_NED stamp (the vehicle's clock)
         self.sample_t_us: int | None = None  # its swarm time
+        self.arrival_us: int | None = None  # when it arrived, on the swarm clock (None: no clock)
         self.samples = 0  # LOCAL_POSITION_NED messages taken
         self._offset: Vector3 | None = None  # the vehicle's local frame origin in the mission frame
         self.ekf_origin: GeoPoint | None = None
@@ -242,6 +243,7 @@ class VehicleView:
             self.implausible = drop.reason
             return
         self._position_stamps.commit(stamp_ms, arrival_us)
+        self.arrival_us = arrival_us
         self.implausible = None
         self._local_pos = local
         self.pos_enu = pos
@@ -368,6 +370,16 @@ class VehicleView:
     def sample_age_us(self, t_us: int) -> int | None:
         """How old the newest position sample is at swarm time ``t_us`` (None: no sample yet)."""
         return None if self.sample_t_us is None else t_us - self.sample_t_us
+
+    def silence_us(self, t_us: int) -> int | None:
+        """How long before swarm time ``t_us`` the newest good position sample arrived (None: none
+        yet); its stamp's age without a clock. Arrival, not the stamp: an autopilot whose clock runs
+        slow (ArduPilot's SITL on a loaded host) sends on time while its mapped stamps fall behind
+        until the clock fit catches up, and was once taken for 0.41 s silent with no gap over 22 ms
+        in its log."""
+        if self.arrival_us is None:
+            return self.sample_age_us(t_us)
+        return t_us - self.arrival_us
 
     def reasons(self, *prefixes: str, since: int = 0, max_severity: int | None = None) -> list[str]:
         """The recent STATUSTEXTs numbered ``since`` or later that start with one of ``prefixes``
