@@ -63,6 +63,8 @@ class Epoch:
             leader's path, or following it in single file): sample times (T,) in seconds and each
             vehicle's offset at them (T, 3), linearly interpolated between samples and held at
             ``offsets_enu_m`` before the first; None when the slots are fixed.
+        settled_s: when its transition is over (an obstacle plan's, clocked by the leader's
+            travel), seconds; None: the planner's transition time after ``t_s``.
     """
 
     t_s: float
@@ -73,6 +75,7 @@ class Epoch:
     leader_of_team: Mapping[int, int]
     cause: str = ""
     offsets_track: tuple[FloatArray, Mapping[int, FloatArray]] | None = None
+    settled_s: float | None = None
 
     def offsets_at(self, sysid: int, t_s: FloatArray) -> FloatArray:
         """The slot offset of ``sysid`` at times ``t_s``, (len(t_s), 3), formation frame, metres."""
@@ -304,15 +307,19 @@ def _settled_from(
     return float(times[first[0]]) if first.size else None
 
 
-def steady_window(start_s: float, end_s: float, converged_at_s: float | None) -> tuple[float, float]:
+def steady_window(
+    start_s: float, end_s: float, converged_at_s: float | None, settled_s: float | None = None
+) -> tuple[float, float]:
     """The ``[from, end)`` span whose errors are the steady figures: from convergence, or, for a
     segment that never converged, its second half once the segment's transition is over (the slots
     move for the planner's transition time after a switch: an 8 s epoch's second half began 1 s
     before its slots settled and was judged 5.5 m off while it flew 0.1 m from them), or its
-    second half alone when the segment is no longer than its transition."""
+    second half alone when the segment is no longer than its transition. ``settled_s``: when the
+    transition is over (None: the planner's transition time after the start)."""
     if converged_at_s is not None:
         return (converged_at_s, end_s)
-    settled_s = start_s + PlannerConfig.transition_time_s
+    if settled_s is None:
+        settled_s = start_s + PlannerConfig.transition_time_s
     half_s = 0.5 * (start_s + end_s)
     return (max(half_s, settled_s) if settled_s < end_s else half_s, end_s)
 
@@ -341,6 +348,7 @@ def convergence(
     threshold_m: float = CONVERGENCE_THRESHOLD_M,
     *,
     search_from_s: float | None = None,
+    settled_s: float | None = None,
 ) -> Convergence:
     """Convergence time and steady-state error of the followers over ``[start_s, end_s)``.
 
@@ -348,13 +356,14 @@ def convergence(
         search_from_s: settling is searched from here on (default ``start_s``): e.g. the lift-off,
             since vehicles standing on their slots on the ground have not formed a flying formation.
             The convergence time is still counted from ``start_s``.
+        settled_s: when the segment's transition is over (see :func:`steady_window`).
 
     ``steady`` is over :func:`steady_window`: from convergence, else the segment's second half.
     """
     lo = start_s if search_from_s is None else max(start_s, search_from_s)
     window = (errors.t_s >= lo) & (errors.t_s < end_s)
     settled = _settled_from(errors.t_s[window], errors.worst_m()[window], threshold_m)
-    steady = steady_state(errors, [steady_window(start_s, end_s, settled)])
+    steady = steady_state(errors, [steady_window(start_s, end_s, settled, settled_s)])
     return Convergence(settled, None if settled is None else settled - start_s, steady)
 
 

@@ -264,6 +264,10 @@ class FlightProgram:
             *rotated_offsets(self._base_epoch(number).offsets_enu_m, heading.at(t_s), *heading.rate_at(t_s))
         )
 
+    def settled_t_us(self, number: int) -> int | None:
+        """When epoch ``number``'s transition is over (an obstacle plan's); None without a plan."""
+        return None if self.schedule is None else self.schedule.settled_t_us(number - self.first_epoch)
+
     def offsets_track(self, number: int, sample_us: int = 200_000) -> dict | None:
         """The slots of epoch ``number`` as they move once formed, for ``epochs.jsonl`` (or None)."""
         if self.schedule is not None:

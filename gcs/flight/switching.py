@@ -194,6 +194,16 @@ class PhaseSchedule:
             curvatures[sysid] = (float(curvature[0]), float(curvature[1]), 0.0)
         return MovingOffsets(offsets, rates, curvatures)
 
+    def settled_t_us(self, index: int) -> int:
+        """When epoch ``index``'s transition is over and its slots are the phase's own: the step
+        the leader's progress reaches the end of the transition (clocked by its travel, so a
+        leader slowed at a corner draws a transition out), never before the switch."""
+        settled_s = self.plan.phases[index].trigger_s_m + self.plan.transition_m
+        return max(
+            _arc_reached_us(self.plan, self.flight.start_t_us, self.arc_m, settled_s, self.period_us),
+            self.switch_t_us[index],
+        )
+
     def offsets_track(self, index: int, sample_us: int = 200_000) -> dict | None:
         """The moving slots of epoch ``index`` once formed, for ``epochs.jsonl`` (``gcs.results.report``).
 
@@ -203,11 +213,7 @@ class PhaseSchedule:
         phase = self.plan.phases[index]
         if all(frame == "enu" for frame in phase.offsets_frame.values()):
             return None
-        settled_s = phase.trigger_s_m + self.plan.transition_m
-        first = max(
-            _arc_reached_us(self.plan, self.flight.start_t_us, self.arc_m, settled_s, self.period_us),
-            self.switch_t_us[index],
-        )
+        first = self.settled_t_us(index)
         end = self.switch_t_us[index + 1] if index + 1 < len(self.switch_t_us) else self.flight.land_t_us
         times = range(first, max(end, first + 1), sample_us)
         samples = [self.offsets_at(index, t_us).offsets_m for t_us in times]

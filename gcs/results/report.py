@@ -280,6 +280,7 @@ def read_timeline(path: Path) -> tuple[tuple[metrics.Epoch, ...], tuple[tuple[fl
                         leader_of_team=_ints(record["leader_of_team"]),
                         cause=str(record.get("cause", "")),
                         offsets_track=_offsets_track(record.get("offsets_track")),
+                        settled_s=None if "settled_us" not in record else int(record["settled_us"]) / 1e6,
                     )
                 )
             elif "phase" in record:
@@ -386,7 +387,15 @@ def _epoch_entries(
         end = run.epochs[k + 1].t_s if k + 1 < len(run.epochs) else flight_end_s
         end = min(end, flight_end_s)
         search_from = liftoff_s if k == 0 else None
-        entries.append((epoch, end, metrics.convergence(errors, epoch.t_s, end, search_from_s=search_from)))
+        entries.append(
+            (
+                epoch,
+                end,
+                metrics.convergence(
+                    errors, epoch.t_s, end, search_from_s=search_from, settled_s=epoch.settled_s
+                ),
+            )
+        )
     return entries
 
 
@@ -407,7 +416,9 @@ def _reformed_peak(
     and the epoch it happened in."""
     worst: tuple[metrics.Worst | None, int | None] = (None, None)
     for epoch, end, c in _reformed(entries):
-        found = metrics.worst_between(errors, *metrics.steady_window(epoch.t_s, end, c.converged_at_s))
+        found = metrics.worst_between(
+            errors, *metrics.steady_window(epoch.t_s, end, c.converged_at_s, epoch.settled_s)
+        )
         if found is not None and (worst[0] is None or found.error_m > worst[0].error_m):
             worst = (found, epoch.epoch)
     return worst
@@ -502,7 +513,7 @@ def _steady_peak(
     errors: metrics.FormationErrors, epoch: metrics.Epoch, end_s: float, c: metrics.Convergence
 ) -> dict[str, object]:
     """Where an epoch's steady figures start, and when and whose its steady peak was."""
-    start, stop = metrics.steady_window(epoch.t_s, end_s, c.converged_at_s)
+    start, stop = metrics.steady_window(epoch.t_s, end_s, c.converged_at_s, epoch.settled_s)
     worst = metrics.worst_between(errors, start, stop)
     return {
         "steady_from_s": start,
@@ -555,7 +566,9 @@ def compute_metrics(run: Run) -> dict[str, object]:
     liftoff = _liftoff_s(run)
     entries = _epoch_entries(run, errors, flight_end, liftoff)
     first = entries[0][2] if entries else None
-    steady_windows = [metrics.steady_window(e.t_s, end, c.converged_at_s) for e, end, c in _reformed(entries)]
+    steady_windows = [
+        metrics.steady_window(e.t_s, end, c.converged_at_s, e.settled_s) for e, end, c in _reformed(entries)
+    ]
     peak, peak_epoch = _reformed_peak(errors, entries)
     formation = {
         "threshold_m": metrics.CONVERGENCE_THRESHOLD_M,
@@ -580,6 +593,7 @@ def compute_metrics(run: Run) -> dict[str, object]:
             "cause": e.cause,
             "start_s": e.t_s,
             "end_s": end,
+            "settled_s": e.settled_s,
             "teams": _teams(e),
             "leaders": dict(e.leader_of_team),
             "converged_at_s": c.converged_at_s,

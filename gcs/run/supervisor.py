@@ -265,7 +265,7 @@ class Supervisor:
         program = FlightProgram.build(mission, self.plan, start_t_us)
         epoch, *pending = program.epochs()
         timeline = Timeline(self.out_dir / EPOCHS_FILENAME)
-        timeline.add_epoch(epoch, program.offsets_track(epoch.epoch))
+        timeline.add_epoch(epoch, program.offsets_track(epoch.epoch), program.settled_t_us(epoch.epoch))
         timeline.add_phase(TAKEOFF_PHASE, start_t_us)
         if program.schedule is not None:
             timeline.add_phase(CRUISE_PHASE, program.schedule.path_start_t_us)
@@ -366,7 +366,7 @@ class Supervisor:
         timeline.records = [
             r for r in timeline.records if not ("epoch" in r and r["time_us"] > loss.switch_t_us)
         ]
-        timeline.add_epoch(repaired, after.offsets_track(loss.epoch))
+        timeline.add_epoch(repaired, after.offsets_track(loss.epoch), after.settled_t_us(loss.epoch))
         return after, repaired
 
     def _loss_sentence(self, program: FlightProgram, loss: FormationEpoch) -> str:
@@ -393,7 +393,7 @@ class Supervisor:
         there, so the whole swarm switches together at that step.
         """
         channel.publish_epoch(epoch)
-        timeline.add_epoch(epoch, program.offsets_track(epoch.epoch))
+        timeline.add_epoch(epoch, program.offsets_track(epoch.epoch), program.settled_t_us(epoch.epoch))
 
     def _run_info(self, channel: NeighbourChannel) -> RunInfo:
         """What the logs' clock and frame are, for the metrics (``run.json``).

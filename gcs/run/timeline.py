@@ -16,13 +16,19 @@ from gcs.results.report import HOLD_PHASE, LAND_PHASE
 from protocols.codec import FormationEpoch
 
 
-def epoch_record(epoch: FormationEpoch, offsets_track: dict | None = None) -> dict:
+def epoch_record(
+    epoch: FormationEpoch, offsets_track: dict | None = None, settled_t_us: int | None = None
+) -> dict:
     """The ``epochs.jsonl`` record of an epoch.
 
     ``offsets_track`` gives the slots of an epoch whose offsets move once formed (see
-    ``PhaseSchedule.offsets_track``), so that formation errors are judged against them.
+    ``PhaseSchedule.offsets_track``), so that formation errors are judged against them;
+    ``settled_t_us`` when its transition is over (``PhaseSchedule.settled_t_us``), so that its
+    steady figures and the verdict wait for it.
     """
     extra = {} if offsets_track is None else {"offsets_track": offsets_track}
+    if settled_t_us is not None:
+        extra["settled_us"] = settled_t_us
     return {
         "time_us": epoch.switch_t_us,
         "epoch": epoch.epoch,
@@ -47,9 +53,11 @@ class Timeline:
         self.records: list[dict] = []
         self._write()
 
-    def add_epoch(self, epoch: FormationEpoch, offsets_track: dict | None = None) -> None:
-        """Record a formation epoch."""
-        self.records.append(epoch_record(epoch, offsets_track))
+    def add_epoch(
+        self, epoch: FormationEpoch, offsets_track: dict | None = None, settled_t_us: int | None = None
+    ) -> None:
+        """Record a formation epoch (see :func:`epoch_record`)."""
+        self.records.append(epoch_record(epoch, offsets_track, settled_t_us))
         self._write()
 
     def add_phase(self, name: str, t_us: int) -> None:

@@ -12,12 +12,14 @@ pair) and the time (seconds of the run's clock, as in ``metrics.json``):
 - formation: every epoch the mission flies converged (largest follower error below the metrics'
   threshold, held for their hold time) or, where it never did (strong turbulence), stayed within
   ``safety.max_formation_error_m`` over its second half (the steady figures), except the
-  intermediate stages of a staged transition and epochs replaced within
-  :data:`SHORTEST_SETTLED_EPOCH_S`, which are steps of a change and are judged by separation and
-  clearance alone; and once converged, no follower strayed farther than
-  ``safety.max_formation_error_m`` from its slot (default half the default minimum separation: two
-  neighbours each that far off their slots, towards each other, would use up 1 m; the paper's
-  missions stay below 0.1 m once formed).
+  intermediate stages of a staged transition and epochs replaced less than the metrics' hold time
+  (2 s) after their transition is over (``settled_s``: the obstacle plan's transitions are clocked
+  by the leader's travel and last longer where it slows; else the planner's 5 s): a merge one
+  control step before the switch back, or a formation held for one transition, cannot show
+  convergence; they are steps of a change, judged by separation and clearance alone; and once
+  converged, no follower strayed farther than ``safety.max_formation_error_m`` from its slot
+  (default half the default minimum separation: two neighbours each that far off their slots,
+  towards each other, would use up 1 m; the paper's missions stay below 0.1 m once formed).
 
 Pure: no files, no clocks. The supervisor's ``_judge`` calls it after ``process_run``.
 """
@@ -31,12 +33,6 @@ from gcs.core.planner_config import PlannerConfig
 from protocols.mission import Mission
 
 _STAGE = " stage "  # the planner's name of an intermediate stage ("line stage 1/2")
-SHORTEST_SETTLED_EPOCH_S = PlannerConfig.transition_time_s + CONVERGENCE_HOLD_S
-"""An epoch replaced sooner than this (seconds) is a step of a change in progress, not a formation
-to settle: its transition takes the planner's transition time (the paper's 5 s) and convergence
-must then hold for the metrics' hold time, so a shorter epoch (a merge one control step before the
-switch back, 0.02 s; a formation held for exactly one transition) cannot show it. It is judged by
-separation and clearance alone, except the last epoch, which the flight ends in."""
 
 
 def judge(metrics: Mapping[str, object], mission: Mission) -> list[str]:
@@ -133,7 +129,11 @@ def _formation(metrics: Mapping, names: Mapping[int, str], bound_m: float) -> li
     epochs = [e for e in metrics.get("epochs") or () if e["end_s"] > e["start_s"]]
     for k, e in enumerate(epochs):
         label = f"epoch {e['epoch']} ({e['formation']}, {e['start_s']:.2f} to {e['end_s']:.2f} s)"
-        brief = k + 1 < len(epochs) and e["end_s"] - e["start_s"] < SHORTEST_SETTLED_EPOCH_S
+        settled = e.get("settled_s")
+        formed_s = e["end_s"] - (
+            e["start_s"] + PlannerConfig.transition_time_s if settled is None else settled
+        )
+        brief = k + 1 < len(epochs) and formed_s < CONVERGENCE_HOLD_S
         followers = sum(len(members) - 1 for members in (e.get("teams") or {}).values())
         if _STAGE in e["formation"] or brief or (e.get("teams") is not None and followers == 0):
             continue  # a step of a change, or teams of one vehicle each: no formation to hold

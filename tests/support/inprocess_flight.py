@@ -258,7 +258,7 @@ def _metrics(mission: Mission, program: FlightProgram, log: _Log) -> dict:
         path = Path(directory) / "epochs.jsonl"
         timeline = Timeline(path)
         for epoch in program.epochs():
-            timeline.add_epoch(epoch, program.offsets_track(epoch.epoch))
+            timeline.add_epoch(epoch, program.offsets_track(epoch.epoch), program.settled_t_us(epoch.epoch))
         timeline.add_phase(TAKEOFF_PHASE, program.flight.start_t_us)
         if program.schedule is not None:
             timeline.add_phase(CRUISE_PHASE, program.schedule.path_start_t_us)

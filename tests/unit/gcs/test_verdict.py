@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.run.verdict import SHORTEST_SETTLED_EPOCH_S, judge
+from gcs.run.verdict import judge
 from protocols.mission import Mission, load_mission
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
@@ -148,8 +148,8 @@ def test_an_epoch_shorter_than_a_transition_and_the_hold_is_not_held_to_converge
     corner) cannot converge and hold 2 s before it is replaced; one held longer than both can."""
     for length_s, judged in (
         (5.0, False),
-        (SHORTEST_SETTLED_EPOCH_S - 0.02, False),
-        (SHORTEST_SETTLED_EPOCH_S, True),
+        (6.98, False),
+        (7.0, True),
     ):
         epochs = [
             _epoch(0, "grid", 5.0, 20.0),
@@ -159,6 +159,18 @@ def test_an_epoch_shorter_than_a_transition_and_the_hold_is_not_held_to_converge
         reasons = judge(_with(epochs=epochs), case2)
         assert bool(reasons) is judged, (length_s, reasons)
         assert all("epoch 1 (line" in r and "never converged" in r for r in reasons)
+
+
+def test_an_epoch_whose_transition_outlasts_it_is_not_held_to_convergence(case2: Mission) -> None:
+    """A merge whose transition, clocked by a leader slowed at a corner, runs to the next switch
+    (9.2 s) is a step of a change; the same epoch settled 3 s before its end is judged."""
+    for settled_s, judged in ((92.1, False), (89.1, True)):
+        epochs = [
+            _epoch(0, "split", 5.0, 82.88),
+            _epoch(1, "merged", 82.88, 92.1, converged_at_s=None, steady_peak_m=5.46, settled_s=settled_s),
+            _epoch(2, "v", 92.1, 120.0),
+        ]
+        assert bool(judge(_with(epochs=epochs), case2)) is judged
 
 
 def test_a_formation_that_never_met_the_threshold_but_held_the_bound_passes(case2: Mission) -> None:
