@@ -47,7 +47,7 @@ OPEN = {
     4: "line epoch never converges at 1.8 m/s through turns, star topology (4.27 m off its slot)",
     7: "16 rotating grid on a chain past an L-wall at 1.7 m/s: clearance 1.27 m vs 1.3 m, epoch 0 2.92 m off",
     9: "take-off flown at 1.28 m vs 1.4 m (F3, F5) although check's take-off model accepted it",
-    20: "15 abreast on a ring: the last epoch is 1.64 m off its slots when its transition ends, 2 s before the descent",
+    20: "15 abreast on a ring: last epoch 1.64 m off its slots as its transition ends, 2 s before landing",
     32: "15 in single file on a star, three turns, crosswind: goal missed by 1.43 m, pairs 1.41 m vs 1.5 m",
     62: "9 rotating grid on nearest_3 in turbulence: 0.82 m off its slots 5.6 s after its transition",
 }
