@@ -24,14 +24,23 @@ def formation_errors(positions_m: Mapping[int, np.ndarray], epoch: Mapping) -> d
         The error of every follower whose leader's position is known, shape () or (K,).
     """
     team_of, leaders, offsets = epoch["team_of"], epoch["leader_of_team"], epoch["offsets_enu_m"]
-    errors = {}
-    for sysid, position in positions_m.items():
+    followers, leads = [], []
+    for sysid in positions_m:
         key = str(sysid)
         if key not in team_of or key not in offsets:
             continue
         leader = int(leaders[str(team_of[key])])
-        if leader == sysid or leader not in positions_m:
-            continue
-        slot = np.asarray(offsets[key]) - np.asarray(offsets[str(leader)])
-        errors[sysid] = np.linalg.norm(np.asarray(position) - np.asarray(positions_m[leader]) - slot, axis=-1)
-    return errors
+        if leader != sysid and leader in positions_m:
+            followers.append(sysid)
+            leads.append(leader)
+    if not followers:
+        return {}
+    # All followers at once (one numpy expression, not one per vehicle: 128 vehicles a live frame).
+    follower_m = np.asarray([positions_m[s] for s in followers], dtype=float)  # (M, 3) or (M, K, 3)
+    leader_m = np.asarray([positions_m[s] for s in leads], dtype=float)
+    slots = np.asarray([offsets[str(s)] for s in followers], dtype=float) - np.asarray(
+        [offsets[str(s)] for s in leads], dtype=float
+    )
+    slots = slots.reshape(slots.shape[:1] + (1,) * (follower_m.ndim - 2) + (3,))
+    norms = np.linalg.norm(follower_m - leader_m - slots, axis=-1)
+    return dict(zip(followers, norms, strict=True))

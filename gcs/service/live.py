@@ -25,13 +25,12 @@ Frame (``type: "frame"``), all positions ENU metres in the mission frame:
 
 from __future__ import annotations
 
+import functools
 import json
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
-
-import numpy as np
 
 from gcs.run.supervisor import Supervisor
 from gcs.service.formation_error import formation_errors
@@ -41,14 +40,19 @@ from protocols.codec import StateFlags
 
 STALE_S = 0.5  # nothing from a vehicle for this long marks its link stale
 _MAX_EVENTS = 200
-_FAULT_FLAGS = StateFlags.FAILSAFE | StateFlags.LINK_LOST | StateFlags.CRASHED
+# The flags as plain ints: IntFlag arithmetic costs microseconds an operation (128 vehicles a frame).
+_FAULT_FLAGS = int(StateFlags.FAILSAFE | StateFlags.LINK_LOST | StateFlags.CRASHED)
+_LINK_LOST, _ARMED, _OFFBOARD = int(StateFlags.LINK_LOST), int(StateFlags.ARMED), int(StateFlags.OFFBOARD)
 _EPOCH_KEYS = ("epoch", "formation", "time_us", "team_of", "leader_of_team", "offsets_enu_m", "cause")
 
 Follower = Callable[[str, bool], None]  # a frame's JSON text, and whether it is the last
 
 
-def _flag_names(flags: StateFlags) -> list[str]:
-    return [f.name for f in StateFlags if f and f in flags and f.name is not None]
+@functools.cache
+def _flag_names(flags: int) -> tuple[str, ...]:
+    """The names of the flags set in ``flags`` (once per value: enum arithmetic is slow, and a
+    frame of 128 vehicles asked it 128 times)."""
+    return tuple(f.name for f in StateFlags if f and f & flags and f.name is not None)
 
 
 class LiveFeed:
@@ -170,7 +174,7 @@ class LiveFeed:
         self._timeline_events(timeline, sim_us, start_us)
         runner = supervisor.runner
         outcomes = runner.outcomes() if runner is not None else {}
-        errors = formation_errors({s: np.asarray(st.pos_enu_m) for s, (st, _) in states.items()}, epoch)
+        errors = formation_errors({s: st.pos_enu_m for s, (st, _) in states.items()}, epoch)
         vehicles = [
             self._vehicle(sysid, states[sysid], epoch, errors.get(sysid), outcomes.get(sysid), t_s=t_s)
             for sysid in supervisor.sysids
@@ -232,7 +236,7 @@ class LiveFeed:
         self, sysid: int, entry: tuple, epoch: dict, error: Any, outcome: Any, *, t_s: float | None
     ) -> dict[str, Any]:
         state, age_s = entry
-        flags = StateFlags(state.flags)
+        flags = int(state.flags)
         watched = self.link_watch.status(sysid) if self.link_watch is not None else None
         position = tuple(float(c) for c in state.pos_enu_m)
         if watched is not None:
@@ -240,11 +244,11 @@ class LiveFeed:
             position = self._placed(sysid, position, state_age_s=entry[1], local=watched.local_enu_m)
         if outcome is not None:
             link = "ended"
-        elif StateFlags.LINK_LOST in flags or age_s > self.scene["link_loss_timeout_s"]:
+        elif flags & _LINK_LOST or age_s > self.scene["link_loss_timeout_s"]:
             link = "lost"
         else:
             link = "stale" if age_s > STALE_S else "ok"
-        fault = [n for n in _flag_names(flags & _FAULT_FLAGS)] + (["link lost"] if link == "lost" else [])
+        fault = [*_flag_names(flags & _FAULT_FLAGS)] + (["link lost"] if link == "lost" else [])
         if fault and sysid not in self._faulty:
             self._faulty[sysid] = ", ".join(fault)
             self._event("fault", f"vehicle {sysid}: {', '.join(fault)}", t_s, sysid)
@@ -258,13 +262,13 @@ class LiveFeed:
             "sysid": sysid,
             "pos_m": [round(c, 3) for c in position],
             "yaw_rad": round(float(state.euler_rad[2]), 4),
-            "armed": bool(StateFlags.ARMED in flags) if armed is None else armed,
-            "mode": mode or ("GUIDED" if StateFlags.OFFBOARD in flags else "-"),
+            "armed": bool(flags & _ARMED) if armed is None else armed,
+            "mode": mode or ("GUIDED" if flags & _OFFBOARD else "-"),
             "link": link,
             "age_s": round(float(age_s), 3),
             "team": team,
             "leader": leader,
             "error_m": None if error is None else round(float(error), 4),
-            "flags": _flag_names(flags),
+            "flags": list(_flag_names(flags)),
             "outcome": None if outcome is None else outcome.status,
         }

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import math
 import os
 import resource
 import subprocess
@@ -55,7 +56,9 @@ def _process_cpu_s(pid: int) -> float:
     return sum(int(f) for f in fields[11:15]) / os.sysconf("SC_CLK_TCK")
 
 
-def cli_cpu_s(mission: Path, out: Path) -> float:
+def cli_cpu_s(mission: Path, out: Path) -> float | None:
+    """CPU seconds of ``swarm-gcs run`` and its children for the mission; None when it failed (a
+    loaded host can stretch 128 vehicles' preflight past its timeout)."""
     before = _children_cpu_s()
     done = subprocess.run(
         [sys.executable, "-m", "gcs.cli", "run", str(mission), "--out", str(out)],
@@ -64,7 +67,11 @@ def cli_cpu_s(mission: Path, out: Path) -> float:
         text=True,
     )
     if done.returncode:
-        print(f"swarm-gcs run {mission.name} failed: {done.stdout.strip()} {done.stderr.strip()}", flush=True)
+        print(
+            f"swarm-gcs run {mission.name} failed: {done.stdout.strip()} {done.stderr.strip()[:300]}",
+            flush=True,
+        )
+        return None
     return _children_cpu_s() - before
 
 
@@ -89,6 +96,12 @@ def served(service: Service, mission: Path, driver: object) -> tuple[float, dict
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", type=int, nargs="+", default=[16, 128])
+    parser.add_argument(
+        "--no-alone",
+        dest="alone",
+        action="store_false",
+        help="skip the swarm-gcs run baseline (no CPU-per-vehicle figure; half the time)",
+    )
     args = parser.parse_args()
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service as DriverService
@@ -105,9 +118,16 @@ def main() -> None:
             for count in args.vehicles:
                 mission = root / f"grid-{count}.yaml"
                 mission.write_text(yaml.safe_dump(grid_mission(count)))
-                alone = cli_cpu_s(mission, root / f"cli-{count}")
+                alone = cli_cpu_s(mission, root / f"cli-{count}") if args.alone else None
                 cpu, described, samples = served(service, mission, driver)
-                flight_s = json.loads((root / f"cli-{count}" / "metrics.json").read_text())["duration_s"]
+                if not samples:
+                    print(
+                        f"{count} vehicles: the served run flew no frame: {described.get('reasons')}",
+                        flush=True,
+                    )
+                    continue
+                metrics = root / f"cli-{count}" if alone is not None else root / "runs" / described["id"]
+                flight_s = json.loads((metrics / "metrics.json").read_text())["duration_s"]
                 fps = sorted(s["fps"] for s in samples)
                 lag_mean = sum(s["lag_ms_mean"] for s in samples) / len(samples)
                 lag_p95 = max(s["lag_ms_p95"] for s in samples)
@@ -115,13 +135,14 @@ def main() -> None:
                 draw = max(s["render_ms_mean"] for s in samples)
                 age = sum(s["state_age_ms_mean"] for s in samples) / len(samples)
                 sample_ms = sum(s["sample_cpu_ms_mean"] or 0 for s in samples) / len(samples)
-                added_ms = (cpu - alone) / count / flight_s * 1e3
+                added = "" if alone is None else f"+{(cpu - alone) / count / flight_s * 1e3:.2f} ms "
                 print(
                     f"{count} vehicles: run {described['status']}, view {fps[len(fps) // 2]:.1f} Hz median "
                     f"(min {fps[0]:.1f}) over {len(samples)} s of flight; lag mean {lag_mean:.0f} ms, "
                     f"p95 worst {lag_p95:.0f} ms, max {lag_max:.0f} ms; draw {draw:.1f} ms/frame; stalest "
-                    f"state at sampling {age:.0f} ms; CPU alone {alone:.1f} s, served {cpu:.1f} s: "
-                    f"+{added_ms:.2f} ms CPU per vehicle per simulated second ({flight_s:.0f} s simulated); "
+                    f"state at sampling {age:.0f} ms; CPU alone {alone or math.nan:.1f} s, "
+                    f"served {cpu:.1f} s: {added or '(no CLI run) '}CPU per vehicle per simulated second "
+                    f"({flight_s:.0f} s simulated); "
                     f"the feed's own CPU {sample_ms:.2f} ms a frame = {sample_ms / count * 1e3:.1f} us "
                     "per vehicle per frame",
                     flush=True,
