@@ -426,13 +426,18 @@ class ExternalAgents:
         self._outcomes: dict[int, AgentOutcome] = {}
         self._failures: dict[int, str] = {}
         self._next_land = 0.0
+        self._lock = threading.Lock()  # the service's live feed reads the outcomes from its thread
 
     def start(self) -> None:
         self._channel = ReportChannel(self._swarm, self._config, supervise=True)
         self._deadline = time.monotonic() + self._preflight_timeout_s
 
     def _update(self) -> None:
-        """Take in new reports, notice silent departures and forward a stop (the caller's thread)."""
+        """Take in new reports, notice silent departures and forward a stop."""
+        with self._lock:
+            self._update_locked()
+
+    def _update_locked(self) -> None:
         assert self._channel is not None
         now = time.monotonic()
         for sysid, report in self._channel.reports().items():
@@ -461,7 +466,7 @@ class ExternalAgents:
             )
             for sysid in missing:
                 self._failures[sysid] = message
-        if self._stop.is_set() and not self.done_now() and now >= self._next_land:
+        if self._stop.is_set() and not self._settled() and now >= self._next_land:
             self._next_land = now + _LAND_REPEAT_S
             self._channel.request_land("the supervisor stopped the run")
 
@@ -499,8 +504,8 @@ class ExternalAgents:
             )
         return None
 
-    def done_now(self) -> bool:
-        """Every vehicle has reported or failed (without updating)."""
+    def _settled(self) -> bool:
+        """Every vehicle has reported or failed (the lock held)."""
         return len(self._outcomes) + len(self._failures) >= len(self._settings)
 
     def join(self, timeout_s: float) -> None:
@@ -512,18 +517,22 @@ class ExternalAgents:
         if self._channel is None:
             return True
         self._update()
-        return self.done_now()
+        with self._lock:
+            return self._settled()
 
     def outcomes(self) -> dict[int, AgentOutcome]:
-        return dict(self._outcomes)
+        with self._lock:
+            return dict(self._outcomes)
 
     def failures(self) -> list[str]:
         if self._channel is not None:
             self._update()
-        return list(dict.fromkeys(self._failures[s] for s in sorted(self._failures)))
+        with self._lock:
+            return list(dict.fromkeys(self._failures[s] for s in sorted(self._failures)))
 
     def failure_of(self, sysid: int) -> str | None:
-        return self._failures.get(sysid)
+        with self._lock:
+            return self._failures.get(sysid)
 
     def pids(self) -> dict[int, int]:
         return {}
