@@ -137,8 +137,8 @@ function drawPaths(ctx, t) {
 function teamColour(team) { return team == null ? "#757575" : TEAM_COLOURS[team % TEAM_COLOURS.length]; }
 
 // Batched by colour: one path per kind and team, not one per vehicle (128 vehicles made 500 strokes
-// and 128 save/rotate/restore a frame; measured in headless Chromium, 128 vehicles: 6.4 -> 3.0 ms a
-// frame with the status table's throttling below).
+// and 128 save/rotate/restore a frame; measured in headless Chromium, 128 vehicles: 4.3-6.6 ->
+// 2.6-3.9 ms a frame with the status table's throttling below).
 function drawVehicles(ctx, t, frame) {
   const byId = {};
   for (const v of frame.vehicles) byId[v.sysid] = v;
