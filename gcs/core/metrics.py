@@ -318,10 +318,15 @@ def steady_window(
     transition is over (None: the planner's transition time after the start)."""
     if converged_at_s is not None:
         return (converged_at_s, end_s)
-    if settled_s is None:
-        settled_s = start_s + PlannerConfig.transition_time_s
+    settled = transition_end_s(start_s, settled_s)
     half_s = 0.5 * (start_s + end_s)
-    return (max(half_s, settled_s) if settled_s < end_s else half_s, end_s)
+    return (max(half_s, settled) if settled < end_s else half_s, end_s)
+
+
+def transition_end_s(start_s: float, settled_s: float | None) -> float:
+    """When a segment's transition is over: its recorded ``settled_s``, else the planner's
+    transition time after its start (the one rule for the steady figures and the verdict)."""
+    return start_s + PlannerConfig.transition_time_s if settled_s is None else settled_s
 
 
 def steady_state(errors: FormationErrors, windows: Sequence[tuple[float, float]]) -> SteadyState | None:

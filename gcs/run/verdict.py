@@ -28,8 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from gcs.core.metrics import CONVERGENCE_HOLD_S
-from gcs.core.planner_config import PlannerConfig
+from gcs.core.metrics import CONVERGENCE_HOLD_S, transition_end_s
 from protocols.mission import Mission
 
 _STAGE = " stage "  # the planner's name of an intermediate stage ("line stage 1/2")
@@ -129,10 +128,7 @@ def _formation(metrics: Mapping, names: Mapping[int, str], bound_m: float) -> li
     epochs = [e for e in metrics.get("epochs") or () if e["end_s"] > e["start_s"]]
     for k, e in enumerate(epochs):
         label = f"epoch {e['epoch']} ({e['formation']}, {e['start_s']:.2f} to {e['end_s']:.2f} s)"
-        settled = e.get("settled_s")
-        formed_s = e["end_s"] - (
-            e["start_s"] + PlannerConfig.transition_time_s if settled is None else settled
-        )
+        formed_s = e["end_s"] - transition_end_s(e["start_s"], e.get("settled_s"))
         brief = k + 1 < len(epochs) and formed_s < CONVERGENCE_HOLD_S
         followers = sum(len(members) - 1 for members in (e.get("teams") or {}).values())
         if _STAGE in e["formation"] or brief or (e.get("teams") is not None and followers == 0):

@@ -35,6 +35,7 @@ from gcs.vehicle.router import Router
 from gcs.vehicle.view import VehicleView
 from protocols.mavlink_dialect import frame_checksum, mavlink
 from tests.integration.gcs.fake_vehicle import FakeVehicle
+from tests.support.frame_mutation import mutate_frame
 
 pytestmark = pytest.mark.integration
 
@@ -91,21 +92,6 @@ def _raw_frame(rng: random.Random, mavlink1: bool) -> bytes:
     return bytes([0xFD]) + body + frame_checksum(body, crc_extra).to_bytes(2, "little")
 
 
-def _mutate(frame: bytes, rng: random.Random) -> bytes:
-    data = bytearray(frame)
-    kind = rng.randrange(4)
-    if kind == 0:
-        for _ in range(rng.randint(1, 4)):
-            data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
-    elif kind == 1:
-        del data[rng.randrange(1, len(data)) :]
-    elif kind == 2:
-        data[rng.randrange(len(data))] = rng.choice([0xFD, 0xFE, 0x01, 0xFF])
-    else:
-        data += rng.randbytes(rng.randint(1, 40))
-    return bytes(data)
-
-
 def _value(rng: random.Random) -> float:
     return rng.choice(_FLOATS)
 
@@ -116,7 +102,7 @@ def _hostile(kind: str, rng: random.Random, step: int) -> bytes:
     if kind == "random bytes":
         return rng.randbytes(rng.randint(1, 300))
     if kind == "mutated":
-        return _mutate(rng.choice(frames), rng)
+        return mutate_frame(rng.choice(frames), rng)
     if kind == "random payload":
         return _raw_frame(rng, mavlink1=rng.random() < 0.3)
     if kind == "hostile values":

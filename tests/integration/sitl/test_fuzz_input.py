@@ -21,6 +21,7 @@ import pytest
 from protocols.mavlink_dialect import mavlink
 from protocols.mavlink_profile import PARAM_MASS_KG
 from tests.integration.sitl.conftest import LOCALHOST, read_param, tcp_client, udp_listener, wait_for
+from tests.support.frame_mutation import mutate_frame
 
 pytestmark = pytest.mark.integration
 
@@ -84,21 +85,6 @@ def _frame(message: Any, rng: random.Random, mavlink1: bool = False) -> bytes:
     return bytes(message.pack(sender, force_mavlink1=mavlink1))
 
 
-def _mutate(frame: bytes, rng: random.Random) -> bytes:
-    data = bytearray(frame)
-    kind = rng.randrange(4)
-    if kind == 0:
-        for _ in range(rng.randint(1, 4)):
-            data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
-    elif kind == 1:
-        del data[rng.randrange(1, len(data)) :]
-    elif kind == 2:
-        data[rng.randrange(len(data))] = rng.choice([0xFD, 0xFE, 0x01, 0xFF])  # magic, flags, lengths
-    else:
-        data += rng.randbytes(rng.randint(1, 40))
-    return bytes(data)
-
-
 def test_fuzzed_input_over_tcp_and_udp_stops_no_vehicle(sitl_factory: Any) -> None:
     target, target_port = udp_listener()
     running = sitl_factory(2, udp_targets={0: target_port}, speedup=5.0)
@@ -110,7 +96,7 @@ def test_fuzzed_input_over_tcp_and_udp_stops_no_vehicle(sitl_factory: Any) -> No
     udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     started = time.monotonic()
     chunks: list[bytes] = [rng.randbytes(rng.randint(1, 600)) for _ in range(RANDOM_CHUNKS)]
-    chunks += [_mutate(_frame(_hostile(rng), rng), rng) for _ in range(MUTATED_FRAMES)]
+    chunks += [mutate_frame(_frame(_hostile(rng), rng), rng) for _ in range(MUTATED_FRAMES)]
     chunks += [_frame(_hostile(rng), rng, mavlink1=rng.random() < 0.2) for _ in range(HOSTILE_FRAMES)]
     rng.shuffle(chunks)
     for index, chunk in enumerate(chunks):
