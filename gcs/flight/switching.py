@@ -50,7 +50,7 @@ from gcs.core.plan_epochs import formation_epoch
 from gcs.core.planner import plan_mission
 from gcs.core.planner_mission import planner_config_from_mission
 from gcs.core.reference import ReferenceSample
-from gcs.flight.plan import HOLD_AT_GOAL_S, FlightPlan, flight_plan, whole_step
+from gcs.flight.plan import FlightPlan, flight_plan, whole_step
 from protocols.codec import FormationEpoch
 from protocols.errors import UserError
 from protocols.graph import check_leader_paths
@@ -91,6 +91,13 @@ def check_epoch_topology(epoch: FormationEpoch) -> None:
             f"formation epoch {epoch.epoch} ({epoch.formation}): vehicles {stranded} have no path "
             "to a team leader in its neighbour graph."
         )
+
+
+REFORM_AT_GOAL_S = 5.0
+"""How long the reference rests at the goal after the last transition is over, before the descent:
+the re-formed formation must converge (about 2–3 s from the lag a transition leaves) and hold it
+for the metrics' 2 s. With the plain hold at the goal (2 s) a V re-formed from a single file was
+still 1.2 m off its slots when the descent began, and the run failed as never converged."""
 
 
 @dataclass(frozen=True)
@@ -150,7 +157,7 @@ class PhaseSchedule:
         settled = _arc_reached_us(
             plan, start_t_us, arc, plan.phases[-1].trigger_s_m + plan.transition_m, period
         )
-        hold_until = whole_step(max(settled, switches[-1]) / 1e6 + HOLD_AT_GOAL_S, period)
+        hold_until = whole_step(max(settled, switches[-1]) / 1e6 + REFORM_AT_GOAL_S, period)
         if hold_until > flight.land_t_us:
             flight = flight_plan(mission, start_t_us, plan, hold_until_t_us=hold_until)
             path_start, arc = _progress(flight, plan, period)

@@ -15,7 +15,7 @@ from gcs.core.metrics import Epoch
 from gcs.core.plan_epochs import formation_epoch
 from gcs.core.polyline import Polyline
 from gcs.flight.plan import flight_plan
-from gcs.flight.switching import PhaseSchedule, check_epoch_topology, mission_plan
+from gcs.flight.switching import REFORM_AT_GOAL_S, PhaseSchedule, check_epoch_topology, mission_plan
 from protocols.errors import UserError
 from protocols.mission import Mission, load_mission
 
@@ -240,3 +240,14 @@ def _settled_us(schedule: PhaseSchedule, index: int) -> int:
     its trigger (the change is clocked by the leader's travel)."""
     done = schedule.plan.phases[index].trigger_s_m + schedule.plan.transition_m
     return START_US + int(np.argmax(schedule.arc_m >= done - 1e-9)) * schedule.period_us
+
+
+@pytest.mark.parametrize("name", ["gap", "split"])
+def test_the_descent_waits_for_the_last_formation_to_settle(
+    name: str, request: pytest.FixtureRequest
+) -> None:
+    """The reference rests at the goal REFORM_AT_GOAL_S after the last transition is over, so the
+    re-formed formation can converge and hold before anyone descends."""
+    schedule: PhaseSchedule = request.getfixturevalue(name)
+    last = len(schedule.plan.phases) - 1
+    assert schedule.flight.land_t_us - schedule.settled_t_us(last) >= REFORM_AT_GOAL_S * 1e6
