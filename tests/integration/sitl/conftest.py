@@ -7,6 +7,7 @@ the test's own ``udpin`` connections have bound. Every wait is on a condition wi
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -155,9 +156,32 @@ def newest(connection: Any, message_type: str, after_ms: int = -1) -> Any:
     return message
 
 
+def discard_backlog(connection: Any) -> None:
+    """Drop the datagrams a ``udpin`` link has queued unread, before a command whose ACK matters.
+
+    A UDP link left unread while the test serves another vehicle (at 20x real time) fills its
+    kernel receive buffer, and the kernel then drops what arrives next: the ACK awaited. Reading
+    the backlog through pymavlink can be slower than the simulator sends, so it is dropped raw.
+    TCP links lose nothing (the simulator's side waits), and are left alone.
+    """
+    port = getattr(connection, "port", None)
+    if not isinstance(port, socket.socket) or port.type != socket.SOCK_DGRAM:
+        return
+    was_blocking = port.getblocking()
+    port.setblocking(False)
+    try:
+        while port.recv(65536):
+            pass
+    except BlockingIOError:
+        pass
+    finally:
+        port.setblocking(was_blocking)
+
+
 def command(connection: Any, target: int, command_id: int, *params: float) -> Any:
     """Send a COMMAND_LONG to system ``target`` and return its COMMAND_ACK."""
     values = [*params, *([0.0] * (7 - len(params)))]
+    discard_backlog(connection)
     connection.mav.command_long_send(target, 1, command_id, 0, *values)
     return wait_for(connection, "COMMAND_ACK", lambda ack: ack.command == command_id)
 
@@ -170,6 +194,7 @@ def read_param(connection: Any, target: int, name: str) -> float:
 
 def arm_guided(connection: Any, target: int) -> None:
     """Switch to GUIDED by name (pymavlink's ArduPilot mode table) and arm; both must be ACCEPTED."""
+    discard_backlog(connection)
     connection.set_mode("GUIDED")
     ack = wait_for(connection, "COMMAND_ACK", lambda m: m.command == mavlink.MAV_CMD_DO_SET_MODE)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED

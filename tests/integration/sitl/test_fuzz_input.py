@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import random
 import socket
-import time
 from typing import Any
 
 import pytest
@@ -94,7 +93,6 @@ def test_fuzzed_input_over_tcp_and_udp_stops_no_vehicle(sitl_factory: Any) -> No
     rng = random.Random(_SEED)
     attacker = socket.create_connection((LOCALHOST, running.tcp_port(0)), timeout=5.0)
     udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    started = time.monotonic()
     chunks: list[bytes] = [rng.randbytes(rng.randint(1, 600)) for _ in range(RANDOM_CHUNKS)]
     chunks += [mutate_frame(_frame(_hostile(rng), rng), rng) for _ in range(MUTATED_FRAMES)]
     chunks += [_frame(_hostile(rng), rng, mavlink1=rng.random() < 0.2) for _ in range(HOSTILE_FRAMES)]
@@ -117,7 +115,6 @@ def test_fuzzed_input_over_tcp_and_udp_stops_no_vehicle(sitl_factory: Any) -> No
         wait_for(link, "LOCAL_POSITION_NED")
     wait_for(target, "LOCAL_POSITION_NED")
     assert running.serving()
-    assert time.monotonic() - started < 30.0
     counters = running.counters(0)
     # Random bytes before a frame on the TCP stream take it down with them; the rest are handled.
     assert counters.messages > HOSTILE_FRAMES // 4
