@@ -1,44 +1,58 @@
-"""Hosts on one machine: Linux network namespaces joined by veth links, with loss, delay and partitions.
+"""Hosts on one machine: Linux network namespaces joined by a switch, with loss, delay and partitions.
 
-Each host ``i`` (1-based) is a namespace with two links to the machine's own (root) namespace:
+Each host ``i`` (1-based) is a namespace with two links to the rest of the machine:
 
 * ``net0``, a port of a bridge shared by every host: the network the agents' zenoh sessions
   cross, at ``10.77.0.(10+i)/24``; the root namespace, where the supervisor runs, is a port of it
-  too, at ``10.77.0.1``. The bridge lives in a namespace of its own (the switch): bridged frames
-  then meet only that namespace's (empty) firewall, not the machine's (a Docker host's FORWARD
-  policy is DROP, and ``bridge-nf-call-iptables`` hands bridged frames to it);
-* ``radio0``, point to point to ``10.78.i.1``: the vehicle link to the simulator, kept clean, as an
-  agent's own radio to its own vehicle would be, so that the figures measure the network between
-  agents and not a slower autopilot link.
+  too, at ``10.77.0.1`` (a veth link). The bridge lives in a namespace of its own (the switch):
+  bridged frames then meet only that namespace's (empty) firewall, not the machine's (a Docker
+  host's FORWARD policy is DROP, and ``bridge-nf-call-iptables`` hands bridged frames to it).
+  A host's ``net0`` and its switch port ``h<i>`` are TAP devices joined by one
+  :mod:`~tests.integration.netns.delay_link` process for the whole lab, which delays what the host
+  sends;
+* ``radio0``, a veth link point to point to ``10.78.i.1``: the vehicle link to the simulator, kept
+  clean, as an agent's own radio to its own vehicle would be, so that the figures measure the
+  network between agents and not a slower autopilot link.
 
-The hosts have no default route, so two hosts meet only over the bridge. Faults:
+The hosts have no default route, so two hosts meet only over the bridge. Faults (:class:`Shape`),
+all on what each host sends (to another host or to the supervisor), so that every one-way path
+from an agent's host meets them once; the supervisor's own sending is not shaped:
 
-* **loss** (:class:`Shape`): an nftables table of the ``bridge`` family in the switch drops at
-  random that share of the IP frames each host sends (to another host or to the supervisor), so
-  every one-way path from an agent's host crosses it once; the supervisor's own sending is not
-  shaped;
-* **partition** (:meth:`Lab.partition`): the same table drops everything to and from chosen hosts;
-* **delay and jitter**: netem on each host's ``net0``, where the kernel has ``sch_netem``
-  (:func:`netem_missing` says whether). The kernel this was written on has none (``tc``: "Specified
-  qdisc kind is unknown"; nor NFQUEUE for a user-space delay), so there delays cannot be emulated
-  and the delay cases skip, saying so. A relay that holds packets in user space is not used.
+* **loss**: an nftables table of the ``bridge`` family in the switch drops at random that share
+  of the IP frames a host sends;
+* **delay and jitter**: the delay link holds each frame a host sends for the delay ± a uniform
+  jitter, in order (netem is not in the kernel this was built on: see the delay link's docstring
+  for why user space, and what that costs);
+* **partition** (:meth:`Lab.partition`): the nftables table drops everything to and from chosen
+  hosts.
 
-Everything needs root, iproute2 and nftables; :func:`unavailable` says why not, for a skip. The
-machine's own namespace gets one veth end per host for its radio and one for the supervisor on
-the network, nothing else: no rule, no bridge.
+Everything needs root, iproute2, nftables and ``/dev/net/tun``; :func:`unavailable` says why not,
+for a skip. The machine's own namespace gets one veth end per host for its radio and one for the
+supervisor on the network, nothing else: no rule, no bridge.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import json
 import os
 import shutil
 import subprocess
+import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
+
+from tests.integration.netns.delay_link import LinkDelay
 
 NETWORK = "10.77.0"
 SUPERVISOR_ADDRESS = f"{NETWORK}.1"
 _CLEANUP_TIMEOUT_S = 10.0
+_DELAY_LINK = Path(__file__).with_name("delay_link.py")
+# Every lab takes the same addresses in the machine's namespace, so two at once (two checkouts'
+# test runs) would break each other: a lab waits for this lock, held while it exists.
+_LOCK_PATH = Path("/run/swarm-gcs-netns-lab.lock")
 
 
 def _run(*command: str, namespace: str | None = None, stdin: str | None = None) -> None:
@@ -53,6 +67,8 @@ def unavailable() -> str | None:
     """Why this machine cannot host a lab (not root; no iproute2, nftables or namespaces), or None."""
     if os.geteuid() != 0:
         return "needs root to create network namespaces"
+    if not os.path.exists("/dev/net/tun"):
+        return "needs /dev/net/tun (TAP devices) for the hosts' links"
     for tool in ("ip", "nft"):
         if shutil.which(tool) is None:
             return f"needs {tool} (iproute2, nftables)"
@@ -69,26 +85,10 @@ def unavailable() -> str | None:
     return None
 
 
-def netem_missing() -> str | None:
-    """Why delays cannot be emulated here (no ``tc`` or no ``sch_netem``), or None."""
-    if shutil.which("tc") is None:
-        return "needs tc (iproute2) for netem delays"
-    probe = f"sgnetem{os.getpid() % 100000}"
-    try:
-        _run("ip", "netns", "add", probe)
-        try:
-            _run("ip", "link", "add", "p0", "type", "veth", "peer", "name", "p1", namespace=probe)
-            _run("tc", "qdisc", "add", "dev", "p0", "root", "netem", "delay", "1ms", namespace=probe)
-        finally:
-            _run("ip", "netns", "del", probe)
-    except (RuntimeError, OSError, subprocess.TimeoutExpired) as error:
-        return f"this kernel cannot emulate delay (netem): {error}"
-    return None
-
-
 @dataclass(frozen=True)
 class Shape:
-    """Faults on what each host sends: delay and jitter (ms, netem, normal), loss (percent, nftables)."""
+    """Faults on what each host sends: delay and jitter (ms, the delay link: uniform ±jitter, in
+    order), loss (percent, nftables)."""
 
     delay_ms: float = 0.0
     jitter_ms: float = 0.0
@@ -127,6 +127,8 @@ class Lab:
         self.table = "lab"
         self._shape = Shape()
         self._cut: set[int] = set()
+        self._link: subprocess.Popen[str] | None = None
+        self._lock: int | None = None
 
     def namespace(self, host: int) -> str:
         return f"{self.tag}h{host}"
@@ -144,7 +146,9 @@ class Lab:
         return f"h{host}"
 
     def __enter__(self) -> Lab:
-        self.close()  # what a killed earlier run may have left
+        self._lock = os.open(_LOCK_PATH, os.O_RDWR | os.O_CREAT, 0o600)
+        fcntl.flock(self._lock, fcntl.LOCK_EX)  # waits for another lab to close
+        self._remove()  # what a killed earlier run may have left
         try:
             switch = self.switch
             _run("ip", "netns", "add", switch)
@@ -158,20 +162,8 @@ class Lab:
                 ns, port, radio = self.namespace(host), self._port(host), f"{self.tag}r{host}"
                 _run("ip", "netns", "add", ns)
                 _run("ip", "link", "set", "lo", "up", namespace=ns)
-                _run(
-                    "ip",
-                    "link",
-                    "add",
-                    "net0",
-                    "type",
-                    "veth",
-                    "peer",
-                    "name",
-                    port,
-                    "netns",
-                    switch,
-                    namespace=ns,
-                )
+                _run("ip", "tuntap", "add", "dev", "net0", "mode", "tap", namespace=ns)
+                _run("ip", "tuntap", "add", "dev", port, "mode", "tap", namespace=switch)
                 _run("ip", "link", "set", port, "master", "br0", "up", namespace=switch)
                 _run("ip", "addr", "add", f"{self.address(host)}/24", "dev", "net0", namespace=ns)
                 _run("ip", "link", "set", "net0", "up", namespace=ns)
@@ -180,34 +172,37 @@ class Lab:
                 _run("ip", "link", "set", radio, "up")
                 _run("ip", "addr", "add", f"10.78.{host}.2/30", "dev", "radio0", namespace=ns)
                 _run("ip", "link", "set", "radio0", "up", namespace=ns)
+            self._start_link()
             self._apply()
         except BaseException:
             self.close()
             raise
         return self
 
-    def shape(self, shape: Shape) -> None:
-        """Put ``shape`` on what every host sends (partitions stay).
+    def _start_link(self) -> None:
+        """Start the delay link joining every host's two TAP devices; wait for it to attach."""
+        links = [f"{self.namespace(h)}:net0:{self.switch}:{self._port(h)}" for h in range(1, self.hosts + 1)]
+        self._link = subprocess.Popen(
+            [sys.executable, str(_DELAY_LINK), *links],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        self._expect_link("ready")
 
-        Raises:
-            RuntimeError: a delay or jitter was asked for and the kernel has no netem.
-        """
-        if shape.delay_ms > 0.0 or shape.jitter_ms > 0.0:
-            netem = ["delay", f"{shape.delay_ms:g}ms"]
-            if shape.jitter_ms > 0.0:
-                netem += [f"{shape.jitter_ms:g}ms", "distribution", "normal"]
-            for host in range(1, self.hosts + 1):
-                _run(
-                    "tc",
-                    "qdisc",
-                    "replace",
-                    "dev",
-                    "net0",
-                    "root",
-                    "netem",
-                    *netem,
-                    namespace=self.namespace(host),
-                )
+    def _expect_link(self, word: str) -> None:
+        assert self._link is not None and self._link.stdout is not None
+        line = self._link.stdout.readline().strip()
+        if line != word:
+            raise RuntimeError(f"the lab's delay link said {line!r}, not {word!r} (exit {self._link.poll()})")
+
+    def shape(self, shape: Shape) -> None:
+        """Put ``shape`` on what every host sends (partitions stay)."""
+        delay = LinkDelay(shape.delay_ms, shape.jitter_ms)  # refuses a jitter beyond the delay
+        assert self._link is not None and self._link.stdin is not None
+        self._link.stdin.write(json.dumps({"delay_ms": delay.delay_ms, "jitter_ms": delay.jitter_ms}) + "\n")
+        self._link.stdin.flush()
+        self._expect_link("ok")
         self._shape = shape
         self._apply()
 
@@ -223,7 +218,25 @@ class Lab:
         _run("nft", "-f", "-", namespace=self.switch, stdin=script)
 
     def close(self) -> None:
-        """Delete the namespaces; their links, the bridge and the table go with them. Never raises."""
+        """Stop the delay link; delete the namespaces (their links, the bridge and the table go
+        with them). Never raises."""
+        if self._link is not None:
+            for stream in (self._link.stdin, self._link.stdout):
+                if stream is not None:
+                    with contextlib.suppress(OSError):  # it had ended already
+                        stream.close()  # the end of its stdin ends it
+            try:
+                self._link.wait(timeout=_CLEANUP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self._link.kill()
+                self._link.wait()
+            self._link = None
+        self._remove()
+        if self._lock is not None:
+            os.close(self._lock)  # releases the lock
+            self._lock = None
+
+    def _remove(self) -> None:
         for namespace in [self.switch, *(self.namespace(h) for h in range(1, self.hosts + 1))]:
             subprocess.run(["ip", "netns", "del", namespace], capture_output=True, check=False)
         deadline = time.monotonic() + _CLEANUP_TIMEOUT_S  # the kernel removes the links afterwards

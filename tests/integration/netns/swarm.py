@@ -12,6 +12,11 @@
 
 The channel is secured with mutual TLS (certificates made for the run, ``certs.py``), since
 without security every session would be bound to loopback and the hosts could not meet.
+
+:class:`StateAges` samples how old each vehicle's newest state is as the supervisor's session holds
+it: that session is a member on the lab's network like the agents' (its host's sending is not
+shaped, what it receives crossed the senders' shaped links as an agent's does), so the figure is
+the staleness the network gives an agent, measured outside the agents.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -143,8 +149,56 @@ def secured_mission(source: Path, directory: Path, lab: Lab, groups: Sequence[tu
     return path
 
 
-def fly(mission_path: Path, out_dir: Path, lab: Lab, groups: Sequence[tuple[int, ...]]) -> RunResult:
-    """Fly ``mission_path`` (see :func:`secured_mission`) with ``groups[i]`` on host ``i + 1``."""
+class StateAges:
+    """Every :data:`PERIOD_S`, the age (swarm clock, s) of each vehicle's newest state in the
+    supervisor's session, while a run flies (see the module docstring)."""
+
+    PERIOD_S = 0.01
+
+    def __init__(self) -> None:
+        self.samples: list[tuple[float, int, float]] = []  # (swarm time s, sysid, age s)
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self, supervisor: Supervisor) -> None:
+        self._thread = threading.Thread(target=self._sample, args=(supervisor,), daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._done.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10.0)
+
+    def _sample(self, supervisor: Supervisor) -> None:
+        # The swarm clock of a real-time run is CLOCK_MONOTONIC, which every namespace shares.
+        while not self._done.wait(self.PERIOD_S):
+            channel = supervisor.channel
+            if channel is None:
+                continue
+            for sysid in supervisor.sysids:
+                entry = channel.latest(sysid)
+                if entry is not None:
+                    now_s = time.monotonic()
+                    self.samples.append((now_s, sysid, now_s - entry[0].t_us * 1e-6))
+
+    def worst_s(self, start_s: float, end_s: float) -> dict[int, float]:
+        """The oldest each vehicle's newest state was between swarm times ``start_s`` and ``end_s``."""
+        worst: dict[int, float] = {}
+        for t_s, sysid, age_s in self.samples:
+            if start_s <= t_s <= end_s:
+                worst[sysid] = max(worst.get(sysid, 0.0), age_s)
+        return worst
+
+
+def fly(
+    mission_path: Path,
+    out_dir: Path,
+    lab: Lab,
+    groups: Sequence[tuple[int, ...]],
+    ages: StateAges | None = None,
+) -> RunResult:
+    """Fly ``mission_path`` (see :func:`secured_mission`) with ``groups[i]`` on host ``i + 1``;
+    ``ages``, if given, samples the states' ages during the run."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with Simulator(mission_path, out_dir) as simulator:
         document = yaml.safe_load(mission_path.read_text())
@@ -157,4 +211,10 @@ def fly(mission_path: Path, out_dir: Path, lab: Lab, groups: Sequence[tuple[int,
         flown.write_text(yaml.safe_dump(document))
         supervisor = Supervisor(flown, out_dir / "run")
         supervisor.agents_mode = HostsMode(lab, groups)  # type: ignore[assignment]
-        return supervisor.run()
+        if ages is None:
+            return supervisor.run()
+        ages.start(supervisor)
+        try:
+            return supervisor.run()
+        finally:
+            ages.stop()

@@ -2,38 +2,29 @@
 
 Vehicles 1-2 run on host 1 and 3-4 on host 2, each host one ``swarm-gcs agent`` process in its
 own namespace; their zenoh peers (mutual TLS) meet across the lab's bridge, the supervisor on the
-machine's side of it. Needs root, iproute2 and nftables (skips saying why otherwise); a delay
-needs netem in the kernel. Judged from the logged telemetry (``metrics.json``), with bounds
-looser than lockstep's: real time on a shared machine does not replay.
+machine's side of it. Needs root, iproute2, nftables and TAP devices (skips saying why
+otherwise). Judged from the logged telemetry (``metrics.json``), with bounds looser than
+lockstep's: real time on a shared machine does not replay.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from gcs.run.supervisor import RunResult
-from tests.integration.netns.lab import Lab, Shape, netem_missing, unavailable
-from tests.integration.netns.swarm import fly, secured_mission
+from protocols.mission import load_mission
+from tests.integration.netns.lab import Lab, Shape
+from tests.integration.netns.swarm import StateAges, fly, secured_mission
 from tests.scenarios.conftest import MISSIONS
 
 pytestmark = [pytest.mark.integration, pytest.mark.scenario]
 
 GROUPS = [(1, 2), (3, 4)]
 S1 = MISSIONS / "paper-s1-diamond.yaml"
-
-
-@pytest.fixture
-def lab() -> Iterator[Lab]:
-    reason = unavailable()
-    if reason:
-        pytest.skip(reason)
-    with Lab(2, "sgt") as hosts:
-        yield hosts
 
 
 def _fly(lab: Lab, tmp_path: Path) -> RunResult:
@@ -59,11 +50,17 @@ def test_s1_across_two_hosts_with_5_percent_loss_holds_the_formation(lab: Lab, t
 def test_s1_across_two_hosts_with_50_ms_delay_and_jitter_holds_the_formation(
     lab: Lab, tmp_path: Path
 ) -> None:
-    reason = netem_missing()
-    if reason:
-        pytest.skip(reason)
-    lab.shape(Shape(delay_ms=50.0, jitter_ms=10.0, loss_pct=1.0))
-    _assert_flew_the_formation(_fly(lab, tmp_path))
+    """50 ms ± 10 ms on everything each host sends (the lab's delay link): the formation holds, and
+    no vehicle's newest state on the network was ever older than ``safety.neighbour_max_age_s``
+    while the swarm flew, so no agent had only older ones to fly on."""
+    lab.shape(Shape(delay_ms=50.0, jitter_ms=10.0))
+    mission = secured_mission(S1, tmp_path, lab, GROUPS)
+    ages = StateAges()
+    result = fly(mission, tmp_path / "out", lab, GROUPS, ages)
+    _assert_flew_the_formation(result)
+    worst_s = ages.worst_s(result.metrics["liftoff_s"], result.metrics["flight_end_s"])
+    assert set(worst_s) == {1, 2, 3, 4}
+    assert max(worst_s.values()) <= load_mission(mission).safety.neighbour_max_age_s, worst_s
 
 
 CUT_AFTER_START_S = 15.0  # mid-cruise of S1 in real time
