@@ -31,8 +31,8 @@ is below :data:`MAX_RHO`.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
+import threading
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
@@ -54,6 +54,7 @@ _X, _V, _M, _U, _P = range(_STATES)
 
 _POSITION_GAINS = ("k7", "k8", "k9", "k10", "k11", "k12")
 _NOMINAL_THRUST = ThrustLimits(mass_kg=1.0, max_thrust_n=20.0, max_tilt_rad=0.5)  # the model has no limits
+_NOMINAL_TAU_S = 0.3  # the observer's estimate time constant: neutral in the model (module docstring)
 
 MAX_RHO = 0.999
 """Largest spectral radius accepted as stable: a mode decaying by at most 0.1 % a period (5 % a
@@ -179,13 +180,44 @@ def stable_relay_depth(
     """The deepest relay of corrections (``CORRECTION_HOPS`` down to 1) stable on this graph, and its ρ.
 
     When none is below :data:`MAX_RHO` the depth with the least ρ is returned (and
-    :func:`stability_problems` says so). Cached: every agent of a swarm asks the same question, and
-    a 128-vehicle graph costs eigenvalues of 640 × 640 matrices per axis and depth.
+    :func:`stability_problems` says so). Computed once per graph and loop model, whoever asks: every
+    agent of a swarm asks the same question, from its own thread, as soon as its preflight is
+    done. A 128-vehicle graph costs eigenvalues of 640 × 640 matrices per axis and depth (1.0 s);
+    asked by 128 agent threads at once, each missing a cache that none had filled yet, the grid of
+    ``benchmarks/mission_speed.py`` spent its whole 94 s preflight timeout on 128 copies of the
+    same eigenvalues. So the answer is keyed on what the model reads (:func:`_loop_model`: not
+    the thrust limits, which differ between ``check``'s nominal vehicle and each agent's measured
+    one) and computed under a lock: the others wait for the first and take its answer.
     """
-    return _relay_depth(count, tuple(edges), tuple(leaders), config, period_s)
+    key = (count, tuple(edges), tuple(leaders), _loop_model(config), period_s)
+    with _DEPTH_LOCK:
+        if key not in _DEPTHS:
+            if len(_DEPTHS) >= _DEPTHS_KEPT:
+                del _DEPTHS[next(iter(_DEPTHS))]  # the oldest
+            _DEPTHS[key] = _relay_depth(*key)
+        return _DEPTHS[key]
 
 
-@functools.lru_cache(maxsize=64)
+_DEPTHS: dict[tuple, tuple[int, float]] = {}
+_DEPTHS_KEPT = 64
+_DEPTH_LOCK = threading.Lock()
+
+
+def _loop_model(config: ControlConfig) -> ControlConfig:
+    """``config`` reduced to what :func:`closed_loop_matrix` reads (gains, leader weight, the
+    observer's lag and drag, the relay depth), so that configs the model cannot tell apart share
+    one answer: limits and options take fixed values (the model has no limits)."""
+    observer = None if config.observer is None else dataclasses.replace(config.observer, tau_s=_NOMINAL_TAU_S)
+    return ControlConfig(
+        thrust=_NOMINAL_THRUST,
+        position=config.position,
+        formation=config.formation,
+        leader_neighbour_weight=config.leader_neighbour_weight,
+        observer=observer,
+        correction_hops=config.correction_hops,
+    )
+
+
 def _relay_depth(
     count: int,
     edge_list: tuple[tuple[int, int], ...],

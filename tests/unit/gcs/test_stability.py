@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,8 @@ import pytest
 import yaml
 
 from gcs.cli.main import main
-from gcs.core.gains import ControlConfig, FormationGains
+from gcs.core import stability
+from gcs.core.gains import ControlConfig, FormationGains, ObserverGains
 from gcs.core.stability import MAX_RHO, closed_loop_matrix, spectral_radius, stable_relay_depth
 from protocols.formations import generate
 from protocols.graph import complete_edges, nearest_k_edges, ring_edges
@@ -103,3 +105,31 @@ def test_check_refuses_an_unstable_ring_naming_the_margin(
     assert "Traceback" not in captured.err
     assert f"{path}: topology: ring" in captured.err
     assert "spectral radius 1.00" in captured.err and "growing x" in captured.err
+
+
+def test_agents_asking_at_once_share_one_computation(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every agent asks for its graph's relay depth as its preflight ends, each with its own
+    vehicle's thrust limits: 128 agent threads each computing the same eigenvalues kept a
+    128-vehicle grid from finishing preflight in 94 s. What the linear model cannot tell apart
+    (limits, the observer's time constant) is one question, answered once while the others wait."""
+    computed = []
+    compute = stability._relay_depth
+
+    def counted(*key: object) -> tuple[int, float]:
+        computed.append(key)
+        return compute(*key)
+
+    monkeypatch.setattr(stability, "_relay_depth", counted)
+    edges = ring_edges(11)  # a graph no other test asks about, so nothing is cached yet
+    configs = [
+        dataclasses.replace(
+            CONFIG,
+            thrust=ThrustLimits(mass_kg=0.2 + 0.01 * k, max_thrust_n=4.0 + k, max_tilt_rad=0.3 + 0.01 * k),
+            observer=ObserverGains(tau_s=0.2 + 0.05 * k),
+        )
+        for k in range(8)
+    ]
+    with ThreadPoolExecutor(len(configs)) as pool:
+        answers = list(pool.map(lambda c: stable_relay_depth(11, edges, [3], c, 0.02), configs))
+    assert len(computed) == 1
+    assert answers == [compute(11, tuple(edges), (3,), CONFIG, 0.02)] * len(configs)
