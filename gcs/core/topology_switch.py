@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from gcs.core.obstacle_field import FloatArray
-from protocols.geometry import point_segment_distance
+from protocols.geometry import point_segment_distance, point_segment_distance_pairs
 
 
 def rotation(heading_rad: float) -> FloatArray:
@@ -86,7 +86,9 @@ def stage_transition(
     """Split a transition into stages that each keep the minimum separation.
 
     The first choice is one simultaneous move. When that brings two vehicles too close, the
-    largest group that can move together (others holding their slots) moves first, and so on.
+    largest group that can move together (others holding their slots) moves first, and so on; of
+    groups of one size, the first in the order of ``itertools.combinations`` over the vehicles
+    still to move (:func:`_first_group`).
 
     Args:
         old_m: (N, 2) offsets before.
@@ -106,16 +108,7 @@ def stage_transition(
     close = np.abs(current - new_m) <= 1e-8 + 1e-5 * np.abs(new_m)
     moving = [int(i) for i in np.flatnonzero(~(close[:, 0] & close[:, 1]))]
     while moving:
-        chosen = None
-        for size in range(len(moving), 0, -1):
-            for group in combinations(moving, size):
-                after = current.copy()
-                after[list(group)] = new_m[list(group)]
-                if _keeps_separation(current, after, group, min_separation_m, moving_separation_m):
-                    chosen = group
-                    break
-            if chosen is not None:
-                break
+        chosen = _first_group(_PairRules.of(current, new_m, min_separation_m, moving_separation_m), moving)
         if chosen is None:
             return None
         current = current.copy()
@@ -125,22 +118,95 @@ def stage_transition(
     return stages
 
 
-def _keeps_separation(
-    old_m: FloatArray,
-    new_m: FloatArray,
-    group: tuple[int, ...],
-    min_separation_m: float,
-    moving_separation_m: float | None,
-) -> bool:
-    """Whether moving ``group`` from ``old_m`` to ``new_m`` keeps the separation (see stage_transition)."""
-    if moving_separation_m is None or moving_separation_m <= min_separation_m:
-        return transition_min_distance(old_m, new_m) >= min_separation_m
-    i, j = vehicle_pairs(len(old_m))
-    distance = point_segment_distance(_ORIGIN, old_m[i] - old_m[j], new_m[i] - new_m[j])
-    moves = np.zeros(len(old_m), dtype=bool)
-    moves[list(group)] = True
-    need = np.where(moves[i] | moves[j], moving_separation_m, min_separation_m)
-    return bool(np.all(distance >= need))
+class _PairRules:
+    """Which pairs keep the separation in a stage, by what each of the two does (moves or holds).
+
+    A pair's least distance in a stage depends only on whether each of its two vehicles moves
+    (straight from its current offset to its new one, common progress) or holds its current
+    offset, so the four cases are computed once per stage for every pair, with the very
+    arithmetic a whole stage's check uses (``point_segment_distance`` on the pairs' relative
+    offsets), instead of once per candidate group: a 16-vehicle split's return made 952,453 such
+    checks of every pair for one ``check`` (214 of its 244 s).
+
+    Attributes:
+        both: (N, N) pair ok when both move.
+        first: (N, N) ``[a, b]`` ok when a moves and b holds.
+        neither: (N, N) ok when both hold.
+    """
+
+    def __init__(self, both: np.ndarray, first: np.ndarray, neither: np.ndarray) -> None:
+        self.both, self.first, self.neither = both.tolist(), first.tolist(), neither.tolist()
+
+    @classmethod
+    def of(
+        cls, current: FloatArray, new: FloatArray, min_separation_m: float, moving_separation_m: float | None
+    ) -> _PairRules:
+        count = len(current)
+        moving_need = (
+            min_separation_m
+            if moving_separation_m is None or moving_separation_m <= min_separation_m
+            else moving_separation_m
+        )
+        i, j = vehicle_pairs(count)
+        start = current[i] - current[j]
+
+        def keeps(end: FloatArray, need: float) -> np.ndarray:
+            table = np.zeros((count, count), dtype=bool)
+            table[i, j] = point_segment_distance_pairs(np.zeros_like(start), start, end) >= need
+            return table
+
+        both = keeps(new[i] - new[j], moving_need)
+        first = keeps(new[i] - current[j], moving_need)
+        second = keeps(current[i] - new[j], moving_need)
+        neither = keeps(start, min_separation_m)
+        return cls(both | both.T, first | second.T, neither | neither.T)
+
+    def ok(self, a: int, a_moves: bool, b: int, b_moves: bool) -> bool:
+        """Whether vehicles a and b keep their separation when each moves or holds as given."""
+        if a_moves:
+            return self.both[a][b] if b_moves else self.first[a][b]
+        return self.first[b][a] if b_moves else self.neither[a][b]
+
+
+def _first_group(rules: _PairRules, moving: list[int]) -> tuple[int, ...] | None:
+    """The largest group of ``moving`` that can move together while the rest hold, the first of its
+    size in ``itertools.combinations(moving, size)`` order; None when not even one can move.
+
+    A depth-first search over ``moving`` in order, each vehicle taken (moving) before it is left
+    (holding), visits groups of one size in exactly the order of ``combinations``, and drops a
+    branch as soon as one pair decided in it breaks the separation: no group below it could keep
+    it, so the first group found is the first that the whole enumeration would find. Vehicles not
+    in ``moving`` hold throughout.
+    """
+    holding = [v for v in range(len(rules.neither)) if v not in set(moving)]
+    if not all(rules.ok(a, False, b, False) for a, b in combinations(holding, 2)):
+        return None
+    can = {
+        (v, moves): all(rules.ok(v, moves, h, False) for h in holding)
+        for v in moving
+        for moves in (True, False)
+    }
+    decided: list[tuple[int, bool]] = []
+
+    def search(position: int, size: int, taken: int) -> bool:
+        if position == len(moving):
+            return taken == size
+        vehicle = moving[position]
+        for moves in (True, False):
+            if (moves and taken == size) or (not moves and len(moving) - position - 1 < size - taken):
+                continue
+            if not can[vehicle, moves] or not all(rules.ok(u, m, vehicle, moves) for u, m in decided):
+                continue
+            decided.append((vehicle, moves))
+            if search(position + 1, size, taken + moves):
+                return True
+            decided.pop()
+        return False
+
+    for size in range(len(moving), 0, -1):
+        if search(0, size, 0):
+            return tuple(v for v, moves in decided if moves)
+    return None
 
 
 def file_edges(order: Sequence[int]) -> list[tuple[int, int]]:
