@@ -223,8 +223,10 @@ def _place(
     return None
 
 
-def soak_mission(duration_s: float, every_s: float, kill_agents: bool, seed: int) -> tuple[dict, list[Fault]]:
-    """The mission document and its faults."""
+def soak_mission(
+    duration_s: float, every_s: float, kill_agents: bool, seed: int, vehicle_loss_s: float | None = None
+) -> tuple[dict, list[Fault]]:
+    """The mission document and its faults; ``vehicle_loss_s`` None keeps the schema's default."""
     offsets = {f"V{s}": [float(v) for v in p] for s, p in slots_m().items()}
     lap_s = 4 * (SIDE_M + 1.0)  # a leg at 1 m/s plus its speed ramps, rest to rest
     laps = max(1, math.ceil((duration_s - TAKEOFF_DELAY_S) / lap_s))
@@ -249,7 +251,8 @@ def soak_mission(duration_s: float, every_s: float, kill_agents: bool, seed: int
             "cruise_speed_mps": 1.0,
             "acceptance_radius_m": 0.5,
         },
-        "safety": {"geofence": {"min_m": [-20.0, -20.0, 0.0], "max_m": [80.0, 80.0, 20.0]}},
+        "safety": {"geofence": {"min_m": [-20.0, -20.0, 0.0], "max_m": [80.0, 80.0, 20.0]}}
+        | ({} if vehicle_loss_s is None else {"vehicle_loss_s": vehicle_loss_s}),
         "timing": {"clock": "realtime", "seed": seed, "time_limit_s": laps * lap_s + 300.0},
         "outputs": {"plots": False},
     }
@@ -710,6 +713,11 @@ def main() -> int:
     )
     parser.add_argument("--sample-s", type=float, default=30.0, help="memory sampling period")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--vehicle-loss-s",
+        type=float,
+        help="the mission's safety.vehicle_loss_s (default: the schema's, 0.4 s)",
+    )
     parser.add_argument(
         "--nice",
         type=int,
