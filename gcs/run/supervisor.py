@@ -411,6 +411,12 @@ class Supervisor:
         if not everything_builtin:
             leader = mission.leader_ids()[0]
             origin = mission_origin(mission, channel.stand_of(leader))
+            deadline = time.monotonic() + self.preflight_timeout_s
+            while origin is None and time.monotonic() < deadline and self.runner is not None:
+                # The leader's agent publishes its stand just after its state: across a network the
+                # state that made the swarm ready can come first (a 25 ms ± 6 ms link did that).
+                self.runner.join(0.02)
+                origin = mission_origin(mission, channel.stand_of(leader))
             if origin is None:
                 raise MissionFailedError(
                     f"the leader (vehicle {leader}) never said where it stands: "
