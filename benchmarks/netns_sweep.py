@@ -7,7 +7,9 @@ by the lab's user-space delay link (``delay_link.py``: delay ± a uniform jitter
 kernel has no netem). The figures come from the run's ``metrics.json`` (the logged telemetry);
 "false losses" counts the vehicles the swarm took for lost (none was silenced, so every one is
 false); "oldest state" is the oldest any vehicle's newest state was, in flight, as the
-supervisor's session on the lab network held it (``StateAges``).
+supervisor's session on the lab network held it (``StateAges``); "probe" is what the link did to
+200 UDP datagrams from host 1 to host 2 (one every 5 ms) just before the flight: one-way
+minimum / median / maximum in ms, and how many came.
 
     sudo python benchmarks/netns_sweep.py [--loss 0 1 5 10 15 20] [--delay 10 25 50 100] \\
         [--jitter-pct 0 25] [--out DIR]
@@ -28,10 +30,12 @@ from tests.integration.netns.swarm import StateAges, fly, secured_mission
 from tests.scenarios.conftest import MISSIONS
 
 GROUPS = [(1, 2), (3, 4)]
+PROBES = 200
 HEADER = (
-    "| delay ms (one way) | loss % | verdict | false losses | convergence after lift-off s "
-    "| steady RMS m | steady peak m | goal error m | oldest state s | wall s |\n"
-    "|---|---|---|---|---|---|---|---|---|---|"
+    "| delay ms (one way) | loss % | probe ms (min / median / max, received) | verdict | false losses "
+    "| convergence after lift-off s | steady RMS m | steady peak m | goal error m | oldest state s "
+    "| wall s |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -39,10 +43,18 @@ def _figure(value: object, digits: int) -> str:
     return f"{value:.{digits}f}" if isinstance(value, int | float) else "–"
 
 
+def _probe(lab: Lab) -> str:
+    one_way_ms = sorted(one_way * 1e3 for _, one_way in lab.one_way_s(1, 2, PROBES, 0.005))
+    if not one_way_ms:
+        return f"none of {PROBES} came"
+    median = one_way_ms[len(one_way_ms) // 2]
+    return f"{one_way_ms[0]:.1f} / {median:.1f} / {one_way_ms[-1]:.1f}, {len(one_way_ms)}"
+
+
 def row(lab: Lab, directory: Path, shape: Shape) -> str:
     """One flight under ``shape``: a markdown table row."""
     lab.shape(shape)
-    faults = f"{shape.delay_ms:g} ± {shape.jitter_ms:g} | {shape.loss_pct:g}"
+    faults = f"{shape.delay_ms:g} ± {shape.jitter_ms:g} | {shape.loss_pct:g} | {_probe(lab)}"
     run_dir = directory / f"d{shape.delay_ms:g}-j{shape.jitter_ms:g}-l{shape.loss_pct:g}"
     run_dir.mkdir()
     mission = secured_mission(MISSIONS / "paper-s1-diamond.yaml", run_dir, lab, GROUPS)
@@ -51,7 +63,7 @@ def row(lab: Lab, directory: Path, shape: Shape) -> str:
     try:
         result = fly(mission, run_dir / "out", lab, GROUPS, ages)
     except Exception as error:  # a row of the table, not the end of the sweep
-        return f"| {faults} | raised {type(error).__name__}: {error} | | | | | | | |"
+        return f"| {faults} | raised {type(error).__name__}: {error} | | | | | | | | |"
     wall_s = time.monotonic() - started
     metrics = result.metrics
     formation, goal = metrics.get("formation") or {}, metrics.get("goal") or {}

@@ -50,6 +50,8 @@ NETWORK = "10.77.0"
 SUPERVISOR_ADDRESS = f"{NETWORK}.1"
 _CLEANUP_TIMEOUT_S = 10.0
 _DELAY_LINK = Path(__file__).with_name("delay_link.py")
+_PROBE = Path(__file__).with_name("udp_probe.py")
+_PROBE_PORT = "47999"
 # Every lab takes the same addresses in the machine's namespace, so two at once (two checkouts'
 # test runs) would break each other: a lab waits for this lock, held while it exists.
 _LOCK_PATH = Path("/run/swarm-gcs-netns-lab.lock")
@@ -205,6 +207,28 @@ class Lab:
         self._expect_link("ok")
         self._shape = shape
         self._apply()
+
+    def one_way_s(self, source: int, target: int, count: int, interval_s: float) -> list[tuple[int, float]]:
+        """Send ``count`` UDP probes from host ``source`` to host ``target``, one every
+        ``interval_s``: the (sequence, one-way seconds) of those that came, in arrival order
+        (``udp_probe.py``)."""
+
+        def on(host: int, *command: str) -> list[str]:
+            return ["ip", "netns", "exec", self.namespace(host), sys.executable, str(_PROBE), *command]
+
+        receiver = subprocess.Popen(
+            on(target, "receive", _PROBE_PORT, str(count), "3"), stdout=subprocess.PIPE, text=True
+        )
+        assert receiver.stdout is not None
+        try:
+            if receiver.stdout.readline().strip() != "listening":
+                raise RuntimeError(f"the probe receiver on host {target} did not start")
+            sender = on(source, "send", self.address(target), _PROBE_PORT, str(count), repr(interval_s))
+            subprocess.run(sender, check=True, timeout=60 + count * interval_s)
+            return [(seq, one_way) for seq, one_way in json.loads(receiver.stdout.readline())]
+        finally:
+            receiver.wait(timeout=30)
+            receiver.stdout.close()
 
     def partition(self, hosts: set[int]) -> None:
         """Cut ``hosts`` off the network, both ways (every frame on their links dropped); empty heals."""
