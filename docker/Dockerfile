@@ -1,10 +1,13 @@
 # swarm-gcs as an image: the package installed in a virtual environment on Debian bookworm's Python
 # 3.11, the `swarm-gcs` command as the entry point (the compose file picks the subcommand).
 #
-# BASE is any Debian bookworm image. With a registry: debian:bookworm-slim. Without one, make it
-# locally from Debian's own packages (docker/README.md, "A base image without a registry"):
-#   debootstrap --variant=minbase bookworm /tmp/rootfs && tar -C /tmp/rootfs -c . | docker import - swarm-gcs-base:bookworm
-ARG BASE=swarm-gcs-base:bookworm
+# BASE is any Debian bookworm image: debian:bookworm-slim from a registry by default. Without a
+# registry, make one locally from Debian's own packages and name it (docker/README.md, "A base
+# image without a registry"):
+#   debootstrap --variant=minbase bookworm /tmp/rootfs http://deb.debian.org/debian
+#   tar -C /tmp/rootfs -c . | docker import - swarm-gcs-base:bookworm
+#   docker build --build-arg BASE=swarm-gcs-base:bookworm ...   (compose: SWARM_GCS_BASE=...)
+ARG BASE=debian:bookworm-slim
 FROM ${BASE}
 RUN apt-get update \
     && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends python3 python3-venv ca-certificates \

@@ -7,10 +7,13 @@
 # secrets the channel would listen on loopback only and the agents could not join. Commands:
 # docker/README.md. The service's page is on the host at http://127.0.0.1:8470/ (its control token:
 # SWARM_GCS_TOKEN, or the one it prints: `docker compose logs gcs`).
-name: swarm-gcs
 x-agents: &agents
   image: swarm-gcs:local
-  depends_on: [sitl, gcs]
+  # Started once the SITL serves its vehicles: an agent whose vehicle refuses the connection ends
+  # at once (its preflight error), and a plain depends_on only orders the starts.
+  depends_on:
+    sitl: {condition: service_healthy}
+    gcs: {condition: service_started}
   volumes: ["runs:/runs", "./secrets:/secrets:ro"]
 services:
   sitl:
@@ -18,10 +21,17 @@ services:
       context: ..
       dockerfile: docker/Dockerfile
       args:
-        BASE: ${SWARM_GCS_BASE:-swarm-gcs-base:bookworm}
+        BASE: ${SWARM_GCS_BASE:-debian:bookworm-slim}
     image: swarm-gcs:local
     command: ["sitl", "--count", "4", "--world", "/opt/swarm-gcs/docker/compose-world.json",
               "--clock", "lockstep", "--bind", "0.0.0.0", "--tcp-base-port", "5760"]
+    # Healthy once the last vehicle's port accepts a connection (the SITL binds them all before
+    # it says "ready"); the probe connects and closes, which the SITL serves like any client.
+    healthcheck:
+      test: ["CMD", "python3", "-c", "import socket; socket.create_connection(('127.0.0.1', 5790), 2).close()"]
+      interval: 2s
+      timeout: 5s
+      retries: 60
   gcs:
     image: swarm-gcs:local
     depends_on: [sitl]
