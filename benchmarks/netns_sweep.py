@@ -4,12 +4,14 @@ Each row is one real-time flight of the paper's S1 (``speed_up`` 1) with vehicle
 and 3-4 on another (network namespaces, ``tests/integration/netns``), the zenoh channel over
 mutual TLS, and the given faults on everything each host sends: loss by nftables, delay and jitter
 by the lab's user-space delay link (``delay_link.py``: delay ± a uniform jitter, in order; this
-kernel has no netem). The figures come from the run's ``metrics.json`` (the logged telemetry);
+kernel has no netem; the loss rows fly a lab of kernel links). The figures come from the run's
+``metrics.json`` (the logged telemetry);
 "false losses" counts the vehicles the swarm took for lost (none was silenced, so every one is
 false); "oldest state" is the oldest any vehicle's newest state was, in flight, as the
 supervisor's session on the lab network held it (``StateAges``); "probe" is what the link did to
 200 UDP datagrams from host 1 to host 2 (one every 5 ms) just before the flight: one-way
-minimum / median / maximum in ms, and how many came.
+minimum / median / maximum in ms, and how many came; "link drops" counts the frames the kernel
+dropped on the hosts' TAP devices during the row (none asked for).
 
     sudo python benchmarks/netns_sweep.py [--loss 0 1 5 10 15 20] [--delay 10 25 50 100] \\
         [--jitter-pct 0 25] [--out DIR]
@@ -34,8 +36,8 @@ PROBES = 200
 HEADER = (
     "| delay ms (one way) | loss % | probe ms (min / median / max, received) | verdict | false losses "
     "| convergence after lift-off s | steady RMS m | steady peak m | goal error m | oldest state s "
-    "| wall s |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|"
+    "| link drops | wall s |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -59,12 +61,14 @@ def row(lab: Lab, directory: Path, shape: Shape) -> str:
     run_dir.mkdir()
     mission = secured_mission(MISSIONS / "paper-s1-diamond.yaml", run_dir, lab, GROUPS)
     ages = StateAges()
+    drops_before = lab.link_drops()
     started = time.monotonic()
     try:
         result = fly(mission, run_dir / "out", lab, GROUPS, ages)
     except Exception as error:  # a row of the table, not the end of the sweep
-        return f"| {faults} | raised {type(error).__name__}: {error} | | | | | | | | |"
+        return f"| {faults} | raised {type(error).__name__}: {error} | | | | | | | | | |"
     wall_s = time.monotonic() - started
+    ages.write_csv(run_dir / "state-ages.csv")
     metrics = result.metrics
     formation, goal = metrics.get("formation") or {}, metrics.get("goal") or {}
     losses = sum(reason.startswith("vehicle loss:") for reason in result.reasons)
@@ -78,7 +82,7 @@ def row(lab: Lab, directory: Path, shape: Shape) -> str:
         f"| {_figure(formation.get('steady_state_rms_m'), 4)} "
         f"| {_figure(formation.get('steady_state_peak_m'), 3)} "
         f"| {_figure(goal.get('error_m'), 3)} | {_figure(max(worst.values(), default=None), 3)} "
-        f"| {wall_s:.0f} |"
+        f"| {lab.link_drops() - drops_before} | {wall_s:.0f} |"
     )
 
 
@@ -96,14 +100,18 @@ def main() -> int:
         print(f"netns_sweep: {reason}", file=sys.stderr)
         return 2
     print(HEADER, flush=True)
-    with tempfile.TemporaryDirectory(prefix="netns-sweep-") as scratch, Lab(2, "sgs") as lab:
+    with tempfile.TemporaryDirectory(prefix="netns-sweep-") as scratch:
         directory = args.out or Path(scratch)
         directory.mkdir(parents=True, exist_ok=True)
-        for loss in args.loss:
-            print(row(lab, directory, Shape(loss_pct=loss)), flush=True)
-        for delay in args.delay:
-            for jitter_pct in args.jitter_pct:
-                print(row(lab, directory, Shape(delay, delay * jitter_pct / 100.0)), flush=True)
+        if args.loss:
+            with Lab(2, "sgs") as lab:  # kernel links: the loss rows owe nothing to the delay link
+                for loss in args.loss:
+                    print(row(lab, directory, Shape(loss_pct=loss)), flush=True)
+        if args.delay:
+            with Lab(2, "sgs", delayed=True) as lab:
+                for delay in args.delay:
+                    for jitter_pct in args.jitter_pct:
+                        print(row(lab, directory, Shape(delay, delay * jitter_pct / 100.0)), flush=True)
     return 0
 
 

@@ -1,4 +1,5 @@
-"""The lab fixture: two hosts (network namespaces), skipped saying why where they cannot be made."""
+"""The lab fixtures: two hosts (network namespaces), with kernel links (``lab``) or links through the
+delay link (``delayed_lab``); skipped saying why where they cannot be made."""
 
 from __future__ import annotations
 
@@ -9,10 +10,19 @@ import pytest
 from tests.integration.netns.lab import Lab, unavailable
 
 
-@pytest.fixture
-def lab() -> Iterator[Lab]:
+def _lab(delayed: bool) -> Iterator[Lab]:
     reason = unavailable()
     if reason:
         pytest.skip(reason)
-    with Lab(2, "sgt") as hosts:
+    with Lab(2, "sgt", delayed=delayed) as hosts:
         yield hosts
+
+
+@pytest.fixture
+def lab() -> Iterator[Lab]:
+    yield from _lab(delayed=False)
+
+
+@pytest.fixture
+def delayed_lab() -> Iterator[Lab]:
+    yield from _lab(delayed=True)

@@ -18,8 +18,11 @@ egress did the same): one way between two hosts is one ``delay``, a round trip t
 
 What it costs, and is not netem: a frame read late (the process was not scheduled) is late by that
 much, and a release is as punctual as the process's wake-up, so on a loaded machine the delays are
-the configured ones *plus* scheduling latency; never shorter. Frames are never dropped here
-(loss is the lab's nftables table), unless a direction holds :data:`QUEUE_LIMIT` frames.
+the configured ones *plus* scheduling latency; never shorter. To keep that small the process asks
+for the real-time scheduling class (``SCHED_FIFO``, the lowest priority; it sleeps in ``poll``
+between frames, so it takes the CPU only for the moments it forwards), and runs without if refused.
+Frames are never dropped here (loss is the lab's nftables table), unless a direction holds
+:data:`QUEUE_LIMIT` frames.
 
 Run by :class:`~tests.integration.netns.lab.Lab` as a process of its own (standard library only,
 started with the file's path), so that the test's own threads never stall a link::
@@ -180,6 +183,8 @@ def main() -> int:
     parser.add_argument("links", nargs="+", help="HOST_NS:HOST_DEV:SWITCH_NS:SWITCH_DEV")
     parser.add_argument("--seed", type=int, default=0, help="seed of the jitter draws")
     args = parser.parse_args()
+    with contextlib.suppress(OSError):  # see the module docstring
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
     pairs = []
     for link in args.links:
         host_ns, host_dev, switch_ns, switch_dev = link.split(":")

@@ -7,9 +7,9 @@ Each host ``i`` (1-based) is a namespace with two links to the rest of the machi
   too, at ``10.77.0.1`` (a veth link). The bridge lives in a namespace of its own (the switch):
   bridged frames then meet only that namespace's (empty) firewall, not the machine's (a Docker
   host's FORWARD policy is DROP, and ``bridge-nf-call-iptables`` hands bridged frames to it).
-  A host's ``net0`` and its switch port ``h<i>`` are TAP devices joined by one
-  :mod:`~tests.integration.netns.delay_link` process for the whole lab, which delays what the host
-  sends;
+  A host's ``net0`` and its switch port ``h<i>`` are the two ends of a veth link, or, in a lab
+  made ``delayed``, two TAP devices joined by one :mod:`~tests.integration.netns.delay_link`
+  process for the whole lab, which delays what the host sends;
 * ``radio0``, a veth link point to point to ``10.78.i.1``: the vehicle link to the simulator, kept
   clean, as an agent's own radio to its own vehicle would be, so that the figures measure the
   network between agents and not a slower autopilot link.
@@ -20,9 +20,9 @@ from an agent's host meets them once; the supervisor's own sending is not shaped
 
 * **loss**: an nftables table of the ``bridge`` family in the switch drops at random that share
   of the IP frames a host sends;
-* **delay and jitter**: the delay link holds each frame a host sends for the delay ± a uniform
-  jitter, in order (netem is not in the kernel this was built on: see the delay link's docstring
-  for why user space, and what that costs);
+* **delay and jitter** (``delayed`` labs): the delay link holds each frame a host sends for the
+  delay ± a uniform jitter, in order (netem is not in the kernel this was built on: see the delay
+  link's docstring for why user space, and what that costs);
 * **partition** (:meth:`Lab.partition`): the nftables table drops everything to and from chosen
   hosts.
 
@@ -119,11 +119,17 @@ def _link_exists(name: str) -> bool:
 
 
 class Lab:
-    """``hosts`` namespaces named ``<tag>h<i>`` (see the module docstring); a context manager."""
+    """``hosts`` namespaces named ``<tag>h<i>`` (see the module docstring); a context manager.
 
-    def __init__(self, hosts: int, tag: str = "sg") -> None:
+    ``delayed``: the hosts' links are the TAP pairs of the delay link, which can delay; otherwise
+    veth pairs, kernel only (delays refused), so that the figures without delay owe nothing to a
+    user-space process the machine's load can hold up.
+    """
+
+    def __init__(self, hosts: int, tag: str = "sg", *, delayed: bool = False) -> None:
         self.tag = tag
         self.hosts = hosts
+        self.delayed = delayed
         self.switch = f"{tag}sw"
         self.uplink = f"{tag}sup"  # the supervisor's end, in the root namespace
         self.table = "lab"
@@ -164,8 +170,24 @@ class Lab:
                 ns, port, radio = self.namespace(host), self._port(host), f"{self.tag}r{host}"
                 _run("ip", "netns", "add", ns)
                 _run("ip", "link", "set", "lo", "up", namespace=ns)
-                _run("ip", "tuntap", "add", "dev", "net0", "mode", "tap", namespace=ns)
-                _run("ip", "tuntap", "add", "dev", port, "mode", "tap", namespace=switch)
+                if self.delayed:
+                    _run("ip", "tuntap", "add", "dev", "net0", "mode", "tap", namespace=ns)
+                    _run("ip", "tuntap", "add", "dev", port, "mode", "tap", namespace=switch)
+                else:
+                    veth = (
+                        "ip",
+                        "link",
+                        "add",
+                        "net0",
+                        "type",
+                        "veth",
+                        "peer",
+                        "name",
+                        port,
+                        "netns",
+                        switch,
+                    )
+                    _run(*veth, namespace=ns)
                 _run("ip", "link", "set", port, "master", "br0", "up", namespace=switch)
                 _run("ip", "addr", "add", f"{self.address(host)}/24", "dev", "net0", namespace=ns)
                 _run("ip", "link", "set", "net0", "up", namespace=ns)
@@ -174,7 +196,8 @@ class Lab:
                 _run("ip", "link", "set", radio, "up")
                 _run("ip", "addr", "add", f"10.78.{host}.2/30", "dev", "radio0", namespace=ns)
                 _run("ip", "link", "set", "radio0", "up", namespace=ns)
-            self._start_link()
+            if self.delayed:
+                self._start_link()
             self._apply()
         except BaseException:
             self.close()
@@ -199,12 +222,20 @@ class Lab:
             raise RuntimeError(f"the lab's delay link said {line!r}, not {word!r} (exit {self._link.poll()})")
 
     def shape(self, shape: Shape) -> None:
-        """Put ``shape`` on what every host sends (partitions stay)."""
-        delay = LinkDelay(shape.delay_ms, shape.jitter_ms)  # refuses a jitter beyond the delay
-        assert self._link is not None and self._link.stdin is not None
-        self._link.stdin.write(json.dumps({"delay_ms": delay.delay_ms, "jitter_ms": delay.jitter_ms}) + "\n")
-        self._link.stdin.flush()
-        self._expect_link("ok")
+        """Put ``shape`` on what every host sends (partitions stay).
+
+        Raises:
+            ValueError: a delay on a lab made without ``delayed``, or a jitter beyond the delay.
+        """
+        delay = LinkDelay(shape.delay_ms, shape.jitter_ms)
+        if self._link is not None and self._link.stdin is not None:
+            self._link.stdin.write(
+                json.dumps({"delay_ms": delay.delay_ms, "jitter_ms": delay.jitter_ms}) + "\n"
+            )
+            self._link.stdin.flush()
+            self._expect_link("ok")
+        elif delay.delay_ms > 0.0:
+            raise ValueError("this lab was made without delayed=True: its links cannot delay")
         self._shape = shape
         self._apply()
 
@@ -229,6 +260,23 @@ class Lab:
         finally:
             receiver.wait(timeout=30)
             receiver.stdout.close()
+
+    def link_drops(self) -> int:
+        """Frames the kernel dropped so far on the hosts' links, both ends and ways (on TAP devices:
+        a full queue while the delay link was not scheduled, say): loss that nobody asked for."""
+        total = 0
+        for host in range(1, self.hosts + 1):
+            for namespace, device in ((self.namespace(host), "net0"), (self.switch, self._port(host))):
+                shown = subprocess.run(
+                    ["ip", "netns", "exec", namespace, "ip", "-j", "-s", "link", "show", "dev", device],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                    timeout=30,
+                )
+                stats = json.loads(shown.stdout)[0]["stats64"]
+                total += stats["rx"]["dropped"] + stats["tx"]["dropped"]
+        return total
 
     def partition(self, hosts: set[int]) -> None:
         """Cut ``hosts`` off the network, both ways (every frame on their links dropped); empty heals."""

@@ -181,6 +181,10 @@ class StateAges:
                     now_s = time.monotonic()
                     self.samples.append((now_s, sysid, now_s - entry[0].t_us * 1e-6))
 
+    def write_csv(self, path: Path) -> None:
+        """The samples, one ``t_s,sysid,age_s`` line each (for a look by hand)."""
+        path.write_text("t_s,sysid,age_s\n" + "".join(f"{t:.4f},{i},{a:.4f}\n" for t, i, a in self.samples))
+
     def worst_s(self, start_s: float, end_s: float) -> dict[int, float]:
         """The oldest each vehicle's newest state was between swarm times ``start_s`` and ``end_s``."""
         worst: dict[int, float] = {}

@@ -16,9 +16,9 @@ _COUNT = 100
 
 @pytest.mark.parametrize(("delay_ms", "jitter_ms"), [(0.0, 0.0), (40.0, 10.0)])
 def test_the_link_delivers_every_datagram_in_order_and_never_early(
-    lab: Lab, delay_ms: float, jitter_ms: float
+    delayed_lab: Lab, delay_ms: float, jitter_ms: float
 ) -> None:
-    lab.shape(Shape(delay_ms=delay_ms, jitter_ms=jitter_ms))
-    arrivals = lab.one_way_s(1, 2, _COUNT, 0.005)  # host 1 to host 2, one every 5 ms
+    delayed_lab.shape(Shape(delay_ms=delay_ms, jitter_ms=jitter_ms))
+    arrivals = delayed_lab.one_way_s(1, 2, _COUNT, 0.005)  # host 1 to host 2, one every 5 ms
     assert [seq for seq, _ in arrivals] == list(range(_COUNT))
     assert min(one_way for _, one_way in arrivals) >= (delay_ms - jitter_ms) * 1e-3

@@ -47,16 +47,18 @@ def test_s1_across_two_hosts_with_5_percent_loss_holds_the_formation(lab: Lab, t
     _assert_flew_the_formation(_fly(lab, tmp_path))
 
 
-def test_s1_across_two_hosts_with_50_ms_delay_and_jitter_keeps_its_limits(lab: Lab, tmp_path: Path) -> None:
+def test_s1_across_two_hosts_with_50_ms_delay_and_jitter_keeps_its_limits(
+    delayed_lab: Lab, tmp_path: Path
+) -> None:
     """50 ms ± 10 ms on everything each host sends (the lab's delay link): the run keeps every
     limit of its verdict (formation error, separation, goal) with nobody taken for lost, and no
     vehicle's newest state on the network was ever older than ``safety.neighbour_max_age_s`` while
     the swarm flew, so no agent had only older ones to fly on. Not the loss test's tighter
     formation bounds: delay costs formation error (docs/RESILIENCE.md, the sweep's table)."""
-    lab.shape(Shape(delay_ms=50.0, jitter_ms=10.0))
-    mission = secured_mission(S1, tmp_path, lab, GROUPS)
+    delayed_lab.shape(Shape(delay_ms=50.0, jitter_ms=10.0))
+    mission = secured_mission(S1, tmp_path, delayed_lab, GROUPS)
     ages = StateAges()
-    result = fly(mission, tmp_path / "out", lab, GROUPS, ages)
+    result = fly(mission, tmp_path / "out", delayed_lab, GROUPS, ages)
     assert result.ok, result.reasons
     assert {o.status for o in result.outcomes.values()} == {"landed"}
     assert result.metrics["formation"]["converged"]
