@@ -251,11 +251,12 @@ def soak_mission(
             "cruise_speed_mps": 1.0,
             "acceptance_radius_m": 0.5,
         },
-        "safety": {"geofence": {"min_m": [-20.0, -20.0, 0.0], "max_m": [80.0, 80.0, 20.0]}}
-        | ({} if vehicle_loss_s is None else {"vehicle_loss_s": vehicle_loss_s}),
+        "safety": {"geofence": {"min_m": [-20.0, -20.0, 0.0], "max_m": [80.0, 80.0, 20.0]}},
         "timing": {"clock": "realtime", "seed": seed, "time_limit_s": laps * lap_s + 300.0},
         "outputs": {"plots": False},
     }
+    if vehicle_loss_s is not None:
+        document["safety"]["vehicle_loss_s"] = vehicle_loss_s
     mission = Mission.model_validate(document)
     faults = plan_faults(mission, duration_s, every_s, kill_agents, seed)
     document["faults"] = [
@@ -367,17 +368,26 @@ def agent_pid(root: int, sysid: int) -> int | None:
     return next((p for p in descendants(root) if label(p) == f"agent-{sysid}"), None)
 
 
-def fly(out: Path, document: dict, faults: list[Fault], *, agents: str, sample_s: float, nice: int) -> dict:
-    """Run the mission with ``swarm-gcs run`` at niceness ``nice`` (its SITL and agents inherit it),
+def fly(
+    out: Path,
+    document: dict,
+    faults: list[Fault],
+    *,
+    agents: str,
+    sample_s: float,
+    nice: int,
+    rt_priority: int,
+) -> dict:
+    """Run the mission with ``swarm-gcs run`` at niceness ``nice``, or in the round-robin real-time
+    scheduling class at ``rt_priority`` when it is not 0 (its SITL and agents inherit either),
     sampling memory and killing the planned agents."""
     mission_path = out / "mission.yaml"
     mission_path.write_text(yaml.safe_dump(document, sort_keys=False))
     run_dir = out / "run"
     kills = sorted((f.t_s, s) for f in faults if f.kind == "agent_kill" for s in f.vehicles)
+    priority = ["chrt", "--rr", str(rt_priority)] if rt_priority else ["nice", "-n", str(nice)]
     command = [
-        "nice",
-        "-n",
-        str(nice),
+        *priority,
         sys.executable,
         "-m",
         "gcs.cli",
@@ -714,6 +724,12 @@ def main() -> int:
     parser.add_argument("--sample-s", type=float, default=30.0, help="memory sampling period")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="run the run's processes as SCHED_RR at this priority (1..99, as root; 0: normal)",
+    )
+    parser.add_argument(
         "--vehicle-loss-s",
         type=float,
         help="the mission's safety.vehicle_loss_s (default: the schema's, 0.4 s)",
@@ -736,7 +752,7 @@ def main() -> int:
         return 2
     out.mkdir(parents=True, exist_ok=True)
     document, faults = soak_mission(
-        args.duration_s, args.fault_every_s, args.agents == "processes", args.seed
+        args.duration_s, args.fault_every_s, args.agents == "processes", args.seed, args.vehicle_loss_s
     )
     (out / "plan.json").write_text(
         json.dumps(
@@ -749,7 +765,15 @@ def main() -> int:
             f"planned: {f.kind} at {f.t_s:.1f} s {f.vehicles} ({f.leg or '-'}, leader {f.leader_before})",
             flush=True,
         )
-    flown = fly(out, document, faults, agents=args.agents, sample_s=args.sample_s, nice=args.nice)
+    flown = fly(
+        out,
+        document,
+        faults,
+        agents=args.agents,
+        sample_s=args.sample_s,
+        nice=args.nice,
+        rt_priority=args.rt_priority,
+    )
     (out / "flown.json").write_text(json.dumps(flown, indent=1))
     print(f"swarm-gcs run exited {flown['exit_status']} after {flown['wall_s']} s", flush=True)
     print(summary(analyse(out)))
