@@ -83,7 +83,7 @@ TAKEOFF_DELAY_S = 8.0  # simulated time from the SITL's start to the reference's
 STREAM_PERIOD_S = 0.02  # LOCAL_POSITION_NED at 50 Hz
 GAP_PERIODS = 3  # an interval longer than this many stream periods is a gap
 LOCAL_POSITION_NED = 32
-LANDING_S = 20.0  # from the land phase to touchdown: 5 m at 0.5 m/s and the disarm
+LANDING_S = 10.0  # from the land phase to the last disarm: 5 m at 1 m/s, then the disarm (rt1: 10.0 s)
 FAULT_KINDS = ("follower", "gust", "leader", "two_followers", "agent_kill", "gust")
 
 
@@ -658,16 +658,18 @@ def analyse(out: Path) -> dict:
 
 
 def _touchdown_sample_s(run_dir: Path, started_unix_s: float | None) -> float | None:
-    """When the flight ended, on the samples' time base: the ``land`` phase of ``epochs.jsonl``
-    plus a margin for the descent (the metrics computed from the logs come after it)."""
-    if started_unix_s is None or not (run_dir / "epochs.jsonl").exists():
+    """When the flight ended, on the samples' time base: the last disarm (``duration_s`` of
+    ``metrics.json``), else the ``land`` phase of ``epochs.jsonl`` plus the descent; the metrics
+    computed from the logs come after it and are reported apart."""
+    if started_unix_s is None or not (run_dir / "run.json").exists():
         return None
-    run_info = json.loads((run_dir / "run.json").read_text())
+    offset_s = json.loads((run_dir / "run.json").read_text())["tlog_minus_swarm_us"] / 1e6 - started_unix_s
+    if (run_dir / "metrics.json").exists():
+        return json.loads((run_dir / "metrics.json").read_text())["duration_s"] + offset_s
     for line in (run_dir / "epochs.jsonl").read_text().splitlines():
         record = json.loads(line)
         if record.get("phase") == "land":
-            land_unix_s = (record["time_us"] + run_info["tlog_minus_swarm_us"]) / 1e6
-            return land_unix_s - started_unix_s + LANDING_S
+            return record["time_us"] / 1e6 + offset_s + LANDING_S
     return None
 
 
