@@ -33,6 +33,7 @@ import subprocess
 import sys
 import threading
 import time
+import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -182,6 +183,9 @@ class ThreadAgents:
                 self._failures[sysid] = str(error)
             return
         except Exception as error:  # an agent's bug must not hang the run: report it as a failure
+            # and keep where it came from (an agent log's one line 'RuntimeError('Already borrowed')'
+            # from a multi-host flight under load told nobody which call raised it).
+            traceback.print_exc(file=sys.stderr)
             with self._lock:
                 self._failures[sysid] = f"vehicle {sysid}: agent crashed: {error!r}"
             return
