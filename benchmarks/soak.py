@@ -2,9 +2,14 @@
 
 Run by hand (never in the suite; the full form takes the hour it flies, plus the metrics):
 
-    nohup python benchmarks/soak.py --out /tmp/soak/hour > /tmp/soak/hour.log 2>&1 &
-    python benchmarks/soak.py --duration-s 240 --fault-every-s 60 --out /tmp/soak/short
+    nohup python benchmarks/soak.py --out /tmp/soak/hour --rt-priority 10 > /tmp/soak/hour.log 2>&1 &
+    python benchmarks/soak.py --duration-s 200 --fault-every-s 60 --rt-priority 10 --out /tmp/soak/short
     python benchmarks/soak.py --analyse /tmp/soak/hour          # the figures again, from the files
+
+Real time is judged by the wall clock: on a shared, loaded host the flight's processes need the
+real-time scheduling class (``--rt-priority``, ``chrt --rr``, as root), or healthy vehicles are
+found lost within a minute (docs/RESILIENCE.md, "Soak"). ``--nice`` and ``--vehicle-loss-s``
+are the weaker remedies tried before it.
 
 One continuous mission (``swarm-gcs run``, real-time clock): a 4 × 4 grid on ``nearest_k: 4``
 flies a 60 m square at 5 m, lap after lap, for ``--duration-s``, then lands at the start. Every
