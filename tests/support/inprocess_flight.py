@@ -179,8 +179,14 @@ def _state(sysid: int, t_us: int, pos: np.ndarray, vel: np.ndarray, acc: np.ndar
     )
 
 
-def fly_in_process(mission: Mission, plan: Plan | None) -> InProcessRun:
-    """Fly ``mission`` (obstacle plan ``plan``, None without obstacles) and judge it (module docstring)."""
+def fly_in_process(mission: Mission, plan: Plan | None, neighbour_delay_steps: int = 0) -> InProcessRun:
+    """Fly ``mission`` (obstacle plan ``plan``, None without obstacles) and judge it (module docstring).
+
+    ``neighbour_delay_steps``: every agent has its neighbours' states that many control steps old
+    (extrapolated to the step by ``_neighbour_input``, as a real-time agent's are), its own fresh:
+    the control law's own sensitivity to a network's delay, with no network
+    (``benchmarks/delay_in_process.py``).
+    """
     wall_start = time.monotonic()
     period = mission.timing.control_period_us
     sysids = mission.system_ids()
@@ -200,6 +206,7 @@ def fly_in_process(mission: Mission, plan: Plan | None) -> InProcessRun:
     disturbance: list = [None] * len(sysids)  # each agent's wind estimate, carried step to step
     epochs = {n: program.epoch(n) for n in range(program.first_epoch, program.next_free_epoch)}
     hops = {n: leader_hops_of(e) for n, e in epochs.items()}
+    published_states: list[dict[int, NeighbourState]] = []  # the last neighbour_delay_steps + 1 steps'
     while fleet.time_us < program.flight.touchdown_t_us:
         t_us = fleet.time_us
         pos, vel = log.sample(fleet)
@@ -208,7 +215,10 @@ def fly_in_process(mission: Mission, plan: Plan | None) -> InProcessRun:
         moving = program.offsets_at(number, t_us)
         offsets = epoch.offsets_enu_m if moving is None else moving.offsets_m
         heading = program.formation_heading_at(t_us)
-        states = {s: _state(s, t_us, pos[k], vel[k], published[k]) for k, s in enumerate(sysids)}
+        now = {s: _state(s, t_us, pos[k], vel[k], published[k]) for k, s in enumerate(sysids)}
+        published_states.append(now)
+        del published_states[: -(neighbour_delay_steps + 1)]
+        states = published_states[0]
         outputs = []
         for k, own in enumerate(sysids):
             is_leader = epoch.leader_of_team.get(epoch.team_of[own]) == own
