@@ -11,7 +11,8 @@ false); "oldest state" is the oldest any vehicle's newest state was, in flight, 
 supervisor's session on the lab network held it (``StateAges``); "probe" is what the link did to
 200 UDP datagrams from host 1 to host 2 (one every 5 ms) just before the flight: one-way
 minimum / median / maximum in ms, and how many came; "link drops" counts the frames the kernel
-dropped on the hosts' TAP devices during the row (none asked for).
+dropped on the hosts' links during the row (none asked for); "load" is the machine's 1-minute
+load average as the flight began and ended (real time on a shared machine: see docs/RESILIENCE.md).
 
     sudo python benchmarks/netns_sweep.py [--loss 0 1 5 10 15 20] [--delay 10 25 50 100] \\
         [--jitter-pct 0 25] [--out DIR]
@@ -20,6 +21,7 @@ dropped on the hosts' TAP devices during the row (none asked for).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -36,8 +38,8 @@ PROBES = 200
 HEADER = (
     "| delay ms (one way) | loss % | probe ms (min / median / max, received) | verdict | false losses "
     "| convergence after lift-off s | steady RMS m | steady peak m | goal error m | oldest state s "
-    "| link drops | wall s |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "| link drops | load | wall s |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -62,11 +64,12 @@ def row(lab: Lab, directory: Path, shape: Shape) -> str:
     mission = secured_mission(MISSIONS / "paper-s1-diamond.yaml", run_dir, lab, GROUPS)
     ages = StateAges()
     drops_before = lab.link_drops()
+    load_before = os.getloadavg()[0]
     started = time.monotonic()
     try:
         result = fly(mission, run_dir / "out", lab, GROUPS, ages)
     except Exception as error:  # a row of the table, not the end of the sweep
-        return f"| {faults} | raised {type(error).__name__}: {error} | | | | | | | | | |"
+        return f"| {faults} | raised {type(error).__name__}: {error} | | | | | | | | | | |"
     wall_s = time.monotonic() - started
     ages.write_csv(run_dir / "state-ages.csv")
     metrics = result.metrics
@@ -82,7 +85,7 @@ def row(lab: Lab, directory: Path, shape: Shape) -> str:
         f"| {_figure(formation.get('steady_state_rms_m'), 4)} "
         f"| {_figure(formation.get('steady_state_peak_m'), 3)} "
         f"| {_figure(goal.get('error_m'), 3)} | {_figure(max(worst.values(), default=None), 3)} "
-        f"| {lab.link_drops() - drops_before} | {wall_s:.0f} |"
+        f"| {lab.link_drops() - drops_before} | {load_before:.0f}–{os.getloadavg()[0]:.0f} | {wall_s:.0f} |"
     )
 
 
