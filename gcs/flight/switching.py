@@ -40,6 +40,7 @@ step (it computed the same step), after checking that the announced epoch is the
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,10 +69,27 @@ def mission_plan(mission: Mission, source: str = "the mission") -> Plan | None:
     """
     if not mission.obstacles:
         return None
+    with _PLANS_LOCK:
+        cached = _PLANS.get(id(mission))
+    if cached is not None and cached[0] is mission:
+        return cached[1]
     result = plan_mission(planner_config_from_mission(mission, source), list(mission.obstacles))
     if result.plan is None:
         raise UserError(f"{source}: {result.problem}")
+    with _PLANS_LOCK:
+        _PLANS[id(mission)] = (mission, result.plan)
+        while len(_PLANS) > _PLANS_KEPT:
+            _PLANS.pop(next(iter(_PLANS)))
     return result.plan
+
+
+# Plans made in this process, by mission object: the supervisor's check plans the mission, and then
+# every agent of a threads run planned it again on its construction (one after another, before the
+# start: 16 more plans of a 16-vehicle obstacle mission). The planner is deterministic and a
+# mission is frozen, so one plan serves them all.
+_PLANS: dict[int, tuple[Mission, Plan]] = {}
+_PLANS_KEPT = 8
+_PLANS_LOCK = threading.Lock()
 
 
 def check_epoch_topology(epoch: FormationEpoch) -> None:
