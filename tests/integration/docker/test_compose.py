@@ -58,7 +58,7 @@ def test_the_compose_tool_accepts_the_file_and_resolves_the_agents_wait() -> Non
     assert sorted(services) == ["agents-a", "agents-b", "gcs", "sitl"]
     assert services["sitl"]["build"]["args"]["BASE"] == "debian:bookworm-slim"  # the registry default
     for name in ("agents-a", "agents-b"):
-        assert services[name]["depends_on"]["sitl"] == {"condition": "service_healthy"}, name
+        assert services[name]["depends_on"]["sitl"]["condition"] == "service_healthy", name
     assert services["gcs"]["environment"]["SWARM_GCS_TOKEN"] in ("", None)  # printed at start instead
 
 

@@ -84,6 +84,16 @@ def _wait(condition: Callable[[], bool], timeout_s: float) -> bool:
     return condition()
 
 
+def _ended(process: subprocess.Popen) -> tuple[str, str]:
+    """Its output once it has ended (killed if it outlives the run by a minute: the assertions on
+    the run's own verdict, which say why, come first)."""
+    try:
+        return process.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        return process.communicate()
+
+
 def test_a_killed_external_agent_is_noticed_the_swarm_flies_on_and_its_vehicle_lands(tmp_path: Path) -> None:
     base = free_port_block(4)
     mission, endpoint = _mission(tmp_path, base, free_tcp_port())
@@ -109,7 +119,7 @@ def test_a_killed_external_agent_is_noticed_the_swarm_flies_on_and_its_vehicle_l
             listener = threading.Thread(target=_listen, args=(link, seen, agents[1], stop), daemon=True)
             listener.start()
             stdout, stderr = supervisor.communicate(timeout=_RUN_TIMEOUT_S)
-            ended = [agent.communicate(timeout=60) for agent in agents]
+            ended = [_ended(agent) for agent in agents]
             # The vehicle's failsafe runs on the simulator's clock, which moves on without the swarm.
             touchdown = _wait(lambda: any(t == "Disarmed" for _, t in seen.texts), timeout_s=60)
             stop.set()
@@ -120,11 +130,11 @@ def test_a_killed_external_agent_is_noticed_the_swarm_flies_on_and_its_vehicle_l
         for process in (supervisor, *agents):
             if process.poll() is None:
                 process.kill()
-                process.communicate()
+            process.communicate()  # reaps it and closes its pipes, whatever ended the test
 
-    assert seen.killed_at_s is not None, "vehicle 3 never climbed above 2.5 m"
-    assert agents[1].returncode == -signal.SIGKILL
     assert "Traceback" not in stderr, stderr
+    assert seen.killed_at_s is not None, ("vehicle 3 never climbed above 2.5 m", stderr)
+    assert agents[1].returncode == -signal.SIGKILL
     assert [a.returncode for a in (agents[0], agents[2])] == [0, 0], ended
     # The run's verdict: failed (a run that lost a vehicle is never ok), one line per reason.
     assert supervisor.returncode == 1, (stdout, stderr)
