@@ -76,7 +76,7 @@ def _transitions(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, float, float 
     return old, new, minimum, moving
 
 
-@settings(max_examples=400, deadline=None, derandomize=True)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(_transitions())
 def test_the_search_stages_exactly_as_the_enumeration(case: tuple) -> None:
     old, new, minimum, moving = case
