@@ -10,7 +10,8 @@ browser, same machine clock: mean, worst 95th percentile of the rolling 200-fram
 the mean age of the stalest vehicle's newest state at sampling, the live feed's own CPU per frame
 (``sample_cpu_ms`` of its frames: sampling, encoding, handing over), and the CPU the service adds
 per vehicle: CPU seconds of the service process and its children (the SITL) minus those of the CLI
-run and its children for the same mission, divided by vehicles and by the simulated flight.
+run and its children for the same mission, divided by vehicles and by the simulated flight; and the
+host's load average over the flight (the cores are shared: the figures mean little without it).
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def served(service: Service, mission: Path, driver: object) -> tuple[float, dict
         time.sleep(1.0)
         state = driver.execute_script("return [window.viewState.phase, window.viewStats]")  # type: ignore[attr-defined]
         if state[0] in ("takeoff", "cruise"):
-            samples.append(state[1])
+            samples.append(state[1] | {"load": os.getloadavg()[0]})
         if state[0] == "done":
             break
     described = service.request("GET", f"/api/runs/{run_id}").body
@@ -135,6 +136,7 @@ def main() -> None:
                 draw = max(s["render_ms_mean"] for s in samples)
                 age = sum(s["state_age_ms_mean"] for s in samples) / len(samples)
                 sample_ms = sum(s["sample_cpu_ms_mean"] or 0 for s in samples) / len(samples)
+                loads = sorted(s["load"] for s in samples)
                 added = "" if alone is None else f"+{(cpu - alone) / count / flight_s * 1e3:.2f} ms "
                 print(
                     f"{count} vehicles: run {described['status']}, view {fps[len(fps) // 2]:.1f} Hz median "
@@ -144,7 +146,8 @@ def main() -> None:
                     f"served {cpu:.1f} s: {added or '(no CLI run) '}CPU per vehicle per simulated second "
                     f"({flight_s:.0f} s simulated); "
                     f"the feed's own CPU {sample_ms:.2f} ms a frame = {sample_ms / count * 1e3:.1f} us "
-                    "per vehicle per frame",
+                    f"per vehicle per frame; host load {loads[0]:.1f}-{loads[-1]:.1f} "
+                    f"(median {loads[len(loads) // 2]:.1f})",
                     flush=True,
                 )
         finally:
