@@ -182,12 +182,13 @@ def stable_relay_depth(
     When none is below :data:`MAX_RHO` the depth with the least ρ is returned (and
     :func:`stability_problems` says so). Computed once per graph and loop model, whoever asks: every
     agent of a swarm asks the same question, from its own thread, as soon as its preflight is
-    done. A 128-vehicle graph costs eigenvalues of 640 × 640 matrices per axis and depth (1.0 s);
-    asked by 128 agent threads at once, each missing a cache that none had filled yet, the grid of
-    ``benchmarks/mission_speed.py`` spent its whole 94 s preflight timeout on 128 copies of the
-    same eigenvalues. So the answer is keyed on what the model reads (:func:`_loop_model`: not
-    the thrust limits, which differ between ``check``'s nominal vehicle and each agent's measured
-    one) and computed under a lock: the others wait for the first and take its answer.
+    done. A 128-vehicle graph costs eigenvalues of 640 × 640 matrices per axis and depth (1.0 s
+    for the grid's two depths); asked by 128 agent threads at once, each missing a cache that none
+    had filled yet, the grid of ``benchmarks/mission_speed.py`` spent its whole 94 s preflight
+    timeout on 128 copies of the same eigenvalues. So the answer is keyed on what the model reads
+    (:func:`_loop_model`: not the thrust limits, which differ between ``check``'s nominal vehicle
+    and each agent's measured one) and computed under a lock: the others wait for the first and
+    take its answer.
     """
     key = (count, tuple(edges), tuple(leaders), _loop_model(config), period_s)
     with _DEPTH_LOCK:
