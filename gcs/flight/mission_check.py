@@ -12,12 +12,12 @@ in a fresh process, CPU seconds with the interpreter's start and imports, about 
 before and after alternated seed by seed in one run on the shared 2-core host, load 5-16):
 365.7 -> 74.4 s for the 41; the slowest, seed 4 (13 vehicles), 117.9 -> 4.1 s, seed 33 (15)
 75.4 -> 1.6 s, seed 0 (14 vehicles, a polygon, every split refused) 63.9 -> 2.5 s, seed 16
-34.7 -> 3.7 s; now 4.1 s at most, 1.6 s the median. The time had gone into the planner's staged transitions, which tried every
-group of vehicles and re-checked every pair for each (:mod:`gcs.core.topology_switch`), and into
-its rollouts' pair-by-pair separations (:mod:`gcs.core.plan_check`). A 128-vehicle grid without
-obstacles takes 1.8 s: the relay depth's eigenvalues (:mod:`gcs.core.stability`), computed once
-per graph and shared with the agents of a threads run. Every verdict and message is the code
-before's, seed for seed (and the 128-vehicle grid's).
+34.7 -> 3.7 s; now 4.1 s at most, 1.6 s the median. The time had gone into the planner's staged
+transitions, which tried every group of vehicles and re-checked every pair for each
+(:mod:`gcs.core.topology_switch`), and into its rollouts' pair-by-pair separations
+(:mod:`gcs.core.plan_check`). A 128-vehicle grid without obstacles takes 1.8 s: the relay depth's
+eigenvalues (:mod:`gcs.core.stability`), computed once per graph and shared with the agents of a
+threads run. Every verdict and message is the code before's, seed for seed (and the grid's).
 """
 
 from __future__ import annotations
