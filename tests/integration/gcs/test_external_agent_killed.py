@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-import yaml
 
 from gcs.run.supervisor import free_tcp_port
 from protocols.mavlink_dialect import mavutil
@@ -98,9 +97,6 @@ def _ended(process: subprocess.Popen) -> tuple[str, str]:
 def test_a_killed_external_agent_is_noticed_the_swarm_flies_on_and_its_vehicle_lands(tmp_path: Path) -> None:
     base = free_port_block(4)
     mission, endpoint = _mission(tmp_path, base, free_tcp_port())
-    document = yaml.safe_load(mission.read_text())
-    del document["autopilot"]["readiness_timeout_s"]  # the default (120 s), not _mission's 5 s: slow starts
-    mission.write_text(yaml.safe_dump(document))
     supervisor = subprocess.Popen(
         [*_CLI, "run", str(mission), "--agents", "external", "--out", str(tmp_path / "run")],
         stdout=subprocess.PIPE,

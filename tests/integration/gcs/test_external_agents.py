@@ -52,14 +52,18 @@ def _sitl(base: int) -> Iterator[None]:
         process.stdout.close()
 
 
-def _mission(directory: Path, base: int, zenoh_port: int) -> tuple[Path, str]:
-    """The compose mission on this machine: the SITL's ports, and a zenoh endpoint to join."""
+def _mission(
+    directory: Path, base: int, zenoh_port: int, readiness_timeout_s: float | None = None
+) -> tuple[Path, str]:
+    """The compose mission on this machine: the SITL's ports, and a zenoh endpoint to join
+    (``readiness_timeout_s``: the preflight's bound, when a test waits it out; else the mission's)."""
     document = yaml.safe_load(MISSION.read_text())
     for i, vehicle in enumerate(document["vehicles"]):
         vehicle["connection"] = f"tcp:127.0.0.1:{base + 10 * i}"
     endpoint = f"tcp/127.0.0.1:{zenoh_port}"
     document["zenoh"] = {"listen": [endpoint]}
-    document["autopilot"]["readiness_timeout_s"] = 5  # the preflight bound the "never appeared" test waits
+    if readiness_timeout_s is not None:
+        document["autopilot"]["readiness_timeout_s"] = readiness_timeout_s
     path = directory / "mission.yaml"
     path.write_text(yaml.safe_dump(document))
     return path, endpoint
@@ -90,7 +94,9 @@ def _wait_listening(endpoint: str, supervisor: subprocess.Popen) -> None:
         time.sleep(0.05)  # polling another process's listener
 
 
-def _external_run(directory: Path, groups: list[tuple[int, ...]]) -> tuple:
+def _external_run(
+    directory: Path, groups: list[tuple[int, ...]], readiness_timeout_s: float | None = None
+) -> tuple:
     """The supervisor with ``--agents external``, then the simulator and one agent process per group.
 
     In that order: the supervisor needs no vehicle, and the simulator's clock runs in real time
@@ -99,7 +105,7 @@ def _external_run(directory: Path, groups: list[tuple[int, ...]]) -> tuple:
     Returns the supervisor's exit status and output, and the agents' statuses and outputs.
     """
     base = free_port_block(4)
-    mission, endpoint = _mission(directory, base, free_tcp_port())
+    mission, endpoint = _mission(directory, base, free_tcp_port(), readiness_timeout_s)
     supervisor = subprocess.Popen(
         [*_CLI, "run", str(mission), "--agents", "external", "--out", str(directory / "run")],
         stdout=subprocess.PIPE,
@@ -183,7 +189,9 @@ def _assert_shifted(ours: object, theirs: object, shift_s: float, path: str = ""
 
 
 def test_vehicles_whose_agents_never_appear_are_named(tmp_path: Path) -> None:
-    code, (stdout, stderr), agent_codes, ended = _external_run(tmp_path, [(1, 2)])
+    # A short preflight bound, which this test waits out (a flight's own runs keep the mission's:
+    # 5 s left a loaded host's agents missing their start).
+    code, (stdout, stderr), agent_codes, ended = _external_run(tmp_path, [(1, 2)], readiness_timeout_s=5)
     assert code == 1, (stdout, stderr)
     reasons = [line for line in stderr.splitlines() if line.startswith("swarm-gcs run: ")]
     assert len(reasons) == 1, stderr
