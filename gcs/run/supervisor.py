@@ -262,15 +262,20 @@ class Supervisor:
         self.runner.start()
         start_t_us = self._wait_ready(channel, sysids)
         write_run_info(self.out_dir, self._run_info(channel))
+        # Before the start the SITL paces in real time, and the start is only a margin ahead of the
+        # newest state: writing run.json and the timeline (each fsynced) took 3.2 s of a 128-vehicle
+        # run on a loaded host, and every agent then learnt of the start too late. So the start is
+        # chosen again once run.json is written, and announced before the timeline is written.
+        start_t_us = max(start_t_us, self._start_step(self._latest_states(channel)))
         program = FlightProgram.build(mission, self.plan, start_t_us)
         epoch, *pending = program.epochs()
+        channel.publish_epoch(epoch)
         timeline = Timeline(self.out_dir / EPOCHS_FILENAME)
         timeline.add_epoch(epoch, program.offsets_track(epoch.epoch), program.settled_t_us(epoch.epoch))
         timeline.add_phase(TAKEOFF_PHASE, start_t_us)
         if program.schedule is not None:
             timeline.add_phase(CRUISE_PHASE, program.schedule.path_start_t_us)
         timeline.add_phase(LAND_PHASE, program.flight.land_t_us)
-        channel.publish_epoch(epoch)
         wall_start = time.monotonic()
         limit_t_us = start_t_us + round(mission.timing.time_limit_s * 1e6)
         reasons: list[str] = []
@@ -432,6 +437,20 @@ class Supervisor:
             autopilots={sysid: profile.kind for sysid, profile in declared.items() if profile is not None},
         )
 
+    def _start_step(self, states: dict) -> int:
+        """:data:`NOMINAL_START_T_US`, or the first whole step a start margin after the newest of
+        ``states`` when that is later (the margin: simulated time for arming in lockstep, seconds of
+        real time otherwise)."""
+        timing = self.mission.timing
+        margin_us = (
+            _START_MARGIN_US
+            if timing.clock == "lockstep"
+            else round(_REALTIME_START_MARGIN_S * timing.speed_up * 1e6)
+        )
+        period = timing.control_period_us
+        latest = max(s.t_us for s in states.values())
+        return max(NOMINAL_START_T_US, -(-(latest + margin_us) // period) * period)
+
     def _latest_states(self, channel: NeighbourChannel) -> dict:
         states = {}
         for sysid in self.sysids:
@@ -451,22 +470,13 @@ class Supervisor:
         """
         assert self.runner is not None
         deadline = time.monotonic() + self.preflight_timeout_s
-        period = self.mission.timing.control_period_us
-        timing = self.mission.timing
-        margin_us = (
-            _START_MARGIN_US
-            if timing.clock == "lockstep"
-            else round(_REALTIME_START_MARGIN_S * timing.speed_up * 1e6)
-        )
         while True:
             failures = self.runner.failures() + [o.reason for o in self.runner.outcomes().values()]
             if failures:
                 raise MissionFailedError("preflight failed: " + "; ".join(failures))
             states = self._latest_states(channel)
             if len(states) == len(sysids):
-                latest = max(s.t_us for s in states.values())
-                earliest = -(-(latest + margin_us) // period) * period
-                return max(NOMINAL_START_T_US, earliest)
+                return self._start_step(states)
             if time.monotonic() > deadline:
                 missing = sorted(set(sysids) - set(states))
                 raise MissionFailedError(
