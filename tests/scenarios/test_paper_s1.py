@@ -1,8 +1,8 @@
 """Paper scenario 1 (diamond, climb then fly to (0, 10, 10)) over the real path, judged from the logs.
 
-Also the determinism requirements: the same mission twice gives byte-identical ``metrics.json``,
-and agents as separate processes (one per vehicle, or a few groups) give the same metrics as agents
-in one process.
+Also the determinism requirements: agents as separate processes (one per vehicle, or a few groups)
+give byte-identical ``metrics.json`` to agents in one process. That is the same mission flown again
+as well (a second run in the same arrangement was a test of its own, and cost a flight).
 """
 
 from __future__ import annotations
@@ -40,11 +40,6 @@ def test_s1_no_collision_and_goal_reached(s1: RunResult) -> None:
     assert s1.metrics["collisions"]["count"] == 0
     assert s1.metrics["separation"]["min_m"] >= s1.metrics["separation"]["required_m"]
     assert s1.metrics["goal"]["error_m"] <= 0.2
-
-
-def test_same_mission_twice_gives_identical_metrics(s1: RunResult, fly: Flight) -> None:
-    again = fly("paper-s1-diamond")
-    assert (again.out_dir / "metrics.json").read_bytes() == (s1.out_dir / "metrics.json").read_bytes()
 
 
 def test_agents_as_processes_give_the_same_metrics(s1: RunResult, fly: Flight) -> None:
