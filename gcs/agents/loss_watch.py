@@ -10,8 +10,8 @@ A neighbour is lost when (``docs/RESILIENCE.md``):
   time, and the age is the step's time minus the newest state's, so in lockstep it is simulated
   time. There a neighbour that still gates the simulator's clock (a healthy agent, however loaded
   its CPU) cannot age: the clock waits for its answer, and only the simulator's wall-clock grace
-  moves it on without it, one control period a grace period (1 s by default), so looking lost
-  would take ``vehicle_loss_s / control period`` graces in a row (20 s of a frozen agent at the
+  moves it on without it, one control period a grace period (5 s by default), so looking lost
+  would take ``vehicle_loss_s / control period`` graces in a row (100 s of a frozen agent at the
   defaults). A vehicle that no longer gates the clock (a dead radio) ages at the simulator's pace.
 
 In lockstep a neighbour whose state of the previous step is missing is a *suspect*: the step

@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from gcs.agents.agent import LOCKSTEP_SILENCE_FACTOR
 from gcs.vehicle.link import mission_signing
 from protocols.errors import UserError
 from protocols.mission import Mission
@@ -47,6 +48,17 @@ def signing_arguments(mission: Mission) -> list[str]:
         if not settings.accept_unsigned:
             required.append(str(vehicle.system_id))
     return arguments + (["--signing-required", *required] if required else [])
+
+
+def lockstep_grace_s(mission: Mission) -> float:
+    """How long the simulator's lockstep waits for a vehicle's answer before it moves on without it.
+
+    Half the wall-clock silence after which a lockstep GCS calls its own link lost, so the wait
+    never reads as a lost link; it is CPU load, not the flight, that a longer wait absorbs: a
+    vehicle left behind stops gating the clock and loses its setpoints, so a grace shorter than a
+    starved process's stall turns load into a failsafe (docs/ARCHITECTURE.md, "Lockstep").
+    """
+    return mission.safety.link_loss_timeout_s * LOCKSTEP_SILENCE_FACTOR / 2.0
 
 
 @dataclass
@@ -85,10 +97,13 @@ class SitlProcess:
             "--physics-step-us", str(timing.physics_step_us),
             "--control-period-us", str(timing.control_period_us),
             "--seed", str(timing.seed),
-            # A lockstep step waits for a slow GCS for half the time the GCS waits for a silent
-            # vehicle: long enough that a busy machine slows the run instead of skipping setpoints,
-            # short enough that a wait (no telemetry meanwhile) never reads as a lost link.
-            "--grace-s", repr(mission.safety.link_loss_timeout_s / 2.0),
+            # A lockstep step waits for a slow GCS for half the wall-clock time a lockstep GCS
+            # waits for a silent vehicle (LOCKSTEP_SILENCE_FACTOR link-loss timeouts): long enough
+            # that a busy machine slows the run instead of skipping setpoints (at load 20-40 a
+            # threads run's GCS stalled past the old 1 s, every vehicle's setpoints were skipped
+            # and all four of S1 went into failsafe), short enough that a wait (no telemetry
+            # meanwhile) never reads as a lost link.
+            "--grace-s", repr(lockstep_grace_s(mission)),
         ]  # fmt: skip
         if timing.clock == "lockstep":
             # Every agent's preflight then starts at simulated time 0, whenever its process got
