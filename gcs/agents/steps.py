@@ -560,14 +560,23 @@ class FlightSteps:
             )
         ):
             self._coming = (agent.hold_epoch_announced(self._channel, self._program, t_us), False)
+        neighbours = [
+            _neighbour_input(s, self._offsets, self._moving, own, hops[s.sysid] < hops[own], t_us=t_us)
+            for _, s in sorted(states.items())
+        ]
+        if self._reference is None and not any(n.upstream for n in neighbours):
+            # Every neighbour towards its leader is gone (lost in one burst, before the repair
+            # that would re-link it): nothing to follow, so it lands alone, saying so.
+            raise FlightEnded(
+                "failed",
+                f"{agent.name}: no neighbour between it and its leader is left to follow "
+                f"(heard {sorted(states) or 'none'} at t={t_us / 1e6:.2f} s); landing",
+            )
         output = control_step(
             agent.pos_enu,
             agent.vel_enu,
             self._offsets[own],
-            [
-                _neighbour_input(s, self._offsets, self._moving, own, hops[s.sysid] < hops[own], t_us=t_us)
-                for _, s in sorted(states.items())
-            ],
+            neighbours,
             self._reference,
             config=self._config,
             yaw_setpoint_rad=self._yaw_rad if self._heading is None else self._heading,
