@@ -30,9 +30,9 @@ from gcs.run.supervisor import free_tcp_port
 from protocols.mavlink_dialect import mavutil
 from protocols.mavlink_profile import GCS_COMPONENT_ID, GCS_SYSTEM_ID, CopterMode
 from tests.integration.gcs.test_external_agents import (
-    _CLI,
     _RUN_TIMEOUT_S,
     _agent,
+    _external_supervisor,
     _mission,
     _sitl,
     _wait_listening,
@@ -97,12 +97,7 @@ def _ended(process: subprocess.Popen) -> tuple[str, str]:
 def test_a_killed_external_agent_is_noticed_the_swarm_flies_on_and_its_vehicle_lands(tmp_path: Path) -> None:
     base = free_port_block(4)
     mission, endpoint = _mission(tmp_path, base, free_tcp_port())
-    supervisor = subprocess.Popen(
-        [*_CLI, "run", str(mission), "--agents", "external", "--out", str(tmp_path / "run")],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    supervisor = _external_supervisor(mission, tmp_path / "run")
     agents: list[subprocess.Popen] = []
     seen, stop = _Telemetry(), threading.Event()
     try:

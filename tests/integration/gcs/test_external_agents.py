@@ -81,6 +81,16 @@ def _agent(mission: Path, sysids: tuple[int, ...], endpoint: str, out: Path) -> 
     )
 
 
+def _external_supervisor(mission: Path, out: Path) -> subprocess.Popen:
+    """``swarm-gcs run MISSION --agents external --out OUT``, its output piped."""
+    return subprocess.Popen(
+        [*_CLI, "run", str(mission), "--agents", "external", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
 def _wait_listening(endpoint: str, supervisor: subprocess.Popen) -> None:
     """Wait until the supervisor listens on its zenoh endpoint (agents started before it would
     retry their connection on zenoh's back-off, and the start step would come later than in the
@@ -106,12 +116,7 @@ def _external_run(
     """
     base = free_port_block(4)
     mission, endpoint = _mission(directory, base, free_tcp_port(), readiness_timeout_s)
-    supervisor = subprocess.Popen(
-        [*_CLI, "run", str(mission), "--agents", "external", "--out", str(directory / "run")],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    supervisor = _external_supervisor(mission, directory / "run")
     agents: list[subprocess.Popen] = []
     try:
         _wait_listening(endpoint, supervisor)
