@@ -469,9 +469,7 @@ class Agent:
         """
         if self.stop.is_set():
             raise FlightEnded("aborted", f"{self.name}: stop requested, landing")
-        timeout_s = router.link_loss_timeout_s
-        if flying and self.lockstep:
-            timeout_s *= LOCKSTEP_SILENCE_FACTOR
+        timeout_s = self._silence_limit_s(router, lockstep=flying and self.lockstep)
         if router.silence_s() > timeout_s:
             raise FlightEnded(
                 "link_lost", f"{self.name} sent nothing for {timeout_s:g} s (link lost)", (self.sysid,)
@@ -749,15 +747,28 @@ class Agent:
             missing,
         )
 
+    @staticmethod
+    def _silence_limit_s(router: Router, *, lockstep: bool) -> float:
+        """The wall-clock silence after which the own link is lost: the link-loss timeout, or in
+        lockstep :data:`LOCKSTEP_SILENCE_FACTOR` of them (the simulator may wait out its grace for
+        another vehicle's GCS, sending nobody anything meanwhile)."""
+        return router.link_loss_timeout_s * (LOCKSTEP_SILENCE_FACTOR if lockstep else 1)
+
     def _land(self, router: Router) -> bool:
-        """Switch to LAND and wait (wall clock) for the vehicle to disarm; True once it has."""
+        """Switch to LAND and wait (wall clock) for the vehicle to disarm; True once it has.
+
+        In lockstep the wait survives the simulator's grace for a dead neighbour's GCS (up to half
+        the lockstep silence limit): judged by the real-time link-loss timeout, a landing whose
+        neighbours' agent process had been killed gave up as 'link lost' and never saw the disarm.
+        """
         try:
             profile = self.prepared.profile if self.prepared is not None else None
             land_mode = profile.land_mode if profile is not None else int(CopterMode.LAND)
             params = profile.set_mode_params(land_mode) if profile is not None else (1.0, float(land_mode))
             router.command_long(mavlink.MAV_CMD_DO_SET_MODE, params)
             deadline_s = self.clock_s() + _DISARM_WAIT_S
-            while router.status.armed and self.clock_s() < deadline_s and not router.link_lost():
+            limit_s = self._silence_limit_s(router, lockstep=self.lockstep)
+            while router.status.armed and self.clock_s() < deadline_s and router.silence_s() <= limit_s:
                 router.pump(0.1)
         except (CommandError, LinkTimeoutError, LinkClosedError):
             return False
