@@ -845,14 +845,38 @@ class NeighbourChannel:
         entities = list(reversed(self._declared)) + list(self._state_subs.values())
         self._declared, self._state_subs = [], {}
         for entity in entities:
-            with contextlib.suppress(zenoh.ZError):
-                entity.undeclare()
+            _undeclare_entity(entity)
 
     def __enter__(self) -> NeighbourChannel:
         return self
 
     def __exit__(self, *_exc: object) -> None:
         self.close()
+
+
+_UNDECLARE_TRIES = 50
+_UNDECLARE_RETRY_S = 0.01
+
+
+def _undeclare_entity(entity: Any) -> None:
+    """Undeclare one subscriber, publisher or token, never raising.
+
+    zenoh-python's objects are PyO3 cells: an undeclare while another thread holds the same object
+    (a sample being delivered to it, a put in progress) raises ``RuntimeError('Already borrowed')``.
+    That borrow lasts microseconds, so the undeclare is tried again; it escaped ``close`` once and
+    turned a pilot's switch to LOITER on an ArduPilot into "agent crashed". An entity still busy
+    after the tries is left to the session (pooled: its peers see it go with the session's lease).
+    """
+    for _ in range(_UNDECLARE_TRIES):
+        try:
+            entity.undeclare()
+            return
+        except zenoh.ZError:
+            return
+        except RuntimeError as error:  # PyO3's borrow conflict
+            last = error
+            time.sleep(_UNDECLARE_RETRY_S)  # until the other thread lets go of it
+    _LOG.warning("a zenoh entity could not be undeclared (%r); left to its session", last)
 
 
 def _direct(callback: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback:

@@ -20,6 +20,10 @@ pytestmark = [pytest.mark.scenario, pytest.mark.integration]
 def _realtime(document: dict) -> None:
     document["timing"]["clock"] = "realtime"
     document["timing"]["speed_up"] = 2.0
+    # The default 0.4 s of swarm clock is 0.2 s of wall time at twice real time: twice as strict as a
+    # real flight's (a 0.2 s stall of a loaded CI host lost a healthy vehicle). 0.8 s keeps the
+    # real-time default's 0.4 s of wall time.
+    document["safety"]["vehicle_loss_s"] = 0.8
     document["outputs"]["plots"] = False
 
 
