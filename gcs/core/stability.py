@@ -31,6 +31,7 @@ is below :data:`MAX_RHO`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import threading
 from collections.abc import Iterable, Sequence
@@ -190,18 +191,17 @@ def stable_relay_depth(
     and each agent's measured one) and computed under a lock: the others wait for the first and
     take its answer.
     """
-    key = (count, tuple(edges), tuple(leaders), _loop_model(config), period_s)
-    with _DEPTH_LOCK:
-        if key not in _DEPTHS:
-            if len(_DEPTHS) >= _DEPTHS_KEPT:
-                del _DEPTHS[next(iter(_DEPTHS))]  # the oldest
-            _DEPTHS[key] = _relay_depth(*key)
-        return _DEPTHS[key]
+    with _DEPTH_LOCK:  # lru_cache alone lets concurrent misses of one key each compute it
+        return _shared_relay_depth(count, tuple(edges), tuple(leaders), _loop_model(config), period_s)
 
 
-_DEPTHS: dict[tuple, tuple[int, float]] = {}
-_DEPTHS_KEPT = 64
 _DEPTH_LOCK = threading.Lock()
+
+
+@functools.lru_cache(maxsize=64)
+def _shared_relay_depth(*key: object) -> tuple[int, float]:
+    """:func:`_relay_depth` of ``key``, once per key (called under :data:`_DEPTH_LOCK`)."""
+    return _relay_depth(*key)
 
 
 def _loop_model(config: ControlConfig) -> ControlConfig:

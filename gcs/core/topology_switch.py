@@ -178,7 +178,8 @@ def _first_group(rules: _PairRules, moving: list[int]) -> tuple[int, ...] | None
     it, so the first group found is the first that the whole enumeration would find. Vehicles not
     in ``moving`` hold throughout.
     """
-    holding = [v for v in range(len(rules.neither)) if v not in set(moving)]
+    moving_set = set(moving)
+    holding = [v for v in range(len(rules.neither)) if v not in moving_set]
     if not all(rules.ok(a, False, b, False) for a, b in combinations(holding, 2)):
         return None
     can = {

@@ -44,23 +44,15 @@ _THRUST_TO_WEIGHT = 2.0
 _GRAVITY_MPS2 = 9.81
 
 
-def _configs(mission: Mission, ids: list[int]) -> dict[int, ControlConfig]:
-    """Each vehicle's control configuration, made once per vehicle model (a swarm of one airframe
-    has one: the relay depth in it is scheduled for the whole graph, which is not cheap)."""
-    made: dict[tuple[float, float], ControlConfig] = {}
-    configs = {}
-    for sysid in ids:
-        model = mission.model_of(sysid)
-        mass_kg = model.mass_kg if model.mass_kg is not None else 1.0
-        thrust_n = (
-            model.max_thrust_n
-            if model.max_thrust_n is not None
-            else _THRUST_TO_WEIGHT * mass_kg * _GRAVITY_MPS2
-        )
-        if (mass_kg, thrust_n) not in made:
-            made[mass_kg, thrust_n] = control_config(mission, mass_kg, thrust_n)
-        configs[sysid] = made[mass_kg, thrust_n]
-    return configs
+def _config(mission: Mission, sysid: int) -> ControlConfig:
+    """A vehicle's control configuration (its relay depth comes from the graph's shared answer,
+    :func:`gcs.core.stability.stable_relay_depth`, so one per vehicle costs nothing more)."""
+    model = mission.model_of(sysid)
+    mass_kg = model.mass_kg if model.mass_kg is not None else 1.0
+    thrust_n = (
+        model.max_thrust_n if model.max_thrust_n is not None else _THRUST_TO_WEIGHT * mass_kg * _GRAVITY_MPS2
+    )
+    return control_config(mission, mass_kg, thrust_n)
 
 
 @dataclass
@@ -99,7 +91,7 @@ def takeoff_tracks(mission: Mission, plan: Plan | None) -> tuple[list[int], np.n
     number = program.first_epoch
     epoch = program.epoch(number)
     ids = sorted(epoch.team_of)
-    configs = _configs(mission, ids)
+    configs = {sysid: _config(mission, sysid) for sysid in ids}
     index = {sysid: i for i, sysid in enumerate(ids)}
     edges = [(index[a], index[b]) for a, b in epoch.edges if a in index and b in index]
     leaders = {s for s in epoch.leader_of_team.values() if s in index}
