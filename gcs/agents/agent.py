@@ -388,7 +388,6 @@ class Agent:
                 f"{self.name}: EKF origin at ({offset[0]:.2f}, {offset[1]:.2f}, {offset[2]:.2f}) m "
                 "in the mission frame"
             )
-            router.pump(0.2)  # a position sample taken with the anchor in place
         start = mission.vehicle(self.sysid).initial_position_m
         error_m = view.distance_to(start)
         tolerance = mission.frame.start_tolerance_m

@@ -186,8 +186,16 @@ class VehicleView:
     # --- the frame ------------------------------------------------------------------------------
 
     def anchor(self, offset_enu_m: Vector3) -> None:
-        """Fix where the vehicle's local frame origin is in the mission frame (ENU metres)."""
+        """Fix where the vehicle's local frame origin is in the mission frame (ENU metres).
+
+        The newest sample is placed in the mission frame at once: whoever anchors reads the
+        position next (the start check), and waiting for the next sample instead lost a race
+        with a slow stream on a loaded host (the vehicle read as standing at its EKF origin).
+        """
         self._offset = offset_enu_m
+        if self._local_pos is not None:
+            x, y, z = self._local_pos
+            self.pos_enu = (x + offset_enu_m[0], y + offset_enu_m[1], z + offset_enu_m[2])
 
     @property
     def anchored(self) -> bool:

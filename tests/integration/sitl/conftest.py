@@ -32,6 +32,7 @@ class RunningSimulator:
         self.sim = simulator
         self._stop = threading.Event()
         self._error: BaseException | None = None
+        self._clients: list[Any] = []
         self._thread = threading.Thread(target=self._run, name="sitl", daemon=True)
         self._thread.start()
 
@@ -49,6 +50,15 @@ class RunningSimulator:
         """Vehicle ``index``'s endpoint counters."""
         return self.sim.endpoints[index].counters
 
+    def close_with(self, connection: Any) -> Any:
+        """Have :meth:`stop` close a client of this simulator; returns it.
+
+        A test that fails before its own ``close`` would otherwise leave the socket to the
+        garbage collector, whose ResourceWarning then fails whichever test is running then.
+        """
+        self._clients.append(connection)
+        return connection
+
     def serving(self) -> bool:
         """True while the simulator's loop runs (a crash of the loop ends it)."""
         return self._thread.is_alive() and self._error is None
@@ -59,6 +69,8 @@ class RunningSimulator:
         A message whose handling raised is logged and dropped by the endpoint so that the
         simulator serves on; here it is a bug, and fails the test.
         """
+        for connection in self._clients:
+            connection.close()
         self._stop.set()
         self._thread.join(TIMEOUT_S)
         assert not self._thread.is_alive(), "the simulator thread did not stop"
@@ -117,6 +129,7 @@ def tcp_client(running: RunningSimulator, index: int) -> Any:
         source_component=GCS_COMPONENT_ID,
         autoreconnect=False,
     )
+    running.close_with(connection)
     wait_for(connection, "HEARTBEAT")
     return connection
 

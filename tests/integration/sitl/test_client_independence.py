@@ -85,6 +85,7 @@ def test_udp_peers_expire_so_that_strangers_cannot_lock_new_clients_out(sitl_fac
     target, target_port = udp_listener()
     clock = _Clock()
     running = sitl_factory(1, udp_targets={0: target_port}, speedup=float("inf"), wall_s=clock)
+    running.close_with(target)
     wait_for(target, "HEARTBEAT")
     vehicle = target.last_address or next(iter(target.clients))  # where the vehicle sends from
     strangers = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(MAX_UDP_PEERS)]

@@ -49,6 +49,7 @@ def test_two_vehicles_over_tcp_and_udp_take_off_and_pitch_north(sitl_factory: An
     # Facing north (the paper's ψ = 90°), so that yaw 0 on the wire needs no turn.
     world = World(initial_yaw_deg=[90.0] * 4)
     running = sitl_factory(4, udp_targets={2: v3_port}, grace_s=10.0, speedup=20.0, world=world)
+    running.close_with(v3_link)
     v1_link = tcp_client(running, 0)
     heartbeat_1 = wait_for(v1_link, "HEARTBEAT")
     heartbeat_3 = wait_for(v3_link, "HEARTBEAT")
@@ -66,13 +67,17 @@ def test_two_vehicles_over_tcp_and_udp_take_off_and_pitch_north(sitl_factory: An
         command_take_off(link, sysid, 5.0)
     for link in links.values():
         wait_for_altitude(link, 5.0)
+    for link in links.values():  # hovering, not still climbing: a climb left over is not the tilt's
+        wait_for(link, "LOCAL_POSITION_NED", lambda m: abs(-m.z - 5.0) < 0.1 and abs(m.vz) < 0.05)
 
     pitch_rad = math.radians(-5.0)
     thrust = {sysid: _hover_thrust(link, sysid, pitch_rad) for sysid, link in links.items()}
     start: dict[int, Any] = {}
     last: dict[int, Any] = {}
     last_ms = dict.fromkeys(links, -1)
-    for _ in range(75):  # 1.5 s of simulated time once both are under offboard control
+    # 1.5 s of simulated time under offboard control, judged by the vehicles' clocks: at 20x real
+    # time a count of answered samples spans as much simulated time as the host is slow.
+    while not start or any(last_ms[s] - start[s].time_boot_ms < 1500 for s in links):
         for sysid, link in links.items():
             position = newest(link, "LOCAL_POSITION_NED", last_ms[sysid])
             start.setdefault(sysid, position)
@@ -85,8 +90,6 @@ def test_two_vehicles_over_tcp_and_udp_take_off_and_pitch_north(sitl_factory: An
         assert north > 0.3, f"vehicle {sysid} moved {north:.2f} m north under −5° pitch"
         assert abs(east) < 0.2 * north, f"vehicle {sysid} drifted {east:.2f} m east"
         assert abs(climb) < 0.5, f"vehicle {sysid} changed altitude by {climb:.2f} m"
-    v1_link.close()
-    v3_link.close()
 
 
 def test_setpoint_loss_holds_position_then_lands(sitl_factory: Any) -> None:
@@ -121,4 +124,3 @@ def test_setpoint_loss_holds_position_then_lands(sitl_factory: Any) -> None:
         lambda m: m.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND,
         timeout_s=60,
     )
-    link.close()

@@ -87,6 +87,7 @@ def _frame(message: Any, rng: random.Random, mavlink1: bool = False) -> bytes:
 def test_fuzzed_input_over_tcp_and_udp_stops_no_vehicle(sitl_factory: Any) -> None:
     target, target_port = udp_listener()
     running = sitl_factory(2, udp_targets={0: target_port}, speedup=5.0)
+    running.close_with(target)
     links = [tcp_client(running, index) for index in range(2)]
     wait_for(target, "HEARTBEAT")
     vehicle_udp = target.last_address or next(iter(target.clients))

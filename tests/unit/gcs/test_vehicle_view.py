@@ -73,6 +73,15 @@ def test_a_vehicle_whose_ekf_origin_is_3_m_east_is_placed_3_m_east() -> None:
     assert view.pos_enu == pytest.approx((3.0, 1.0, 2.0), abs=0.01)
 
 
+def test_anchoring_places_the_newest_sample_before_the_next_one_arrives() -> None:
+    """The start check reads the position right after anchoring; on a loaded host the next sample
+    may be late, and the vehicle then read as standing at its own EKF origin (a CI failure)."""
+    view, handlers = _view()
+    handlers.deliver(_local(1000, 0.0, 0.0, 0.0))
+    view.anchor((-3.0, 0.0, 0.0))
+    assert view.pos_enu == (-3.0, 0.0, 0.0)
+
+
 def test_without_an_origin_the_frame_cannot_be_anchored() -> None:
     view, _ = _view()
     with pytest.raises(ValueError, match="GPS_GLOBAL_ORIGIN"):
