@@ -66,7 +66,7 @@ def _save(figure: Figure, path: Path) -> Path:
 
 def _mark_events(ax: Axes, run: Run) -> None:
     """Shade gust windows, a dotted line at each formation switch, dash-dot where landing starts."""
-    for start, end in run.spec.disturbances_s:
+    for start, end in run.disturbances_s():
         ax.axvspan(start, end, color="tab:orange", alpha=0.15, linewidth=0)
     for epoch in run.epochs[1:]:
         ax.axvline(epoch.t_s, color="0.5", linestyle=":", linewidth=1)

@@ -153,7 +153,8 @@ class RunSpec:
         unmapped_from: the index in ``obstacles`` where the unmapped ones begin (figures mark them).
         obstacle_margin_m: the configured safety margin around obstacles.
         min_separation_m: the configured minimum vehicle–vehicle distance.
-        disturbances_s: ``(start_s, end_s)`` of each wind gust.
+        disturbances_s: ``(start_s, end_s)`` of each wind gust, on the built-in SITL's clock (from its
+            start; :meth:`Run.disturbances_s` places them on the run's clock).
         rotate_with_heading: formation offsets rotate with the leader's yaw.
         max_thrust_n: maximum collective thrust of each vehicle by system id (None: unknown), used
             when its log lacks the VEH_THR_MAX_N parameter.
@@ -223,6 +224,23 @@ class Run:
             yaw_times_s=[v.att_t_s for v in telemetry],
             yaws_rad=[v.euler_rad[:, 2] for v in telemetry],
         )
+
+    def disturbances_s(self) -> tuple[tuple[float, float], ...]:
+        """The gust windows on the run's clock.
+
+        A mission's gusts are times of the built-in SITL's clock, which blows them from its start.
+        In lockstep that clock is the swarm clock; in real time the swarm clock has its own zero,
+        so a window is placed by the SITL's vehicles' fitted clocks (one clock for all of them: the
+        median of their maps, which a vehicle silenced early cannot skew).
+        """
+        maps = [c for s, c in self.clocks.items() if self.info.autopilots.get(s) == "builtin_sitl"]
+        if not maps:
+            return self.spec.disturbances_s
+
+        def placed_s(t_s: float) -> float:
+            return float(np.median([m.swarm_us(t_s * 1e6) for m in maps])) / 1e6
+
+        return tuple((placed_s(start), placed_s(end)) for start, end in self.spec.disturbances_s)
 
     def phase_start_s(self, name: str) -> float | None:
         """When the first phase record called ``name`` starts, or None."""
@@ -478,7 +496,7 @@ def _disturbances(
     run: Run, errors: metrics.FormationErrors, deviation: metrics.FloatArray | None, flight_end_s: float
 ) -> list[dict[str, object]]:
     entries = []
-    for start, end in run.spec.disturbances_s:
+    for start, end in run.disturbances_s():
         window_end = _segment_end(run, end, flight_end_s)
         response = metrics.disturbance_response(errors, start, end, window_end)
         until = window_end if response.recovery_time_s is None else end + response.recovery_time_s

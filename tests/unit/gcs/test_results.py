@@ -7,7 +7,9 @@ from pathlib import Path
 import pytest
 
 from gcs.core.metrics import merged_windows
-from gcs.results.report import read_timeline, spec_from_mission
+from gcs.results.clock_fit import ClockMap
+from gcs.results.report import Run, RunSpec, read_timeline, spec_from_mission
+from gcs.results.run_info import RunInfo
 from protocols.errors import UserError
 from protocols.mission import load_mission
 
@@ -24,6 +26,25 @@ def test_the_wind_mission_gives_goal_path_and_one_merged_gust_window() -> None:
     assert spec.leader_path_enu_m[0] == tuple(start)
     assert spec.leader_path_enu_m[-1] == spec.goal_enu_m
     assert set(spec.max_thrust_n) == set(mission.system_ids())
+
+
+def _run(clocks: dict[int, ClockMap], autopilot: str = "builtin_sitl") -> Run:
+    info = RunInfo(clock="gcs", tlog_minus_swarm_us=0, autopilots=dict.fromkeys(clocks, autopilot))
+    return Run(Path("."), {}, (), (), RunSpec(disturbances_s=((100.0, 105.0),)), info, clocks)
+
+
+def test_gusts_of_a_real_time_run_are_placed_on_its_clock_by_the_simulators_vehicles() -> None:
+    """The SITL blows a gust at its own clock's 100 s; in real time the swarm clock started long
+    before (the host's), so the gust's window must move with the vehicles' fitted clocks (a silenced
+    vehicle's fit, off by one sample's latency, does not move the median)."""
+    boot = 25_000e6
+    clocks = {s: ClockMap(0.0, boot + (20_000.0 if s == 3 else 0.0), 0.0) for s in (1, 2, 3)}
+    assert _run(clocks).disturbances_s() == ((25_100.0, 25_105.0),)
+
+
+def test_gusts_stay_on_the_shared_clock_and_are_not_moved_by_a_real_autopilots_clock() -> None:
+    assert _run({}).disturbances_s() == ((100.0, 105.0),)
+    assert _run({1: ClockMap(0.0, 9e9, 0.0)}, "ardupilot").disturbances_s() == ((100.0, 105.0),)
 
 
 def test_an_obstacle_mission_carries_its_obstacles_and_margins() -> None:
