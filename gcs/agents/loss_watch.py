@@ -8,11 +8,13 @@ A neighbour is lost when (``docs/RESILIENCE.md``):
   host went silent for the transport lease);
 - it has published nothing for ``safety.vehicle_loss_s`` of the *swarm clock*: states carry swarm
   time, and the age is the step's time minus the newest state's, so in lockstep it is simulated
-  time. There a neighbour that still gates the simulator's clock (a healthy agent, however loaded
-  its CPU) cannot age: the clock waits for its answer, and only the simulator's wall-clock grace
-  moves it on without it, one control period a grace period (5 s by default), so looking lost
-  would take ``vehicle_loss_s / control period`` graces in a row (100 s of a frozen agent at the
-  defaults). A vehicle that no longer gates the clock (a dead radio) ages at the simulator's pace.
+  time. In real time only the time this agent's own loop was running to watch counts (a pause of the
+  whole host ages every state at once; :mod:`gcs.core.stalls`). In lockstep a neighbour that still
+  gates the simulator's clock (a healthy agent, however loaded its CPU) cannot age: the clock waits
+  for its answer, and only the simulator's wall-clock grace moves it on without it, one control
+  period a grace period (5 s by default), so looking lost would take ``vehicle_loss_s / control
+  period`` graces in a row (100 s of a frozen agent at the defaults). A vehicle that no longer gates
+  the clock (a dead radio) ages at the simulator's pace.
 
 In lockstep a neighbour whose state of the previous step is missing is a *suspect*: the step
 waits for everyone else but not for it (its newest state stands in), so that the simulated clock,
@@ -25,6 +27,7 @@ from __future__ import annotations
 import math
 
 from gcs.agents.neighbours import NeighbourChannel
+from gcs.core.stalls import StallLedger
 from protocols.codec import StateFlags
 
 _OFFBOARD_BIT = int(StateFlags.OFFBOARD)
@@ -39,12 +42,21 @@ class LossWatch:
         vehicle_loss_us: the silence after which a neighbour is lost, swarm-clock microseconds.
         period_us: the control period.
         start_t_us: the first flight step (states from before it are the ground's).
+        stalls: the agent's own stalls (real time): a neighbour's age counts only the time this
+            agent watched (:mod:`gcs.core.stalls`); None counts all of it (lockstep).
     """
 
     def __init__(
-        self, channel: NeighbourChannel, vehicle_loss_us: int, period_us: int, start_t_us: int
+        self,
+        channel: NeighbourChannel,
+        vehicle_loss_us: int,
+        period_us: int,
+        start_t_us: int,
+        *,
+        stalls: StallLedger | None = None,
     ) -> None:
         self._channel = channel
+        self._stalls = stalls
         self._loss_us, self._period_us, self._start_us = vehicle_loss_us, period_us, start_t_us
         self._since: dict[int, int] = {}  # each watched neighbour: the step it was first watched at
         self.lost: dict[int, str] = {}  # sysid -> why, in the order they were found
@@ -70,7 +82,7 @@ class LossWatch:
                 found[sysid] = f"{why} (its agent said so at t={state.t_us / 1e6:.2f} s)"
             elif sysid in departed:
                 found[sysid] = "left the neighbour channel (its agent ended)"
-            elif t_us - max(last_us, since_us) >= self._loss_us:
+            elif self._watched_us(max(last_us, since_us), t_us) >= self._loss_us:
                 heard = "nothing" if state is None else f"no state since t={last_us / 1e6:.2f} s"
                 found[sysid] = f"sent {heard} ({self._loss_us / 1e6:g} s without a state)"
             elif last_us < t_us - self._period_us:
@@ -78,6 +90,9 @@ class LossWatch:
         self.lost.update(found)
         self.suspects = frozenset(suspects)
         return found
+
+    def _watched_us(self, since_us: float, t_us: int) -> float:
+        return t_us - since_us if self._stalls is None else self._stalls.watched_us(since_us, t_us)
 
     @property
     def absent(self) -> frozenset[int]:

@@ -21,6 +21,7 @@ from gcs.agents.step_driver import StepNeed
 from gcs.core.disturbance import DisturbanceEstimate
 from gcs.core.gains import ControlConfig
 from gcs.core.reference import ReferenceSample
+from gcs.core.stalls import StallLedger
 from gcs.core.vehicle_control import NeighbourInput, control_step
 from gcs.flight.hold import Hold
 from gcs.flight.loss import is_loss_epoch
@@ -302,7 +303,15 @@ class FlightSteps:
         self._texts_at_start = agent.text_mark()  # the autopilot's words in flight explain a fault
         safety, period_us = agent.mission.safety, agent.mission.timing.control_period_us
         self._loss_us = round(safety.vehicle_loss_s * 1e6)
-        self._losses = LossWatch(steps.channel, self._loss_us, period_us, program.flight.start_t_us)
+        # Real time only: in lockstep the clock waits for the agent, so its loop cannot miss steps.
+        self._stalls = (
+            None
+            if agent.lockstep
+            else StallLedger(period_us, min_stall_us=self._loss_us // 4, horizon_us=10 * self._loss_us)
+        )
+        self._losses = LossWatch(
+            steps.channel, self._loss_us, period_us, program.flight.start_t_us, stalls=self._stalls
+        )
         self._fly_on = safety.on_vehicle_loss == "continue"
         self._loss_coming: FormationEpoch | None = None  # a loss epoch announced, not yet flown
         self._absent: frozenset[int] = frozenset()  # neighbours of this step not waited for
@@ -336,6 +345,8 @@ class FlightSteps:
 
     def begin(self, t_ms: int) -> StepNeed | None:
         agent, channel, t_us = self._agent, self._channel, t_ms * 1000
+        if self._stalls is not None:
+            self._stalls.step(t_us)
         channel.watch_announced()
         agent.take_sample(t_us)
         out = self._out_of_formation()
@@ -442,22 +453,28 @@ class FlightSteps:
         Raises:
             FlightEnded: ``link_lost``.
         """
-        agent, t_us = self._agent, t_ms * 1000
-        if agent.lockstep:
+        agent, t_us, stalls = self._agent, t_ms * 1000, self._stalls
+        if stalls is None:
             return
         silence_us = agent.own_silence_us(t_us)
-        if silence_us is not None and silence_us >= self._loss_us:
-            # Read the link once more first: this process may have been held up since it last read.
-            agent.read_vehicle(self._router, 0.0)
-            agent.take_sample(t_us)
-            silence_us = agent.own_silence_us(t_us)
-        if silence_us is not None and silence_us >= self._loss_us:
-            agent.publish_state(self._channel, t_ms, self._epoch, StateFlags.ARMED | StateFlags.LINK_LOST)
-            raise FlightEnded(
-                "link_lost",
-                f"{agent.name} sent no position for {silence_us / 1e6:.2f} s ({agent.silence_cause()})",
-                (agent.sysid,),
-            )
+        if silence_us is None or stalls.watched_us(t_us - silence_us, t_us) < self._loss_us:
+            return
+        # Read the link once more first: this process may have been held up since it last read.
+        agent.read_vehicle(self._router, 0.0)
+        agent.take_sample(t_us)
+        silence_us = agent.own_silence_us(t_us)
+        assert silence_us is not None
+        watched_us = stalls.watched_us(t_us - silence_us, t_us)
+        if watched_us < self._loss_us:
+            return
+        held_s = (silence_us - watched_us) / 1e6
+        held = f", {held_s:.2f} s of it while this agent was held up" if held_s > 0 else ""
+        agent.publish_state(self._channel, t_ms, self._epoch, StateFlags.ARMED | StateFlags.LINK_LOST)
+        raise FlightEnded(
+            "link_lost",
+            f"{agent.name} sent no position for {silence_us / 1e6:.2f} s{held} ({agent.silence_cause()})",
+            (agent.sysid,),
+        )
 
     def _on_loss(self, found: dict[int, str]) -> None:
         """Neighbours were found lost: fly on (the loss epoch follows), or land.
