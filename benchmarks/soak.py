@@ -34,8 +34,9 @@ What it measures, from the run directory and /proc, never from the controller's 
   (lost = the skipped numbers, duplicated = a repeated number), the largest interval between
   records and between LOCAL_POSITION_NED samples (``time_boot_ms``, the 50 Hz stream), counted
   against three stream periods, each vehicle's log judged up to its last record (a silenced
-  vehicle's log ends at its silence). Only what the vehicles sent is logged: the GCS's commands
-  to them are in no tlog.
+  vehicle's log ends at its silence). Both directions are logged: the vehicle's frames and the
+  GCS's (its link's own sequence, system id 255), so a setpoint the link could not send shows as
+  a gap in the GCS's sequence.
 * memory: VmRSS of every process of the run (the supervisor with its agent threads, the SITL,
   agent processes) every ``--sample-s``; start, end, max and the least-squares slope per hour
   over the flight (the metrics computed after landing are reported apart);

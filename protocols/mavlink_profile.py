@@ -83,6 +83,10 @@ DEFAULT_MESSAGE_RATES_HZ: dict[str, float] = {
     "WIND": 10.0,  # the wind the vehicle flies in (ardupilotmega message)
 }
 
+# The GCS's own HEARTBEAT to each vehicle, seconds apart: MAVLink's 1 Hz, which ArduPilot's GCS
+# failsafe and PX4's data-link loss watch for.
+GCS_HEARTBEAT_PERIOD_S = 1.0
+
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM ids) and the messages each one sets, after
 # ArduPilot's grouping; MAV_DATA_STREAM_ALL (0) sets every message of every group.
 DATA_STREAM_MESSAGES: dict[int, tuple[str, ...]] = {

@@ -73,7 +73,7 @@ from protocols.frames import (
     GeoPoint,
 )
 from protocols.mavlink_dialect import mavlink
-from protocols.mavlink_profile import CopterMode
+from protocols.mavlink_profile import GCS_HEARTBEAT_PERIOD_S, CopterMode
 from protocols.mission import Mission
 
 # SET_ATTITUDE_TARGET type_mask: attitude and thrust given, body rates ignored (bits 0-2).
@@ -82,7 +82,6 @@ _ATTITUDE_AND_THRUST = 0b0000_0111
 # own heading, so no motor spins to turn the vehicle towards a heading we guessed.
 _THRUST_ONLY = _ATTITUDE_AND_THRUST | 0b1000_0000
 _UNUSED_Q = (1.0, 0.0, 0.0, 0.0)
-_HEARTBEAT_PERIOD_S = 1.0
 _PRESENCE_PERIOD_MS = 1000  # simulated time between "preflight done" states before the start
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
 LOCKSTEP_SILENCE_FACTOR = 5
@@ -215,6 +214,7 @@ class Agent:
                 self.settings.connection,
                 name=self.name,
                 sink=self._log_message,
+                sent=self._log_sent,
                 signing=link_signing(self.mission, self.sysid),
                 say=self._say,
             )
@@ -233,6 +233,10 @@ class Agent:
         finally:
             if self._log is not None:
                 self._log.close()
+
+    def _log_sent(self, frame: bytes) -> None:
+        if self._log is not None:
+            self._log.write_sent(frame)
 
     def _log_message(self, message: mavlink.MAVLink_message) -> None:
         if message.get_srcSystem() != self.sysid:
@@ -474,7 +478,7 @@ class Agent:
                 "link_lost", f"{self.name} sent nothing for {timeout_s:g} s (link lost)", (self.sysid,)
             )
         now_s = self.clock_s()
-        if now_s - self._last_heartbeat_sent_s >= _HEARTBEAT_PERIOD_S:
+        if now_s - self._last_heartbeat_sent_s >= GCS_HEARTBEAT_PERIOD_S:
             router.send_heartbeat()
             self._last_heartbeat_sent_s = now_s
 

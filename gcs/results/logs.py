@@ -9,7 +9,11 @@ Why our own writer rather than ``mavfile.setup_logfile``: pymavlink logs only in
 ``recv_msg``, which parses byte by byte (about 23k msg/s here); our link frames whole reads itself
 (``gcs.vehicle.link``: it decodes only the messages the GCS handles) and never passes through it, so
 nothing would be logged. The writer takes each valid frame from the link instead, decoded or not,
-and keeps its bytes as received (``get_msgbuf()``), so the log is what the vehicle sent.
+and keeps its bytes as received (``get_msgbuf()``), so the log is what the vehicle sent. What the
+GCS sent the vehicle (its commands, setpoints and heartbeats, under the GCS's own system id) is
+logged too, as written to the link, as MAVProxy's and QGroundControl's tlogs hold both directions:
+with both, every frame of the link is accounted for by its sender's sequence numbers, and a tool
+replaying the log sees the setpoints that flew the vehicle. Readers keep the vehicle's system id.
 
 Time: the record timestamp comes from an injected clock (wall clock by default, as tlogs
 conventionally carry; the supervisor may pass the simulated clock). On the built-in SITL's shared
@@ -29,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import struct
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -85,6 +90,7 @@ class TlogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: BinaryIO = self.path.open("wb")
         self._clock_us = clock_us
+        self._lock = threading.Lock()
         self.count = 0
         self.error: str | None = None  # why records stopped being written (module docstring)
 
@@ -94,17 +100,24 @@ class TlogWriter:
             return
         self.write_frame(self._clock_us(), msg.get_msgbuf())
 
+    def write_sent(self, frame: bytes | bytearray) -> None:
+        """Log one frame the GCS wrote to the vehicle, as it left."""
+        self.write_frame(self._clock_us(), frame)
+
     def write_frame(self, t_us: int, frame: bytes | bytearray) -> None:
         """Log one raw MAVLink frame with timestamp ``t_us`` (microseconds, low two bits cleared);
-        after a failed write, nothing more (see :attr:`error`)."""
-        if self.error is not None:
-            return
-        try:
-            self._file.write(_TIMESTAMP.pack(int(t_us) & ~_LINK_ID_BITS) + frame)
-        except OSError as error:
-            self._failed(error)
-            return
-        self.count += 1
+        after a failed write, nothing more (see :attr:`error`). Whole records under a lock: a
+        forwarded tool's command may be sent from another thread than the one reading telemetry."""
+        record = _TIMESTAMP.pack(int(t_us) & ~_LINK_ID_BITS) + frame
+        with self._lock:
+            if self.error is not None or self._file.closed:
+                return
+            try:
+                self._file.write(record)
+            except OSError as error:
+                self._failed(error)
+                return
+            self.count += 1
 
     def _failed(self, error: OSError) -> None:
         self.error = (
@@ -114,18 +127,19 @@ class TlogWriter:
 
     def flush(self) -> None:
         """Push buffered records to the operating system (e.g. before reading the file live)."""
-        if self.error is not None or self._file.closed:
-            return
-        try:
-            self._file.flush()
-        except OSError as error:
-            self._failed(error)
+        with self._lock:
+            if self.error is not None or self._file.closed:
+                return
+            try:
+                self._file.flush()
+            except OSError as error:
+                self._failed(error)
 
     def close(self) -> None:
-        """Flush and close the file (a failed flush is kept in :attr:`error`); further writes raise
-        ``ValueError``."""
+        """Flush and close the file (a failed flush is kept in :attr:`error`); later writes are
+        dropped (a link's last frames, sent while the agent ends)."""
         self.flush()
-        with contextlib.suppress(OSError):  # the flush above reported it; the file is closed anyway
+        with self._lock, contextlib.suppress(OSError):  # the flush reported it; the file closes anyway
             self._file.close()
 
     def __enter__(self) -> TlogWriter:

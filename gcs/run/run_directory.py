@@ -29,6 +29,7 @@ from gcs.results.report import EPOCHS_FILENAME, METRICS_FILENAME, MISSION_FILENA
 from gcs.results.run_info import OUTCOMES_FILENAME, RUN_INFO_FILENAME
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink
+from protocols.mavlink_profile import GCS_HEARTBEAT_PERIOD_S
 from protocols.mission import Mission
 
 RUN_FILES = (
@@ -66,19 +67,29 @@ def _payload_bytes(message_name: str) -> int:
     return _UNKNOWN_PAYLOAD_BYTES if message_type is None else int(message_type.unpacker.size)
 
 
+def _sent_hz(mission: Mission) -> list[tuple[str, float]]:
+    """What the GCS sends each vehicle, logged beside its telemetry (:mod:`gcs.results.logs`): a
+    setpoint every control period, and its heartbeat."""
+    return [
+        ("SET_ATTITUDE_TARGET", 1e6 / mission.timing.control_period_us),
+        ("HEARTBEAT", 1.0 / GCS_HEARTBEAT_PERIOD_S),
+    ]
+
+
 def required_bytes(mission: Mission, duration_s: float) -> int:
     """The least free space a run of ``duration_s`` seconds needs (module docstring), in bytes.
 
-    Every vehicle's telemetry at the mission's ``timing.telemetry_rates_hz``, each message at its
-    full payload (with extensions: MAVLink 2 trims trailing zeros, so real records are no larger),
-    for ``duration_s``, plus :data:`RESULTS_ALLOWANCE_BYTES`. At the default rates that is 9.6 kB
-    of telemetry a second per vehicle (a lockstep S1 logged 9.0 kB/s: 435 kB per vehicle for 48 s
-    simulated); the paper's S1 (4 vehicles, a 60 s limit, 32 s of preflight) needs 11.9 MB by this
-    rule, and its run directory holds 1.9 MB.
+    Every vehicle's telemetry at the mission's ``timing.telemetry_rates_hz`` and what the GCS sends
+    it (a setpoint a control period, a heartbeat a second), each message at its full payload (with
+    extensions: MAVLink 2 trims trailing zeros, so real records are no larger), for
+    ``duration_s``, plus :data:`RESULTS_ALLOWANCE_BYTES`. At the default rates that is 12.6 kB a
+    second per vehicle (a lockstep S1 logged 10.9 kB/s: 590 kB per vehicle for 54 s of log); the
+    paper's S1 (4 vehicles, a 60 s limit, 32 s of preflight) needs 13.0 MB by this rule, and its
+    run directory holds 2.5 MB.
     """
+    logged_hz = [*mission.timing.telemetry_rates_hz.items(), *_sent_hz(mission)]
     per_vehicle_bps = sum(
-        rate_hz * (TLOG_RECORD_OVERHEAD_BYTES + _payload_bytes(name))
-        for name, rate_hz in mission.timing.telemetry_rates_hz.items()
+        rate_hz * (TLOG_RECORD_OVERHEAD_BYTES + _payload_bytes(name)) for name, rate_hz in logged_hz
     )
     telemetry = per_vehicle_bps * len(mission.vehicles) * duration_s
     return int(telemetry) + RESULTS_ALLOWANCE_BYTES

@@ -121,6 +121,9 @@ Received = mavlink.MAVLink_message | RawFrame
 MessageSink = Callable[[Received], None]
 """Receives every valid frame read from the vehicle, in arrival order (e.g. a tlog writer)."""
 
+SentSink = Callable[[bytes], None]
+"""Receives the bytes of every frame written to the vehicle, in order (e.g. a tlog writer)."""
+
 
 class LinkClosedError(ConnectionError):
     """The peer closed the connection (TCP end of stream or reset)."""
@@ -136,6 +139,7 @@ class VehicleLink:
         source_system: our MAVLink system id (a GCS is 255 by convention).
         source_component: our MAVLink component id.
         sink: called with every valid message received, before it is returned by :meth:`read`.
+        sent: called with every frame the connection took, as written (signed on a signed link).
         baud: serial baud rate (ignored for sockets).
         signing: sign what we send and judge what we receive (module docstring); None: unsigned.
         say: where signing refusals are reported (a line each; None: nowhere).
@@ -153,6 +157,7 @@ class VehicleLink:
         source_system: int = GCS_SYSTEM_ID,
         source_component: int = GCS_COMPONENT_ID,
         sink: MessageSink | None = None,
+        sent: SentSink | None = None,
         baud: int = 115200,
         signing: LinkSigning | None = None,
         say: Callable[[str], None] | None = None,
@@ -160,6 +165,7 @@ class VehicleLink:
         self.connection = connection
         self.name = name
         self._sink = sink
+        self._sent = sent
         self._ids = (source_system, source_component, baud)
         self._say = say
         self._gate: SigningGate | None = None
@@ -245,15 +251,19 @@ class VehicleLink:
         Frames come from the lean framer (:mod:`protocols.mavlink_framing`, the bytes pymavlink's
         ``pack`` gives, a third of the cost), signed on a signed link. Like pymavlink's writers it
         never blocks: a message the connection cannot take now, or that a closed connection
-        refuses, is dropped (the reader reports a closed connection).
+        refuses, is dropped (the reader reports a closed connection), and not given to ``sent``.
         """
         data = self._framer.frame(message)
         if not self._tcp:
             self._conn.write(data)
-            return
-        assert self._socket is not None
-        with contextlib.suppress(OSError):
-            self._socket.send(data, socket.MSG_DONTWAIT)
+        else:
+            assert self._socket is not None
+            try:
+                self._socket.send(data, socket.MSG_DONTWAIT)
+            except OSError:
+                return
+        if self._sent is not None:
+            self._sent(data)
 
     def wait_readable(self, timeout_s: float) -> bool:
         """Block up to ``timeout_s`` seconds for incoming bytes; True when some are waiting."""

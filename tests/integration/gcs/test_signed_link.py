@@ -19,6 +19,7 @@ from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink, mavutil
 from protocols.mavlink_frames import IFLAG_SIGNED, MAGIC_V2, read_tlog_frames
 from protocols.mavlink_framing import Framer
+from protocols.mavlink_profile import GCS_SYSTEM_ID
 from protocols.mavlink_signing import LinkSigning, Signer, wall_timestamp
 from protocols.mission import load_mission
 from tests.scenarios.conftest import edited_mission
@@ -154,13 +155,13 @@ def test_a_missing_key_file_is_one_line_naming_it(tmp_path: Path) -> None:
         link_signing(mission, 1)
 
 
-def _signed_frames(tlog: Path) -> tuple[int, int]:
-    """(signed, all) frames from the vehicle in a tlog."""
+def _signed_frames(tlog: Path, sender: int) -> tuple[int, int]:
+    """(signed, all) frames of one sender (a vehicle, or the GCS: the tlog holds both directions)."""
     frames = read_tlog_frames(tlog.read_bytes(), list(mavlink.mavlink_map))
-    starts = frames.start[frames.header == 10]
+    starts = frames.start[(frames.header == 10) & (frames.src_system == sender)]
     data = frames.data
     signed = sum(1 for s in starts.tolist() if data[s] == MAGIC_V2 and data[s + 2] & IFLAG_SIGNED)
-    return signed, len(frames.start)
+    return signed, int((frames.src_system == sender).sum())
 
 
 def test_s1_flies_signed_only_on_the_built_in_sitl(tmp_path: Path) -> None:
@@ -180,7 +181,8 @@ def test_s1_flies_signed_only_on_the_built_in_sitl(tmp_path: Path) -> None:
     metrics = json.loads((result.out_dir / "metrics.json").read_text())
     assert metrics["goal"]["error_m"] <= 0.2 and metrics["collisions"]["count"] == 0
     for sysid in (1, 2, 3, 4):
-        signed, total = _signed_frames(tlog_path(result.out_dir, sysid))
-        assert total > 1000 and signed == total  # every frame the vehicle sent was signed
+        for sender in (sysid, GCS_SYSTEM_ID):  # every frame the vehicle and the GCS sent was signed
+            signed, total = _signed_frames(tlog_path(result.out_dir, sysid), sender)
+            assert total > 1000 and signed == total, (sysid, sender, signed, total)
     sitl_log = (result.out_dir / "sitl.log").read_text()
     assert "refused" not in sitl_log  # the SITL refused nothing: the GCS signed all it sent

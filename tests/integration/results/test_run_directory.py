@@ -17,6 +17,7 @@ from gcs.results.report import METRICS_FILENAME, RunSpec, compute_metrics, load_
 from gcs.results.telemetry import read_tlog
 from gcs.vehicle.link import VehicleLink
 from protocols.mavlink_dialect import mavlink, mavutil
+from protocols.mavlink_profile import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from tests.unit.gcs import results_synthetic as synthetic
 
 pytestmark = pytest.mark.integration
@@ -31,11 +32,11 @@ def _udp_pair() -> tuple[socket.socket, int]:
     return socket.socket(socket.AF_INET, socket.SOCK_DGRAM), port
 
 
-def test_a_link_logs_what_the_vehicle_sends_and_both_readers_agree(tmp_path: Path) -> None:
+def test_a_link_logs_both_directions_and_both_readers_agree(tmp_path: Path) -> None:
     sender, port = _udp_pair()
     path = tlog_path(tmp_path, 2)
     writer = TlogWriter(path)
-    link = VehicleLink(f"udpin:127.0.0.1:{port}", name="vehicle 2", sink=writer.write)
+    link = VehicleLink(f"udpin:127.0.0.1:{port}", name="vehicle 2", sink=writer.write, sent=writer.write_sent)
     vehicle = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
     sent = 200
     received = 0
@@ -45,16 +46,25 @@ def test_a_link_logs_what_the_vehicle_sends_and_both_readers_agree(tmp_path: Pat
             sender.sendto(bytes(frame.pack(vehicle)), ("127.0.0.1", port))
             assert link.wait_readable(5.0), "the datagram never arrived"
             received += len(link.read())
+            # The answer goes back to the sender (udpin answers the last peer), and into the log.
+            setpoint = mavlink.MAVLink_set_attitude_target_message(20 * k, 2, 1, 0, [1, 0, 0, 0], 0, 0, 0, 0)
+            link.send(setpoint)
     finally:
         link.close()
         sender.close()
         writer.close()
     assert received == sent
     log = mavutil.mavlink_connection(str(path))
-    stamps = []
-    while (msg := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
-        stamps.append(msg.time_boot_ms)
+    stamps, answers = [], []
+    while (msg := log.recv_match(type=["LOCAL_POSITION_NED", "SET_ATTITUDE_TARGET"])) is not None:
+        if msg.get_type() == "LOCAL_POSITION_NED":
+            stamps.append(msg.time_boot_ms)
+        else:
+            assert (msg.get_srcSystem(), msg.get_srcComponent()) == (GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+            answers.append((msg.time_boot_ms, msg.get_seq()))
     log.close()
+    # Each setpoint logged after the sample it answers, with the GCS's sequence numbers unbroken.
+    assert answers == [(20 * k, k % 256) for k in range(sent)]
     telemetry = read_tlog(path)
     assert stamps == [20 * k for k in range(sent)]
     assert telemetry.t_s.tolist() == [k / 50 for k in range(sent)]

@@ -96,7 +96,7 @@ def test_a_read_only_directory_is_refused_before_take_off(tmp_path: Path, missio
 def test_a_disk_without_room_for_the_run_is_refused_with_the_need(tmp_path: Path, mission: Mission) -> None:
     need = required_bytes(mission, DURATION_S)
     with small_tmpfs(tmp_path / "disk", need // 2) as disk:
-        with pytest.raises(UserError, match=r"has [\d.]+ MB free, and this run needs at least 11\.2 MB"):
+        with pytest.raises(UserError, match=r"has [\d.]+ MB free, and this run needs at least 12\.0 MB"):
             _prepare(disk / "run", mission)
         assert run_files_in(disk / "run") == []
     with small_tmpfs(tmp_path / "disk", need + 2**20) as disk:
@@ -108,8 +108,9 @@ def test_the_room_needed_is_every_vehicle_s_telemetry_for_the_duration_and_the_a
 ) -> None:
     per_second = required_bytes(mission, 2.0) - required_bytes(mission, 1.0)
     assert required_bytes(mission, 0.0) == RESULTS_ALLOWANCE_BYTES
-    # Four vehicles at the default rates: 9.6 kB/s each, above the 9.0 kB/s a lockstep run logged.
-    assert per_second == pytest.approx(4 * 9620, rel=0.01)
+    # Four vehicles at the default rates: 12.6 kB/s each (9.6 of telemetry, 3.0 of the GCS's
+    # setpoints and heartbeats), above the 10.9 kB/s a lockstep S1 logged.
+    assert per_second == pytest.approx(4 * 12_599, rel=0.01)
     one_vehicle = mission.model_copy(update={"vehicles": mission.vehicles[:1]})
     assert required_bytes(one_vehicle, 2.0) - required_bytes(one_vehicle, 1.0) == pytest.approx(
         per_second / 4
