@@ -133,6 +133,12 @@ class ObserverGains:
         _require_positive(self)
 
 
+def observer_for(tau_s: float) -> ObserverGains | None:
+    """The observer of a mission's ``gains.disturbance_tau_s``: none at 0, where the mission turns
+    it off (the flight's control law and the stability check must both see the same choice)."""
+    return ObserverGains(tau_s=tau_s) if tau_s > 0.0 else None
+
+
 @dataclass(frozen=True)
 class ControlConfig:
     """Everything a vehicle's control step needs besides states: gains, limits and options.

@@ -43,7 +43,7 @@ import scipy.sparse.linalg
 from numpy.typing import NDArray
 
 from gcs.core.consensus import CORRECTION_HOPS, leader_hops
-from gcs.core.gains import ControlConfig, FormationGains, PositionGains
+from gcs.core.gains import ControlConfig, FormationGains, PositionGains, observer_for
 from protocols.thrust_vector import ThrustLimits
 
 if TYPE_CHECKING:
@@ -272,6 +272,7 @@ def stability_problems(mission: Mission) -> list[str]:
         formation=FormationGains(
             lam=formation.lambda_per_s, eta=formation.eta_mps2, k=formation.k_per_s, phi=formation.phi_mps
         ),
+        observer=observer_for(mission.gains.disturbance_tau_s),
     )
     depth, rho = stable_relay_depth(count, edges, leaders, config, period_s)
     if rho < MAX_RHO:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.core.consensus import leader_hops
-from gcs.core.gains import AccelerationLimits, ControlConfig, FormationGains, ObserverGains, PositionGains
+from gcs.core.gains import AccelerationLimits, ControlConfig, FormationGains, PositionGains, observer_for
 from gcs.core.plan import Plan
 from gcs.core.reference import LeaderReference, ReferenceProfile, ReferenceSample
 from gcs.core.stability import scheduled_for
@@ -150,6 +150,6 @@ def control_config(mission: Mission, mass_kg: float, max_thrust_n: float) -> Con
         ),
         acceleration=AccelerationLimits(),
         rotate_offsets_with_heading=mission.rotate_with_heading,
-        observer=ObserverGains(tau_s=tau_s) if (tau_s := mission.gains.disturbance_tau_s) > 0.0 else None,
+        observer=observer_for(mission.gains.disturbance_tau_s),
     )
     return scheduled_for(mission, config)

@@ -14,8 +14,10 @@ from gcs.cli.main import main
 from gcs.core import stability
 from gcs.core.gains import ControlConfig, FormationGains, ObserverGains
 from gcs.core.stability import MAX_RHO, closed_loop_matrix, spectral_radius, stable_relay_depth
+from gcs.flight.plan import control_config
 from protocols.formations import generate
 from protocols.graph import complete_edges, nearest_k_edges, ring_edges
+from protocols.mission import load_mission
 from protocols.thrust_vector import ThrustLimits
 
 CONFIG = ControlConfig(thrust=ThrustLimits(mass_kg=0.26, max_thrust_n=5.0, max_tilt_rad=0.5))
@@ -133,3 +135,17 @@ def test_agents_asking_at_once_share_one_computation(monkeypatch: pytest.MonkeyP
         answers = list(pool.map(lambda c: stable_relay_depth(11, edges, [3], c, 0.02), configs))
     assert len(computed) == 1
     assert answers == [compute(11, tuple(edges), (3,), CONFIG, 0.02)] * len(configs)
+
+
+@pytest.mark.parametrize("tau_s", [0.0, 0.3])
+def test_check_judges_the_observer_the_flight_flies(tmp_path: Path, tau_s: float) -> None:
+    """``gains.disturbance_tau_s: 0`` turns the observer off in flight, which changes the loop (no
+    drag model, the default lag): `check` judged every mission with the default observer."""
+    gains = {"formation": {"lambda_per_s": 5.0, "k_per_s": 6.0}, "disturbance_tau_s": tau_s}
+    mission = load_mission(_grid_ring(tmp_path, gains))
+    count, edges, leaders = stability._mission_graph(mission)
+    flown = control_config(mission, mass_kg=0.26, max_thrust_n=5.0)
+    assert (flown.observer is None) == (tau_s == 0.0)
+    _, rho = stable_relay_depth(count, edges, leaders, flown, mission.timing.control_period_us * 1e-6)
+    (problem,) = stability.stability_problems(mission)
+    assert f"spectral radius {rho:.4f} " in problem
