@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "gcs.cli.run",
     "gcs.cli.plot",
     "gcs.cli.serve",
+    "gcs.cli.signing",
 )
 
 

@@ -11,17 +11,19 @@ to readiness.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
 
+from gcs.cli.main import main
 from gcs.vehicle.link import VehicleLink
 from gcs.vehicle.router import Router
 from protocols.mavlink_dialect import mavlink, mavutil
 from protocols.mavlink_framing import Framer
 from protocols.mavlink_profile import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from protocols.mavlink_signing import LinkSigning, Signer, passphrase_key, wall_timestamp
-from tests.support.ardupilot import ArduPilotSwarm, InstanceSpec
+from tests.support.ardupilot import ArduPilotSwarm, InstanceSpec, mission_document, write_mission
 
 pytestmark = [pytest.mark.integration, pytest.mark.ardupilot]
 
@@ -79,3 +81,51 @@ def test_setup_signing_then_signed_traffic(ardupilot_swarm: Callable[..., ArduPi
             probe.close()
     finally:
         setup.close()
+
+
+def _signed_heartbeat(connection: str, key: bytes) -> bool:
+    """Whether the vehicle's heartbeat on ``connection`` passes a signed-only gate holding ``key``."""
+    link = VehicleLink(connection, name="vehicle 1", signing=LinkSigning(key, link_id=7))
+    try:
+        return bool(Router(link, 1).wait_heartbeat(TIMEOUT_S).get_signed())
+    finally:
+        link.close()
+
+
+def _mission_with_key(tmp_path: Path, swarm: ArduPilotSwarm, passphrase: str, name: str) -> Path:
+    key_file = tmp_path / f"{name}.key"
+    key_file.write_text(passphrase + "\n")
+    key_file.chmod(0o600)
+    base = {  # a mission of the one vehicle, for its connection and key: nothing here flies
+        "swarm": "signing",
+        "formations": {"single": {"kind": "custom", "offsets_m": {"L": [0.0, 0.0, 0.0]}}},
+        "reference": {"goal_m": [0.0, 5.0, 5.0]},
+    }
+    document = mission_document(
+        swarm.instances, origin=swarm.origin, base=base, autopilot={"signing": {"key_file": str(key_file)}}
+    )
+    return write_mission(tmp_path / f"{name}.yaml", document)
+
+
+def test_swarm_gcs_signing_gives_the_mission_key_and_only_a_trusted_link_changes_it(
+    ardupilot_swarm: Callable[..., ArduPilotSwarm], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`swarm-gcs signing` on the mission's own connection (SERIAL0) keys a fresh vehicle, which then
+    signs everything with the mission's key; over SERIAL1 another key is refused by the vehicle,
+    which the command says and exits 1 for; over SERIAL0 it is taken."""
+    swarm = ardupilot_swarm([InstanceSpec(1, "L", role="leader")])
+    vehicle = swarm.instances[0]
+    first = _mission_with_key(tmp_path, swarm, "the swarm's first passphrase", "first")
+    assert main(["signing", str(first)]) == 0
+    assert "vehicle 1 (L): key set over tcp:" in capsys.readouterr().out
+    assert _signed_heartbeat(vehicle.monitor_connection, passphrase_key("the swarm's first passphrase"))
+
+    second = _mission_with_key(tmp_path, swarm, "another passphrase", "second")
+    over_radio = ["signing", str(second), "--vehicle", "1", "--connection", vehicle.monitor_connection]
+    assert main([*over_radio, "--timeout", "4"]) == 1
+    err = capsys.readouterr().err
+    assert "vehicle 1 (L): the key did not take" in err and "signed with another key" in err
+    assert _signed_heartbeat(vehicle.monitor_connection, passphrase_key("the swarm's first passphrase"))
+
+    assert main(["signing", str(second)]) == 0  # SERIAL0: the link ArduPilot trusts for keys
+    assert _signed_heartbeat(vehicle.monitor_connection, passphrase_key("another passphrase"))
