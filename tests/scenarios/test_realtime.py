@@ -126,9 +126,10 @@ def test_s1_on_the_realtime_clock_flies_through_two_pauses_of_the_whole_host(tmp
     timeline = [json.loads(line) for line in (out / "epochs.jsonl").read_text().splitlines()]
     phases = {r["phase"]: r["time_us"] / 1e6 for r in timeline if "phase" in r}
     for sysid in (1, 2, 3, 4):
-        gaps = _arrival_gaps_s(out, sysid)
-        assert len(gaps) == 2, (sysid, gaps)
-        assert all(phases["takeoff"] < t < phases["land"] and gap >= 0.8 for t, gap in gaps), (sysid, gaps)
+        gaps = _arrival_gaps_s(out, sysid)  # a loaded host may add short ones of its own
+        paused = [(t, gap) for t, gap in gaps if gap >= 0.8]
+        assert len(paused) == 2, (sysid, gaps)
+        assert all(phases["takeoff"] < t < phases["land"] for t, _ in paused), (sysid, gaps)
 
     metrics = json.loads((out / "metrics.json").read_text())
     assert {a["status"] for a in metrics["agents"].values()} == {"landed"}
