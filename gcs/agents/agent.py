@@ -33,6 +33,7 @@ vehicle's telemetry stopped for ``safety.vehicle_loss_s`` (real time), with LINK
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable
@@ -83,6 +84,7 @@ _ATTITUDE_AND_THRUST = 0b0000_0111
 _THRUST_ONLY = _ATTITUDE_AND_THRUST | 0b1000_0000
 _UNUSED_Q = (1.0, 0.0, 0.0, 0.0)
 _PRESENCE_PERIOD_MS = 1000  # simulated time between "preflight done" states before the start
+_FIRST_HEARTBEAT_SLICE_S = 0.25  # how often the wait for the first heartbeat looks for a stop request
 _DISARM_WAIT_S = 90.0  # LAND from 10 m at 0.5 m/s, paced in real time, plus margin
 LOCKSTEP_SILENCE_FACTOR = 5
 """In a lockstep flight, the wall-clock silence after which the own link is lost, in link-loss
@@ -250,15 +252,28 @@ class Agent:
         """Wait for the first heartbeat, then preflight; a TCP connection the vehicle closes meanwhile
         (ArduPilot's SITL does so once while it boots) is opened again and preflight starts over.
 
+        The wait is in slices, so that a stop request ends it at once: a supervisor that gives up
+        on another vehicle's preflight (a group mate's refused connection) waited out this one's
+        whole preflight timeout, a minute, while the simulator sent nothing.
+
         Raises:
             UserError: no heartbeat within the preflight timeout.
             PreflightError: see :meth:`_preflight`.
+            FlightEnded: ``aborted``, a stop was requested.
         """
         link, timeout_s = router.link, self.settings.preflight_timeout_s
         deadline_s = self.clock_s() + timeout_s
         while True:
             try:
-                router.wait_heartbeat(max(deadline_s - self.clock_s(), 0.0))
+                seen = router.status.heartbeats  # one must come on this connection (it may be reopened)
+                while router.status.heartbeats == seen:
+                    if self.stop.is_set():
+                        raise FlightEnded("aborted", f"{self.name}: stopped before its first heartbeat")
+                    remaining_s = deadline_s - self.clock_s()
+                    if remaining_s <= 0.0:
+                        raise LinkTimeoutError(f"{self.name}: no heartbeat within {timeout_s:g} s")
+                    with contextlib.suppress(LinkTimeoutError):
+                        router.wait_heartbeat(min(remaining_s, _FIRST_HEARTBEAT_SLICE_S))
                 return self._preflight(router, channel)
             except LinkTimeoutError:
                 if router.status.heartbeats:
