@@ -276,7 +276,8 @@ def soak_mission(
 
 
 def _gust(fault: Fault) -> dict:
-    """A 1 m/s gust across the square for 5 s (1 − cos), or a 1.5 m/s step for 10 s."""
+    """A gust across the square for 5 s (1 − cos, (1, 1, 0.5) m/s at its peak: 1.5 m/s), or a step of
+    (1.5, −1, 0) m/s (1.8 m/s) for 10 s."""
     if fault.kind == "step_gust":
         return {
             "start_s": fault.t_s,
