@@ -251,8 +251,11 @@ class VehicleLink:
         Frames come from the lean framer (:mod:`protocols.mavlink_framing`, the bytes pymavlink's
         ``pack`` gives, a third of the cost), signed on a signed link. Like pymavlink's writers it
         never blocks: a message the connection cannot take now, or that a closed connection
-        refuses, is dropped (the reader reports a closed connection), and not given to ``sent``.
+        refuses, is dropped (the reader reports a closed connection), and not given to ``sent``; a
+        ``udpin`` link before its first datagram has nobody to send to, and frames nothing.
         """
+        if not self._tcp and getattr(self._conn, "udp_server", False) and not self._conn.clients:
+            return  # a udpin link has nobody to send to before its first datagram: no frame, no number
         data = self._framer.frame(message)
         if not self._tcp:
             self._conn.write(data)

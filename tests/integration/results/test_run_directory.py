@@ -41,6 +41,8 @@ def test_a_link_logs_both_directions_and_both_readers_agree(tmp_path: Path) -> N
     sent = 200
     received = 0
     try:
+        # Before the vehicle's first datagram a udpin link has nobody to send to: nothing is logged.
+        link.send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
         for k in range(sent):
             frame = mavlink.MAVLink_local_position_ned_message(20 * k, 0.01 * k, 0.0, -1.0, 0.5, 0.0, 0.0)
             sender.sendto(bytes(frame.pack(vehicle)), ("127.0.0.1", port))
@@ -63,8 +65,10 @@ def test_a_link_logs_both_directions_and_both_readers_agree(tmp_path: Path) -> N
             assert (msg.get_srcSystem(), msg.get_srcComponent()) == (GCS_SYSTEM_ID, GCS_COMPONENT_ID)
             answers.append((msg.time_boot_ms, msg.get_seq()))
     log.close()
-    # Each setpoint logged after the sample it answers, with the GCS's sequence numbers unbroken.
+    # Each setpoint logged after the sample it answers, with the GCS's sequence numbers unbroken
+    # (the heartbeat sent to nobody took none).
     assert answers == [(20 * k, k % 256) for k in range(sent)]
+    assert writer.count == 2 * sent
     telemetry = read_tlog(path)
     assert stamps == [20 * k for k in range(sent)]
     assert telemetry.t_s.tolist() == [k / 50 for k in range(sent)]
