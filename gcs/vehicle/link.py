@@ -37,6 +37,7 @@ import select
 import socket
 import struct
 from collections.abc import Callable, Collection
+from typing import Any
 
 from protocols.errors import UserError
 from protocols.mavlink_dialect import mavlink, mavutil
@@ -123,6 +124,14 @@ MessageSink = Callable[[Received], None]
 
 SentSink = Callable[[bytes], None]
 """Receives the bytes of every frame written to the vehicle, in order (e.g. a tlog writer)."""
+
+
+def _has_peer(connection: Any) -> bool:
+    """Whether a connection knows whom to send to: a ``udpin`` one only once a datagram came
+    (pymavlink's ``clients``, ``last_address`` in its older releases); every other kind always."""
+    if not getattr(connection, "udp_server", False):
+        return True
+    return bool(getattr(connection, "clients", None) or getattr(connection, "last_address", None))
 
 
 class LinkClosedError(ConnectionError):
@@ -254,8 +263,8 @@ class VehicleLink:
         refuses, is dropped (the reader reports a closed connection), and not given to ``sent``; a
         ``udpin`` link before its first datagram has nobody to send to, and frames nothing.
         """
-        if not self._tcp and getattr(self._conn, "udp_server", False) and not self._conn.clients:
-            return  # a udpin link has nobody to send to before its first datagram: no frame, no number
+        if not self._tcp and not _has_peer(self._conn):
+            return  # no frame, so no sequence number taken and nothing logged
         data = self._framer.frame(message)
         if not self._tcp:
             self._conn.write(data)
