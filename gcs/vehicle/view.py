@@ -194,8 +194,14 @@ class VehicleView:
         """
         self._offset = offset_enu_m
         if self._local_pos is not None:
-            x, y, z = self._local_pos
-            self.pos_enu = (x + offset_enu_m[0], y + offset_enu_m[1], z + offset_enu_m[2])
+            self.pos_enu = self._placed(self._local_pos)
+
+    def _placed(self, local: Vector3) -> Vector3:
+        """A position of the vehicle's own frame in the mission frame (itself until anchored)."""
+        offset = self._offset
+        if offset is None or offset == (0.0, 0.0, 0.0):
+            return local
+        return (local[0] + offset[0], local[1] + offset[1], local[2] + offset[2])
 
     @property
     def anchored(self) -> bool:
@@ -240,10 +246,7 @@ class VehicleView:
         stamp_ms = int(message.time_boot_ms)
         local = enu_from_ned_floats(message.x, message.y, message.z)
         vel = enu_from_ned_floats(message.vx, message.vy, message.vz)
-        pos = local
-        offset = self._offset
-        if offset is not None and offset != (0.0, 0.0, 0.0):
-            pos = (pos[0] + offset[0], pos[1] + offset[1], pos[2] + offset[2])
+        pos = self._placed(local)
         arrival_us = None if self._clock_us is None else self._clock_us()
         problem = self._position_problem(stamp_ms, arrival_us, local, pos, vel)
         if problem is not None:
