@@ -307,8 +307,11 @@ class Safety(Section):
         on_vehicle_loss: ``continue``: the rest of the swarm elects a new leader if need be,
             repairs its neighbour graph and flies on; ``land``: every vehicle lands where it is.
             Either way a run that lost a vehicle fails (exit status 1), naming it.
+        partition_hold_s: how long the vehicles left without a majority by a burst of losses (the
+            view from the small side of a network partition) hold in the air for the rest to be
+            heard again, and rejoin them, before they land where they are; 0 lands them at once.
 
-    Ranges: separation and margin up to 100 m, timeouts and ages up to 60 s, the hold up to an
+    Ranges: separation and margin up to 100 m, timeouts and ages up to 60 s, the holds up to an
     hour, the touchdown speed up to 30 m/s, the formation error up to 100 m.
     """
 
@@ -324,6 +327,7 @@ class Safety(Section):
     max_formation_error_m: Annotated[float, Field(gt=0.0, le=100.0)] = 0.5
     vehicle_loss_s: Annotated[float, Field(ge=0.05, le=60.0)] = 0.4
     on_vehicle_loss: Literal["continue", "land"] = "continue"
+    partition_hold_s: Annotated[float, Field(ge=0.0, le=3600.0)] = 10.0
 
 
 class Timing(Section):

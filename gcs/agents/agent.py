@@ -623,13 +623,14 @@ class Agent:
         """Hold from the hold epoch's step; the re-plan after it is computed now, as everyone does."""
         is_leader = hold.leader_of_team.get(hold.team_of[self.sysid]) == self.sysid
         cause = hold.cause if detected else f"{self.name} held with the swarm ({hold.cause})"
+        replanned = replan(program, hold, Hold.resume_step(program.mission, t_us))
         return Hold.begin(
             program.mission,
             t_us,
             pos_enu_m=self.pos_enu,
             offsets_m=hold.offsets_enu_m,
             reference=program.reference_of(self.sysid, is_leader, t_us),
-            replanned=replan(program, hold, Hold.resume_step(program.mission, t_us)),
+            replanned=replanned if isinstance(replanned, FlightProgram) else f"no re-plan: {replanned}",
             cause=cause,
             detected=detected,
         )

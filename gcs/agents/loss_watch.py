@@ -91,6 +91,12 @@ class LossWatch:
         self.suspects = frozenset(suspects)
         return found
 
+    def readmit(self, ids: frozenset[int]) -> None:
+        """Take ``ids`` for flying again (a partition healed): judged afresh from the next :meth:`watch`."""
+        for sysid in ids:
+            self.lost.pop(sysid, None)
+            self._since.pop(sysid, None)
+
     def _watched_us(self, since_us: float, t_us: int) -> float:
         return t_us - since_us if self._stalls is None else self._stalls.watched_us(since_us, t_us)
 

@@ -10,6 +10,7 @@ and reach the vehicle and the neighbour channel only through the agent's step in
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Protocol
 
 import numpy as np
@@ -17,6 +18,7 @@ import numpy as np
 from gcs.agents.fence_guard import FenceGuard
 from gcs.agents.loss_watch import LossWatch
 from gcs.agents.neighbours import NeighbourChannel
+from gcs.agents.partition_watch import FlewOn, PartitionWatch
 from gcs.agents.step_driver import StepNeed
 from gcs.core.disturbance import DisturbanceEstimate
 from gcs.core.gains import ControlConfig
@@ -26,6 +28,14 @@ from gcs.core.vehicle_control import NeighbourInput, control_step
 from gcs.flight.hold import Hold
 from gcs.flight.loss import is_loss_epoch
 from gcs.flight.obstacle_watch import ObstacleWatch
+from gcs.flight.partition import (
+    burst_start,
+    is_partition_epoch,
+    partition_cause,
+    partition_hold,
+    rejoin_hold,
+    rejoin_resume_step,
+)
 from gcs.flight.plan import leader_hops_of
 from gcs.flight.program import FlightProgram
 from gcs.flight.replan import hold_epoch
@@ -44,8 +54,9 @@ _HOLDING_BIT = int(StateFlags.HOLDING)  # tested as a plain int: an IntFlag oper
 _FAILSAFE_STATES = frozenset((mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_EMERGENCY))
 _ARM_ATTEMPTS = 3  # an arm refused this often (a second apart, before the start) is final
 _ARM_RETRY_S = 1.0
-# In real time, how often the last loss epoch flown is announced again (swarm-clock microseconds):
-# an announcement is published once, and a vehicle whose link stalled through it never heard it.
+# In real time, how often the last loss epoch flown (or the rejoin in force) is announced again
+# (swarm-clock microseconds): an announcement is published once, and a vehicle whose link stalled
+# through it (or on the other side of a partition healing) never heard it.
 _REPEAT_LOSS_US = 1_000_000
 
 
@@ -316,6 +327,9 @@ class FlightSteps:
         self._loss_coming: FormationEpoch | None = None  # a loss epoch announced, not yet flown
         self._absent: frozenset[int] = frozenset()  # neighbours of this step not waited for
         self._repeated_us = -_REPEAT_LOSS_US  # when the last loss epoch was last announced again
+        self._before_loss: dict[int, FlightProgram] = {}  # the program flown before each loss epoch
+        self._partition: PartitionWatch | None = None  # this side of a partition, while it holds
+        self._rejoined: FormationEpoch | None = None  # the rejoin epoch (its hold: announced again)
         self._fence = FenceGuard.of(agent.mission, program.flight.land_t_us)
         self.over = False
 
@@ -362,6 +376,8 @@ class FlightSteps:
             raise FlightEnded("failed", f"geofence: {breach}; landing it", (agent.sysid,))
         self._check_own_link(t_ms)
         self._take_loss_epoch(t_us)
+        if self._partition is not None:
+            self._follow_partition(t_us)
         hold = self._hold
         if hold is not None and hold.replanned is not None and t_us >= hold.resume_t_us:
             self._program, self._hold = hold.replanned, None
@@ -392,11 +408,15 @@ class FlightSteps:
             self._on_loss(found)
         if self._fly_on and set(self._losses.lost) - self._program.lost:
             self._announce_loss(t_us)
-        elif self._program.losses and t_us - self._repeated_us >= _REPEAT_LOSS_US and not agent.lockstep:
+        elif (
+            not agent.lockstep
+            and t_us - self._repeated_us >= _REPEAT_LOSS_US
+            and (again := self._announced_again()) is not None
+        ):
             # Again for whoever missed it: a vehicle taken for lost while its link stalled hears it
             # when the link is back, and lands (it is out of the repaired formation).
             self._repeated_us = t_us
-            self._channel.publish_epoch(self._program.epoch(self._program.losses[-1].number))
+            self._channel.publish_epoch(again)
         self._absent = self._losses.absent & self._linked_ids
         waited = self._linked_ids - self._absent if agent.lockstep else self._linked_ids
         if waited != channel.neighbours:
@@ -423,6 +443,14 @@ class FlightSteps:
 
     def _adopt(self, epoch: FormationEpoch) -> None:
         self._epoch, self._hops = epoch, leader_hops_of(epoch)
+
+    def _announced_again(self) -> FormationEpoch | None:
+        """What is announced again once a second in real time: the rejoin while its hold lasts, else
+        the last loss epoch flown, else nothing."""
+        if self._rejoined is not None and self._hold is not None:
+            return self._rejoined
+        program = self._program
+        return program.epoch(program.losses[-1].number) if program.losses else None
 
     def housekeep(self) -> None:
         """In lockstep, end the flight when the own vehicle has gone silent in simulated time: the
@@ -503,7 +531,12 @@ class FlightSteps:
         program = self._program
         unrepaired = {j: why for j, why in self._losses.lost.items() if j not in program.lost}
         epoch = program.loss_epoch(t_us, unrepaired)
-        self._check_majority(epoch.switch_t_us, frozenset(unrepaired), epoch.cause)
+        left, before = program.flying_after(epoch.switch_t_us, frozenset(unrepaired))
+        hold_s = self._agent.mission.safety.partition_hold_s
+        if 2 * left <= before and hold_s > 0:  # the small side of a partition, maybe: it holds
+            epoch = dataclasses.replace(epoch, cause=partition_cause(epoch.cause, left, before, hold_s))
+        else:
+            self._check_majority(epoch.switch_t_us, frozenset(unrepaired), epoch.cause)
         self._channel.publish_epoch(epoch)
 
     def _check_majority(self, switch_t_us: int, lost: frozenset[int], cause: str) -> None:
@@ -525,13 +558,17 @@ class FlightSteps:
     def _take_loss_epoch(self, t_us: int) -> None:
         """Note a loss epoch announced (by any agent), and fly the repaired program from its step.
 
+        A partition epoch (:mod:`gcs.flight.partition`) is flown the same way, and its side holds from
+        its step.
+
         Raises:
             FlightEnded: ``lost`` when the repair leaves this vehicle out (the swarm found it lost),
                 ``failed`` when the announced epoch is not the repair this agent derives from it.
         """
         program, agent = self._program, self._agent
         announced = self._channel.epoch(program.next_free_epoch)
-        if not is_loss_epoch(announced):
+        partition = is_partition_epoch(announced)
+        if not (partition or is_loss_epoch(announced)):
             self._loss_coming = None
             return
         assert announced is not None
@@ -541,7 +578,8 @@ class FlightSteps:
         self._loss_coming = None
         in_force = program.epoch(program.number_at(announced.switch_t_us))
         lost = frozenset(in_force.team_of) - frozenset(announced.team_of)
-        self._check_majority(announced.switch_t_us, lost, announced.cause)
+        if not partition:
+            self._check_majority(announced.switch_t_us, lost, announced.cause)
         after = program.after_loss(announced.epoch, announced.switch_t_us, lost, announced.cause)
         epoch = after.epoch(announced.epoch)
         if (epoch.leader_of_team, set(epoch.edges)) != (announced.leader_of_team, set(announced.edges)):
@@ -560,9 +598,54 @@ class FlightSteps:
                 f"{agent.name} was found lost by the swarm ({announced.cause}); landing",
                 (agent.sysid,),
             )
+        self._before_loss[announced.epoch] = program
         self._program = after
         self._adopt(epoch)
         self._watch = ObstacleWatch(after)
+        if partition:
+            before = self._before_loss[burst_start(after)]
+            mission = after.mission
+            self._partition = PartitionWatch(
+                self._channel,
+                agent.sysid,
+                before,
+                after.lost - before.lost,
+                epoch.switch_t_us,
+                fresh_us=self._loss_us,
+                switch_after_us=(len(mission.vehicles) + 1) * mission.timing.control_period_us,
+            )
+            self._hold = partition_hold(after, epoch, agent.sysid, np.asarray(agent.pos_enu))
+
+    def _follow_partition(self, t_us: int) -> None:
+        """While this side of a partition holds: rejoin the rest at the rejoin epoch's step, or land
+        when the rest flew on without it (:mod:`gcs.flight.partition`).
+
+        Raises:
+            FlightEnded: ``lost`` when the others flew on, or the rejoin came too late to fly.
+        """
+        watch, agent = self._partition, self._agent
+        assert watch is not None
+        answer = watch.step(t_us)
+        if answer is None:
+            return
+        if isinstance(answer, FlewOn):
+            raise FlightEnded(
+                "lost",
+                f"{agent.name}: the partition healed, but vehicles {list(answer.heard)} flew on without it "
+                "(their side was the majority); landing",
+                (agent.sysid,),
+            )
+        before = watch.before
+        if t_us >= rejoin_resume_step(before, answer):
+            raise FlightEnded(
+                "lost",
+                f"{agent.name} heard the rejoin epoch only after the swarm flew on ({answer.cause}); landing",
+            )
+        self._losses.readmit(watch.lost)
+        self._program, self._partition, self._rejoined = before, None, answer
+        self._adopt(answer)
+        self._watch = ObstacleWatch(before)
+        self._hold = rejoin_hold(before, answer, agent.sysid, np.asarray(agent.pos_enu))
 
     def finish(self, t_ms: int) -> None:
         agent, t_us, hops = self._agent, t_ms * 1000, self._hops
@@ -571,6 +654,7 @@ class FlightSteps:
         if (
             self._hold is None
             and self._coming is None
+            and not is_partition_epoch(self._loss_coming)  # its side holds: no obstacle hold
             and any(
                 int(s.flags) & _HOLDING_BIT and s.t_us >= self._program.flight.start_t_us
                 for s in states.values()

@@ -63,6 +63,7 @@ class Hold:
         replanned: FlightProgram | str,
         cause: str,
         detected: bool,
+        hold_s: float | None = None,
     ) -> Hold:
         """Hold from step ``t_us`` (module docstring).
 
@@ -72,14 +73,16 @@ class Hold:
             pos_enu_m: the vehicle's measured position: a follower times its own descent from it.
             offsets_m: the offsets in force at ``t_us``.
             reference: this vehicle's reference at ``t_us`` if it leads a team, else None.
-            replanned: the program after the hold (:func:`gcs.flight.replan.replan`), or why there is none.
+            replanned: the program after the hold (:func:`gcs.flight.replan.replan`), or why there is
+                none, as the report says it ("no re-plan: …").
             cause: what made it hold, for the report.
             detected: this vehicle's own sighting caused the hold.
+            hold_s: how long it holds before the re-plan or the descent; None: ``safety.hold_s``.
         """
         profile = reference_profile(mission)
         period_us = mission.timing.control_period_us
-        hold_s = mission.safety.hold_s
-        resume_t_us = cls.resume_step(mission, t_us)
+        hold_s = mission.safety.hold_s if hold_s is None else hold_s
+        resume_t_us = cls.resume_step(mission, t_us, hold_s)
         braking = (
             None
             if reference is None
@@ -91,7 +94,7 @@ class Hold:
         then = (
             "then flew on, re-planned"
             if isinstance(replanned, FlightProgram)
-            else f"then landed where it was (no re-plan: {replanned})"
+            else f"then landed where it was ({replanned})"
         )
         return cls(
             t_us,
@@ -106,9 +109,11 @@ class Hold:
         )
 
     @staticmethod
-    def resume_step(mission: Mission, t_us: int) -> int:
-        """The step a hold begun at ``t_us`` ends at: ``safety.hold_s`` later, on a control step."""
-        return whole_step(t_us / 1e6 + mission.safety.hold_s, mission.timing.control_period_us)
+    def resume_step(mission: Mission, t_us: int, hold_s: float | None = None) -> int:
+        """The step a hold begun at ``t_us`` ends at: ``hold_s`` (default ``safety.hold_s``) later, on
+        a control step."""
+        hold_s = mission.safety.hold_s if hold_s is None else hold_s
+        return whole_step(t_us / 1e6 + hold_s, mission.timing.control_period_us)
 
     def reference_at(self, t_us: int) -> ReferenceSample | None:
         """The team leader's reference at step ``t_us`` (None for a follower): braking, then descent."""

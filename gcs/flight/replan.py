@@ -44,20 +44,29 @@ def hold_epoch(program: FlightProgram, t_us: int, cause: str) -> FormationEpoch:
     """The hold epoch announced at step ``t_us`` (module docstring)."""
     mission = program.mission
     switch = t_us + (len(mission.vehicles) + 1) * mission.timing.control_period_us
-    base = program.epoch(program.number_at(switch))
-    moving = program.offsets_at(base.epoch, switch)
+    return held_epoch(program, program.next_free_epoch, switch, switch, cause)
+
+
+def held_epoch(
+    program: FlightProgram, number: int, brake_t_us: int, switch_t_us: int, cause: str
+) -> FormationEpoch:
+    """Epoch ``number``, switching at ``switch_t_us``, of a swarm that holds ``program``'s formation
+    as it is at ``brake_t_us``: the epoch in force then, its offsets fixed there, every team leader's
+    waypoint the point where its reference braked from ``brake_t_us`` comes to rest."""
+    base = program.epoch(program.number_at(brake_t_us))
+    moving = program.offsets_at(base.epoch, brake_t_us)
     offsets = base.offsets_enu_m if moving is None else moving.offsets_m
-    max_decel = reference_profile(mission).max_acc_mps2
+    max_decel = reference_profile(program.mission).max_acc_mps2
     rest: dict[int, tuple[tuple[float, float, float], ...]] = {}
     for team, leader in sorted(base.leader_of_team.items()):
-        reference = program.reference_of(leader, True, switch)
+        reference = program.reference_of(leader, True, brake_t_us)
         assert reference is not None
-        point = BrakingReference.from_sample(reference, switch / 1e6, max_decel).rest_pos_enu_m
+        point = BrakingReference.from_sample(reference, brake_t_us / 1e6, max_decel).rest_pos_enu_m
         rest[team] = ((float(point[0]), float(point[1]), float(point[2])),)
     return FormationEpoch(
-        epoch=program.next_free_epoch,
+        epoch=number,
         formation=base.formation,
-        switch_t_us=switch,
+        switch_t_us=switch_t_us,
         team_of=dict(base.team_of),
         leader_of_team=dict(base.leader_of_team),
         offsets_enu_m={k: (float(v[0]), float(v[1]), float(v[2])) for k, v in offsets.items()},
@@ -67,8 +76,14 @@ def hold_epoch(program: FlightProgram, t_us: int, cause: str) -> FormationEpoch:
     )
 
 
-def replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> FlightProgram | str:
+def replan(
+    program: FlightProgram, hold: FormationEpoch, resume_t_us: int, cause: str | None = None
+) -> FlightProgram | str:
     """The program flown from ``resume_t_us`` after ``hold``, or why there is none (module docstring).
+
+    ``cause`` None re-plans after an unmapped obstacle: only with a newly seen obstacle on the map.
+    Otherwise the flight simply goes on from the hold (a partition healed: :mod:`gcs.flight.partition`),
+    its first epoch saying ``cause``.
 
     Pure, and the same for every agent of a process (they share the mission object): it is computed
     once per process and hold. Each agent computing it again on the one step-driver thread held
@@ -81,12 +96,13 @@ def replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> Fl
         program.flight.start_t_us,
         encode_epoch(hold),
         resume_t_us,
+        cause,
     )
     with _REPLANS_LOCK:
         cached = _REPLANS.get(key)
     if cached is not None and cached[0] is program.mission:
         return cached[1]
-    result = _replan(program, hold, resume_t_us)
+    result = _replan(program, hold, resume_t_us, cause)
     with _REPLANS_LOCK:
         _REPLANS[key] = (program.mission, result)
         while len(_REPLANS) > _REPLANS_KEPT:
@@ -94,7 +110,9 @@ def replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> Fl
     return result
 
 
-def _replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> FlightProgram | str:
+def _replan(
+    program: FlightProgram, hold: FormationEpoch, resume_t_us: int, cause: str | None
+) -> FlightProgram | str:
     mission = program.mission
     if program.lost:  # the mission would bring them back (its vehicles, its leader)
         return (
@@ -120,11 +138,12 @@ def _replan(program: FlightProgram, hold: FormationEpoch, resume_t_us: int) -> F
         items = error.errors()
         problems = [text for item in items for _, text in item.get("ctx", {}).get("problems", ())]
         return "from where the swarm holds, " + "; ".join(problems or [item["msg"] for item in items])
-    if not seen:
-        return "no unmapped obstacle is within detection range of where the swarm holds"
+    if cause is None:
+        if not seen:
+            return "no unmapped obstacle is within detection range of where the swarm holds"
+        cause = f"re-planned from the hold with {seen} more obstacle{'s' if seen != 1 else ''} on the map"
     try:
         plan = mission_plan(replanned, "the re-plan")
-        cause = f"re-planned from the hold with {seen} more obstacle{'s' if seen != 1 else ''} on the map"
         return FlightProgram.build(replanned, plan, resume_t_us, hold.epoch + 1, cause)
     except UserError as error:
         return str(error).replace("\n", " ")

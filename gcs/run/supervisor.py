@@ -37,6 +37,14 @@ from gcs.agents.zenoh_security import mission_security
 from gcs.flight.hold import Hold
 from gcs.flight.loss import is_loss_epoch
 from gcs.flight.mission_check import checked_plan
+from gcs.flight.partition import (
+    burst_start,
+    is_partition_epoch,
+    is_rejoin_epoch,
+    rejoin_number,
+    rejoin_resume_step,
+    resumed,
+)
 from gcs.flight.plan import NOMINAL_START_T_US
 from gcs.flight.program import FlightProgram
 from gcs.flight.replan import replan
@@ -286,29 +294,55 @@ class Supervisor:
         next_progress = 0.0
         landing = False  # held with no re-plan: the swarm lands, nothing more is announced
         losses: list[str] = []
+        before_loss: dict[int, FlightProgram] = {}  # the program flown before each loss epoch
+        partition: tuple[FlightProgram, int] | None = None  # held: the program before it, its end
         while not self.runner.done():
             self.runner.join(0.05)
             sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
-            hold = None if landing else channel.epoch(program.next_free_epoch)
-            if is_loss_epoch(hold):  # an agent found vehicles lost: the swarm flies on without them
+            hold = None if landing or partition else channel.epoch(program.next_free_epoch)
+            if partition is not None:  # this side of a partition holds: a rejoin, or the end of it
+                before, end_t_us = partition
+                rejoin = channel.epoch(rejoin_number(before))
+                if is_rejoin_epoch(rejoin):
+                    assert rejoin is not None
+                    partition, program = None, before
+                    go_on = self._go_on(
+                        channel, timeline, rejoin, resumed(before, rejoin), rejoin_resume_step(before, rejoin)
+                    )
+                    program, epoch, pending, last_flight_step_us, landing = go_on or (
+                        program,
+                        rejoin,
+                        [],
+                        rejoin_resume_step(before, rejoin),
+                        True,
+                    )
+                elif sim_t_us >= end_t_us:  # nobody came back: the side descends and lands
+                    timeline.add_phase(LAND_PHASE, end_t_us)
+                    partition, last_flight_step_us, landing = None, end_t_us, True
+            elif is_partition_epoch(hold):  # the vehicles here lost the majority: they hold for the rest
                 assert hold is not None
+                before_loss[hold.epoch] = program
+                program, epoch = self._repaired(program, hold)
+                timeline.hold(epoch, None)
+                pending = []
+                end_t_us = Hold.resume_step(mission, epoch.switch_t_us, mission.safety.partition_hold_s)
+                partition = (before_loss[burst_start(program)], end_t_us)
+            elif is_loss_epoch(hold):  # an agent found vehicles lost: the swarm flies on without them
+                assert hold is not None
+                before_loss[hold.epoch] = program
                 program, epoch = self._after_loss(program, hold, timeline)
                 pending = [program.epoch(n) for n in range(epoch.epoch + 1, program.next_free_epoch)]
                 losses.append(self._loss_sentence(program, hold))
             elif hold is not None:  # an agent saw an unmapped obstacle across the flight
-                pending.clear()
                 resume_t_us = Hold.resume_step(program.mission, hold.switch_t_us)
-                after = replan(program, hold, resume_t_us)
-                if isinstance(after, FlightProgram):
-                    timeline.hold(hold, None)
-                    program = after
-                    epoch, *pending = program.epochs()
-                    self._announce(channel, epoch, timeline, program)
-                    timeline.add_phase(LAND_PHASE, program.flight.land_t_us)
-                    last_flight_step_us = program.flight.touchdown_t_us - period_us
-                else:
-                    timeline.hold(hold, resume_t_us)
-                    epoch, last_flight_step_us, landing = hold, resume_t_us, True
+                go_on = self._go_on(channel, timeline, hold, replan(program, hold, resume_t_us), resume_t_us)
+                program, epoch, pending, last_flight_step_us, landing = go_on or (
+                    program,
+                    hold,
+                    [],
+                    resume_t_us,
+                    True,
+                )
             while pending and sim_t_us >= max(start_t_us, pending[0].switch_t_us - _ANNOUNCE_AHEAD_US):
                 epoch = pending.pop(0)
                 self._announce(channel, epoch, timeline, program)
@@ -344,6 +378,7 @@ class Supervisor:
                 reasons.append(failure or f"vehicle {sysid}: its agent ended without a word (process died)")
             elif outcome.status != "landed" and not (outcome.status == "held" and not outcome.detected):
                 reasons.append(outcome.reason)
+        reasons = list(dict.fromkeys(reasons))  # the vehicles of one side of a partition say the same
         return RunResult(
             not reasons,
             reasons,
@@ -358,16 +393,49 @@ class Supervisor:
             lost=tuple(sysid for loss in program.losses for sysid in sorted(loss.lost)),
         )
 
+    def _go_on(
+        self,
+        channel: NeighbourChannel,
+        timeline: Timeline,
+        hold: FormationEpoch,
+        after: FlightProgram | str,
+        resume_t_us: int,
+    ) -> tuple[FlightProgram, FormationEpoch, list[FormationEpoch], int, bool] | None:
+        """After hold epoch ``hold`` (an obstacle's, or a rejoin's): the program flown on from
+        ``resume_t_us`` announced, and what the run follows then (program, epoch, the epochs still to
+        announce, the last flight step, landing); None when there is none (``after`` says why) and the
+        swarm lands where it holds (the timeline records the hold and the landing)."""
+        if not isinstance(after, FlightProgram):
+            timeline.hold(hold, resume_t_us)
+            return None
+        timeline.hold(hold, None)
+        epoch, *pending = after.epochs()
+        self._announce(channel, epoch, timeline, after)
+        timeline.add_phase(LAND_PHASE, after.flight.land_t_us)
+        return (
+            after,
+            epoch,
+            pending,
+            after.flight.touchdown_t_us - self.mission.timing.control_period_us,
+            False,
+        )
+
     @staticmethod
-    def _after_loss(
-        program: FlightProgram, loss: FormationEpoch, timeline: Timeline
-    ) -> tuple[FlightProgram, FormationEpoch]:
-        """The program repaired after loss epoch ``loss``, as every agent derives it, and its epoch;
-        the timeline drops the epochs announced for switches after it and records the repair."""
+    def _repaired(program: FlightProgram, loss: FormationEpoch) -> tuple[FlightProgram, FormationEpoch]:
+        """The program repaired after loss (or partition) epoch ``loss``, as every agent derives it,
+        and its epoch."""
         in_force = program.epoch(program.number_at(loss.switch_t_us))
         lost = frozenset(in_force.team_of) - frozenset(loss.team_of)
         after = program.after_loss(loss.epoch, loss.switch_t_us, lost, loss.cause)
-        repaired = after.epoch(loss.epoch)
+        return after, after.epoch(loss.epoch)
+
+    @classmethod
+    def _after_loss(
+        cls, program: FlightProgram, loss: FormationEpoch, timeline: Timeline
+    ) -> tuple[FlightProgram, FormationEpoch]:
+        """The program repaired after loss epoch ``loss`` and its epoch (:meth:`_repaired`); the
+        timeline drops the epochs announced for switches after it and records the repair."""
+        after, repaired = cls._repaired(program, loss)
         timeline.records = [
             r for r in timeline.records if not ("epoch" in r and r["time_us"] > loss.switch_t_us)
         ]

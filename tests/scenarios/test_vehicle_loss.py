@@ -214,3 +214,34 @@ def test_a_team_leader_lost_during_a_split_is_succeeded_within_its_team(s3_team_
     assert loss.re_elect_s <= NOTICE_S + RE_ELECT_S
     assert_passed_safely(run.metrics, 0.5)
     assert run.metrics["epochs"][-1]["formation"] == "diamond"
+
+
+def test_half_the_swarm_silenced_at_once_holds_for_the_rest_then_lands(
+    fly: Flight, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """F2 and F3 silenced at the same step: 2 of 4 left, no majority (a network partition looks so
+    from its small side). L and F1 hold in the air for ``safety.partition_hold_s`` (3 s here) for
+    the others to be heard again; nobody is, so they descend together and land. The run fails,
+    saying why, with nothing collided."""
+    mission = _silenced("s1-half", S1, tmp_path_factory.mktemp("m"), [("F2", 20.0), ("F3", 20.0)])
+    document = yaml.safe_load(mission.read_text())
+    document["safety"]["partition_hold_s"] = 3.0
+    mission.write_text(yaml.safe_dump(document))
+    run = fly(mission)
+    assert not run.ok
+    held = {s: o for s, o in run.outcomes.items() if s in (1, 2)}
+    assert {o.status for o in held.values()} == {"held"}, run.outcomes
+    assert all("partition: 2 of the 4 vehicles flying are left" in o.reason for o in held.values())
+    assert all("not heard holding again within 3 s" in o.reason for o in held.values())
+    hold = next(e for e in run.metrics["epochs"] if e["cause"].startswith("partition"))
+    assert _members(hold) == [1, 2]
+    # The hold began once the silence had been noticed, and lasted the partition hold.
+    assert 20.0 + NOTICE_S <= hold["start_s"] <= 20.0 + NOTICE_S + RE_ELECT_S
+    logged = load_run(run.out_dir)
+    for sysid in (1, 2):
+        vehicle = logged.vehicles[sysid]
+        during = (vehicle.t_s >= hold["start_s"] + 1.5) & (vehicle.t_s <= hold["start_s"] + 3.0)
+        speed = np.linalg.norm(vehicle.vel_enu_mps[during], axis=1)
+        assert float(speed.max()) < 0.1, (sysid, float(speed.max()))  # braked to rest, held still
+    assert run.metrics["collisions"]["count"] == 0
+    assert run.metrics["separation"]["min_m"] >= run.metrics["separation"]["required_m"]

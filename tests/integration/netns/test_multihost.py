@@ -41,12 +41,12 @@ def _short_s1(directory: Path) -> Path:
     return path
 
 
-def _mission(lab: Lab, tmp_path: Path) -> Path:
-    return secured_mission(_short_s1(tmp_path), tmp_path, lab, GROUPS)
+def _mission(lab: Lab, tmp_path: Path, groups: list[tuple[int, ...]] = GROUPS) -> Path:
+    return secured_mission(_short_s1(tmp_path), tmp_path, lab, groups)
 
 
-def _fly(lab: Lab, tmp_path: Path) -> RunResult:
-    return fly(_mission(lab, tmp_path), tmp_path / "out", lab, GROUPS)
+def _fly(lab: Lab, tmp_path: Path, groups: list[tuple[int, ...]] = GROUPS) -> RunResult:
+    return fly(_mission(lab, tmp_path, groups), tmp_path / "out", lab, groups)
 
 
 def _assert_flew_the_formation(result: RunResult) -> None:
@@ -94,16 +94,8 @@ CUT_AFTER_START_S = 7.0  # mid-cruise in real time (the climb takes 4 s, the cru
 CUT_S = 3.0
 
 
-def test_a_3_s_partition_between_the_hosts_heals_without_harm(lab: Lab, tmp_path: Path) -> None:
-    """Host 2 is cut off from host 1 and the supervisor for 3 s mid-cruise, then rejoins.
-
-    A partition looks like a loss from both sides. Before the loss handling's majority rule each
-    half flew on alone to the same goal and they collided when the network healed (this test,
-    then an xfail: 'Crash: collided with vehicle 3'); now neither half of an even split is a
-    majority and all land where they are. Asserted: that the cut came in flight (a vehicle landed
-    for want of a majority) and the safety of it (no collision, every vehicle landed), not that
-    the halves rejoin the flight, which they do not."""
-    run_info = tmp_path / "out" / "run" / "run.json"  # written once every agent is ready
+def _cut_host_2_for_a_while(lab: Lab, run_info: Path) -> threading.Thread:
+    """Cut host 2 off for ``CUT_S`` of wall time, ``CUT_AFTER_START_S`` after ``run_info`` appears."""
 
     def partition() -> None:
         deadline = time.monotonic() + 120.0
@@ -116,8 +108,46 @@ def test_a_3_s_partition_between_the_hosts_heals_without_harm(lab: Lab, tmp_path
 
     cutter = threading.Thread(target=partition, daemon=True)
     cutter.start()
+    return cutter
+
+
+def test_a_3_s_partition_between_the_hosts_heals_and_the_swarm_rejoins(lab: Lab, tmp_path: Path) -> None:
+    """Host 2 is cut off from host 1 and the supervisor for 3 s mid-cruise, then rejoins.
+
+    A partition looks like a loss from both sides. Before the loss handling's majority rule each
+    half flew on alone to the same goal and they collided when the network healed ('Crash: collided
+    with vehicle 3'); with the rule alone neither half of an even split was a majority and all four
+    landed where they were. Now each half holds (``safety.partition_hold_s``), and when the network
+    heals the halves rejoin (docs/RESILIENCE.md): a rejoin epoch with all four vehicles, the swarm
+    flown on from the hold to the goal. Judged from the logs: both halves held, the run is ok (every
+    limit of its verdict, nobody lost), no collision, the goal reached."""
+    cutter = _cut_host_2_for_a_while(lab, tmp_path / "out" / "run" / "run.json")
     result = _fly(lab, tmp_path)
     cutter.join(timeout=10.0)
-    assert any("no majority" in outcome.reason for outcome in result.outcomes.values()), result.reasons
+    causes = [e["cause"] for e in result.metrics["epochs"]]
+    assert any(c.startswith("partition") for c in causes), causes  # the supervisor's side held
+    rejoin = next(e for e in result.metrics["epochs"] if e["cause"].startswith("rejoin"))
+    assert sorted(int(s) for members in rejoin["teams"].values() for s in members) == [1, 2, 3, 4]
+    assert result.ok, result.reasons
+    assert {o.status for o in result.outcomes.values()} == {"landed"}
     assert result.metrics["collisions"]["count"] == 0
-    assert all(outcome.landed for outcome in result.outcomes.values())
+    assert result.metrics["goal"]["error_m"] <= 0.2
+
+
+def test_a_vehicle_cut_off_alone_holds_and_lands_once_it_hears_the_rest_flew_on(
+    lab: Lab, tmp_path: Path
+) -> None:
+    """Vehicles 1-3 on host 1, vehicle 4 alone on host 2, cut off for 3 s mid-cruise. Host 1's three
+    are a majority: they repair the swarm without vehicle 4 and fly on. Vehicle 4, 1 of 4, holds;
+    when the network heals it hears the others flying, not holding, and lands where it is (its slot
+    is gone). The run fails naming vehicle 4, with no collision and the goal reached."""
+    cutter = _cut_host_2_for_a_while(lab, tmp_path / "out" / "run" / "run.json")
+    result = _fly(lab, tmp_path, [(1, 2, 3), (4,)])
+    cutter.join(timeout=10.0)
+    assert result.lost == (4,), result.reasons
+    assert not result.ok
+    assert {result.outcomes[s].status for s in (1, 2, 3)} == {"landed"}, result.outcomes
+    alone = result.outcomes[4]
+    assert alone.status == "lost" and "flew on without it" in alone.reason, alone
+    assert result.metrics["collisions"]["count"] == 0
+    assert result.metrics["goal"]["error_m"] <= 0.2
