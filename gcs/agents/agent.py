@@ -633,6 +633,7 @@ class Agent:
             replanned=replanned if isinstance(replanned, FlightProgram) else f"no re-plan: {replanned}",
             cause=cause,
             detected=detected,
+            heading_rad=program.formation_heading_at(t_us),
         )
 
     def hold_epoch_announced(

@@ -435,7 +435,7 @@ class FlightSteps:
         else:
             self._moving, self._offsets, self._reference = None, hold.offsets_m, hold.reference_at(t_us)
         # Under rotate_with_heading the frame turns with the path; a hold keeps the heading it began at.
-        self._heading = program.formation_heading_at(t_us if hold is None else hold.t_us)
+        self._heading = program.formation_heading_at(t_us) if hold is None else hold.heading_rad
         airborne = StateFlags.AIRBORNE if agent.pos_enu[2] > 0.2 else StateFlags.NONE
         holding = StateFlags.HOLDING if hold is not None or self._coming is not None else StateFlags.NONE
         agent.publish_state(channel, t_ms, epoch, self._flags | airborne | holding)

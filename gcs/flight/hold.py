@@ -39,6 +39,8 @@ class Hold:
         replanned: the program flown after the hold, or None (the swarm lands).
         reason: the sentence for the report.
         detected: this vehicle saw the obstacle itself (rather than a holding neighbour).
+        heading_rad: the formation frame's heading the vehicle faces while it holds, or None
+            (the mission's yaw: the formation does not turn with the path).
     """
 
     t_us: int
@@ -50,6 +52,7 @@ class Hold:
     replanned: FlightProgram | None
     reason: str
     detected: bool
+    heading_rad: float | None = None
 
     @classmethod
     def begin(
@@ -64,6 +67,7 @@ class Hold:
         cause: str,
         detected: bool,
         hold_s: float | None = None,
+        heading_rad: float | None = None,
     ) -> Hold:
         """Hold from step ``t_us`` (module docstring).
 
@@ -78,6 +82,7 @@ class Hold:
             cause: what made it hold, for the report.
             detected: this vehicle's own sighting caused the hold.
             hold_s: how long it holds before the re-plan or the descent; None: ``safety.hold_s``.
+            heading_rad: the heading it faces (``rotate_with_heading``), or None.
         """
         profile = reference_profile(mission)
         period_us = mission.timing.control_period_us
@@ -106,6 +111,7 @@ class Hold:
             replanned if isinstance(replanned, FlightProgram) else None,
             f"{cause}; held at t={t_us / 1e6:.2f} s for {hold_s:g} s, {then}",
             detected,
+            heading_rad,
         )
 
     @staticmethod

@@ -44,7 +44,7 @@ from gcs.core.reference import ReferenceSample
 from gcs.flight.hold import Hold
 from gcs.flight.loss import BURST_US
 from gcs.flight.program import FlightProgram
-from gcs.flight.replan import held_epoch, replan
+from gcs.flight.replan import held_epoch, held_heading, replan
 from protocols.codec import FormationEpoch, StateFlags
 
 PARTITION_CAUSE = "partition"
@@ -124,6 +124,7 @@ def partition_hold(after: FlightProgram, epoch: FormationEpoch, sysid: int, pos_
         cause=epoch.cause,
         detected=True,
         hold_s=hold_s,
+        heading_rad=after.formation_heading_at(t_us),
     )
 
 
@@ -159,6 +160,9 @@ def rejoin_hold(before: FlightProgram, rejoin: FormationEpoch, sysid: int, pos_e
         cause=rejoin.cause,
         detected=sysid == min(rejoin.team_of),
         hold_s=REJOIN_SETTLE_S,
+        heading_rad=None
+        if before.formation_heading_at(rejoin.switch_t_us) is None
+        else held_heading(before.mission, rejoin),
     )
 
 

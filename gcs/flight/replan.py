@@ -12,19 +12,22 @@ epoch itself:
   where its braking reference comes to rest.
 - :func:`replan`: once the swarm has held for ``safety.hold_s``, the flight goes on with a new
   program planned from where the swarm holds, with the unmapped obstacles within detection range
-  of it now on the map; its epochs follow the hold's. When that is not possible (no feasible path,
-  a swarm split into teams or caught mid-transition, a waypoint mission, a swarm that lost vehicles
-  before: :mod:`gcs.flight.loss`) the reason is returned and the swarm lands where it is.
+  of it now on the map, through the waypoints it had not yet reached; its epochs follow the hold's.
+  When that is not possible (no feasible path, a swarm split into teams or caught mid-transition, a
+  swarm that lost vehicles before: :mod:`gcs.flight.loss`) the reason is returned and the swarm lands
+  where it is.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
 from pydantic import ValidationError
 
 from gcs.core.braking import BrakingReference
+from gcs.core.path_heading import rotated_offsets
 from gcs.flight.plan import reference_profile
 from gcs.flight.program import FlightProgram
 from gcs.flight.switching import mission_plan
@@ -120,20 +123,13 @@ def _replan(
         )
     if len(hold.leader_of_team) > 1:
         return f"the swarm held split into {len(hold.leader_of_team)} teams; re-planning rejoins no teams"
-    nominal = mission.formation_offsets()
-    leader = hold.leader_of_team[0]
-    drift = max(
-        float(np.linalg.norm(np.subtract(hold.offsets_enu_m[s], nominal[s] - nominal[leader])))
-        for s in nominal
-    )
-    if hold.formation != mission.default_formation or drift > _SAME_OFFSET_M:
+    heading = held_heading(mission, hold)
+    if hold.formation != mission.default_formation or heading is None:
         return f"the swarm held in formation {hold.formation!r}, not its nominal one"
-    if mission.reference.waypoints_m is not None:
-        return "re-planning a mission of waypoints is not done (only a goal)"
     rest = np.asarray(hold.team_waypoints_enu_m[0][0], dtype=float)
-    positions = {s: rest + np.asarray(hold.offsets_enu_m[s], dtype=float) for s in nominal}
+    positions = {s: rest + np.asarray(hold.offsets_enu_m[s], dtype=float) for s in hold.offsets_enu_m}
     try:
-        replanned, seen = _mission_from_hold(mission, positions, rest[2])
+        replanned, seen = _mission_from_hold(mission, positions, rest, heading)
     except ValidationError as error:
         items = error.errors()
         problems = [text for item in items for _, text in item.get("ctx", {}).get("problems", ())]
@@ -149,11 +145,33 @@ def _replan(
         return str(error).replace("\n", " ")
 
 
+def held_heading(mission: Mission, hold: FormationEpoch) -> float | None:
+    """The heading (rad) the nominal formation is turned by in ``hold``'s offsets: 0 unless the
+    formation turns with the path (``rotate_with_heading``); None when the offsets are not the
+    nominal formation (another formation, a transition), within ``_SAME_OFFSET_M``."""
+    nominal = mission.formation_offsets()
+    leader = hold.leader_of_team[0]
+    if set(nominal) != set(hold.offsets_enu_m):
+        return None
+    relative = {s: np.subtract(nominal[s], nominal[leader]) for s in nominal}
+    heading = 0.0
+    if mission.rotate_with_heading:
+        widest = max(sorted(relative), key=lambda s: float(np.hypot(*relative[s][:2])))
+        held = hold.offsets_enu_m[widest]
+        heading = math.atan2(held[1], held[0]) - math.atan2(relative[widest][1], relative[widest][0])
+    turned, _, _ = rotated_offsets({s: tuple(map(float, v)) for s, v in relative.items()}, heading, 0.0, 0.0)
+    drift = max(float(np.linalg.norm(np.subtract(hold.offsets_enu_m[s], turned[s]))) for s in nominal)
+    return math.remainder(heading, math.tau) if drift <= _SAME_OFFSET_M else None
+
+
 def _mission_from_hold(
-    mission: Mission, positions: dict[int, np.ndarray], altitude_m: float
+    mission: Mission, positions: dict[int, np.ndarray], rest_m: np.ndarray, heading_rad: float
 ) -> tuple[Mission, int]:
     """The mission as it stands at the hold, and how many obstacles it has newly on its map: starts
-    where the vehicles hold, the unmapped obstacles seen from there on the map.
+    where the vehicles hold, the unmapped obstacles seen from there on the map, the waypoints not
+    yet reached still to fly (:func:`remaining_waypoints`; the leader holds at ``rest_m``), and,
+    when the formation turns with the path, every vehicle facing the held ``heading_rad`` (the
+    formation's heading starts from the leader's initial yaw).
 
     An unmapped obstacle is seen when it is within the detection range of a vehicle's hold
     position. The climb altitude is the hold's, so the new flight has no climb.
@@ -171,9 +189,37 @@ def _mission_from_hold(
     document = mission.model_dump(mode="json")
     for vehicle in document["vehicles"]:
         vehicle["initial_position_m"] = [float(c) for c in positions[vehicle["system_id"]]]
+        if mission.rotate_with_heading:
+            vehicle["initial_yaw_deg"] = math.degrees(heading_rad)
     document["obstacles"] = [*document["obstacles"], *(o.model_dump(mode="json") for o in seen)]
     document["unmapped_obstacles"] = [
         o.model_dump(mode="json") for o in mission.unmapped_obstacles if all(o is not s for s in seen)
     ]
-    document["reference"]["climb_altitude_m"] = float(altitude_m)
+    document["reference"]["climb_altitude_m"] = float(rest_m[2])
+    if mission.reference.waypoints_m is not None:
+        document["reference"]["waypoints_m"] = remaining_waypoints(mission, rest_m)
     return Mission.model_validate(document), len(seen)
+
+
+def remaining_waypoints(mission: Mission, rest_m: np.ndarray) -> list[list[float]]:
+    """The waypoints of ``mission`` still to fly from ``rest_m``, where its leader holds: those after
+    the leg of its path (the climb from the leader's start, then leg by leg through the waypoints)
+    nearest to ``rest_m``, the earliest leg on a tie. A swarm that held on a leg has that leg's end
+    still ahead of it; the goal always is."""
+    waypoints = np.asarray(mission.reference.points_m(), dtype=float)
+    start = np.asarray(mission.vehicle(mission.leader_ids()[0]).initial_position_m, dtype=float)
+    climb = mission.reference.climb_altitude_m
+    prefix = [start] if climb is None else [start, np.array([start[0], start[1], climb])]
+    path = np.vstack([*prefix, waypoints])
+    legs = [(path[k], path[k + 1]) for k in range(len(path) - 1)]
+    nearest = min(range(len(legs)), key=lambda k: (_distance_to_leg(rest_m, *legs[k]), k))
+    first = max(nearest + 1 - len(prefix), 0)
+    return [[float(c) for c in point] for point in waypoints[first:]]
+
+
+def _distance_to_leg(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance from ``point`` to the segment ``a``–``b`` (a point when they coincide)."""
+    ab = b - a
+    length2 = float(ab @ ab)
+    u = 0.0 if length2 == 0.0 else min(max(float((point - a) @ ab) / length2, 0.0), 1.0)
+    return float(np.linalg.norm(point - (a + u * ab)))
