@@ -640,6 +640,7 @@ class FlightSteps:
             raise FlightEnded(
                 "lost",
                 f"{agent.name} heard the rejoin epoch only after the swarm flew on ({answer.cause}); landing",
+                (agent.sysid,),
             )
         self._losses.readmit(watch.lost)
         self._program, self._partition, self._rejoined = before, None, answer
