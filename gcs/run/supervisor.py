@@ -293,19 +293,24 @@ class Supervisor:
         lockstep_wall_s = 0.0
         next_progress = 0.0
         landing = False  # held with no re-plan: the swarm lands, nothing more is announced
-        losses: list[str] = []
+        losses: dict[int, str] = {}  # the run's sentence of each loss epoch, by number
         before_loss: dict[int, FlightProgram] = {}  # the program flown before each loss epoch
-        partition: tuple[FlightProgram, int] | None = None  # held: the program before it, its end
+        # This side of a partition holds: the program before the burst, the burst's first loss
+        # epoch, and the step the hold ends at.
+        partition: tuple[FlightProgram, int, int] | None = None
         while not self.runner.done():
             self.runner.join(0.05)
             sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
             hold = None if landing or partition else channel.epoch(program.next_free_epoch)
             if partition is not None:  # this side of a partition holds: a rejoin, or the end of it
-                before, end_t_us = partition
+                before, first_loss, end_t_us = partition
                 rejoin = channel.epoch(rejoin_number(before))
                 if is_rejoin_epoch(rejoin):
                     assert rejoin is not None
                     partition, program = None, before
+                    # The burst's vehicles are back: its losses (a sparse side may have flown one
+                    # before it found the partition) are no losses of the run.
+                    losses = {n: sentence for n, sentence in losses.items() if n < first_loss}
                     go_on = self._go_on(
                         channel, timeline, rejoin, resumed(before, rejoin), rejoin_resume_step(before, rejoin)
                     )
@@ -326,13 +331,14 @@ class Supervisor:
                 timeline.hold(epoch, None)
                 pending = []
                 end_t_us = Hold.resume_step(mission, epoch.switch_t_us, mission.safety.partition_hold_s)
-                partition = (before_loss[burst_start(program)], end_t_us)
+                first_loss = burst_start(program)
+                partition = (before_loss[first_loss], first_loss, end_t_us)
             elif is_loss_epoch(hold):  # an agent found vehicles lost: the swarm flies on without them
                 assert hold is not None
                 before_loss[hold.epoch] = program
                 program, epoch = self._after_loss(program, hold, timeline)
                 pending = [program.epoch(n) for n in range(epoch.epoch + 1, program.next_free_epoch)]
-                losses.append(self._loss_sentence(program, hold))
+                losses[hold.epoch] = self._loss_sentence(program, hold)
             elif hold is not None:  # an agent saw an unmapped obstacle across the flight
                 resume_t_us = Hold.resume_step(program.mission, hold.switch_t_us)
                 go_on = self._go_on(channel, timeline, hold, replan(program, hold, resume_t_us), resume_t_us)
@@ -370,7 +376,7 @@ class Supervisor:
         reasons.extend(f"results incomplete: {sentence}" for sentence in unwritten)
         if any(o.status == "held" for o in outcomes.values()):
             reasons.append("the swarm held and landed where it was: the mission was not flown to its goal")
-        reasons.extend(losses)
+        reasons.extend(losses.values())
         for sysid in sysids:
             outcome = outcomes.get(sysid)
             if outcome is None:
