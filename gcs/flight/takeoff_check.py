@@ -5,11 +5,17 @@ plus the first epoch's offset, turned as the flight turns it), while the leader 
 reference. How it gets there depends on more than the two vehicles: on a sparse graph a
 follower's reference is built from its neighbours, who are moving too, and the tilt limit bounds
 every approach. So the check flies the take-off in a model (:func:`takeoff_tracks`): the swarm's
-own control step on point masses, and refuses any pair whose modelled tracks come closer than
+own control step on point masses whose acceleration follows the command through the vehicle's
+attitude loop, and refuses any pair whose modelled tracks come closer than
 ``safety.min_separation_m``. Against the real path (SITL, lockstep), on missions from the test
-generator: a 13-vehicle ring that collided 1.57 s after the start came 0.10 m apart at 1.44 s in the
-model; pairs flown at 0.49, 0.59 and 1.33 m were modelled at 0.63, 0.60 and 1.35 m. The verdict
-still judges what was flown. (Starts closer than the minimum are refused by the mission's own
+generator, before the attitude loop was modelled: a 13-vehicle ring that collided 1.57 s after the
+start came 0.10 m apart at 1.44 s in the model; pairs flown at 0.49, 0.59 and 1.33 m were modelled
+at 0.63, 0.60 and 1.35 m, and generator seed 9's pair flown at 1.28 m (below its 1.4 m minimum)
+at 1.47 m, so check accepted a take-off that broke the minimum. With the attitude loop the model
+gives 1.33 m there (1.40 m with a loop twice as fast, 1.26 m with one two-thirds as fast): the
+vehicles lean into every change of the command over a few tenths of a second, and a follower that
+turns away from its neighbour late comes nearer than a point mass would. The verdict still judges
+what was flown. (Starts closer than the minimum are refused by the mission's own
 validation.)
 
 A user who places two vehicles so that their take-off paths cross gets their names and the
@@ -38,6 +44,11 @@ Vector3 = tuple[float, float, float]
 # The model flies this long at most, and stops once every follower is this near its slot.
 _HORIZON_S = 12.0
 _FORMED_M = 0.05
+# The attitude loop the modelled acceleration follows the command through: two first-order lags of
+# 1/omega each (critically damped, natural frequency omega). 15 rad/s is the built-in SITL's
+# designed loop (k = 15: a 0.2 rad step settles in 0.39 s, tests/unit/sitl/test_attitude_control.py),
+# its lag 2/omega = 0.13 s close to ArduPilot Copter's default ATC_INPUT_TC of 0.15 s.
+_ATTITUDE_OMEGA_RAD_S = 15.0
 # A vehicle whose mass or thrust the mission leaves to the autopilot's parameters is modelled with
 # this thrust-to-weight ratio: the mission's tilt limit then bounds its acceleration, as in flight.
 _THRUST_TO_WEIGHT = 2.0
@@ -81,8 +92,8 @@ def takeoff_tracks(mission: Mission, plan: Plan | None) -> tuple[list[int], np.n
 
     The swarm's own control step (:func:`gcs.core.vehicle_control.control_step`: consensus on the
     first epoch's graph, the laws, relays and limits, offsets as the flight moves them) on point
-    masses that fly the commanded acceleration one control period later, in lockstep as the agents
-    exchange states. No wind, no attitude dynamics.
+    masses, in lockstep as the agents exchange states, whose acceleration follows the command of the
+    period before through the attitude loop (:data:`_ATTITUDE_OMEGA_RAD_S`). No wind.
 
     Returns:
         The system ids, and positions (vehicles, steps, 3) ENU metres, one row per control period.
@@ -108,6 +119,9 @@ def takeoff_tracks(mission: Mission, plan: Plan | None) -> tuple[list[int], np.n
     pos, vel = swarm.pos, swarm.vel
     ground_m = {s: float(p[2]) for s, p in pos.items()}
     flying = {s: np.zeros(3) for s in ids}  # the acceleration commanded last period, flown now
+    leaning = {s: np.zeros(3) for s in ids}  # the attitude loop's first lag
+    achieved = {s: np.zeros(3) for s in ids}  # its second: the acceleration the vehicle flies
+    keep = float(np.exp(-_ATTITUDE_OMEGA_RAD_S * dt_s))  # each lag's share of its past per period
     tracks = []
     t_us = program.flight.start_t_us
     for _ in range(round(_HORIZON_S / dt_s)):
@@ -123,7 +137,9 @@ def takeoff_tracks(mission: Mission, plan: Plan | None) -> tuple[list[int], np.n
             )
         formed = True
         for s in ids:
-            vel[s] = vel[s] + flying[s] * dt_s
+            leaning[s] = keep * leaning[s] + (1.0 - keep) * flying[s]
+            achieved[s] = keep * achieved[s] + (1.0 - keep) * leaning[s]
+            vel[s] = vel[s] + achieved[s] * dt_s
             pos[s] = pos[s] + vel[s] * dt_s
             if pos[s][2] < ground_m[s]:  # resting on the ground until the thrust lifts it
                 pos[s][2], vel[s][2] = ground_m[s], max(vel[s][2], 0.0)

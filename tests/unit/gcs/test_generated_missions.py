@@ -36,17 +36,19 @@ from tests.support.mission_survey import plan_problems
 
 DRAWN_SEEDS = range(300)
 """Seeds whose documents are drawn and validated (no planning, no flight): cheap."""
-FLOWN_SEEDS = (1, 3, 5, 11, 13, 14, 15, 17, 34, 38, 47, 49, 147, 251, 264, 273, 277, 291, 363)
+FLOWN_SEEDS = (1, 3, 5, 9, 11, 13, 14, 15, 17, 34, 38, 47, 49, 111, 147, 251, 264, 273, 277, 291, 363)
 """Seeds checked and, when accepted, flown in process: 10 flights of 3-16 vehicles (line, diamond,
 V, abreast, grid, custom; complete, nearest-k, chains and a star; polygon, wall, L-wall, gap, split,
 corridor and no field; crosswind and turbulence; parked starts; a rotating formation past an
 L-wall whose plan turns early, seed 147, judged 5.6 m off before the metrics fix), 4 mistakes
 refused by the schema, a crossing take-off (13) and three vehicles left aside (1, 14, 273) refused
-by the take-off check, a ring refused as unstable (38), a corridor the planner refuses (251)."""
+by the take-off check, two parked grids whose take-off the check's model flew wide of the minimum
+until it modelled the attitude loop (9, 111: flown 1.28 and 1.26 m apart, against 1.4 m; modelled
+1.47 and 1.43 m before, 1.33 and 1.34 m now, so refused), a ring refused as unstable (38), a
+corridor the planner refuses (251)."""
 OPEN = {
     4: "line epoch never converges at 1.8 m/s through turns, star topology (4.27 m off its slot)",
     7: "16 rotating grid on a chain past an L-wall at 1.7 m/s: clearance 1.27 m vs 1.3 m, epoch 0 2.92 m off",
-    9: "take-off flown at 1.28 m vs 1.4 m (F3, F5) although check's take-off model accepted it",
     20: "15 abreast on a ring: last epoch 1.64 m off its slots as its transition ends, 2 s before landing",
     32: "15 in single file on a star, three turns, crosswind: goal missed by 1.43 m, pairs 1.41 m vs 1.5 m",
     62: "9 rotating grid on nearest_3 in turbulence: 0.82 m off its slots 5.6 s after its transition",
