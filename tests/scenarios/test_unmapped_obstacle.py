@@ -79,3 +79,29 @@ def test_the_swarm_re_plans_around_an_unmapped_obstacle_and_reaches_the_goal(
     # The hold, the re-plan and the epochs agents announce replay exactly in lockstep.
     again = fly(mission)
     assert (again.out_dir / "metrics.json").read_bytes() == (result.out_dir / "metrics.json").read_bytes()
+
+
+def _waypoints_with_a_pole_on_the_second_leg(document: dict) -> None:
+    """The same diamond on a route of three legs (north, east, north), the pole on the east leg."""
+    document["reference"].pop("goal_m")
+    document["reference"]["waypoints_m"] = [[0, 10, 10], [14, 10, 10], [14, 24, 10]]
+    document["unmapped_obstacles"] = [{"kind": "circle", "center_m": [8, 10], "radius_m": 1.5}]
+    document["safety"]["geofence"] = {"min_m": [-20, -20, 0], "max_m": [40, 40, 25]}
+    document["timing"]["time_limit_s"] = 200
+    document["outputs"]["plots"] = False
+
+
+def test_a_waypoint_route_is_re_planned_through_the_waypoints_not_yet_reached(
+    fly: Flight, tmp_path: Path
+) -> None:
+    """Held on its second leg, the swarm re-plans from the hold through the last two waypoints (the
+    first, passed, is left out) and reaches the goal; before, a waypoint mission landed where it held."""
+    result = fly(
+        edited_mission("unmapped-obstacle", tmp_path / "legs.yaml", _waypoints_with_a_pole_on_the_second_leg)
+    )
+    assert result.ok, result.reasons
+    switches = result.metrics["switches"]
+    assert switches[0]["cause"].startswith("hold: ") and "unmapped obstacle 0" in switches[0]["cause"]
+    assert switches[1]["cause"] == "re-planned from the hold with 1 more obstacle on the map"
+    assert_passed_safely(result.metrics, goal_radius_m=0.2)
+    assert result.metrics["goal"]["target_enu_m"] == [14.0, 24.0, 10.0]
