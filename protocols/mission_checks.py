@@ -113,17 +113,10 @@ def check_vehicles(mission: MissionFields) -> list[Problem]:
             first.setdefault(value, index)
     leaders = leader_indices(vehicles)
     if not leaders:
-        problems.append((("vehicles",), "no vehicle has role 'leader'; the swarm needs exactly one"))
-    for index in leaders[1:]:
-        # The flight has one reference and one swarm leader (teams with leaders of their own come
-        # from obstacle plans): a second leader in the file would fly as a follower, or, on a graph
-        # where its group reaches only it, with nobody pinned to the reference.
         problems.append(
             (
-                ("vehicles", index, "role"),
-                f"{vehicles[index].name} is a second leader (the first is {vehicles[leaders[0]].name}); "
-                "swarm-gcs flies one leader per swarm and splits it into teams itself where an "
-                "obstacle plan needs them: make it a follower",
+                ("vehicles",),
+                "no vehicle has role 'leader'; the swarm needs one (the first is the swarm leader)",
             )
         )
     sitl_ids = sorted(v.system_id for v in vehicles if v.connection == SITL)

@@ -100,8 +100,10 @@ class Vehicle(Section):
         system_id: MAVLink system id, 1..254 (255 is the GCS). Built-in SITL vehicles must be
             numbered 1..N, since the simulator gives vehicle index i the id i + 1.
         name: a short identifier (letter first; letters, digits, ``_`` and ``-``).
-        role: initial role; the one leader (exactly one per mission) tracks the reference, followers
-            the consensus of Eq. 8.
+        role: initial role. The first leader in the file is the swarm leader: it tracks the
+            reference, and the formation's offsets are from it (its own is zero). Every other leader
+            is a co-leader, pinned to its own slot (the reference plus its offset) as the swarm leader
+            is to the reference, weighted by its neighbours; followers fly the consensus of Eq. 8.
         connection: ``sitl`` for the built-in simulator, or a pymavlink connection string
             (``tcp:host:port``, ``udpin:0.0.0.0:14550``, ``/dev/ttyUSB0,57600``, ...).
         initial_position_m: ENU start position; for SITL vehicles where the simulator puts them.

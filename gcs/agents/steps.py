@@ -296,7 +296,8 @@ class FlightSteps:
         self._yaw_rad = float(agent.euler[2])
         self._flags = StateFlags.ARMED | StateFlags.OFFBOARD
         self._max_thrust_n = config.thrust.max_thrust_n / agent.mission.safety.max_thrust_fraction
-        self._hops = leader_hops_of(epoch)
+        self._pinned = program.pinned(epoch)  # the vehicles of the epoch with a reference
+        self._hops = leader_hops_of(epoch, self._pinned)
         self._watch = ObstacleWatch(program)
         self._coming: tuple[FormationEpoch, bool] | None = None  # the hold epoch announced, and by us?
         self._hold: Hold | None = None
@@ -385,7 +386,7 @@ class FlightSteps:
             self._watch = ObstacleWatch(self._program)
         if self._hold is None and self._coming is not None and t_us >= self._coming[0].switch_t_us:
             announced, detected = self._coming
-            self._adopt(announced)
+            self._adopt(announced, held=True)
             self._hold = agent.begin_hold(self._program, announced, t_us, detected=detected)
             self._coming = None
         hold, program = self._hold, self._program
@@ -422,10 +423,9 @@ class FlightSteps:
         if waited != channel.neighbours:
             channel.set_neighbours(waited)
         if hold is None:
-            is_leader = epoch.leader_of_team.get(epoch.team_of[agent.sysid]) == agent.sysid
             self._moving = program.offsets_at(epoch.epoch, t_us)
             self._offsets = epoch.offsets_enu_m if self._moving is None else self._moving.offsets_m
-            self._reference = program.reference_of(agent.sysid, is_leader, t_us)
+            self._reference = program.pinned_reference(epoch, agent.sysid, t_us)
             if self._coming is None:
                 sighting = self._watch.look(agent.pos_enu, t_us, self._offsets)
                 if sighting is not None and sighting.blocks:
@@ -441,8 +441,11 @@ class FlightSteps:
         agent.publish_state(channel, t_ms, epoch, self._flags | airborne | holding)
         return agent.step_need(channel, t_us, exact=True)
 
-    def _adopt(self, epoch: FormationEpoch) -> None:
-        self._epoch, self._hops = epoch, leader_hops_of(epoch)
+    def _adopt(self, epoch: FormationEpoch, *, held: bool = False) -> None:
+        """Fly ``epoch`` from now on; ``held``: as a hold, whose references only its team leaders fly
+        (a co-leader holds its slot as a follower)."""
+        self._pinned = frozenset(epoch.leader_of_team.values()) if held else self._program.pinned(epoch)
+        self._epoch, self._hops = epoch, leader_hops_of(epoch, self._pinned)
 
     def _announced_again(self) -> FormationEpoch | None:
         """What is announced again once a second in real time: the rejoin while its hold lasts, else
@@ -600,7 +603,7 @@ class FlightSteps:
             )
         self._before_loss[announced.epoch] = program
         self._program = after
-        self._adopt(epoch)
+        self._adopt(epoch, held=partition)
         self._watch = ObstacleWatch(after)
         if partition:
             before = self._before_loss[burst_start(after)]
@@ -644,7 +647,7 @@ class FlightSteps:
             )
         self._losses.readmit(watch.lost)
         self._program, self._partition, self._rejoined = before, None, answer
-        self._adopt(answer)
+        self._adopt(answer, held=True)
         self._watch = ObstacleWatch(before)
         self._hold = rejoin_hold(before, answer, agent.sysid, np.asarray(agent.pos_enu))
 

@@ -5,6 +5,7 @@ order (hops to a leader) of an epoch, and the control step's configuration.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,16 +104,19 @@ def flight_plan(
     return FlightPlan(cruise, descent, start_t_us, land_t_us, touchdown_t_us)
 
 
-def leader_hops_of(epoch: FormationEpoch) -> dict[int, int]:
+def leader_hops_of(epoch: FormationEpoch, pinned: Iterable[int] | None = None) -> dict[int, int]:
     """Hops from every vehicle of an epoch to its nearest leader over the epoch's neighbour graph.
 
     A follower feeds forward only the accelerations of neighbours with fewer hops (upstream), which
-    keeps the feed-forward acyclic (see ``gcs.core.consensus.leader_hops``).
+    keeps the feed-forward acyclic (see ``gcs.core.consensus.leader_hops``). The leaders are
+    ``pinned`` (every vehicle given a reference: :meth:`gcs.flight.program.FlightProgram.pinned`),
+    by default the epoch's team leaders.
     """
     ids = sorted(epoch.team_of)
     index = {sysid: i for i, sysid in enumerate(ids)}
     edges = [(index[a], index[b]) for a, b in epoch.edges if a in index and b in index]
-    leaders = [index[sysid] for sysid in epoch.leader_of_team.values() if sysid in index]
+    sources = epoch.leader_of_team.values() if pinned is None else pinned
+    leaders = sorted({index[sysid] for sysid in sources if sysid in index})
     hops = leader_hops(len(ids), edges, leaders)
     return {sysid: int(hops[index[sysid]]) for sysid in ids}
 

@@ -130,6 +130,38 @@ class FlightProgram:
         """The vehicle whose reference is the flight plan's (the plan's leader, else the first)."""
         return self.schedule.plan.leader if self.schedule is not None else self.mission.leader_ids()[0]
 
+    def pinned(self, epoch: FormationEpoch) -> frozenset[int]:
+        """The vehicles of ``epoch`` that fly a reference of their own (the leader form of Eq. 8):
+        its team leaders, and the mission's other leaders flying in it. A second ``role: leader`` of
+        the mission file is a *co-leader*: pinned to its own slot, the swarm reference plus its slot
+        (or its planned position under an obstacle plan), as the swarm leader is to the reference,
+        and a source of the graph's hops (docs/DESIGN.md, "Several leaders")."""
+        return frozenset(epoch.leader_of_team.values()) | (self._file_leaders & frozenset(epoch.team_of))
+
+    @functools.cached_property
+    def _file_leaders(self) -> frozenset[int]:
+        """Every ``role: leader`` of the mission file (asked at every step of every agent)."""
+        return frozenset(self.mission.leader_ids())
+
+    def pinned_reference(self, epoch: FormationEpoch, sysid: int, t_us: int) -> ReferenceSample | None:
+        """The reference vehicle ``sysid`` is pinned to at step ``t_us`` in ``epoch``, or None for a
+        follower: a team leader's own (:meth:`reference_of`); a co-leader's, its team leader's with
+        the rates of its slot, since the consensus adds the slot's position itself (the leader form
+        of Eq. 8 pins a vehicle to ``r + dᵢ₀``) but not its motion (a slot turning with the path)."""
+        team = epoch.team_of[sysid]
+        leader = epoch.leader_of_team.get(team)
+        if leader is None or sysid not in self.pinned(epoch):
+            return None
+        lead = self.reference_of(leader, True, t_us)
+        if sysid == leader or lead is None:
+            return lead
+        moving = self.offsets_at(epoch.epoch, t_us)
+        if moving is None:
+            return lead
+        rate = np.subtract(moving.rates_mps[sysid], moving.rates_mps[leader])
+        curvature = np.subtract(moving.curvatures_mps2[sysid], moving.curvatures_mps2[leader])
+        return shifted(lead, (np.zeros(3), rate, curvature))
+
     @property
     def lost(self) -> frozenset[int]:
         """Every vehicle lost so far."""
@@ -311,7 +343,7 @@ class FlightProgram:
         The swarm leader flies the flight plan; the leader of another team tracks that team's
         planned path (``PhaseSchedule.team_reference_at``). After a loss a new leader's reference
         continues from its own slot, the formation gliding onto the swarm reference when the swarm
-        leader was lost (:mod:`gcs.flight.loss`).
+        leader was lost (:mod:`gcs.flight.loss`). A co-leader's is :meth:`pinned_reference`.
         """
         if not is_leader:
             return None

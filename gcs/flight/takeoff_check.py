@@ -30,11 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.core.consensus import leader_hops
 from gcs.core.gains import ControlConfig
 from gcs.core.plan import Plan
 from gcs.core.vehicle_control import NeighbourInput, control_step
-from gcs.flight.plan import control_config
+from gcs.flight.plan import control_config, leader_hops_of
 from gcs.flight.program import FlightProgram
 from gcs.flight.switching import MovingOffsets
 from protocols.mission import Mission
@@ -103,10 +102,8 @@ def takeoff_tracks(mission: Mission, plan: Plan | None) -> tuple[list[int], np.n
     epoch = program.epoch(number)
     ids = sorted(epoch.team_of)
     configs = {sysid: _config(mission, sysid) for sysid in ids}
-    index = {sysid: i for i, sysid in enumerate(ids)}
-    edges = [(index[a], index[b]) for a, b in epoch.edges if a in index and b in index]
-    leaders = {s for s in epoch.leader_of_team.values() if s in index}
-    hops = dict(zip(ids, leader_hops(len(ids), edges, [index[s] for s in leaders]).tolist(), strict=True))
+    leaders = program.pinned(epoch)
+    hops = leader_hops_of(epoch, leaders)
     neighbours = {sysid: sorted({b for a, b in epoch.edges if a == sysid}) for sysid in ids}
     period_us = mission.timing.control_period_us
     dt_s = period_us * 1e-6
@@ -131,7 +128,7 @@ def takeoff_tracks(mission: Mission, plan: Plan | None) -> tuple[list[int], np.n
         outputs = {}
         for s in ids:
             inputs = [swarm.neighbour(s, n, offsets, moving) for n in neighbours[s]]
-            reference = program.reference_of(s, s in leaders, t_us)
+            reference = program.pinned_reference(epoch, s, t_us)
             outputs[s] = control_step(
                 pos[s], vel[s], offsets[s], inputs, reference, config=configs[s], hops_to_leader=hops[s]
             )

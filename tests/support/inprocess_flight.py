@@ -205,7 +205,8 @@ def fly_in_process(mission: Mission, plan: Plan | None, neighbour_delay_steps: i
     published = np.zeros((len(sysids), 3))
     disturbance: list = [None] * len(sysids)  # each agent's wind estimate, carried step to step
     epochs = {n: program.epoch(n) for n in range(program.first_epoch, program.next_free_epoch)}
-    hops = {n: leader_hops_of(e) for n, e in epochs.items()}
+    pinned = {n: program.pinned(e) for n, e in epochs.items()}
+    hops = {n: leader_hops_of(e, pinned[n]) for n, e in epochs.items()}
     published_states: list[dict[int, NeighbourState]] = []  # the last neighbour_delay_steps + 1 steps'
     while fleet.time_us < program.flight.touchdown_t_us:
         t_us = fleet.time_us
@@ -221,7 +222,6 @@ def fly_in_process(mission: Mission, plan: Plan | None, neighbour_delay_steps: i
         states = published_states[0]
         outputs = []
         for k, own in enumerate(sysids):
-            is_leader = epoch.leader_of_team.get(epoch.team_of[own]) == own
             neighbours = sorted(j for i, j in epoch.edges if i == own)
             outputs.append(
                 control_step(
@@ -232,7 +232,7 @@ def fly_in_process(mission: Mission, plan: Plan | None, neighbour_delay_steps: i
                         _neighbour_input(states[j], offsets, moving, own, hop[j] < hop[own], t_us=t_us)
                         for j in neighbours
                     ],
-                    program.reference_of(own, is_leader, t_us),
+                    program.pinned_reference(epoch, own, t_us),
                     config=config,
                     yaw_setpoint_rad=float(yaw0[k]) if heading is None else heading,
                     hops_to_leader=hop[own],
