@@ -449,9 +449,13 @@ class FlightSteps:
 
     def _announced_again(self) -> FormationEpoch | None:
         """What is announced again once a second in real time: the rejoin while its hold lasts, else
-        the last loss epoch flown, else nothing."""
+        the last loss epoch flown, else nothing. Nothing while this side of a partition holds: its
+        epochs are its own side's, and heard by the other side once the network heals they would
+        take numbers that side has still to give (its next loss, say)."""
         if self._rejoined is not None and self._hold is not None:
             return self._rejoined
+        if self._partition is not None:
+            return None
         program = self._program
         return program.epoch(program.losses[-1].number) if program.losses else None
 
@@ -575,6 +579,11 @@ class FlightSteps:
             self._loss_coming = None
             return
         assert announced is not None
+        if partition and agent.sysid not in announced.team_of:
+            # The other side of a partition holds without this one (heard as the network heals):
+            # not this side's epoch to fly, nor a finding that this vehicle is lost.
+            self._loss_coming = None
+            return
         self._loss_coming = announced
         if t_us < announced.switch_t_us or self._hold is not None or self._coming is not None:
             return

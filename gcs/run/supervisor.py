@@ -298,10 +298,20 @@ class Supervisor:
         # This side of a partition holds: the program before the burst, the burst's first loss
         # epoch, and the step the hold ends at.
         partition: tuple[FlightProgram, int, int] | None = None
+        # In real time a partition epoch first heard this long after its switch step is another
+        # side's (a side announces its own N + 1 steps ahead); lockstep has no partitions.
+        heard_late_us = (
+            round(mission.safety.vehicle_loss_s * 1e6) if mission.timing.clock == "realtime" else None
+        )
         while not self.runner.done():
             self.runner.join(0.05)
             sim_t_us = max([sim_t_us] + [s.t_us for s in self._latest_states(channel).values()])
             hold = None if landing or partition else channel.epoch(program.next_free_epoch)
+            late = (
+                heard_late_us is not None and hold is not None and sim_t_us - hold.switch_t_us > heard_late_us
+            )
+            if late and is_partition_epoch(hold):
+                hold = None  # another side's, heard as the network healed: not this side's hold
             if partition is not None:  # this side of a partition holds: a rejoin, or the end of it
                 before, first_loss, end_t_us = partition
                 rejoin = channel.epoch(rejoin_number(before))
