@@ -425,7 +425,8 @@ class FlightSteps:
         if hold is None:
             self._moving = program.offsets_at(epoch.epoch, t_us)
             self._offsets = epoch.offsets_enu_m if self._moving is None else self._moving.offsets_m
-            self._reference = program.pinned_reference(epoch, agent.sysid, t_us)
+            pinned = agent.sysid in self._pinned  # a follower needs no reference looked up
+            self._reference = program.pinned_reference(epoch, agent.sysid, t_us) if pinned else None
             if self._coming is None:
                 sighting = self._watch.look(agent.pos_enu, t_us, self._offsets)
                 if sighting is not None and sighting.blocks:

@@ -321,14 +321,13 @@ class Supervisor:
                     # The burst's vehicles are back: its losses (a sparse side may have flown one
                     # before it found the partition) are no losses of the run.
                     losses = {n: sentence for n, sentence in losses.items() if n < first_loss}
-                    go_on = self._go_on(
-                        channel, timeline, rejoin, resumed(before, rejoin), rejoin_resume_step(before, rejoin)
-                    )
+                    resume_t_us = rejoin_resume_step(before, rejoin)
+                    go_on = self._go_on(channel, timeline, rejoin, resumed(before, rejoin), resume_t_us)
                     program, epoch, pending, last_flight_step_us, landing = go_on or (
                         program,
                         rejoin,
                         [],
-                        rejoin_resume_step(before, rejoin),
+                        resume_t_us,
                         True,
                     )
                 elif sim_t_us >= end_t_us:  # nobody came back: the side descends and lands
